@@ -1,0 +1,196 @@
+"""Blueboat, 3-DOF (surge, sway, yaw), two differential T200 thrusters, no lateral force.
+
+State ``x`` (9): ``[x, y, psi, u, v, r, n_p, n_s, soc]`` -- NED position (m), yaw (rad), body
+velocities (m/s, rad/s), actual port / starboard thrust after the first-order lag (N), state of
+charge. Action ``a`` (2): normalized port / starboard commands in [-1, 1].
+
+Kinetics: ``M nu_r_dot + C(nu_r) nu_r + D(nu_r) nu_r = tau + tau_wind`` (Fossen 2021 eq. 6.88),
+``tau = [T_p + c T_s, 0, 0.5 B (T_p - c T_s)]`` (paper eq. asv_wrench; port thrust yaws to
+starboard, i.e. +r in NED). Coefficients from ``markusbuchholz/blueboat_dynamics``
+(``cpp/blue_dyn.cpp``, vehicles.md section 2.1) with these transcription bugs fixed:
+
+1. The published M is not symmetric (Y_rdot = -1.31, N_vdot = -16.41). An ideal-fluid added-mass
+   matrix is symmetric (Fossen Property 6.1), so we use their mean for both off-diagonal entries.
+2. C_A carries an extra factor 2 in row/column 3 and an extra factor m on X_udot u. We use
+   Fossen's C(nu) from :func:`coriolis` on the symmetric M (it does no work).
+3. The integration loop rotates the body acceleration by J(psi) and wraps it as an angle; we
+   integrate nu in the body frame and rotate only velocities into NED.
+4. The controller allocation divides both thrusters by c although the forward model scales only
+   the starboard one; our macros allocate with the forward model (``macros.py``).
+5. Surge damping jumps at |u| = 1.2 m/s (25 -> 20.55 N s/m); we take the larger of the two
+   branches, which is continuous (they meet at |u| = 1.263 m/s).
+6. The U-proportional sway-yaw terms (Y_r = -154.21 U, N_v = -1.542 U) make nu^T D nu
+   indefinite at small sway speed (v = -5 mm/s, r = 0.2 rad/s, u = 1 m/s gives -0.107 W), i.e.
+   damping that pumps energy in. We keep their antisymmetric part (which does no work, and which
+   makes straight-line motion directionally stable) and clip their symmetric part to
+   0.95 sqrt(D_vv D_rr), so D is dissipative for every state. A side effect of the published
+   coefficients we keep: a pivot turn sideslips (about 0.23 m/s at 0.37 rad/s).
+7. The cross-flow sway drag uses "40 * 1000" where its own formula needs rho * L * T
+   (-19890 |v| instead of -90 |v|): 200x too stiff, which makes sway unstable for RK4 at the
+   planner's 0.1 s step. See ``Y_v_per_absv``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch import Tensor
+
+from models.dynamics.frames import coriolis_times
+from models.dynamics.thrusters import (
+    BATTERY_PACK_J,
+    T200_MAX_FORWARD_N,
+    BatteryParams,
+    electrical_power,
+)
+from models.dynamics.vehicle import Vehicle
+
+
+@dataclass(frozen=True)
+class BlueboatParams:
+    m: float = 16.0  # kg, blue_dyn.cpp "14.5 boat + 2 * 0.75 batteries"
+    Iz: float = 4.1  # kg m^2, blue_dyn.cpp
+    beam: float = 0.41  # m, thruster centreline separation B, blue_dyn.cpp
+    c: float = 0.78  # starboard efficiency, blue_dyn.cpp and the paper
+    # Added-mass derivatives, blue_dyn.cpp.
+    X_udot: float = -2.25
+    Y_vdot: float = -23.13
+    Y_rdot: float = -1.31
+    N_vdot: float = -16.41
+    N_rdot: float = -2.79
+    # Nonlinear damping derivatives, blue_dyn.cpp.
+    Y_vv: float = -99.99
+    Y_vr: float = -5.49
+    Y_rv: float = -5.49
+    Y_rr: float = -8.8
+    N_vv: float = -5.49
+    N_vr: float = -8.8
+    N_rv: float = -8.8
+    N_rr: float = -3.49
+    # Surge: X_u = -25 below 1.2 m/s; X_u = 64.55, X_uu = -70.92 above (blue_dyn.cpp function_1).
+    X_u_low: float = -25.0
+    X_u_high: float = 64.55
+    X_uu_high: float = -70.92
+    # Speed-dependent linear coefficients, blue_dyn.cpp (values of the closed-form expressions).
+    # Y_v = 0.5 rho (L T) C_D |v| with Hoerner-type C_D(L/T = 1.01/0.09, B/T = 0.27/0.09) = 0.9945
+    # (blue_dyn.cpp's formula); bug fix 7: the published "40 * 1000" replaces rho L T (= 90.9 for
+    # L = 1.01 m, T = 0.09 m). We use rho * 2 L T for the two hulls: -0.5*1000*0.1818*0.9945.
+    Y_v_per_absv: float = -0.5 * 1000.0 * 2 * 1.01 * 0.09 * 0.9945
+    Y_r_per_U: float = -154.21
+    N_v_per_U: float = -1.542
+    N_r_per_U: float = -0.5192
+    # The paper: tau_a = 0.15 s first-order thruster lag (not in the repo; vehicles.md 2.1).
+    tau_a: float = 0.15
+    # Thrust limit per T200 (thrusters.py); the analytical model is symmetric and linear in the
+    # command (asymmetry and deadband belong to the hi-fi stand-in).
+    t_max: float = T200_MAX_FORWARD_N
+    # Wind: 0.5 rho_a V^2 C A (Fossen 2021 section 10.1). rho_a from blue_dyn.cpp; projected areas
+    # from a 1.2 m x 0.6 m hull with ~0.25 m freeboard and coefficients of the order Fossen lists
+    # for small craft -- assumptions, not measured (the repo's 0.001 coefficients on 5 m^2 are not
+    # physical for a 1.2 m boat).
+    rho_air: float = 1.225
+    area_front: float = 0.15  # m^2
+    area_lat: float = 0.30  # m^2
+    length: float = 1.2  # m, Blueboat length (vehicles.md section 4)
+    c_x: float = 0.5
+    c_y: float = 0.7
+    c_n: float = 0.05
+    # Two 266.4 Wh packs; 10 W electronics hotel load (assumption).
+    battery: BatteryParams = BatteryParams(capacity_j=2 * BATTERY_PACK_J, hotel_w=10.0)
+
+    def mass_matrix(self) -> np.ndarray:
+        """Symmetric M = M_RB + M_A (bug fix 1), 3 x 3."""
+        yr = 0.5 * (self.Y_rdot + self.N_vdot)
+        m_rb = np.diag([self.m, self.m, self.Iz])
+        m_a = -np.array([[self.X_udot, 0, 0], [0, self.Y_vdot, yr], [0, yr, self.N_rdot]])
+        return m_rb + m_a
+
+
+class Blueboat(Vehicle):
+    """Analytical 3-DOF Blueboat (see module docstring for state and action)."""
+
+    name = "asv"
+    state_names = ("x", "y", "psi", "u", "v", "r", "n_p", "n_s", "soc")
+    action_dim = 2
+    angle_idx = (2,)
+    pos_idx = (0, 1)
+    thrust_idx = slice(6, 8)
+    soc_idx = 8
+
+    def __init__(self, params: BlueboatParams | None = None, damping_scale: float = 1.0) -> None:
+        super().__init__()
+        p = params or BlueboatParams()
+        self.params = p
+        self.tau_a = p.tau_a
+        self.damping_scale = damping_scale
+        M = torch.tensor(p.mass_matrix(), dtype=torch.float64)
+        self.register_buffer("M", M)
+        self.register_buffer("Minv", torch.linalg.inv(M))
+        self.float()
+
+    def thrust_command(self, a: Tensor) -> Tensor:
+        return self.params.t_max * a.clamp(-1.0, 1.0)
+
+    def wrench(self, n: Tensor) -> Tensor:
+        """Thruster wrench [X, 0, N] ``(..., 3)`` for thrusts ``n`` ``(..., 2)`` [port, stbd] N."""
+        p = self.params
+        tp, ts = n[..., 0], n[..., 1] * p.c
+        return torch.stack((tp + ts, torch.zeros_like(tp), 0.5 * p.beam * (tp - ts)), -1)
+
+    def damping_force(self, nu_r: Tensor) -> Tensor:
+        """D(nu_r) nu_r, ``(..., 3)``, with bug fixes 5 and 6 (module docstring)."""
+        p = self.params
+        u, v, r = nu_r.unbind(-1)
+        au, av, ar = u.abs(), v.abs(), r.abs()
+        U = torch.sqrt(u * u + v * v + 1e-12)
+        d11 = torch.maximum(-p.X_u_low + 0.0 * au, -p.X_u_high - p.X_uu_high * au)
+        d22 = -p.Y_v_per_absv * av - p.Y_vv * av - p.Y_vr * ar
+        d33 = -p.N_r_per_U * U - p.N_rv * av - p.N_rr * ar
+        d23 = -p.Y_r_per_U * U - p.Y_rv * av - p.Y_rr * ar
+        d32 = -p.N_v_per_U * U - p.N_vv * av - p.N_vr * ar
+        sym, skew = 0.5 * (d23 + d32), 0.5 * (d23 - d32)
+        bound = 0.95 * torch.sqrt(d22 * d33 + 1e-18)
+        sym = torch.maximum(torch.minimum(sym, bound), -bound)
+        d23, d32 = sym + skew, sym - skew
+        s = self.damping_scale
+        return s * torch.stack((d11 * u, d22 * v + d23 * r, d32 * v + d33 * r), -1)
+
+    def wind_force(self, nu: Tensor, wind_body: Tensor) -> Tensor:
+        """Wind wrench [X, Y, N], ``(..., 3)``, from body velocity and body-frame wind (m/s).
+
+        Fossen's C_X = -c_x cos(g), C_Y = c_y sin(g), C_N = c_n sin(2g) with the angle of attack g
+        written without atan2, so the force is smooth at zero relative wind.
+        """
+        p = self.params
+        urw = nu[..., 0] - wind_body[..., 0]
+        vrw = nu[..., 1] - wind_body[..., 1]
+        V = torch.sqrt(urw * urw + vrw * vrw + 1e-12)
+        k = 0.5 * p.rho_air
+        X = -k * p.c_x * p.area_front * V * urw
+        Y = -k * p.c_y * p.area_lat * V * vrw
+        N = -2.0 * k * p.c_n * p.area_lat * p.length * urw * vrw
+        return torch.stack((X, Y, N), -1)
+
+    def deriv(self, x: Tensor, a: Tensor, forcing: Tensor) -> Tensor:
+        psi = x[..., 2]
+        nu = x[..., 3:6]
+        n = x[..., 6:8]
+        c, s = torch.cos(psi), torch.sin(psi)
+        # NED -> body for current and wind: R(psi)^T [n, e].
+        cn, ce, wn, we = forcing[..., 0], forcing[..., 1], forcing[..., 3], forcing[..., 4]
+        uc, vc = c * cn + s * ce, -s * cn + c * ce
+        uw, vw = c * wn + s * we, -s * wn + c * we
+        r = nu[..., 2]
+        nu_r = torch.stack((nu[..., 0] - uc, nu[..., 1] - vc, r), -1)
+        tau = self.wrench(n) + self.wind_force(nu, torch.stack((uw, vw), -1))
+        rhs = tau - coriolis_times(self.M, nu_r) - self.damping_force(nu_r)
+        nu_r_dot = rhs @ self.Minv.T
+        # d/dt R^T v_c = [r v_c, -r u_c] for a current constant in NED.
+        nu_dot = nu_r_dot + torch.stack((r * vc, -r * uc, torch.zeros_like(r)), -1)
+        u, v = nu[..., 0], nu[..., 1]
+        pos_dot = torch.stack((c * u - s * v, s * u + c * v, r), -1)
+        n_dot = (self.thrust_command(a) - n) / self.tau_a
+        soc_dot = -electrical_power(n, self.params.battery) / self.params.battery.capacity_j
+        return torch.cat((pos_dot, nu_dot, n_dot, soc_dot.unsqueeze(-1)), -1)

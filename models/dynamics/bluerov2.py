@@ -1,0 +1,175 @@
+"""BlueROV2 Heavy, 6-DOF, eight T200 thrusters (von Benzon et al. 2022, Heavy configuration).
+
+State ``x`` (21): ``[x, y, z, phi, theta, psi, u, v, w, p, q, r, f1..f8, soc]`` -- NED position
+(m), zyx Euler angles (rad), body velocities (m/s, rad/s), actual thrust of each T200 after the
+first-order lag (N), state of charge (0..1). Action ``a`` (8): normalized T200 commands in [-1, 1].
+
+Kinetics (Fossen 2021 eq. 8.5, irrotational constant current, nu_r = nu - nu_c):
+``M nu_r_dot + C(nu_r) nu_r + D(nu_r) nu_r + g(eta) = B f``, ``nu_dot = nu_r_dot + nu_c_dot``.
+All parameters: ``../shared/reference/vehicles.md`` section 3.1 (von Benzon 2022 Table A1 as
+transcribed by public ports). The table lists magnitudes; we use Fossen's signs, i.e.
+M_A = +diag(...) and D = +diag(lin + quad |nu_r|), so both are positive (semi)definite.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch import Tensor
+
+from models.dynamics.frames import coriolis_times, restoring, rzyx, tzyx
+from models.dynamics.thrusters import (
+    BATTERY_PACK_J,
+    T200_MAX_FORWARD_N,
+    T200_MAX_REVERSE_N,
+    BatteryParams,
+    electrical_power,
+    t200_thrust,
+)
+from models.dynamics.vehicle import Vehicle
+
+
+@dataclass(frozen=True)
+class BlueROV2Params:
+    m: float = 13.5  # kg, von Benzon 2022 Table A1
+    volume: float = 0.0134  # m^3 displaced, Table A1
+    g: float = 9.82  # m/s^2, as in ports (b), (c) of vehicles.md 3.1
+    rho: float = 1000.0  # kg/m^3, as in ports (b), (c)
+    inertia: tuple[float, float, float] = (0.26, 0.23, 0.37)  # Ix, Iy, Iz kg m^2, Table A1
+    r_g: tuple[float, float, float] = (0.0, 0.0, 0.0)  # m, body
+    r_b: tuple[float, float, float] = (0.0, 0.0, -0.01)  # m, CB 1 cm above CG
+    # Added mass X_udot, Y_vdot, Z_wdot (kg), K_pdot, M_qdot, N_rdot (kg m^2), Table A1 magnitudes.
+    added_mass: tuple[float, ...] = (6.36, 7.12, 18.68, 0.189, 0.135, 0.222)
+    # Linear damping X_u, Y_v, Z_w (N s/m), K_p, M_q, N_r (N m s), Table A1.
+    lin_damping: tuple[float, ...] = (13.7, 0.0, 33.0, 0.0, 0.8, 0.0)
+    # Quadratic damping (N s^2/m^2, N m s^2); N_r|r| = 1.5 (three of four ports; vehicles.md 3.1).
+    quad_damping: tuple[float, ...] = (141.0, 217.0, 190.0, 1.19, 0.47, 1.5)
+    # Thruster positions (m) and unit directions, body NED (vehicles.md 3.1, von Benzon port (c)).
+    thruster_pos: tuple[tuple[float, float, float], ...] = (
+        (0.156, 0.111, 0.085),
+        (0.156, -0.110, 0.085),
+        (-0.157, 0.110, 0.085),
+        (-0.156, -0.111, 0.085),
+        (0.120, 0.218, 0.0),
+        (0.120, -0.218, 0.0),
+        (-0.121, 0.218, 0.0),
+        (-0.120, -0.218, 0.0),
+    )
+    thruster_dir: tuple[tuple[float, float, float], ...] = (
+        (0.7071, -0.7071, 0.0),
+        (0.7071, 0.7071, 0.0),
+        (-0.7071, -0.7071, 0.0),
+        (-0.7071, 0.7071, 0.0),
+        (0.0, 0.0, -1.0),
+        (0.0, 0.0, -1.0),
+        (0.0, 0.0, -1.0),
+        (0.0, 0.0, -1.0),
+    )
+    f_fwd: float = T200_MAX_FORWARD_N  # N, thrusters.py
+    f_rev: float = T200_MAX_REVERSE_N  # N
+    # First-order thrust lag. Fossen's Otter uses a propeller lag T_n = 0.1 s for the same structure
+    # (vehicles.md section 5); the paper gives no number for the AUV.
+    tau_a: float = 0.1
+    # Angular-rate damping loop of the autopilot (ArduSub STABILIZE mode closes body-rate loops on
+    # the thrusters). Without it the von Benzon set (no linear sway/yaw damping) is directionally
+    # unstable in surge: a 1e-8 N m yaw residual grows to 0.14 rad/s within 40 s. Gains are ours,
+    # N m s/rad on [p, q, r]; the loop is part of the vehicle model, macros stay constant setpoints.
+    rate_gains: tuple[float, float, float] = (1.0, 1.0, 2.0)
+    # One 266.4 Wh pack; 20 W electronics hotel load (assumption: Navigator + Pi + camera).
+    battery: BatteryParams = BatteryParams(capacity_j=BATTERY_PACK_J, hotel_w=20.0)
+
+    @property
+    def weight(self) -> float:
+        return self.m * self.g
+
+    @property
+    def buoyancy(self) -> float:
+        return self.rho * self.g * self.volume
+
+    def allocation_matrix(self) -> np.ndarray:
+        """Thruster allocation B (6 x 8): tau = B f, columns [d_i; r_i x d_i]."""
+        r = np.asarray(self.thruster_pos)
+        d = np.asarray(self.thruster_dir)
+        return np.concatenate((d.T, np.cross(r, d).T), 0)
+
+    def mass_matrix(self) -> np.ndarray:
+        """M = M_RB + M_A about the CG (r_g = 0), 6 x 6."""
+        m_rb = np.diag([self.m] * 3 + list(self.inertia))
+        return m_rb + np.diag(self.added_mass)
+
+
+class BlueROV2Heavy(Vehicle):
+    """Analytical 6-DOF BlueROV2 Heavy (see module docstring for state and action)."""
+
+    name = "auv"
+    state_names = (
+        "x", "y", "z", "phi", "theta", "psi", "u", "v", "w", "p", "q", "r",
+        "f1", "f2", "f3", "f4", "f5", "f6", "f7", "f8", "soc",
+    )  # fmt: skip
+    action_dim = 8
+    angle_idx = (3, 4, 5)
+    pos_idx = (0, 1, 2)
+    thrust_idx = slice(12, 20)
+    soc_idx = 20
+
+    def __init__(
+        self,
+        params: BlueROV2Params | None = None,
+        damping_scale: float = 1.0,
+        restoring_scale: float = 1.0,
+    ) -> None:
+        super().__init__()
+        p = params or BlueROV2Params()
+        self.params = p
+        self.tau_a = p.tau_a
+        f64 = torch.float64
+        M = torch.tensor(p.mass_matrix(), dtype=f64)
+        self.register_buffer("M", M)
+        self.register_buffer("Minv", torch.linalg.inv(M))
+        self.register_buffer("Bmat", torch.tensor(p.allocation_matrix(), dtype=f64))
+        self.register_buffer("d_lin", damping_scale * torch.tensor(p.lin_damping, dtype=f64))
+        self.register_buffer("d_quad", damping_scale * torch.tensor(p.quad_damping, dtype=f64))
+        # Rate loop as a thrust correction: f += B^+ [0, 0, 0, -K omega].
+        G = np.linalg.pinv(p.allocation_matrix())[:, 3:] @ -np.diag(p.rate_gains)
+        self.register_buffer("rate_fb", torch.tensor(G, dtype=f64))
+        self.register_buffer("r_g", torch.tensor(p.r_g, dtype=f64))
+        self.register_buffer("r_b", torch.tensor(p.r_b, dtype=f64))
+        self.W = p.weight * restoring_scale
+        self.B = p.buoyancy * restoring_scale
+        self.float()
+
+    def thrust_command(self, a: Tensor, omega: Tensor | None = None) -> Tensor:
+        """Saturated thrust target, N ``(..., 8)``: the T200 curve of the command plus the rate loop
+        (when the body rates ``omega`` ``(..., 3)`` are given)."""
+        f = t200_thrust(a, self.params.f_fwd, self.params.f_rev)
+        if omega is None:
+            return f
+        return (f + omega @ self.rate_fb.T).clamp(-self.params.f_rev, self.params.f_fwd)
+
+    def damping_force(self, nu_r: Tensor) -> Tensor:
+        """D(nu_r) nu_r, ``(..., 6)``: diagonal linear + quadratic damping, always dissipative."""
+        return (self.d_lin + self.d_quad * nu_r.abs()) * nu_r
+
+    def deriv(self, x: Tensor, a: Tensor, forcing: Tensor) -> Tensor:
+        phi, theta, psi = x[..., 3], x[..., 4], x[..., 5]
+        nu = x[..., 6:12]
+        f = x[..., 12:20]
+        R = rzyx(phi, theta, psi)
+        # Current in the body frame: nu_c = [R^T v_c, 0].
+        vc_body = (R.transpose(-1, -2) @ forcing[..., :3].unsqueeze(-1)).squeeze(-1)
+        omega = nu[..., 3:]
+        nu_r = torch.cat((nu[..., :3] - vc_body, omega), -1)
+        tau = f @ self.Bmat.T
+        g = restoring(self.W, self.B, phi, theta, self.r_g, self.r_b)
+        rhs = tau - coriolis_times(self.M, nu_r) - self.damping_force(nu_r) - g
+        nu_r_dot = rhs @ self.Minv.T
+        # d/dt (R^T v_c) = -omega x nu_c for a current constant in NED.
+        vc_dot = -torch.linalg.cross(omega, vc_body, dim=-1)
+        nu_dot = nu_r_dot + torch.cat((vc_dot, torch.zeros_like(vc_dot)), -1)
+        pos_dot = (R @ nu[..., :3].unsqueeze(-1)).squeeze(-1)
+        ang_dot = (tzyx(phi, theta) @ omega.unsqueeze(-1)).squeeze(-1)
+        f_dot = (self.thrust_command(a, omega) - f) / self.tau_a
+        soc_dot = -electrical_power(f, self.params.battery) / self.params.battery.capacity_j
+        return torch.cat((pos_dot, ang_dot, nu_dot, f_dot, soc_dot.unsqueeze(-1)), -1)

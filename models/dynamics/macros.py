@@ -1,0 +1,160 @@
+"""Macro-actions: the vocabulary shared by simulators, surrogate data, prompts and planners.
+
+A macro is a *constant* thruster command held for the step's duration. Each is defined by the body
+wrench it asks for; the command is that wrench allocated onto the thrusters with the forward
+model (pseudo-inverse of the AUV allocation matrix; the Blueboat's two-thruster wrench solved
+exactly), then converted to normalized T200 commands. The AUV adds a trim heave force to every
+macro so it does not sink (it is 0.98 N heavy in water, bluerov2.py).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cache
+
+import numpy as np
+import torch
+from torch import Tensor
+
+from models.dynamics.blueboat import Blueboat, BlueboatParams
+from models.dynamics.bluerov2 import BlueROV2Heavy, BlueROV2Params
+from models.dynamics.environment import calm
+from models.dynamics.thrusters import t200_command
+
+PLATFORMS = ("auv", "asv")
+
+
+@dataclass(frozen=True)
+class Macro:
+    """One macro-action.
+
+    Attributes:
+        name: vocabulary word used in prompts and plans.
+        description: what it applies, for prompts and docs.
+        wrench: requested body wrench ``[X, Y, Z, K, M, N]`` (AUV) or ``[X, Y, N]`` (ASV), N / N m.
+        command: normalized thruster commands in [-1, 1], one per thruster.
+    """
+
+    name: str
+    description: str
+    wrench: tuple[float, ...]
+    command: tuple[float, ...]
+
+
+@dataclass(frozen=True)
+class MacroSet:
+    platform: str
+    macros: tuple[Macro, ...]
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(m.name for m in self.macros)
+
+    def index(self, name: str) -> int:
+        try:
+            return self.names.index(name)
+        except ValueError:
+            raise KeyError(
+                f"unknown macro {name!r} for {self.platform}; known: {', '.join(self.names)}"
+            ) from None
+
+    def commands(self, dtype: torch.dtype = torch.float32, device=None) -> Tensor:
+        """``(n_macros, action_dim)`` command table; row i is macro i's constant command."""
+        return torch.tensor([m.command for m in self.macros], dtype=dtype, device=device)
+
+    def __contains__(self, name: object) -> bool:
+        return name in self.names
+
+
+# AUV wrench magnitudes: 40 N surge/sway gives ~0.49 / 0.43 m/s, 30 N heave ~0.32 m/s and
+# 1.2 N m yaw ~0.45 rad/s (against the autopilot's rate loop) with the von Benzon damping:
+# moderate inspection speeds, well inside the T200 limits, leaving authority for disturbances.
+_AUV_SPEC = (
+    ("stabilize", "hold: trim thrust only (cancels the net weight), no motion demand",
+     (0, 0, 0, 0, 0, 0)),
+    ("move_forward", "surge ahead, 40 N (about 0.49 m/s steady)", (40, 0, 0, 0, 0, 0)),
+    ("move_backward", "surge astern, 40 N (about 0.49 m/s steady)", (-40, 0, 0, 0, 0, 0)),
+    ("sway_left", "strafe to port, 40 N (about 0.43 m/s steady)", (0, -40, 0, 0, 0, 0)),
+    ("sway_right", "strafe to starboard, 40 N (about 0.43 m/s steady)", (0, 40, 0, 0, 0, 0)),
+    ("ascend", "rise, 30 N upward (about 0.33 m/s steady)", (0, 0, -30, 0, 0, 0)),
+    ("descend", "dive, 30 N downward (about 0.33 m/s steady)", (0, 0, 30, 0, 0, 0)),
+    ("turn_left", "yaw to port (counter-clockwise from above), 1.2 N m (about 0.45 rad/s)",
+     (0, 0, 0, 0, 0, -1.2)),
+    ("turn_right", "yaw to starboard (clockwise from above), 1.2 N m (about 0.45 rad/s)",
+     (0, 0, 0, 0, 0, 1.2)),
+)  # fmt: skip
+
+# ASV: 20 N surge gives ~0.8 m/s; turns are pivot turns (no surge demand) at ~0.37 rad/s; the
+# published sway-yaw coupling makes them sideslip ~0.23 m/s (blueboat.py, bug fix 6).
+_ASV_SPEC = (
+    ("stabilize", "thrusters off: the boat drifts with wind and current", (0, 0, 0)),
+    ("move_forward", "both thrusters ahead, 20 N surge, no yaw moment (about 0.8 m/s)",
+     (20, 0, 0)),
+    ("move_backward", "both thrusters astern, 12 N, no yaw moment (about 0.48 m/s)", (-12, 0, 0)),
+    ("turn_left", "pivot turn to port (counter-clockwise from above), 3 N m",
+     (0, 0, -3.0)),
+    ("turn_right", "pivot turn to starboard (clockwise from above), 3 N m",
+     (0, 0, 3.0)),
+)  # fmt: skip
+
+
+def _auv_macros(p: BlueROV2Params) -> MacroSet:
+    B = p.allocation_matrix()
+    B_pinv = np.linalg.pinv(B)
+    trim = np.array([0, 0, -(p.weight - p.buoyancy), 0, 0, 0])
+    out = []
+    for name, desc, wrench in _AUV_SPEC:
+        f = B_pinv @ (np.asarray(wrench, dtype=float) + trim)
+        cmd = t200_command(torch.tensor(f, dtype=torch.float64), p.f_fwd, p.f_rev)
+        out.append(Macro(name, desc, tuple(float(w) for w in wrench), tuple(cmd.tolist())))
+    return MacroSet("auv", tuple(out))
+
+
+def _asv_macros(p: BlueboatParams) -> MacroSet:
+    out = []
+    for name, desc, (X, _, N) in _ASV_SPEC:
+        # Invert [X, N] = [T_p + c T_s, 0.5 B (T_p - c T_s)] (the forward model, bug fix 4).
+        tp = 0.5 * (X + N / (0.5 * p.beam))
+        ts = 0.5 * (X - N / (0.5 * p.beam)) / p.c
+        out.append(Macro(name, desc, (float(X), 0.0, float(N)), (tp / p.t_max, ts / p.t_max)))
+    return MacroSet("asv", tuple(out))
+
+
+@cache
+def macro_set(platform: str) -> MacroSet:
+    """The macro vocabulary of ``auv`` (nine, with sway/heave) or ``asv`` (five, no sway)."""
+    if platform == "auv":
+        return _auv_macros(BlueROV2Params())
+    if platform == "asv":
+        return _asv_macros(BlueboatParams())
+    raise KeyError(f"unknown platform {platform!r}; known: {', '.join(PLATFORMS)}")
+
+
+def make_vehicle(platform: str) -> BlueROV2Heavy | Blueboat:
+    """The analytical simulator of a platform (float32)."""
+    if platform == "auv":
+        return BlueROV2Heavy()
+    if platform == "asv":
+        return Blueboat()
+    raise KeyError(f"unknown platform {platform!r}; known: {', '.join(PLATFORMS)}")
+
+
+@cache
+def steady_rates(platform: str, settle_s: float = 40.0) -> dict[str, tuple[float, ...]]:
+    """Steady body velocities each macro reaches from rest in calm water (truth simulator).
+
+    Used for naive kinematic durations (distance over nominal speed) and for prompts.
+    Returns ``{macro: body velocity at the end of settle_s}`` (``nu``, m/s and rad/s).
+    """
+    from models.dynamics.integrate import CONTROL_DT, simulate_truth
+
+    veh = make_vehicle(platform).double()
+    ms = macro_set(platform)
+    cmds = ms.commands(torch.float64)
+    n = len(ms.macros)
+    x0 = veh.rest_state(torch.zeros(n, 3 if platform == "asv" else 6, dtype=torch.float64))
+    steps = round(settle_s / CONTROL_DT)
+    traj = simulate_truth(veh, x0, cmds[:, None, :].expand(n, steps, -1), calm(torch.float64))
+    nu_slice = slice(3, 6) if platform == "asv" else slice(6, 12)
+    final = traj[:, -1, nu_slice]
+    return {m.name: tuple(final[i].tolist()) for i, m in enumerate(ms.macros)}

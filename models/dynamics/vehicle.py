@@ -1,0 +1,73 @@
+"""The interface every simulator implements, so integrators, surrogate and planner stay generic."""
+
+from __future__ import annotations
+
+import torch
+from torch import Tensor, nn
+
+from models.dynamics.frames import wrap_angle
+
+
+class Vehicle(nn.Module):
+    """A vehicle's continuous-time model ``x_dot = f(x, a, forcing)``.
+
+    Subclasses set the class attributes and implement :meth:`deriv` and :meth:`thrust_command`.
+    Constants live in buffers so ``.to(dtype)`` / ``.to(device)`` move the whole model.
+
+    Attributes:
+        name: platform name (``auv`` / ``asv``).
+        state_names: one name per state component; ``state_dim = len(state_names)``.
+        action_dim: number of thruster commands (normalized, [-1, 1]).
+        angle_idx: state indices that are angles (wrapped to [-pi, pi) after each step).
+        pos_idx: state indices of the world position used by cost functions.
+        thrust_idx: slice of the actual (lagged) thrusts, N.
+        soc_idx: index of the battery state of charge in [0, 1].
+    """
+
+    name: str
+    state_names: tuple[str, ...]
+    action_dim: int
+    angle_idx: tuple[int, ...]
+    pos_idx: tuple[int, ...]
+    thrust_idx: slice
+    soc_idx: int
+    tau_a: float
+
+    @property
+    def state_dim(self) -> int:
+        return len(self.state_names)
+
+    def deriv(self, x: Tensor, a: Tensor, forcing: Tensor) -> Tensor:
+        """State derivative.
+
+        Args:
+            x: ``(..., state_dim)`` state. a: ``(..., action_dim)`` commands in [-1, 1].
+            forcing: ``(..., FORCING_DIM)`` environment (see ``environment.py``).
+        Returns:
+            ``(..., state_dim)`` time derivative (SI units per second).
+        """
+        raise NotImplementedError
+
+    def thrust_command(self, a: Tensor) -> Tensor:
+        """Commanded (saturated) thrust per thruster, N, ``(..., n_thrusters)``."""
+        raise NotImplementedError
+
+    def finish_step(self, x_next: Tensor, x_prev: Tensor) -> Tensor:
+        """Enforce the invariants after an integration step: wrap angles, SoC in [0, soc_prev]."""
+        parts = list(x_next.unbind(-1))
+        for i in self.angle_idx:
+            parts[i] = wrap_angle(parts[i])
+        soc_prev = x_prev[..., self.soc_idx]
+        parts[self.soc_idx] = torch.minimum(parts[self.soc_idx], soc_prev).clamp(min=0.0)
+        return torch.stack(parts, -1)
+
+    def rest_state(self, pose: Tensor, soc: float = 1.0) -> Tensor:
+        """State at rest at ``pose`` (``(..., n_pose)``, the leading pose entries of the state)."""
+        x = torch.zeros(*pose.shape[:-1], self.state_dim, dtype=pose.dtype, device=pose.device)
+        x[..., : pose.shape[-1]] = pose
+        x[..., self.soc_idx] = soc
+        return x
+
+    def position(self, x: Tensor) -> Tensor:
+        """World position, ``(..., len(pos_idx))``, m."""
+        return x[..., list(self.pos_idx)]

@@ -1,0 +1,149 @@
+"""Vehicle models: shapes, batching, invariants, macros and the component checks."""
+
+import pytest
+import torch
+
+from models.dynamics import (
+    PLATFORMS,
+    Environment,
+    calm,
+    macro_set,
+    make_vehicle,
+    rk4_step,
+    simulate,
+    simulate_truth,
+)
+from models.dynamics.checks import CHECKS, run_checks
+from models.dynamics.macros import steady_rates
+from models.dynamics.sensors import sensor_for
+
+F64 = torch.float64
+N_POSE = {"auv": 6, "asv": 3}
+
+
+@pytest.mark.parametrize("platform", PLATFORMS)
+@pytest.mark.parametrize("check", CHECKS, ids=lambda c: c.__name__.removeprefix("check_"))
+def test_component_check_passes(platform: str, check) -> None:
+    result = check(platform)
+    assert result.passed, result.detail
+
+
+def test_twelve_checks_per_platform() -> None:
+    names = [r.name for r in run_checks("asv")]
+    assert len(names) == 12 == len(set(names))
+
+
+def test_unknown_platform_is_a_clear_error() -> None:
+    with pytest.raises(KeyError, match="unknown platform 'rov'"):
+        run_checks("rov")
+
+
+@pytest.mark.parametrize("platform", PLATFORMS)
+def test_batched_rollout_equals_one_at_a_time(platform: str) -> None:
+    veh = make_vehicle(platform).double()
+    g = torch.Generator().manual_seed(7)
+    acts = torch.rand(5, 40, veh.action_dim, generator=g, dtype=F64) * 2 - 1
+    x0 = veh.rest_state(torch.randn(5, N_POSE[platform], generator=g, dtype=F64) * 0.1)
+    env = Environment(current_ned=(0.2, -0.1, 0.0), wind_speed=6.0, wind_from_deg=250.0)
+    batched = simulate(veh, x0, acts, env.forcing(F64))
+    for i in range(5):
+        single = simulate(veh, x0[i : i + 1], acts[i : i + 1], env.forcing(F64))
+        assert torch.allclose(batched[i], single[0], atol=1e-12)
+
+
+@pytest.mark.parametrize("platform", PLATFORMS)
+def test_rk4_converges_to_truth(platform: str) -> None:
+    """Halving the step shrinks the error ~16x (fourth order); > 6x rules out second order."""
+    veh = make_vehicle(platform).double()
+    ms = macro_set(platform)
+    acts = ms.commands(F64)[ms.index("move_forward")].expand(1, 50, -1)
+    x0 = veh.rest_state(torch.zeros(1, N_POSE[platform], dtype=F64))
+    truth = simulate(veh, x0, acts, calm(F64), substeps=40)[0, -1]
+    e1 = (simulate(veh, x0, acts, calm(F64), substeps=2)[0, -1] - truth).abs().max()
+    e2 = (simulate(veh, x0, acts, calm(F64), substeps=4)[0, -1] - truth).abs().max()
+    assert e2 < e1 / 6
+
+
+@pytest.mark.parametrize("platform", PLATFORMS)
+def test_angles_wrap_and_soc_never_rises(platform: str) -> None:
+    veh = make_vehicle(platform).double()
+    ms = macro_set(platform)
+    turn = ms.commands(F64)[ms.index("turn_right")].expand(1, 300, -1)
+    traj = simulate(
+        veh,
+        veh.rest_state(torch.zeros(1, N_POSE[platform], dtype=F64)),
+        turn,
+        calm(F64),
+        substeps=2,
+    )
+    ang = traj[..., list(veh.angle_idx)]
+    assert ang.min() >= -torch.pi and ang.max() < torch.pi
+    assert (traj[..., veh.soc_idx].diff(dim=1) <= 0).all()
+    # a full turn happened, so the wrap was exercised
+    psi = traj[0, :, veh.angle_idx[-1]]
+    assert (psi.diff().abs() > 3.0).any()
+
+
+def test_finish_step_clamps_a_rising_soc() -> None:
+    veh = make_vehicle("asv").double()
+    x = veh.rest_state(torch.zeros(1, 3, dtype=F64), soc=0.5)
+    x_up = x.clone()
+    x_up[0, veh.soc_idx] = 0.6
+    assert veh.finish_step(x_up, x)[0, veh.soc_idx].item() == 0.5
+
+
+def test_asv_has_no_sway_macro_and_auv_has_nine() -> None:
+    assert macro_set("asv").names == (
+        "stabilize", "move_forward", "move_backward", "turn_left", "turn_right",
+    )  # fmt: skip
+    assert len(macro_set("auv").names) == 9
+    assert {"sway_left", "sway_right", "ascend", "descend"} <= set(macro_set("auv").names)
+    with pytest.raises(KeyError, match="unknown macro 'sway_left' for asv"):
+        macro_set("asv").index("sway_left")
+
+
+@pytest.mark.parametrize("platform", PLATFORMS)
+def test_macros_move_the_way_their_names_say(platform: str) -> None:
+    rates = steady_rates(platform)
+    u = 0
+    assert rates["move_forward"][u] > 0.3 and rates["move_backward"][u] < -0.3
+    r = -1
+    assert rates["turn_right"][r] > 0.3 and rates["turn_left"][r] < -0.3
+    if platform == "auv":
+        assert rates["sway_right"][1] > 0.3 and rates["sway_left"][1] < -0.3
+        assert rates["descend"][2] > 0.2 and rates["ascend"][2] < -0.2  # NED: +z is down
+        assert max(abs(v) for v in rates["stabilize"]) < 1e-6
+
+
+def test_asv_wind_pushes_downwind() -> None:
+    veh = make_vehicle("asv").double()
+    env = Environment(wind_speed=10.0, wind_from_deg=270.0)  # from the west: blows toward east
+    x0 = veh.rest_state(torch.zeros(1, 3, dtype=F64))
+    traj = simulate(veh, x0, torch.zeros(1, 300, 2, dtype=F64), env.forcing(F64), substeps=2)
+    assert traj[0, -1, 1] > 0.05  # east displacement
+    assert abs(traj[0, -1, 0].item()) < abs(traj[0, -1, 1].item())
+
+
+def test_truth_simulator_rejects_incompatible_dt() -> None:
+    veh = make_vehicle("asv")
+    with pytest.raises(ValueError, match="multiple of TRUTH_DT"):
+        simulate_truth(
+            veh, veh.rest_state(torch.zeros(1, 3)), torch.zeros(1, 2, 2), calm(), dt=0.015
+        )
+
+
+def test_float32_model_keeps_dtype() -> None:
+    veh = make_vehicle("auv")
+    x = veh.rest_state(torch.zeros(3, 6))
+    y = rk4_step(veh, x, torch.zeros(3, 8), calm(), 0.1)
+    assert y.dtype == torch.float32 and y.shape == (3, 21)
+
+
+@pytest.mark.parametrize("platform", PLATFORMS)
+def test_sensor_is_seeded(platform: str) -> None:
+    veh = make_vehicle(platform).double()
+    x = veh.rest_state(torch.zeros(4, N_POSE[platform], dtype=F64))
+    s = sensor_for(platform)
+    a = s.measure(x, torch.Generator().manual_seed(11))
+    b = s.measure(x, torch.Generator().manual_seed(11))
+    assert torch.equal(a, b) and not torch.equal(a, x)
