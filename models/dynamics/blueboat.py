@@ -133,6 +133,9 @@ class Blueboat(Vehicle):
     def thrust_command(self, a: Tensor) -> Tensor:
         return self.params.t_max * a.clamp(-1.0, 1.0)
 
+    def thrust_limits(self) -> tuple[float, float]:
+        return (-self.params.t_max, self.params.t_max)
+
     def wrench(self, n: Tensor) -> Tensor:
         """Thruster wrench [X, 0, N] ``(..., 3)`` for thrusts ``n`` ``(..., 2)`` [port, stbd] N."""
         p = self.params

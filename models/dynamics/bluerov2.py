@@ -77,6 +77,10 @@ class BlueROV2Params:
     # unstable in surge: a 1e-8 N m yaw residual grows to 0.14 rad/s within 40 s. Gains are ours,
     # N m s/rad on [p, q, r]; the loop is part of the vehicle model, macros stay constant setpoints.
     rate_gains: tuple[float, float, float] = (1.0, 1.0, 2.0)
+    # Roll/pitch attitude hold of the same autopilot, N m/rad: the Munk moments of combined sway
+    # and heave ((m22 - m33) v w, ~1.4 N m at 0.4 / 0.3 m/s) exceed the 1.3 N m/rad hydrostatic
+    # righting moment and would roll the vehicle over. Yaw has no attitude term (macros turn it).
+    attitude_gains: tuple[float, float] = (6.0, 6.0)
     # One 266.4 Wh pack; 20 W electronics hotel load (assumption: Navigator + Pi + camera).
     battery: BatteryParams = BatteryParams(capacity_j=BATTERY_PACK_J, hotel_w=20.0)
 
@@ -132,21 +136,34 @@ class BlueROV2Heavy(Vehicle):
         self.register_buffer("d_lin", damping_scale * torch.tensor(p.lin_damping, dtype=f64))
         self.register_buffer("d_quad", damping_scale * torch.tensor(p.quad_damping, dtype=f64))
         # Rate loop as a thrust correction: f += B^+ [0, 0, 0, -K omega].
-        G = np.linalg.pinv(p.allocation_matrix())[:, 3:] @ -np.diag(p.rate_gains)
+        B_pinv = np.linalg.pinv(p.allocation_matrix())
+        G = B_pinv[:, 3:] @ -np.diag(p.rate_gains)
         self.register_buffer("rate_fb", torch.tensor(G, dtype=f64))
+        self.register_buffer(
+            "att_fb", torch.tensor(B_pinv[:, 3:5] @ -np.diag(p.attitude_gains), dtype=f64)
+        )
         self.register_buffer("r_g", torch.tensor(p.r_g, dtype=f64))
         self.register_buffer("r_b", torch.tensor(p.r_b, dtype=f64))
         self.W = p.weight * restoring_scale
         self.B = p.buoyancy * restoring_scale
         self.float()
 
-    def thrust_command(self, a: Tensor, omega: Tensor | None = None) -> Tensor:
-        """Saturated thrust target, N ``(..., 8)``: the T200 curve of the command plus the rate loop
-        (when the body rates ``omega`` ``(..., 3)`` are given)."""
+    def thrust_command(
+        self, a: Tensor, omega: Tensor | None = None, roll_pitch: Tensor | None = None
+    ) -> Tensor:
+        """Saturated thrust target, N ``(..., 8)``: the T200 curve of the command plus the
+        autopilot's rate loop and roll/pitch hold (when body rates ``omega`` ``(..., 3)`` and
+        ``roll_pitch`` ``(..., 2)`` are given)."""
         f = t200_thrust(a, self.params.f_fwd, self.params.f_rev)
         if omega is None:
             return f
-        return (f + omega @ self.rate_fb.T).clamp(-self.params.f_rev, self.params.f_fwd)
+        f = f + omega @ self.rate_fb.T
+        if roll_pitch is not None:
+            f = f + roll_pitch @ self.att_fb.T
+        return f.clamp(-self.params.f_rev, self.params.f_fwd)
+
+    def thrust_limits(self) -> tuple[float, float]:
+        return (-self.params.f_rev, self.params.f_fwd)
 
     def damping_force(self, nu_r: Tensor) -> Tensor:
         """D(nu_r) nu_r, ``(..., 6)``: diagonal linear + quadratic damping, always dissipative."""
@@ -170,6 +187,6 @@ class BlueROV2Heavy(Vehicle):
         nu_dot = nu_r_dot + torch.cat((vc_dot, torch.zeros_like(vc_dot)), -1)
         pos_dot = (R @ nu[..., :3].unsqueeze(-1)).squeeze(-1)
         ang_dot = (tzyx(phi, theta) @ omega.unsqueeze(-1)).squeeze(-1)
-        f_dot = (self.thrust_command(a, omega) - f) / self.tau_a
+        f_dot = (self.thrust_command(a, omega, x[..., 3:5]) - f) / self.tau_a
         soc_dot = -electrical_power(f, self.params.battery) / self.params.battery.capacity_j
         return torch.cat((pos_dot, ang_dot, nu_dot, f_dot, soc_dot.unsqueeze(-1)), -1)

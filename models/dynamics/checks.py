@@ -154,7 +154,8 @@ def check_passive_stability(platform: str) -> CheckResult:
             "rest_equilibrium", dev < 1e-12,
             f"max state change over 60 s at rest, thrusters off: {dev:.1e}",
         )  # fmt: skip
-    # AUV: holding station in a 0.3 m/s current, roll and pitch stay below 0.002 rad for 60 s,
+    # AUV (CB above CG plus the autopilot roll/pitch hold of bluerov2.py): holding station in a
+    # 0.36 m/s current, roll and pitch stay below 0.002 rad for 60 s,
     # and a 0.1 rad roll/pitch upset decays below 0.002 rad within 30 s (CB above CG).
     hold = _macro_cmd("auv", "stabilize")
     env = Environment(current_ned=(0.3, 0.2, 0.0)).forcing(F64)
@@ -264,7 +265,9 @@ def check_energy_conservation(platform: str) -> CheckResult:
     """Without damping, thrust and restoring, kinetic energy is conserved (C does no work)."""
     if platform == "auv":
         veh: Vehicle = BlueROV2Heavy(
-            BlueROV2Params(rate_gains=(0.0, 0.0, 0.0)), damping_scale=0.0, restoring_scale=0.0
+            BlueROV2Params(rate_gains=(0.0, 0.0, 0.0), attitude_gains=(0.0, 0.0)),
+            damping_scale=0.0,
+            restoring_scale=0.0,
         ).double()
     else:
         no_air = replace(BlueboatParams(), c_x=0.0, c_y=0.0, c_n=0.0)  # air drag damps too

@@ -52,6 +52,10 @@ class Vehicle(nn.Module):
         """Commanded (saturated) thrust per thruster, N, ``(..., n_thrusters)``."""
         raise NotImplementedError
 
+    def thrust_limits(self) -> tuple[float, float]:
+        """Reverse and forward thrust limits of each thruster, N (reverse is negative)."""
+        raise NotImplementedError
+
     def finish_step(self, x_next: Tensor, x_prev: Tensor) -> Tensor:
         """Enforce the invariants after an integration step: wrap angles, SoC in [0, soc_prev]."""
         parts = list(x_next.unbind(-1))

@@ -1,0 +1,152 @@
+"""Hybrid world model: ``s' = s + delta_physics(s, a) + delta_residual(s, a)``.
+
+``delta_physics`` is one RK4 step of the analytical simulator at the planning step ``dt``;
+``delta_residual`` is an MLP ([512, 512, 256, 128], GELU, LayerNorm, dropout 0.05) that predicts
+the *normalized* gap between that coarse step and the fine truth simulator. Whatever the network
+says, the result is projected back onto the physical invariants: angles wrapped to [-pi, pi),
+thrusts inside the T200 limits, state of charge non-increasing.
+
+Residual inputs are translation invariant: the state without its world position, angles as
+sin/cos, the command, and the forcing vector (current and wind, NED). The planning step is fixed
+per checkpoint (recorded in the model card), so ``dt`` is not an input.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import Tensor, nn
+
+from models.dynamics.environment import FORCING_DIM
+from models.dynamics.frames import wrap_angle
+from models.dynamics.integrate import rk4_step
+from models.dynamics.vehicle import Vehicle
+
+HIDDEN = (512, 512, 256, 128)
+DROPOUT = 0.05
+PLAN_DT = 0.1  # s, default planning step
+
+
+@dataclass(frozen=True)
+class SurrogateConfig:
+    """What a checkpoint must match to be loaded (also stored in the model card)."""
+
+    platform: str
+    dt: float = PLAN_DT
+    hidden: tuple[int, ...] = HIDDEN
+    dropout: float = DROPOUT
+
+
+class ResidualMLP(nn.Module):
+    """MLP ``(..., in_dim) -> (..., out_dim)``: Linear-LayerNorm-GELU-Dropout blocks, zero-init head.
+
+    The zero-initialized head makes an untrained surrogate equal to the physics-only model.
+    """
+
+    def __init__(self, in_dim: int, out_dim: int, hidden: tuple[int, ...], dropout: float) -> None:
+        super().__init__()
+        layers: list[nn.Module] = []
+        d = in_dim
+        for h in hidden:
+            layers += [nn.Linear(d, h), nn.LayerNorm(h), nn.GELU(), nn.Dropout(dropout)]
+            d = h
+        self.body = nn.Sequential(*layers)
+        self.head = nn.Linear(d, out_dim)
+        nn.init.zeros_(self.head.weight)
+        nn.init.zeros_(self.head.bias)
+
+    def forward(self, z: Tensor) -> Tensor:
+        return self.head(self.body(z))
+
+
+class HybridSurrogate(nn.Module):
+    """The hybrid world model of one platform.
+
+    Args:
+        vehicle: the analytical simulator (its parameters are frozen buffers).
+        config: planning step and network shape.
+    """
+
+    def __init__(self, vehicle: Vehicle, config: SurrogateConfig) -> None:
+        super().__init__()
+        if config.platform != vehicle.name:
+            raise ValueError(f"config is for {config.platform!r}, vehicle is {vehicle.name!r}")
+        self.vehicle = vehicle
+        self.config = config
+        self.dt = config.dt
+        S = vehicle.state_dim
+        pos, ang = set(vehicle.pos_idx), set(vehicle.angle_idx)
+        self.plain_idx = [i for i in range(S) if i not in pos and i not in ang]
+        self.ang_idx = list(vehicle.angle_idx)
+        self.thrust_idx = vehicle.thrust_idx
+        self.in_dim = len(self.plain_idx) + 2 * len(self.ang_idx) + vehicle.action_dim + FORCING_DIM
+        self.net = ResidualMLP(self.in_dim, S, config.hidden, config.dropout)
+        # Normalization, set from training data (identity until then).
+        self.register_buffer("feat_mean", torch.zeros(self.in_dim))
+        self.register_buffer("feat_std", torch.ones(self.in_dim))
+        self.register_buffer("res_mean", torch.zeros(S))
+        self.register_buffer("res_std", torch.ones(S))
+        lo, hi = vehicle.thrust_limits()
+        self.thrust_lo, self.thrust_hi = lo, hi
+
+    # -- pieces -------------------------------------------------------------------------------
+    def features(self, x: Tensor, a: Tensor, forcing: Tensor) -> Tensor:
+        """Normalized residual inputs ``(..., in_dim)`` for state ``(..., S)``, command
+        ``(..., A)`` and forcing ``(..., FORCING_DIM)`` (broadcast to the batch)."""
+        ang = x[..., self.ang_idx]
+        forcing = forcing.expand(*x.shape[:-1], FORCING_DIM)
+        z = torch.cat((x[..., self.plain_idx], torch.sin(ang), torch.cos(ang), a, forcing), -1)
+        return (z - self.feat_mean) / self.feat_std
+
+    def physics_step(self, x: Tensor, a: Tensor, forcing: Tensor) -> Tensor:
+        """One RK4 step of the analytical model at ``dt``: ``(..., S)``."""
+        return rk4_step(self.vehicle, x, a, forcing, self.dt)
+
+    def residual(self, x: Tensor, a: Tensor, forcing: Tensor) -> Tensor:
+        """Physical residual ``(..., S)`` (state units): de-normalized network output."""
+        out = self.net(self.features(x, a, forcing).to(self.feat_mean.dtype))
+        return (out * self.res_std + self.res_mean).to(x.dtype)
+
+    def project(self, x_next: Tensor, x_prev: Tensor) -> Tensor:
+        """Physical invariants: wrap angles, saturate thrusts, SoC in [0, soc_prev]."""
+        x_next = self.vehicle.finish_step(x_next, x_prev)
+        thr = x_next[..., self.thrust_idx].clamp(self.thrust_lo, self.thrust_hi)
+        return torch.cat(
+            (x_next[..., : self.thrust_idx.start], thr, x_next[..., self.thrust_idx.stop :]), -1
+        )
+
+    # -- model --------------------------------------------------------------------------------
+    def step(self, x: Tensor, a: Tensor, forcing: Tensor, use_residual: bool = True) -> Tensor:
+        """Next state ``(..., S)`` after ``dt`` seconds under command ``a``."""
+        xp = self.physics_step(x, a, forcing)
+        if not use_residual:
+            return xp
+        return self.project(xp + self.residual(x, a, forcing), x)
+
+    def rollout(
+        self, x0: Tensor, actions: Tensor, forcing: Tensor, use_residual: bool = True
+    ) -> Tensor:
+        """Batched open-loop rollout.
+
+        Args:
+            x0: ``(B, S)``; actions: ``(B, T, A)``, each held ``dt`` s; forcing:
+                ``(FORCING_DIM,)`` or ``(B, FORCING_DIM)``.
+        Returns:
+            ``(B, T + 1, S)`` including ``x0``.
+        """
+        x = x0
+        out = [x0]
+        for t in range(actions.shape[1]):
+            x = self.step(x, actions[:, t], forcing, use_residual)
+            out.append(x)
+        return torch.stack(out, 1)
+
+
+def state_difference(vehicle: Vehicle, x_to: Tensor, x_from: Tensor) -> Tensor:
+    """``x_to - x_from`` with angle components wrapped to [-pi, pi), ``(..., S)``."""
+    d = x_to - x_from
+    if vehicle.angle_idx:
+        idx = list(vehicle.angle_idx)
+        d[..., idx] = wrap_angle(d[..., idx])
+    return d

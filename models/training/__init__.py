@@ -1,0 +1,1 @@
+"""Surrogate training: data from the truth simulator, the composite loss, the training loop."""
