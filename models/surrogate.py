@@ -39,7 +39,7 @@ class SurrogateConfig:
 
 
 class ResidualMLP(nn.Module):
-    """MLP ``(..., in_dim) -> (..., out_dim)``: Linear-LayerNorm-GELU-Dropout blocks, zero-init head.
+    """MLP ``(..., in_dim) -> (..., out_dim)``: Linear-LayerNorm-GELU-Dropout blocks, zero head.
 
     The zero-initialized head makes an untrained surrogate equal to the physics-only model.
     """

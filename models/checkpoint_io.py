@@ -1,0 +1,100 @@
+"""Shipped surrogate checkpoints: ``models/checkpoints/{platform}[-hifi].pt`` plus a JSON model
+card of the same stem. Loading checks the file against the code; every failure names the file
+and the command that fixes it."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+from pathlib import Path
+
+import torch
+
+from models.dynamics.macros import make_vehicle
+from models.surrogate import HybridSurrogate, SurrogateConfig
+
+CHECKPOINT_DIR = Path(__file__).resolve().parent / "checkpoints"
+FORMAT_VERSION = 1
+
+
+class CheckpointError(RuntimeError):
+    """A checkpoint is missing, unreadable or does not match this code."""
+
+
+def checkpoint_path(platform: str, variant: str = "", directory: Path | None = None) -> Path:
+    stem = platform + (f"-{variant}" if variant else "")
+    return (directory or CHECKPOINT_DIR) / f"{stem}.pt"
+
+
+def code_version() -> str:
+    """Git commit of the working tree (``unknown`` outside a checkout)."""
+    try:
+        out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
+                             text=True, cwd=Path(__file__).parent, timeout=5)  # fmt: skip
+        return out.stdout.strip() or "unknown"
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def save(model: HybridSurrogate, path: Path, card: dict) -> None:
+    """Write ``path`` (weights + config) and ``path.with_suffix('.json')`` (the model card)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    cfg = model.config
+    payload = {
+        "format": FORMAT_VERSION,
+        "config": {
+            "platform": cfg.platform,
+            "dt": cfg.dt,
+            "hidden": list(cfg.hidden),
+            "dropout": cfg.dropout,
+            "in_dim": model.in_dim,
+            "state_dim": model.vehicle.state_dim,
+        },  # fmt: skip
+        "state_dict": {k: v for k, v in model.state_dict().items() if not k.startswith("vehicle.")},
+    }
+    torch.save(payload, path)
+    path.with_suffix(".json").write_text(json.dumps(card, indent=2) + "\n")
+
+
+def load(platform: str, variant: str = "", path: Path | None = None) -> HybridSurrogate:
+    """Load a platform's surrogate (float32, eval mode).
+
+    Raises:
+        CheckpointError: missing, corrupt or mismatched file (message names file and fix).
+    """
+    path = path or checkpoint_path(platform, variant)
+    fix = f"run `wmplan train --platform {platform}{' --hifi' if variant == 'hifi' else ''}`"
+    if not path.exists():
+        raise CheckpointError(f"surrogate checkpoint {path} is missing; {fix} to create it")
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:
+        raise CheckpointError(f"surrogate checkpoint {path} is unreadable ({exc}); {fix}") from exc
+    if not isinstance(payload, dict) or payload.get("format") != FORMAT_VERSION:
+        raise CheckpointError(f"surrogate checkpoint {path} has an unknown format; {fix}")
+    c = payload["config"]
+    vehicle = make_vehicle(platform)
+    cfg = SurrogateConfig(platform=c["platform"], dt=c["dt"], hidden=tuple(c["hidden"]),
+                          dropout=c["dropout"])  # fmt: skip
+    if c["platform"] != platform or c["state_dim"] != vehicle.state_dim:
+        raise CheckpointError(
+            f"surrogate checkpoint {path} is for {c['platform']!r} with state_dim "
+            f"{c['state_dim']}, expected {platform!r} with {vehicle.state_dim}; {fix}"
+        )
+    model = HybridSurrogate(vehicle, cfg)
+    if c["in_dim"] != model.in_dim:
+        raise CheckpointError(
+            f"surrogate checkpoint {path} expects {c['in_dim']} inputs, this code builds "
+            f"{model.in_dim}; {fix}"
+        )
+    try:
+        missing, unexpected = model.load_state_dict(payload["state_dict"], strict=False)
+    except RuntimeError as exc:
+        raise CheckpointError(f"surrogate checkpoint {path} does not match the network: "
+                              f"{exc}; {fix}") from exc  # fmt: skip
+    missing = [k for k in missing if not k.startswith("vehicle.")]
+    if missing or unexpected:
+        raise CheckpointError(f"surrogate checkpoint {path} does not match the network "
+                              f"(missing {missing}, unexpected {unexpected}); {fix}")  # fmt: skip
+    model.eval()
+    return model

@@ -1,0 +1,65 @@
+"""``wmplan train``: generate data, train, validate, write checkpoint + model card."""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import torch
+
+from models.checkpoint_io import checkpoint_path, code_version, save
+from models.dynamics.macros import make_vehicle
+from models.surrogate import HybridSurrogate, SurrogateConfig
+from models.training.data import generate
+from models.training.train import TrainConfig, config_dict, train
+
+DEFAULT_TRANSITIONS = {"auv": 500_000, "asv": 200_000}
+
+
+def run_training(
+    platform: str,
+    n_transitions: int | None = None,
+    seed: int = 0,
+    cfg: TrainConfig | None = None,
+    out: Path | None = None,
+    validate: bool = True,
+    progress: bool = True,
+) -> dict:
+    """Train the surrogate of ``platform`` and write ``out`` (default: the shipped checkpoint).
+
+    Returns the model card (also written next to the checkpoint).
+    """
+    cfg = cfg or TrainConfig(seed=seed)
+    n = n_transitions or DEFAULT_TRANSITIONS[platform]
+    t0 = time.monotonic()
+    print(f"[wmplan train] {platform}: generating {n} truth transitions (seed {seed})",
+          file=sys.stderr, flush=True)  # fmt: skip
+    data = generate(make_vehicle(platform), n, seed=seed, progress=progress)
+    tr, va = data.split(0.1, torch.Generator().manual_seed(seed + 1))
+    model = HybridSurrogate(make_vehicle(platform), SurrogateConfig(platform))
+    gen_s = time.monotonic() - t0
+    result = train(model, tr, va, cfg, progress=progress)
+    card = {
+        "platform": platform,
+        "variant": "analytical",
+        "dt_s": model.dt,
+        "hidden": list(model.config.hidden),
+        "in_dim": model.in_dim,
+        "state_dim": model.vehicle.state_dim,
+        "data": {"transitions": data.n_transitions, "trajectories": data.states.shape[0],
+                 "horizon_steps": data.actions.shape[1], "seed": seed, "val_fraction": 0.1},
+        "train": {"epochs": result.epochs, "best_epoch": result.best_epoch,
+                  "stopped": result.stopped, "wall_s": round(result.wall_s, 1),
+                  "data_gen_s": round(gen_s, 1), "config": config_dict(cfg)},
+        "final_losses": result.final_losses,
+        "code_version": code_version(),
+    }  # fmt: skip
+    if validate:
+        from models.validation import validate_surrogate
+
+        card["validation"] = validate_surrogate(model, seed=1000)
+    path = out or checkpoint_path(platform)
+    save(model, path, card)
+    print(f"[wmplan train] wrote {path} and {path.with_suffix('.json')}", file=sys.stderr)
+    return card
