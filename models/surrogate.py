@@ -26,6 +26,9 @@ from models.dynamics.vehicle import Vehicle
 HIDDEN = (512, 512, 256, 128)
 DROPOUT = 0.05
 PLAN_DT = 0.1  # s, default planning step
+# The network's normalized output is clipped to +-RES_CLIP training standard deviations: far
+# outside the data the residual cannot run away (training residuals stay within about 5).
+RES_CLIP = 20.0
 
 
 @dataclass(frozen=True)
@@ -106,6 +109,7 @@ class HybridSurrogate(nn.Module):
     def residual(self, x: Tensor, a: Tensor, forcing: Tensor) -> Tensor:
         """Physical residual ``(..., S)`` (state units): de-normalized network output."""
         out = self.net(self.features(x, a, forcing).to(self.feat_mean.dtype))
+        out = out.clamp(-RES_CLIP, RES_CLIP)
         return (out * self.res_std + self.res_mean).to(x.dtype)
 
     def project(self, x_next: Tensor, x_prev: Tensor) -> Tensor:

@@ -1,0 +1,114 @@
+"""Hybrid surrogate: invariants, batching, gradients against finite differences, checkpoints."""
+
+import copy
+
+import pytest
+import torch
+
+from models.checkpoint_io import CheckpointError, load, save
+from models.dynamics import PLATFORMS, calm, macro_set, make_vehicle, simulate
+from models.surrogate import HybridSurrogate, SurrogateConfig
+
+F64 = torch.float64
+N_POSE = {"auv": 6, "asv": 3}
+
+
+def _model(platform: str, seed: int = 0, scale: float = 0.3) -> HybridSurrogate:
+    """A surrogate with a random (non-zero) head so the residual path is exercised."""
+    torch.manual_seed(seed)
+    m = HybridSurrogate(make_vehicle(platform), SurrogateConfig(platform))
+    torch.nn.init.normal_(m.net.head.weight, std=scale)
+    m.res_std.fill_(1e-3)
+    return m.eval()
+
+
+@pytest.mark.parametrize("platform", PLATFORMS)
+def test_untrained_surrogate_is_the_physics_model(platform: str) -> None:
+    m = HybridSurrogate(make_vehicle(platform), SurrogateConfig(platform)).double().eval()
+    veh = make_vehicle(platform).double()
+    ms = macro_set(platform)
+    acts = ms.commands(F64)[ms.index("move_forward")].expand(2, 30, -1)
+    x0 = veh.rest_state(torch.zeros(2, N_POSE[platform], dtype=F64))
+    with torch.no_grad():
+        a = m.rollout(x0, acts, calm(F64))
+    b = simulate(veh, x0, acts, calm(F64), dt=m.dt)
+    assert torch.allclose(a, b, atol=1e-12)
+
+
+@pytest.mark.parametrize("platform", PLATFORMS)
+def test_invariants_hold_whatever_the_network_says(platform: str) -> None:
+    m = _model(platform, scale=50.0).double()  # absurd weights: the output saturates the clip
+    veh = m.vehicle
+    g = torch.Generator().manual_seed(3)
+    acts = torch.rand(8, 40, veh.action_dim, generator=g, dtype=F64) * 2 - 1
+    x0 = veh.rest_state(torch.zeros(8, N_POSE[platform], dtype=F64), soc=0.7)
+    with torch.no_grad():
+        traj = m.rollout(x0, acts, calm(F64))
+    ang = traj[..., list(veh.angle_idx)]
+    assert ang.min() >= -torch.pi and ang.max() < torch.pi
+    lo, hi = veh.thrust_limits()
+    thr = traj[..., veh.thrust_idx]
+    assert thr.min() >= lo and thr.max() <= hi
+    soc = traj[..., veh.soc_idx]
+    assert (soc.diff(dim=1) <= 0).all() and soc.min() >= 0
+
+
+@pytest.mark.parametrize("platform", PLATFORMS)
+def test_rollout_gradient_matches_finite_differences(platform: str) -> None:
+    m = _model(platform).double()
+    veh = m.vehicle
+    g = torch.Generator().manual_seed(5)
+    x0 = veh.rest_state(torch.zeros(2, N_POSE[platform], dtype=F64))
+    x0[:, veh.thrust_idx] = 2.0
+    forcing = torch.tensor([0.1, 0.2, 0.0, 3.0, -1.0], dtype=F64)
+    acts = (torch.rand(2, 6, veh.action_dim, generator=g, dtype=F64) * 1.2 - 0.6).requires_grad_()
+
+    def final_position(a: torch.Tensor) -> torch.Tensor:
+        return veh.position(m.rollout(x0, a, forcing)[:, -1])
+
+    assert torch.autograd.gradcheck(final_position, (acts,), eps=1e-6, atol=1e-6, rtol=1e-4)
+
+
+@pytest.mark.parametrize("platform", PLATFORMS)
+def test_batched_rollout_equals_single(platform: str) -> None:
+    m = _model(platform).double()
+    veh = m.vehicle
+    g = torch.Generator().manual_seed(6)
+    acts = torch.rand(4, 20, veh.action_dim, generator=g, dtype=F64) * 2 - 1
+    x0 = veh.rest_state(torch.randn(4, N_POSE[platform], generator=g, dtype=F64))
+    with torch.no_grad():
+        batched = m.rollout(x0, acts, calm(F64))
+        for i in range(4):
+            single = m.rollout(x0[i : i + 1], acts[i : i + 1], calm(F64))
+            assert torch.allclose(batched[i], single[0], atol=1e-12)
+
+
+def test_checkpoint_roundtrip_and_errors(tmp_path) -> None:
+    m = _model("asv")
+    path = tmp_path / "asv.pt"
+    save(m, path, {"platform": "asv"})
+    loaded = load("asv", path=path)
+    x = loaded.vehicle.rest_state(torch.zeros(3, 3))
+    a = torch.full((3, 2), 0.3)
+    assert torch.equal(loaded.step(x, a, calm()), m.step(x, a, calm()))
+    assert (tmp_path / "asv.json").exists()
+
+    with pytest.raises(CheckpointError, match=r"missing\.pt is missing; run `wmplan train"):
+        load("asv", path=tmp_path / "missing.pt")
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(b"not a checkpoint")
+    with pytest.raises(CheckpointError, match=r"bad\.pt is unreadable"):
+        load("asv", path=bad)
+    with pytest.raises(CheckpointError, match=r"is for 'asv'.*expected 'auv'"):
+        load("auv", path=path)
+    payload = torch.load(path, weights_only=True)
+    payload["state_dict"]["net.head.weight"] = torch.zeros(3, 3)
+    torch.save(payload, tmp_path / "shape.pt")
+    with pytest.raises(CheckpointError, match="does not match the network"):
+        load("asv", path=tmp_path / "shape.pt")
+
+
+def test_deepcopy_double_keeps_weights() -> None:
+    m = _model("auv")
+    d = copy.deepcopy(m).double()
+    assert torch.allclose(d.net.head.weight.float(), m.net.head.weight)

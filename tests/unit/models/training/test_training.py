@@ -1,0 +1,48 @@
+"""Training smoke test and data-generation properties."""
+
+import json
+
+import torch
+
+from app.cli import main
+from models.checkpoint_io import load
+from models.dynamics import make_vehicle
+from models.surrogate import HybridSurrogate, SurrogateConfig
+from models.training.data import generate
+from models.training.train import TrainConfig, prepare, train
+
+
+def test_data_is_seeded_and_physical() -> None:
+    a = generate(make_vehicle("asv"), 2000, seed=3)
+    b = generate(make_vehicle("asv"), 2000, seed=3)
+    assert torch.equal(a.states, b.states) and a.n_transitions == 2000
+    assert torch.isfinite(a.states).all()
+    assert set(a.kind.tolist()) <= {0, 1, 2, 3, 4}
+    assert (a.states[..., 8].diff(dim=1) <= 0).all()  # soc
+
+
+def test_auv_data_stays_upright() -> None:
+    d = generate(make_vehicle("auv"), 4000, seed=1)
+    assert d.states[..., 3:5].abs().max() < 1.2  # roll/pitch: the autopilot holds attitude
+
+
+def test_training_reduces_the_residual_error() -> None:
+    data = generate(make_vehicle("asv"), 6000, seed=0)
+    tr, va = data.split(0.2, torch.Generator().manual_seed(0))
+    m = HybridSurrogate(make_vehicle("asv"), SurrogateConfig("asv"))
+    res = train(m, tr, va, TrainConfig(max_epochs=4, rollout_every=4), progress=False)
+    assert res.epochs == 4
+    first = res.history[0]["one_step"]
+    assert res.history[-1]["one_step"] < first
+    prep = prepare(m, va)
+    assert prep.target.abs().max() < 0.05  # the coarse step is close to truth
+
+
+def test_train_cli_smoke(tmp_path, capsys) -> None:
+    out = tmp_path / "asv.pt"
+    rc = main(["train", "--platform", "asv", "--transitions", "3000", "--max-epochs", "2",
+               "--out", str(out), "--no-validate", "--json"])  # fmt: skip
+    card = json.loads(capsys.readouterr().out)
+    assert rc == 0 and card["data"]["transitions"] == 3000 and card["train"]["epochs"] == 2
+    assert json.loads(out.with_suffix(".json").read_text())["platform"] == "asv"
+    assert load("asv", path=out).in_dim == card["in_dim"]
