@@ -9,6 +9,12 @@ thrusts inside the T200 limits, state of charge non-increasing.
 Residual inputs are translation invariant: the state without its world position, angles as
 sin/cos, the command, and the forcing vector (current and wind, NED). The planning step is fixed
 per checkpoint (recorded in the model card), so ``dt`` is not an input.
+
+The network output is multiplied by a transient gate ``g = tanh(|f_target - f| / GATE_N)``:
+the coarse step's error comes from the thruster lag (time constant ~ dt), and it vanishes once
+the thrusts have converged. Without the gate a trained network's tiny bias at steady state acts
+as a phantom force, integrated twice over a rollout (measured: 0.14 m instead of 0.007 m
+position error at 60 s for the AUV).
 """
 
 from __future__ import annotations
@@ -29,6 +35,7 @@ PLAN_DT = 0.1  # s, default planning step
 # The network's normalized output is clipped to +-RES_CLIP training standard deviations: far
 # outside the data the residual cannot run away (training residuals stay within about 5).
 RES_CLIP = 20.0
+GATE_N = 0.5  # N: thrust mismatch at which the residual gate reaches tanh(1)
 
 
 @dataclass(frozen=True)
@@ -107,10 +114,12 @@ class HybridSurrogate(nn.Module):
         return rk4_step(self.vehicle, x, a, forcing, self.dt)
 
     def residual(self, x: Tensor, a: Tensor, forcing: Tensor) -> Tensor:
-        """Physical residual ``(..., S)`` (state units): de-normalized network output."""
+        """Physical residual ``(..., S)`` (state units): gated, de-normalized network output."""
         out = self.net(self.features(x, a, forcing).to(self.feat_mean.dtype))
-        out = out.clamp(-RES_CLIP, RES_CLIP)
-        return (out * self.res_std + self.res_mean).to(x.dtype)
+        out = out.clamp(-RES_CLIP, RES_CLIP).to(x.dtype)
+        gap = (self.vehicle.thrust_target(x, a) - x[..., self.thrust_idx]).norm(dim=-1)
+        gate = torch.tanh(gap / GATE_N).unsqueeze(-1)
+        return gate * (out * self.res_std.to(x.dtype) + self.res_mean.to(x.dtype))
 
     def project(self, x_next: Tensor, x_prev: Tensor) -> Tensor:
         """Physical invariants: wrap angles, saturate thrusts, SoC in [0, soc_prev]."""
@@ -128,8 +137,21 @@ class HybridSurrogate(nn.Module):
             return xp
         return self.project(xp + self.residual(x, a, forcing), x)
 
+    def compiled_step(self):
+        """``step`` under ``torch.compile`` (dynamic batch), built once per model. The first call
+        compiles (tens of seconds on a 2-core CPU; inductor caches it on disk), later calls run
+        the fused kernels: ~5x fewer seconds per step than eager at planning batch sizes."""
+        if getattr(self, "_compiled", None) is None:
+            self._compiled = torch.compile(self.step, dynamic=True)
+        return self._compiled
+
     def rollout(
-        self, x0: Tensor, actions: Tensor, forcing: Tensor, use_residual: bool = True
+        self,
+        x0: Tensor,
+        actions: Tensor,
+        forcing: Tensor,
+        use_residual: bool = True,
+        compiled: bool = False,
     ) -> Tensor:
         """Batched open-loop rollout.
 
@@ -137,12 +159,13 @@ class HybridSurrogate(nn.Module):
             x0: ``(B, S)``; actions: ``(B, T, A)``, each held ``dt`` s; forcing:
                 ``(FORCING_DIM,)`` or ``(B, FORCING_DIM)``.
         Returns:
-            ``(B, T + 1, S)`` including ``x0``.
+            ``(B, T + 1, S)`` including ``x0``. ``compiled`` runs :meth:`compiled_step`.
         """
+        step = self.compiled_step() if compiled else self.step
         x = x0
         out = [x0]
         for t in range(actions.shape[1]):
-            x = self.step(x, actions[:, t], forcing, use_residual)
+            x = step(x, actions[:, t], forcing, use_residual)
             out.append(x)
         return torch.stack(out, 1)
 

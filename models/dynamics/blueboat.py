@@ -97,6 +97,11 @@ class BlueboatParams:
     c_x: float = 0.5
     c_y: float = 0.7
     c_n: float = 0.05
+    # Yaw-rate loop of the autopilot (ArduRover's steering-rate controller acts on the thrust
+    # difference), N m s/rad; gain ours. Without it the published yaw damping (0.52 U + 3.49 |r|)
+    # lets a 7 m/s beam wind (~0.5 N m) weathervane a "move_forward" by ~1 rad in 20 s; with it
+    # the drift is ~0.015 rad/s.
+    yaw_rate_gain: float = 40.0
     # Two 266.4 Wh packs; 10 W electronics hotel load (assumption).
     battery: BatteryParams = BatteryParams(capacity_j=2 * BATTERY_PACK_J, hotel_w=10.0)
 
@@ -130,8 +135,19 @@ class Blueboat(Vehicle):
         self.register_buffer("Minv", torch.linalg.inv(M))
         self.float()
 
-    def thrust_command(self, a: Tensor) -> Tensor:
-        return self.params.t_max * a.clamp(-1.0, 1.0)
+    def thrust_command(self, a: Tensor, r: Tensor | None = None) -> Tensor:
+        """Saturated thrust target [port, stbd], N ``(..., 2)``: linear in the command, plus the
+        yaw-rate loop's differential thrust when the yaw rate ``r`` ``(...)`` is given."""
+        p = self.params
+        f = p.t_max * a.clamp(-1.0, 1.0)
+        if r is None:
+            return f
+        dn = -p.yaw_rate_gain * r / p.beam  # N = 0.5 B (T_p - c T_s) = -K r
+        f = f + torch.stack((dn, -dn / p.c), -1)
+        return f.clamp(-p.t_max, p.t_max)
+
+    def thrust_target(self, x: Tensor, a: Tensor) -> Tensor:
+        return self.thrust_command(a, x[..., 5])
 
     def thrust_limits(self) -> tuple[float, float]:
         return (-self.params.t_max, self.params.t_max)
@@ -194,6 +210,6 @@ class Blueboat(Vehicle):
         nu_dot = nu_r_dot + torch.stack((r * vc, -r * uc, torch.zeros_like(r)), -1)
         u, v = nu[..., 0], nu[..., 1]
         pos_dot = torch.stack((c * u - s * v, s * u + c * v, r), -1)
-        n_dot = (self.thrust_command(a) - n) / self.tau_a
+        n_dot = (self.thrust_target(x, a) - n) / self.tau_a
         soc_dot = -electrical_power(n, self.params.battery) / self.params.battery.capacity_j
         return torch.cat((pos_dot, nu_dot, n_dot, soc_dot.unsqueeze(-1)), -1)

@@ -162,6 +162,9 @@ class BlueROV2Heavy(Vehicle):
             f = f + roll_pitch @ self.att_fb.T
         return f.clamp(-self.params.f_rev, self.params.f_fwd)
 
+    def thrust_target(self, x: Tensor, a: Tensor) -> Tensor:
+        return self.thrust_command(a, x[..., 9:12], x[..., 3:5])
+
     def thrust_limits(self) -> tuple[float, float]:
         return (-self.params.f_rev, self.params.f_fwd)
 
@@ -187,6 +190,6 @@ class BlueROV2Heavy(Vehicle):
         nu_dot = nu_r_dot + torch.cat((vc_dot, torch.zeros_like(vc_dot)), -1)
         pos_dot = (R @ nu[..., :3].unsqueeze(-1)).squeeze(-1)
         ang_dot = (tzyx(phi, theta) @ omega.unsqueeze(-1)).squeeze(-1)
-        f_dot = (self.thrust_command(a, omega, x[..., 3:5]) - f) / self.tau_a
+        f_dot = (self.thrust_target(x, a) - f) / self.tau_a
         soc_dot = -electrical_power(f, self.params.battery) / self.params.battery.capacity_j
         return torch.cat((pos_dot, ang_dot, nu_dot, f_dot, soc_dot.unsqueeze(-1)), -1)

@@ -270,7 +270,7 @@ def check_energy_conservation(platform: str) -> CheckResult:
             restoring_scale=0.0,
         ).double()
     else:
-        no_air = replace(BlueboatParams(), c_x=0.0, c_y=0.0, c_n=0.0)  # air drag damps too
+        no_air = replace(BlueboatParams(), c_x=0.0, c_y=0.0, c_n=0.0, yaw_rate_gain=0.0)
         veh = Blueboat(no_air, damping_scale=0.0).double()
     nus = _nu_slice(veh)
     x0 = _rest(veh)

@@ -84,17 +84,17 @@ _AUV_SPEC = (
      (0, 0, 0, 0, 0, 1.2)),
 )  # fmt: skip
 
-# ASV: 20 N surge gives ~0.8 m/s; turns are pivot turns (no surge demand) at ~0.37 rad/s; the
-# published sway-yaw coupling makes them sideslip ~0.23 m/s (blueboat.py, bug fix 6).
+# ASV: 20 N surge gives ~0.8 m/s; turns are pivot turns (no surge demand) against the autopilot's
+# yaw-rate loop (blueboat.py); the published sway-yaw coupling makes them sideslip.
 _ASV_SPEC = (
     ("stabilize", "thrusters off: the boat drifts with wind and current", (0, 0, 0)),
     ("move_forward", "both thrusters ahead, 20 N surge, no yaw moment (about 0.8 m/s)",
      (20, 0, 0)),
     ("move_backward", "both thrusters astern, 12 N, no yaw moment (about 0.48 m/s)", (-12, 0, 0)),
-    ("turn_left", "pivot turn to port (counter-clockwise from above), 3 N m",
-     (0, 0, -3.0)),
-    ("turn_right", "pivot turn to starboard (clockwise from above), 3 N m",
-     (0, 0, 3.0)),
+    ("turn_left", "pivot turn to port (counter-clockwise from above), 14 N m demand",
+     (0, 0, -14.0)),
+    ("turn_right", "pivot turn to starboard (clockwise from above), 14 N m demand",
+     (0, 0, 14.0)),
 )  # fmt: skip
 
 
@@ -137,6 +137,53 @@ def make_vehicle(platform: str) -> BlueROV2Heavy | Blueboat:
     if platform == "asv":
         return Blueboat()
     raise KeyError(f"unknown platform {platform!r}; known: {', '.join(PLATFORMS)}")
+
+
+@cache
+def response_table(platform: str, horizon_s: float = 60.0) -> dict[str, tuple[float, ...]]:
+    """Displacement each macro produces from rest in calm water (truth simulator, sampled every
+    ``CONTROL_DT``): ``{macro: (0, d1, d2, ...)}``, where d is the body-frame surge (forward /
+    backward), sway (sway_*), depth change (ascend / descend) or heading change (turn_*) in m or
+    rad, as a positive number. Used to turn a distance or angle into a nominal duration with the
+    start-up transient (thruster lag, inertia) included."""
+    from models.dynamics.integrate import CONTROL_DT, simulate_truth
+
+    veh = make_vehicle(platform).double()
+    ms = macro_set(platform)
+    cmds = ms.commands(torch.float64)
+    n = len(ms.macros)
+    auv = platform == "auv"
+    x0 = veh.rest_state(torch.zeros(n, 6 if auv else 3, dtype=torch.float64))
+    steps = round(horizon_s / CONTROL_DT)
+    traj = simulate_truth(veh, x0, cmds[:, None, :].expand(n, steps, -1), calm(torch.float64))
+    psi = traj[..., 5 if auv else 2]
+    out = {}
+    for i, m in enumerate(ms.macros):
+        p = traj[i]
+        if m.name.startswith("turn"):
+            d = torch.cumsum(torch.remainder(psi[i].diff() + torch.pi, 2 * torch.pi) - torch.pi, 0)
+        elif m.name in ("ascend", "descend"):
+            d = p[1:, 2] - p[0, 2]
+        elif m.name.startswith("sway"):
+            d = p[1:, 1] - p[0, 1]
+        else:
+            d = p[1:, 0] - p[0, 0]
+        out[m.name] = (0.0, *d.abs().tolist())
+    return out
+
+
+def nominal_duration(platform: str, macro: str, amount: float) -> float:
+    """Seconds for ``macro`` started from rest to cover ``amount`` (m or rad, see
+    :func:`response_table`); beyond the table, extrapolated at the final rate."""
+    from models.dynamics.integrate import CONTROL_DT
+
+    tab = response_table(platform)[macro]
+    for k in range(1, len(tab)):
+        if tab[k] >= amount:
+            frac = (amount - tab[k - 1]) / max(tab[k] - tab[k - 1], 1e-12)
+            return (k - 1 + frac) * CONTROL_DT
+    rate = (tab[-1] - tab[-2]) / CONTROL_DT
+    return (len(tab) - 1) * CONTROL_DT + (amount - tab[-1]) / max(rate, 1e-9)
 
 
 @cache

@@ -52,6 +52,11 @@ class Vehicle(nn.Module):
         """Commanded (saturated) thrust per thruster, N, ``(..., n_thrusters)``."""
         raise NotImplementedError
 
+    def thrust_target(self, x: Tensor, a: Tensor) -> Tensor:
+        """Thrust the lag converges to in state ``x`` under command ``a`` (including autopilot
+        loops), N ``(..., n_thrusters)``."""
+        raise NotImplementedError
+
     def thrust_limits(self) -> tuple[float, float]:
         """Reverse and forward thrust limits of each thruster, N (reverse is negative)."""
         raise NotImplementedError

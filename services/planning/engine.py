@@ -1,0 +1,121 @@
+"""Batched, differentiable evaluation of skeleton durations through the world model.
+
+A batch holds ``B`` candidates, each a padded skeleton of ``K`` macros with durations. Durations
+enter the rollout differentiably: the command held during planning step ``[t0, t0 + dt)`` is the
+coverage-weighted mix ``sum_k w_k cmd_k`` with ``w_k = |[s_k, e_k) & [t0, t0 + dt)| / dt``, the
+exact zero-order-hold average, whose derivative with respect to a step's start and end is
+non-zero on the step where the switch happens. After the plan ends the vehicle holds
+``stabilize``; the cost is read ``settle_s`` later, interpolated between planning steps.
+One tensor op sequence per time step serves every candidate.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+from torch import Tensor
+
+from models.dynamics.macros import macro_set
+from models.surrogate import HybridSurrogate
+from services.domain import Mission
+from services.planning.cost import CostTerms, collision_field, plan_cost
+
+SETTLE_S = 3.0  # s after the last step at which the goal distance is measured
+
+
+@dataclass
+class Batch:
+    """Padded candidates: ``macro_idx`` ``(B, K)`` long, ``durations`` ``(B, K)`` s, padded
+    steps have duration 0 (they do nothing)."""
+
+    macro_idx: Tensor
+    durations: Tensor
+
+
+class PlanEvaluator:
+    """Scores candidate durations for one mission from one start state.
+
+    Args:
+        model: the platform's surrogate (float32 is fine for planning).
+        mission: goal, planner boxes, environment.
+        x0: ``(S,)`` start state.
+        settle_s: hold time after the plan before the goal distance is read.
+        compiled: use the surrogate's ``torch.compile``d step (see ``compiled_step``).
+    """
+
+    def __init__(self, model: HybridSurrogate, mission: Mission, x0: Tensor,
+                 settle_s: float = SETTLE_S, compiled: bool = False) -> None:  # fmt: skip
+        self.model = model
+        self.mission = mission
+        self.dtype = model.feat_mean.dtype
+        self.x0 = x0.to(self.dtype)
+        self.dt = model.dt
+        self.settle_s = settle_s
+        self.compiled = compiled
+        ms = macro_set(mission.platform)
+        self.commands = ms.commands(self.dtype)  # (n_macros, A)
+        self.hold = self.commands[ms.index("stabilize")]
+        self.goal = torch.tensor(mission.goal, dtype=self.dtype)
+        D = mission.dim
+        self.centers = torch.tensor([b.center for b in mission.boxes], dtype=self.dtype).reshape(-1, D)
+        self.halves = torch.tensor([b.half for b in mission.boxes], dtype=self.dtype).reshape(-1, D)
+        self.forcing = mission.environment.dynamics().forcing(self.dtype)
+        self.n_rollouts = 0  # candidates evaluated (for perf reporting)
+
+    def actions(self, batch: Batch, T: int) -> Tensor:
+        """Command sequence ``(B, T, A)`` for the batch's (differentiable) durations."""
+        d = batch.durations.clamp(min=0.0)
+        ends = d.cumsum(-1)
+        starts = ends - d
+        t0 = torch.arange(T, dtype=self.dtype) * self.dt  # (T,)
+        lo = torch.maximum(starts.unsqueeze(-1), t0)  # (B, K, T)
+        hi = torch.minimum(ends.unsqueeze(-1), t0 + self.dt)
+        w = (hi - lo).clamp(min=0.0) / self.dt
+        cmds = self.commands[batch.macro_idx]  # (B, K, A)
+        a = torch.einsum("bkt,bka->bta", w, cmds)
+        rest = (1.0 - w.sum(1)).clamp(min=0.0).unsqueeze(-1)  # (B, T, 1)
+        return a + rest * self.hold
+
+    def horizon(self, batch: Batch) -> int:
+        total = batch.durations.detach().clamp(min=0.0).sum(-1).max().item()
+        return max(1, math.ceil((total + self.settle_s) / self.dt) + 1)
+
+    def rollout(self, batch: Batch) -> tuple[Tensor, int]:
+        """Predicted states ``(B, T + 1, S)`` and ``T``."""
+        T = self.horizon(batch)
+        acts = self.actions(batch, T)
+        B = acts.shape[0]
+        x0 = self.x0.expand(B, -1)
+        self.n_rollouts += B
+        return self.model.rollout(x0, acts, self.forcing, compiled=self.compiled), T
+
+    def evaluate(self, batch: Batch) -> CostTerms:
+        """Cost terms ``(B,)`` of every candidate (differentiable in ``batch.durations``)."""
+        traj, T = self.rollout(batch)
+        P = self.model.vehicle.position(traj)  # (B, T + 1, D)
+        t_eval = (batch.durations.clamp(min=0.0).sum(-1) + self.settle_s) / self.dt  # (B,)
+        t_eval = t_eval.clamp(max=T - 1e-6)
+        i = t_eval.floor().long()
+        frac = (t_eval - i.to(self.dtype)).unsqueeze(-1)
+        ar = torch.arange(P.shape[0])
+        final = P[ar, i] * (1 - frac) + P[ar, i + 1] * frac
+        d_goal = (final - self.goal).norm(dim=-1)
+        steps = torch.arange(T, dtype=self.dtype)
+        m = (t_eval.unsqueeze(-1) - steps).clamp(0.0, 1.0)  # (B, T) share of segment t used
+        seg = (P[:, 1:] - P[:, :-1]).norm(dim=-1)
+        path = (seg * m).sum(-1)
+        coll = (collision_field(P[:, 1:], self.centers, self.halves) * m).sum(-1)
+        return plan_cost(d_goal, path, coll, final)
+
+
+def pad(skeleton_idx: list[list[int]], durations: list[list[float]], dtype: torch.dtype) -> Batch:
+    """Stack skeletons of different lengths into a :class:`Batch` (zero-duration padding)."""
+    K = max(len(s) for s in skeleton_idx)
+    idx = torch.zeros(len(skeleton_idx), K, dtype=torch.long)
+    dur = torch.zeros(len(skeleton_idx), K, dtype=dtype)
+    for b, (s, d) in enumerate(zip(skeleton_idx, durations, strict=True)):
+        idx[b, : len(s)] = torch.tensor(s)
+        dur[b, : len(d)] = torch.tensor(d, dtype=dtype)
+    return Batch(idx, dur)

@@ -1,0 +1,183 @@
+"""Geometric candidate skeletons (the paper's ``geometric_candidates(M)``).
+
+Collision-free horizontal routes around the inflated boxes come from a visibility graph (box
+corners pushed out by a margin, Dijkstra), plus alternatives that forbid one corner of the best
+route at a time (other topologies: the other side of a tower). Each route becomes macros with
+nominal durations from each macro's response from rest (distance over nominal speed, with
+the start-up transient of thruster lag and inertia included; ``macros.nominal_duration``):
+
+- ASV: turn-forward per leg (no sway: the Blueboat cannot strafe).
+- AUV: (a) change depth first, then turn-forward legs; (b) hold heading and translate with
+  forward/backward plus sway per leg, depth change first.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+from itertools import pairwise
+
+from models.dynamics.macros import nominal_duration
+from services.domain import Mission, Skeleton, Step
+
+CORNER_MARGIN_M = 1.0  # corners sit this far outside each box (sigmoid field ~1e-4 there)
+MIN_TURN_RAD = math.radians(2.0)
+MAX_CANDIDATES = 4
+
+
+def _boxes_2d(m: Mission) -> list[tuple[float, float, float, float]]:
+    """Planner boxes as (xmin, xmax, ymin, ymax) that matter for the horizontal route."""
+    out = []
+    if m.platform == "auv":
+        zs = (m.start[2], m.goal[2])
+        z_lo, z_hi = min(zs) - 1.0, max(zs) + 1.0
+    for b in m.boxes:
+        if m.platform == "auv":
+            if b.center[2] + b.half[2] < z_lo or b.center[2] - b.half[2] > z_hi:
+                continue  # entirely above or below the depths we travel at
+        cx, cy = b.center[0], b.center[1]
+        out.append((cx - b.half[0], cx + b.half[0], cy - b.half[1], cy + b.half[1]))
+    return out
+
+
+def _seg_hits_box(p: tuple[float, float], q: tuple[float, float],
+                  box: tuple[float, float, float, float]) -> bool:  # fmt: skip
+    """Segment p-q intersects the open box (Liang-Barsky clipping)."""
+    x0, x1, y0, y1 = box
+    eps = 1e-9
+    t0, t1 = 0.0, 1.0
+    dx, dy = q[0] - p[0], q[1] - p[1]
+    for pk, qk in ((-dx, p[0] - x0), (dx, x1 - p[0]), (-dy, p[1] - y0), (dy, y1 - p[1])):
+        if abs(pk) < eps:
+            if qk <= eps:
+                return False
+        else:
+            t = qk / pk
+            if pk < 0:
+                t0 = max(t0, t)
+            else:
+                t1 = min(t1, t)
+    return t1 - t0 > eps
+
+
+def _free(p, q, boxes) -> bool:
+    return not any(_seg_hits_box(p, q, b) for b in boxes)
+
+
+def _shortest(nodes: list[tuple[float, float]], boxes, banned: set[int]) -> list[int] | None:
+    """Dijkstra from node 0 to node 1 over the visibility graph."""
+    dist = {0: 0.0}
+    prev: dict[int, int] = {}
+    heap = [(0.0, 0)]
+    done = set()
+    while heap:
+        d, u = heapq.heappop(heap)
+        if u in done:
+            continue
+        done.add(u)
+        if u == 1:
+            path = [1]
+            while path[-1] != 0:
+                path.append(prev[path[-1]])
+            return path[::-1]
+        for v in range(len(nodes)):
+            if v in done or v in banned or not _free(nodes[u], nodes[v], boxes):
+                continue
+            nd = d + math.dist(nodes[u], nodes[v])
+            if nd < dist.get(v, math.inf):
+                dist[v], prev[v] = nd, u
+                heapq.heappush(heap, (nd, v))
+    return None
+
+
+def routes(m: Mission) -> list[list[tuple[float, float]]]:
+    """Up to MAX_CANDIDATES distinct horizontal waypoint routes, shortest first."""
+    boxes = _boxes_2d(m)
+    start, goal = (m.start[0], m.start[1]), (m.goal[0], m.goal[1])
+    nodes = [start, goal]
+    c = CORNER_MARGIN_M
+    for x0, x1, y0, y1 in boxes:
+        for x, y in ((x0 - c, y0 - c), (x0 - c, y1 + c), (x1 + c, y0 - c), (x1 + c, y1 + c)):
+            if not any(b[0] < x < b[1] and b[2] < y < b[3] for b in boxes):
+                nodes.append((x, y))
+    best = _shortest(nodes, boxes, set())
+    if best is None:
+        return []
+    found = [best]
+    for n in best[1:-1]:
+        alt = _shortest(nodes, boxes, {n})
+        if alt is not None and alt not in found:
+            found.append(alt)
+    found.sort(key=lambda p: sum(math.dist(nodes[a], nodes[b]) for a, b in pairwise(p)))
+    return [[nodes[i] for i in p] for p in found[:MAX_CANDIDATES]]
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2 * math.pi) - math.pi
+
+
+def _step(platform: str, macro: str, amount: float) -> Step:
+    return Step(macro=macro, duration=nominal_duration(platform, macro, amount))
+
+
+def _turn_forward(platform: str, route, psi0: float) -> list[Step]:
+    steps: list[Step] = []
+    psi = psi0
+    for p, q in pairwise(route):
+        heading = math.atan2(q[1] - p[1], q[0] - p[0])
+        dpsi = _wrap(heading - psi)
+        if abs(dpsi) > MIN_TURN_RAD:
+            steps.append(_step(platform, "turn_right" if dpsi > 0 else "turn_left", abs(dpsi)))
+        steps.append(_step(platform, "move_forward", math.dist(p, q)))
+        psi = heading
+    return steps
+
+
+def _depth_step(m: Mission) -> list[Step]:
+    dz = m.goal[2] - m.start[2]
+    if abs(dz) < 0.2:
+        return []
+    return [_step("auv", "descend" if dz > 0 else "ascend", abs(dz))]
+
+
+def _translate(route, psi: float) -> list[Step]:
+    """AUV at fixed heading: each leg as surge then sway in the body frame."""
+    steps: list[Step] = []
+    c, s = math.cos(psi), math.sin(psi)
+    for p, q in pairwise(route):
+        dx, dy = q[0] - p[0], q[1] - p[1]
+        fwd, side = c * dx + s * dy, -s * dx + c * dy
+        if abs(fwd) > 0.05:
+            steps.append(_step("auv", "move_forward" if fwd > 0 else "move_backward", abs(fwd)))
+        if abs(side) > 0.05:
+            steps.append(_step("auv", "sway_right" if side > 0 else "sway_left", abs(side)))
+    return steps
+
+
+def _merge(steps: list[Step]) -> list[Step]:
+    """Join consecutive steps of the same macro."""
+    out: list[Step] = []
+    for st in steps:
+        if out and out[-1].macro == st.macro:
+            out[-1] = Step(macro=st.macro, duration=out[-1].duration + st.duration)
+        else:
+            out.append(st)
+    return out
+
+
+def geometric_candidates(m: Mission) -> list[Skeleton]:
+    """Skeletons with nominal durations for mission ``m`` (always at least one)."""
+    rts = routes(m) or [[(m.start[0], m.start[1]), (m.goal[0], m.goal[1])]]
+    out: list[Skeleton] = []
+    if m.platform == "asv":
+        for rt in rts:
+            out.append(Skeleton(steps=_turn_forward("asv", rt, m.start[2]), source="geometric"))
+        return out
+    psi0 = m.start[5]
+    depth = _depth_step(m)
+    for rt in rts:
+        out.append(Skeleton(steps=depth + _turn_forward("auv", rt, psi0), source="geometric"))
+        trans = _merge(_translate(rt, psi0))
+        if trans:
+            out.append(Skeleton(steps=depth + trans, source="geometric_holonomic"))
+    return out

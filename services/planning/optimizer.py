@@ -1,0 +1,150 @@
+"""Three-phase duration optimization (the paper's Algorithm 1), batched across skeletons.
+
+Phase 1: ten uniform scales of each skeleton's nominal durations (0.5x-5.0x), keep the best.
+Phase 2: adaptive coordinate descent over the deltas {2.0, 1.0, 0.5, 0.2, 0.05} s: every round
+evaluates, for every skeleton, every step changed by +-delta, and takes each skeleton's best
+single change; a skeleton whose round brings no improvement moves on to the next smaller delta,
+and stops after the smallest. Phase 3: 15 Adam iterations on all durations through the
+differentiable surrogate. Each phase evaluation -- all skeletons, all perturbations -- is one
+batched rollout. The best of the phases per skeleton, and the best skeleton overall, win.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import torch
+from torch import Tensor
+
+from services.planning.engine import Batch, PlanEvaluator
+
+SCALES = tuple(0.5 + 0.5 * i for i in range(10))  # 0.5 .. 5.0
+DELTAS = (2.0, 1.0, 0.5, 0.2, 0.05)
+ADAM_ITERS = 15
+ADAM_LR = 0.2  # s per step: durations are O(1-30) s
+MAX_CD_ROUNDS = 40
+
+Progress = Callable[[str, float], None]  # (phase, best J so far)
+
+
+@dataclass
+class PhaseInfo:
+    phase: str
+    best_J: float
+    evaluations: int
+    rollouts: int
+    wall_s: float
+
+
+@dataclass
+class OptimizeResult:
+    """Best durations per skeleton ``(N, K)`` and their cost ``(N,)``, the winner, per-phase info."""
+
+    durations: Tensor
+    J: Tensor
+    best: int
+    phases: list[PhaseInfo] = field(default_factory=list)
+
+    @property
+    def best_J(self) -> float:
+        return float(self.J[self.best])
+
+
+def _mask(batch: Batch, lengths: list[int]) -> Tensor:
+    K = batch.durations.shape[1]
+    return torch.arange(K)[None, :] < torch.tensor(lengths)[:, None]  # (N, K)
+
+
+def phase1(ev: PlanEvaluator, nominal: Batch) -> tuple[Tensor, Tensor]:
+    """Uniform scales: returns best durations ``(N, K)`` and their J ``(N,)``."""
+    N = nominal.durations.shape[0]
+    scales = torch.tensor(SCALES, dtype=nominal.durations.dtype)
+    dur = (nominal.durations[:, None, :] * scales[None, :, None]).reshape(N * len(SCALES), -1)
+    idx = nominal.macro_idx.repeat_interleave(len(SCALES), 0)
+    with torch.no_grad():
+        J = ev.evaluate(Batch(idx, dur)).J.reshape(N, len(SCALES))
+    best = J.argmin(1)
+    return dur.reshape(N, len(SCALES), -1)[torch.arange(N), best], J[torch.arange(N), best]
+
+
+def phase2(ev: PlanEvaluator, macro_idx: Tensor, dur: Tensor, J: Tensor, lengths: list[int],
+           max_rounds: int = MAX_CD_ROUNDS) -> tuple[Tensor, Tensor, int]:  # fmt: skip
+    """Adaptive coordinate descent; returns durations, J and the number of batched rounds."""
+    N, K = dur.shape
+    mask = _mask(Batch(macro_idx, dur), lengths)  # (N, K)
+    eye = torch.eye(K, dtype=dur.dtype)
+    sign = torch.tensor([1.0, -1.0], dtype=dur.dtype)
+    pert = (eye[:, None, :] * sign[None, :, None]).reshape(2 * K, K)  # step k, +- (unit)
+    valid = mask.repeat_interleave(2, 1)  # (N, 2K)
+    level = torch.zeros(N, dtype=torch.long)  # index into DELTAS per skeleton
+    deltas = torch.tensor(DELTAS, dtype=dur.dtype)
+    rounds = 0
+    for rounds in range(1, max_rounds + 1):
+        act = (level < len(DELTAS)).nonzero().squeeze(-1)
+        if act.numel() == 0:
+            break
+        step = deltas[level[act]][:, None, None]  # (n, 1, 1)
+        cand = (dur[act, None, :] + step * pert[None]).clamp(min=0.0) * mask[act, None, :]
+        idx = macro_idx[act].repeat_interleave(2 * K, 0)
+        with torch.no_grad():
+            Jc = ev.evaluate(Batch(idx, cand.reshape(-1, K))).J.reshape(len(act), 2 * K)
+        Jc = torch.where(valid[act], Jc, torch.full_like(Jc, float("inf")))
+        best_j, arg = Jc.min(1)
+        improved = best_j < J[act] - 1e-4
+        upd = act[improved]
+        dur[upd] = cand[improved, arg[improved]]
+        J[upd] = best_j[improved]
+        level[act[~improved]] += 1
+    return dur, J, rounds
+
+
+def phase3(ev: PlanEvaluator, macro_idx: Tensor, dur: Tensor, J: Tensor, lengths: list[int],
+           iters: int = ADAM_ITERS, lr: float = ADAM_LR) -> tuple[Tensor, Tensor]:  # fmt: skip
+    """Adam on all durations through the surrogate; keeps each skeleton's best iterate."""
+    mask = _mask(Batch(macro_idx, dur), lengths).to(dur.dtype)
+    p = dur.clone().requires_grad_(True)
+    opt = torch.optim.Adam([p], lr=lr)
+    best_d, best_J = dur.clone(), J.clone()
+    for _ in range(iters):
+        opt.zero_grad(set_to_none=True)
+        cost = ev.evaluate(Batch(macro_idx, p.clamp(min=0.0) * mask)).J
+        with torch.no_grad():
+            better = cost < best_J
+            best_J = torch.where(better, cost, best_J)
+            best_d[better] = (p.clamp(min=0.0) * mask)[better]
+        cost.sum().backward()
+        p.grad.mul_(mask)
+        opt.step()
+    with torch.no_grad():  # score the last step too
+        cost = ev.evaluate(Batch(macro_idx, p.clamp(min=0.0) * mask)).J
+        better = cost < best_J
+        best_J = torch.where(better, cost, best_J)
+        best_d[better] = (p.clamp(min=0.0) * mask)[better]
+    return best_d, best_J
+
+
+def optimize(ev: PlanEvaluator, nominal: Batch, lengths: list[int], phases: int = 3,
+             progress: Progress | None = None) -> OptimizeResult:  # fmt: skip
+    """Run phases 1..``phases`` on every skeleton of ``nominal`` at once."""
+    info: list[PhaseInfo] = []
+
+    def record(name: str, J: Tensor, n_eval: int, t0: float, r0: int) -> None:
+        info.append(PhaseInfo(name, float(J.min()), n_eval, ev.n_rollouts - r0,
+                              time.perf_counter() - t0))  # fmt: skip
+        if progress:
+            progress(name, float(J.min()))
+
+    t0, r0 = time.perf_counter(), ev.n_rollouts
+    dur, J = phase1(ev, nominal)
+    record("uniform_scale", J, 1, t0, r0)
+    if phases >= 2:
+        t0, r0 = time.perf_counter(), ev.n_rollouts
+        dur, J, rounds = phase2(ev, nominal.macro_idx, dur, J, lengths)
+        record("coordinate_descent", J, rounds, t0, r0)
+    if phases >= 3:
+        t0, r0 = time.perf_counter(), ev.n_rollouts
+        dur, J = phase3(ev, nominal.macro_idx, dur, J, lengths)
+        record("adam", J, ADAM_ITERS + 1, t0, r0)
+    return OptimizeResult(dur.detach(), J.detach(), int(J.argmin()), info)
