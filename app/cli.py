@@ -103,6 +103,76 @@ def cmd_serve(args: argparse.Namespace) -> int:
     return 0
 
 
+def _load_mission(args: argparse.Namespace):
+    from pydantic import ValidationError
+
+    from services.domain import Mission
+    from services.scenarios import load_mission
+
+    if args.file:
+        try:
+            with open(args.file) as fh:
+                doc = json.load(fh)
+        except (OSError, json.JSONDecodeError) as exc:
+            raise SystemExit(f"wmplan: cannot read mission file {args.file}: {exc}") from exc
+        doc.setdefault("platform", args.platform)
+        try:
+            return Mission.model_validate(doc)
+        except ValidationError as exc:
+            errs = "; ".join(
+                f"{'.'.join(map(str, e['loc'])) or 'mission'}: {e['msg']}" for e in exc.errors()
+            )
+            raise SystemExit(f"wmplan: invalid mission {args.file}: {errs}") from exc
+    try:
+        return load_mission(args.platform, args.mission)
+    except KeyError as exc:
+        raise SystemExit(f"wmplan: {exc.args[0]}") from exc
+
+
+def cmd_plan(args: argparse.Namespace) -> int:
+    from models.checkpoint_io import CheckpointError, load
+    from services.planning.evaluate import execute
+    from services.planning.planner import plan_mission
+
+    mission = _load_mission(args)
+    try:
+        model = load(mission.platform)
+    except CheckpointError as exc:
+        print(f"wmplan: {exc}", file=sys.stderr)
+        return 2
+
+    def progress(phase: str, best: float) -> None:
+        print(f"[wmplan plan] {phase}: best J {best:.3f}", file=sys.stderr, flush=True)
+
+    res = plan_mission(mission, args.planner, model, compiled=args.compile, progress=progress)
+    out = {"mission": mission.name, "platform": mission.platform, **res.as_dict()}
+    if args.sim:
+        trial = execute(mission, res.skeleton, seed=args.seed, model=model,
+                        mpc=args.planner == "grad_mpc", compiled=args.compile)  # fmt: skip
+        out["executed"] = {"sim": args.sim, "seed": args.seed, **trial.as_dict()}
+    if args.json:
+        print(json.dumps(out, indent=2))
+        return 0
+    print(f"{mission.platform} {mission.name} -- planner {args.planner} "
+          f"({res.plan_time_s:.1f} s, durations from {res.durations_source}, "
+          f"LLM {res.llm['status']})")  # fmt: skip
+    for i, st in enumerate(res.skeleton.steps):
+        print(f"  {i + 1:2d}. {st.macro:<14} {st.duration:7.2f} s")
+    p = out["predicted"]
+    print(
+        f"  predicted: J {p['J']:.3f}, goal distance {p['d_goal_m']:.3f} m, "
+        f"path {p['path_m']:.1f} m, collision field {p['collision']:.4f}"
+    )
+    if "executed" in out:
+        e = out["executed"]
+        print(
+            f"  executed ({e['sim']}, seed {e['seed']}): goal distance {e['d_goal_m']:.3f} m, "
+            f"reached {e['reached']}, collisions {e['collisions']}, path {e['path_m']:.1f} m, "
+            f"energy {e['energy_j']:.0f} J"
+        )
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="wmplan",
@@ -134,6 +204,20 @@ def build_parser() -> argparse.ArgumentParser:
     p_tr.add_argument("--no-validate", action="store_true", help="skip the RMSE table")
     p_tr.add_argument("--json", action="store_true", help="print the model card")
     p_tr.set_defaults(func=cmd_train)
+
+    from services.planning.planner import PLANNERS
+
+    p_plan = sub.add_parser("plan", help="plan one mission locally and print the steps")
+    p_plan.add_argument("--platform", choices=PLATFORMS, required=True)
+    src = p_plan.add_mutually_exclusive_group(required=True)
+    src.add_argument("--mission", help="a benchmark mission name")
+    src.add_argument("--file", help="a mission JSON file")
+    p_plan.add_argument("--planner", choices=PLANNERS, default="gradient")
+    p_plan.add_argument("--sim", choices=("analytical",), help="also execute it in a simulator")
+    p_plan.add_argument("--seed", type=int, default=0, help="trial seed for --sim")
+    p_plan.add_argument("--compile", action="store_true", help="torch.compile the rollout step")
+    p_plan.add_argument("--json", action="store_true")
+    p_plan.set_defaults(func=cmd_plan)
 
     p_srv = sub.add_parser("serve", help="run the HTTP service (placeholder until the API lands)")
     p_srv.add_argument("--host", default="127.0.0.1")

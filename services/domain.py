@@ -53,7 +53,9 @@ class Box(BaseModel):
         return self
 
     def contains(self, p: list[float] | tuple[float, ...], margin: float = 0.0) -> bool:
-        return all(abs(p[k] - self.center[k]) <= self.half[k] + margin for k in range(len(self.half)))
+        return all(
+            abs(p[k] - self.center[k]) <= self.half[k] + margin for k in range(len(self.half))
+        )
 
 
 class Cylinder(BaseModel):
@@ -129,7 +131,9 @@ class Mission(BaseModel):
             raise ValueError(f"goal must have {dim} values for {self.platform}")
         for nm, p in (("start", self.start[:dim]), ("goal", self.goal)):
             if max(abs(p[0]), abs(p[1])) > WORKSPACE_HALF_M:
-                raise ValueError(f"{nm} is outside the workspace (|x|, |y| <= {WORKSPACE_HALF_M} m)")
+                raise ValueError(
+                    f"{nm} is outside the workspace (|x|, |y| <= {WORKSPACE_HALF_M} m)"
+                )
             if dim == 3 and not 0.0 <= p[2] <= MAX_DEPTH_M:
                 raise ValueError(f"{nm} depth must be in [0, {MAX_DEPTH_M}] m (NED, +z down)")
         for i, b in enumerate(self.boxes + self.boxes_true):

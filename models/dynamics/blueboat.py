@@ -21,10 +21,10 @@ starboard, i.e. +r in NED). Coefficients from ``markusbuchholz/blueboat_dynamics
    branches, which is continuous (they meet at |u| = 1.263 m/s).
 6. The U-proportional sway-yaw terms (Y_r = -154.21 U, N_v = -1.542 U) make nu^T D nu
    indefinite at small sway speed (v = -5 mm/s, r = 0.2 rad/s, u = 1 m/s gives -0.107 W), i.e.
-   damping that pumps energy in. We keep their antisymmetric part (which does no work, and which
-   makes straight-line motion directionally stable) and clip their symmetric part to
-   0.95 sqrt(D_vv D_rr), so D is dissipative for every state. A side effect of the published
-   coefficients we keep: a pivot turn sideslips (about 0.23 m/s at 0.37 rad/s).
+   damping that pumps energy in. We keep N_v as published and shrink Y_r just enough that the
+   symmetric part of the sway-yaw block stays below 0.95 sqrt(D_vv D_rr), so D is dissipative
+   for every state. (Splitting the excess into an antisymmetric part instead would invent a
+   76 U N m s/m yaw moment from sway: a 0.1 m/s cross-current would then turn the boat.)
 7. The cross-flow sway drag uses "40 * 1000" where its own formula needs rho * L * T
    (-19890 |v| instead of -90 |v|): 200x too stiff, which makes sway unstable for RK4 at the
    planner's 0.1 s step. See ``Y_v_per_absv``.
@@ -169,10 +169,10 @@ class Blueboat(Vehicle):
         d33 = -p.N_r_per_U * U - p.N_rv * av - p.N_rr * ar
         d23 = -p.Y_r_per_U * U - p.Y_rv * av - p.Y_rr * ar
         d32 = -p.N_v_per_U * U - p.N_vv * av - p.N_vr * ar
-        sym, skew = 0.5 * (d23 + d32), 0.5 * (d23 - d32)
-        bound = 0.95 * torch.sqrt(d22 * d33 + 1e-18)
-        sym = torch.maximum(torch.minimum(sym, bound), -bound)
-        d23, d32 = sym + skew, sym - skew
+        # Passivity projection (bug fix 6): shrink the large Y_r entry just enough that the
+        # symmetric part |d23 + d32| / 2 <= b; the small published N_v entry d32 stays as is.
+        b = 0.95 * torch.sqrt(d22 * d33 + 1e-18)
+        d23 = torch.maximum(torch.minimum(d23, 2 * b - d32), -2 * b - d32)
         s = self.damping_scale
         return s * torch.stack((d11 * u, d22 * v + d23 * r, d32 * v + d33 * r), -1)
 

@@ -59,7 +59,9 @@ class PlanEvaluator:
         self.hold = self.commands[ms.index("stabilize")]
         self.goal = torch.tensor(mission.goal, dtype=self.dtype)
         D = mission.dim
-        self.centers = torch.tensor([b.center for b in mission.boxes], dtype=self.dtype).reshape(-1, D)
+        self.centers = torch.tensor([b.center for b in mission.boxes], dtype=self.dtype).reshape(
+            -1, D
+        )
         self.halves = torch.tensor([b.half for b in mission.boxes], dtype=self.dtype).reshape(-1, D)
         self.forcing = mission.environment.dynamics().forcing(self.dtype)
         self.n_rollouts = 0  # candidates evaluated (for perf reporting)

@@ -6,7 +6,8 @@ route at a time (other topologies: the other side of a tower). Each route become
 nominal durations from each macro's response from rest (distance over nominal speed, with
 the start-up transient of thruster lag and inertia included; ``macros.nominal_duration``):
 
-- ASV: turn-forward per leg (no sway: the Blueboat cannot strafe).
+- ASV: turn-forward per leg (no sway: the Blueboat cannot strafe), with a mid-leg heading
+  correction pair of zero nominal length.
 - AUV: (a) change depth first, then turn-forward legs; (b) hold heading and translate with
   forward/backward plus sway per leg, depth change first.
 """
@@ -120,7 +121,10 @@ def _step(platform: str, macro: str, amount: float) -> Step:
     return Step(macro=macro, duration=nominal_duration(platform, macro, amount))
 
 
-def _turn_forward(platform: str, route, psi0: float) -> list[Step]:
+def _turn_forward(platform: str, route, psi0: float, corrections: bool = False) -> list[Step]:
+    """Turn-forward per leg. With ``corrections`` each leg is split in half around a zero-length
+    turn_left / turn_right pair the optimizer may lengthen: the Blueboat's Munk moment turns it
+    in a beam wind (blueboat.py), and only a mid-leg heading correction can take that out."""
     steps: list[Step] = []
     psi = psi0
     for p, q in pairwise(route):
@@ -128,7 +132,15 @@ def _turn_forward(platform: str, route, psi0: float) -> list[Step]:
         dpsi = _wrap(heading - psi)
         if abs(dpsi) > MIN_TURN_RAD:
             steps.append(_step(platform, "turn_right" if dpsi > 0 else "turn_left", abs(dpsi)))
-        steps.append(_step(platform, "move_forward", math.dist(p, q)))
+        dist = math.dist(p, q)
+        if corrections and dist > 4.0:
+            half = nominal_duration(platform, "move_forward", dist) / 2
+            steps += [Step(macro="move_forward", duration=half),
+                      Step(macro="turn_left", duration=0.0),
+                      Step(macro="turn_right", duration=0.0),
+                      Step(macro="move_forward", duration=half)]  # fmt: skip
+        else:
+            steps.append(_step(platform, "move_forward", dist))
         psi = heading
     return steps
 
@@ -171,7 +183,8 @@ def geometric_candidates(m: Mission) -> list[Skeleton]:
     out: list[Skeleton] = []
     if m.platform == "asv":
         for rt in rts:
-            out.append(Skeleton(steps=_turn_forward("asv", rt, m.start[2]), source="geometric"))
+            steps = _turn_forward("asv", rt, m.start[2], corrections=True)
+            out.append(Skeleton(steps=steps, source="geometric"))
         return out
     psi0 = m.start[5]
     depth = _depth_step(m)

@@ -24,7 +24,7 @@ def optimize_one(ev: PlanEvaluator, idx: list[int], nominal: list[float],
     for s in SCALES:
         d = [s * x for x in nominal]
         J = _J(ev, idx, d)
-        if J < best_J:
+        if best_J > J:
             best_d, best_J = d, J
     assert best_d is not None
     if phases >= 2:  # Phase 2: best single +-delta change per round, shrinking delta when stuck
@@ -38,7 +38,7 @@ def optimize_one(ev: PlanEvaluator, idx: list[int], nominal: list[float],
                     d = list(best_d)
                     d[k] = max(0.0, d[k] + sign * DELTAS[level])
                     J = _J(ev, idx, d)
-                    if J < round_J:
+                    if round_J > J:
                         round_d, round_J = d, J
             if round_d is None:
                 level += 1
@@ -60,8 +60,9 @@ def optimize_one(ev: PlanEvaluator, idx: list[int], nominal: list[float],
     return best_d, best_J
 
 
-def optimize_reference(ev: PlanEvaluator, skeletons: list[list[int]],
-                       nominals: list[list[float]], phases: int = 3) -> tuple[int, list, float]:
+def optimize_reference(
+    ev: PlanEvaluator, skeletons: list[list[int]], nominals: list[list[float]], phases: int = 3
+) -> tuple[int, list, float]:
     """Algorithm 1: every skeleton in turn; returns (best index, its durations, its J)."""
     results = [optimize_one(ev, s, n, phases) for s, n in zip(skeletons, nominals, strict=True)]
     best = min(range(len(results)), key=lambda i: results[i][1])

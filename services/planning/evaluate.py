@@ -1,0 +1,112 @@
+"""Execute a plan in the fine truth simulator and score it like the paper.
+
+A trial perturbs the start pose, the current and the sensor noise (all from one seed). Steps are
+executed at 0.01 s; with ``mpc`` the measured state (GPS for the ASV, DVL navigation for the AUV)
+after each step goes to :func:`services.planning.replan.replan`. Metrics: final goal distance
+(``SETTLE_S`` after the last step), goal reached (< 1.0 m), collisions (1 Hz samples of the
+executed path within the vehicle radius of a true obstacle), path length, energy, planning time.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, dataclass, field
+
+import torch
+
+from models.dynamics.environment import Environment as DynEnv
+from models.dynamics.integrate import TRUTH_DT, rk4_step
+from models.dynamics.macros import macro_set, make_vehicle
+from models.dynamics.sensors import sensor_for
+from models.surrogate import HybridSurrogate
+from services.domain import VEHICLE_RADIUS_M, Mission, Skeleton
+from services.planning.engine import SETTLE_S
+from services.planning.replan import replan
+
+GOAL_RADIUS_M = 1.0
+F64 = torch.float64
+
+
+@dataclass
+class TrialResult:
+    d_goal_m: float
+    reached: bool
+    collisions: int
+    path_m: float
+    energy_j: float
+    replans: list[dict] = field(default_factory=list)
+    executed: list[list[float]] = field(default_factory=list)  # 1 Hz positions
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def trial_conditions(mission: Mission, seed: int) -> tuple[torch.Tensor, DynEnv, torch.Generator]:
+    """Perturbed start pose, perturbed environment and the sensor generator of trial ``seed``."""
+    g = torch.Generator().manual_seed(seed)
+    pose = torch.tensor(mission.start, dtype=F64)
+    pos_n = 3 if mission.platform == "auv" else 2
+    pose[:pos_n] += torch.randn(pos_n, generator=g, dtype=F64) * 0.1
+    yaw = 5 if mission.platform == "auv" else 2
+    pose[yaw] += torch.randn((), generator=g, dtype=F64).item() * 0.02
+    env = mission.environment
+    cn, ce, cd = env.current_ned
+    scale = 1.0 + 0.2 * (torch.rand((), generator=g).item() * 2 - 1)
+    rot = math.radians(10.0) * (torch.rand((), generator=g).item() * 2 - 1)
+    c, s = math.cos(rot), math.sin(rot)
+    cur = (scale * (c * cn - s * ce), scale * (s * cn + c * ce), cd)
+    return pose, DynEnv(cur, env.wind_speed, env.wind_from_deg, env.wave_hs, env.wave_tp), g
+
+
+def collided(mission: Mission, p: list[float]) -> bool:
+    r = VEHICLE_RADIUS_M[mission.platform]
+    if any(c.distance(p) < r for c in mission.cylinders_true):
+        return True
+    return any(b.contains(p, margin=r) for b in mission.boxes_true)
+
+
+def execute(mission: Mission, skeleton: Skeleton, seed: int, model: HybridSurrogate | None = None,
+            mpc: bool = False, use_guard: bool = True, compiled: bool = False) -> TrialResult:  # fmt: skip
+    """Run ``skeleton`` in the truth simulator; with ``mpc`` replan after every step."""
+    veh = make_vehicle(mission.platform).double()
+    ms = macro_set(mission.platform)
+    cmds = ms.commands(F64)
+    pose, env, g = trial_conditions(mission, seed)
+    forcing = env.forcing(F64)
+    x = veh.rest_state(pose[None])[0]
+    soc0 = float(x[veh.soc_idx])
+    sensor = sensor_for(mission.platform)
+    macros, durs = skeleton.macros, list(skeleton.durations)
+    positions = [veh.position(x).tolist()]
+    t_since_sample, replans = 0.0, []
+    samples = [veh.position(x).tolist()]
+
+    def run(cmd: torch.Tensor, seconds: float) -> None:
+        nonlocal x, t_since_sample
+        for _ in range(round(seconds / TRUTH_DT)):
+            x = rk4_step(veh, x, cmd, forcing, TRUTH_DT)
+            t_since_sample += TRUTH_DT
+            positions.append(veh.position(x).tolist())
+            if t_since_sample >= 1.0 - 1e-9:
+                t_since_sample = 0.0
+                samples.append(positions[-1])
+
+    for k in range(len(macros)):
+        run(cmds[ms.index(macros[k])], durs[k])
+        if mpc and model is not None and k + 1 < len(macros):
+            measured = sensor.measure(x, generator=g).to(torch.float32)
+            t0 = time.perf_counter()
+            dec = replan(model, mission, macros[k + 1 :], durs[k + 1 :], measured,
+                         use_guard=use_guard, compiled=compiled)  # fmt: skip
+            rec = dec.as_dict()
+            rec["step"], rec["latency_s"] = k, time.perf_counter() - t0
+            replans.append(rec)
+            durs[k + 1 :] = dec.durations
+    run(cmds[ms.index("stabilize")], SETTLE_S)
+    final = veh.position(x).tolist()
+    d_goal = math.dist(final, mission.goal)
+    path = sum(math.dist(a, b) for a, b in zip(positions[:-1], positions[1:], strict=True))
+    energy = (soc0 - float(x[veh.soc_idx])) * veh.params.battery.capacity_j
+    coll = sum(collided(mission, p) for p in samples)
+    return TrialResult(d_goal, d_goal < GOAL_RADIUS_M, coll, path, energy, replans, samples)

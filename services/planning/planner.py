@@ -1,0 +1,122 @@
+"""Plan one mission: skeletons (LLM once + geometric candidates), then durations.
+
+Planners: ``gradient`` (phases 1-3), ``grad_mpc`` (the same plan, replanned during execution),
+``uniform`` (phase 1 only) and ``no_wm`` (a skeleton's own durations, unchecked: the LLM's if it
+answered, otherwise the first geometric candidate with naive kinematic durations).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import torch
+from torch import Tensor
+
+from models.dynamics.macros import macro_set
+from models.surrogate import HybridSurrogate
+from services.domain import Mission, Skeleton, Step
+from services.planning.engine import Batch, PlanEvaluator, pad
+from services.planning.geometric import geometric_candidates
+from services.planning.optimizer import Progress, optimize
+
+PLANNERS = ("grad_mpc", "gradient", "uniform", "no_wm")
+
+
+class InvalidPlanner(ValueError):
+    pass
+
+
+@dataclass
+class LLMOutcome:
+    """What the skeleton LLM did for this mission (recorded in every result)."""
+
+    status: str = "not_configured"  # ok | unavailable | rejected | not_configured
+    skeleton: Skeleton | None = None
+    detail: dict = field(default_factory=dict)
+
+
+@dataclass
+class PlanResult:
+    planner: str
+    skeleton: Skeleton
+    J: float
+    d_goal_m: float
+    path_m: float
+    collision: float
+    predicted_path: list[list[float]]
+    candidates: list[dict]
+    phases: list[dict]
+    llm: dict
+    durations_source: str
+    plan_time_s: float
+
+    def as_dict(self) -> dict:
+        return {
+            "planner": self.planner,
+            "steps": [s.model_dump() for s in self.skeleton.steps],
+            "skeleton_source": self.skeleton.source,
+            "durations_source": self.durations_source,
+            "predicted": {"J": self.J, "d_goal_m": self.d_goal_m, "path_m": self.path_m,
+                          "collision": self.collision},
+            "candidates": self.candidates,
+            "phases": self.phases,
+            "llm": self.llm,
+            "plan_time_s": self.plan_time_s,
+        }  # fmt: skip
+
+
+def start_state(model: HybridSurrogate, mission: Mission) -> Tensor:
+    """State at rest at the mission's start pose, ``(S,)``."""
+    return model.vehicle.rest_state(torch.tensor([mission.start], dtype=torch.float32))[0]
+
+
+def plan_mission(mission: Mission, planner: str, model: HybridSurrogate,
+                 llm: LLMOutcome | None = None, x0: Tensor | None = None,
+                 compiled: bool = False, progress: Progress | None = None) -> PlanResult:  # fmt: skip
+    """Plan ``mission`` with ``planner``; the LLM outcome (already obtained, once) is reused."""
+    if planner not in PLANNERS:
+        raise InvalidPlanner(f"unknown planner {planner!r}; known: {', '.join(PLANNERS)}")
+    t0 = time.perf_counter()
+    llm = llm or LLMOutcome()
+    ms = macro_set(mission.platform)
+    skeletons: list[Skeleton] = []
+    if llm.skeleton is not None:
+        skeletons.append(llm.skeleton)
+    skeletons += geometric_candidates(mission)
+    x0 = start_state(model, mission) if x0 is None else x0
+    ev = PlanEvaluator(model, mission, x0, compiled=compiled)
+    idx = [[ms.index(s.macro) for s in sk.steps] for sk in skeletons]
+    lengths = [len(i) for i in idx]
+    nominal = pad(idx, [sk.durations for sk in skeletons], ev.dtype)
+    if planner == "no_wm":
+        with torch.no_grad():
+            terms = ev.evaluate(Batch(nominal.macro_idx[:1], nominal.durations[:1]))
+        best, J, durations = 0, terms.J, nominal.durations[0]
+        phases: list[dict] = []
+        all_J = [float(terms.J[0])] + [float("nan")] * (len(skeletons) - 1)
+        src = "llm" if llm.skeleton is not None else "naive_kinematics"
+    else:
+        res = optimize(ev, nominal, lengths, phases=1 if planner == "uniform" else 3,
+                       progress=progress)  # fmt: skip
+        best, durations = res.best, res.durations[res.best]
+        phases = [vars(p) for p in res.phases]
+        all_J = res.J.tolist()
+        src = "world_model"
+    chosen = skeletons[best]
+    steps = [
+        Step(macro=s.macro, duration=round(float(d), 3))
+        for s, d in zip(chosen.steps, durations[: lengths[best]].tolist(), strict=True)
+    ]
+    final = Skeleton(steps=steps, source=chosen.source)
+    with torch.no_grad():
+        b = Batch(nominal.macro_idx[best : best + 1], durations[None])
+        terms = ev.evaluate(b)
+        traj, _ = ev.rollout(b)
+    path = model.vehicle.position(traj[0])[::10].tolist()  # 1 Hz predicted path
+    cands = [{"source": sk.source, "macros": sk.macros, "J": j}
+             for sk, j in zip(skeletons, all_J, strict=True)]  # fmt: skip
+    llm_info = {"status": llm.status, **llm.detail}
+    return PlanResult(planner, final, float(terms.J[0]), float(terms.d_goal[0]),
+                      float(terms.path[0]), float(terms.coll[0]), path, cands, phases, llm_info,
+                      src, time.perf_counter() - t0)  # fmt: skip

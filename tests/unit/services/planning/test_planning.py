@@ -1,0 +1,80 @@
+"""Cost field, engine, optimizer (batched vs reference), guard, geometric candidates."""
+
+import pytest
+import torch
+
+from models.dynamics import make_vehicle
+from models.surrogate import HybridSurrogate, SurrogateConfig
+from services.domain import Mission
+from services.planning.cost import collision_field
+from services.planning.engine import Batch, PlanEvaluator, pad
+from services.planning.geometric import geometric_candidates
+from services.planning.optimizer import optimize
+from services.planning.reference import optimize_reference
+from services.planning.replan import guard, guard_threshold
+from services.scenarios import all_missions
+
+
+def _physics_model(platform: str) -> HybridSurrogate:
+    return HybridSurrogate(make_vehicle(platform), SurrogateConfig(platform)).eval()
+
+
+def test_collision_field_inside_face_outside() -> None:
+    c = torch.tensor([[0.0, 0.0]])
+    h = torch.tensor([[1.0, 2.0]])
+    p = torch.tensor([[0.0, 0.0], [1.0, 0.0], [3.0, 0.0], [0.0, 2.0]])
+    phi = collision_field(p, c, h)
+    assert phi[0] > 0.99 and abs(phi[1] - 0.5) < 0.01 and phi[2] < 1e-8 and abs(phi[3] - 0.5) < 0.01
+
+
+@pytest.mark.parametrize(("warm", "new", "hs", "ok"), [
+    (10.0, 5.0, 0.5, True), (10.0, 4.99, 0.5, False),
+    (10.0, 7.0, 1.2, True), (10.0, 6.99, 1.2, False), (10.0, 6.0, 1.0, True),
+])  # fmt: skip
+def test_guard_thresholds(warm: float, new: float, hs: float, ok: bool) -> None:
+    accepted, reason, thr = guard(warm, new, hs)
+    assert accepted is ok
+    assert thr == (0.7 if hs > 1.0 else 0.5) == guard_threshold(hs)
+    assert ("collapsed" in reason) is (not ok)
+
+
+def test_asv_candidates_never_sway() -> None:
+    for m in all_missions("asv"):
+        for sk in geometric_candidates(m):
+            assert not any("sway" in s for s in sk.macros), m.name
+            sk.validate_for("asv")
+
+
+def test_engine_commands_integrate_to_the_durations() -> None:
+    m = Mission.model_validate({"platform": "asv", "start": [0, 0, 0], "goal": [6, 0]})
+    model = _physics_model("asv")
+    ev = PlanEvaluator(model, m, model.vehicle.rest_state(torch.zeros(1, 3))[0])
+    for d in (1.23, 0.05, 2.0):
+        a = ev.actions(Batch(torch.tensor([[1]]), torch.tensor([[d]])), 40)[0]  # (T, A)
+        e = ev.commands[1] - ev.hold
+        on_time = ((a - ev.hold) @ e / (e @ e)).sum() * ev.dt
+        assert torch.isclose(on_time, torch.tensor(d), atol=1e-5)
+
+
+def test_cost_gradient_reaches_the_durations() -> None:
+    m = Mission.model_validate({"platform": "asv", "start": [0, 0, 0], "goal": [6, 0]})
+    model = _physics_model("asv")
+    ev = PlanEvaluator(model, m, model.vehicle.rest_state(torch.zeros(1, 3))[0], settle_s=1.0)
+    d = torch.tensor([[3.0]], requires_grad=True)
+    ev.evaluate(Batch(torch.tensor([[1]]), d)).J.sum().backward()
+    assert d.grad is not None and d.grad.item() < 0  # driving longer gets closer to the goal
+
+
+def test_batched_optimizer_matches_the_reference() -> None:
+    m = Mission.model_validate({"platform": "asv", "start": [0, 0, 0], "goal": [5, 1.5]})
+    model = _physics_model("asv")
+    x0 = model.vehicle.rest_state(torch.zeros(1, 3))[0]
+    skels = [[3, 1], [1, 4, 1]]  # [turn_left, fwd], [fwd, turn_right, fwd]
+    nominal = [[0.6, 4.0], [3.0, 0.5, 3.0]]
+    ev = PlanEvaluator(model, m, x0, settle_s=1.0)
+    res = optimize(ev, pad(skels, nominal, torch.float32), [2, 3], phases=2)
+    ev_ref = PlanEvaluator(model, m, x0, settle_s=1.0)
+    best, _, J_ref = optimize_reference(ev_ref, skels, nominal, phases=2)
+    assert abs(res.best_J - J_ref) <= 1e-3 * max(1.0, J_ref)
+    assert res.best == best
+    assert ev_ref.n_rollouts > ev.n_rollouts / 10  # same work, one candidate at a time
