@@ -144,7 +144,20 @@ def cmd_plan(args: argparse.Namespace) -> int:
     def progress(phase: str, best: float) -> None:
         print(f"[wmplan plan] {phase}: best J {best:.3f}", file=sys.stderr, flush=True)
 
-    res = plan_mission(mission, args.planner, model, compiled=args.compile, progress=progress)
+    llm = None
+    if not args.no_llm:
+        from app.settings import Settings
+        from services.llm import LLMClient
+        from services.planning.llm_skeleton import llm_skeleton
+
+        st = Settings.from_env()
+        client = LLMClient(st.ollama_host, st.llm_model, st.llm_timeout_s)
+        llm = llm_skeleton(mission, client)  # the one LLM call of this mission
+        if llm.status != "ok":
+            print(f"[wmplan plan] LLM {llm.status}: {llm.detail.get('reason')}; planning on "
+                  "geometric candidates", file=sys.stderr)  # fmt: skip
+    res = plan_mission(mission, args.planner, model, llm=llm, compiled=args.compile,
+                       progress=progress)  # fmt: skip
     out = {"mission": mission.name, "platform": mission.platform, **res.as_dict()}
     if args.sim:
         trial = execute(mission, res.skeleton, seed=args.seed, model=model,
@@ -170,6 +183,37 @@ def cmd_plan(args: argparse.Namespace) -> int:
             f"reached {e['reached']}, collisions {e['collisions']}, path {e['path_m']:.1f} m, "
             f"energy {e['energy_j']:.0f} J"
         )
+    return 0
+
+
+def cmd_perf(args: argparse.Namespace) -> int:
+    from models.checkpoint_io import CheckpointError, load
+    from services.bench.perf import rollout_report
+
+    platforms = PLATFORMS if args.platform == "all" else (args.platform,)
+    reports = []
+    for p in platforms:
+        try:
+            model = load(p)
+        except CheckpointError as exc:
+            print(f"wmplan: {exc}", file=sys.stderr)
+            return 2
+        reports.append(rollout_report(model, compiled=args.compile, threads=args.threads))
+    if args.json:
+        print(json.dumps({"rollout": reports}, indent=2))
+        return 0
+    for r in reports:
+        print(
+            f"{r['platform']}: surrogate rollout, {r['threads']} threads, matmul peak "
+            f"{r['matmul_peak_gflops']:.1f} GFLOP/s"
+        )
+        print("  batch  steps  compiled  ms/step  candidate-steps/s  GFLOP/s  of peak")
+        for row in r["rollout"]:
+            print(
+                f"  {row['batch']:5d}  {row['steps']:5d}  {str(row['compiled']):>8}  "
+                f"{row['ms_per_step']:7.2f}  {row['candidate_steps_per_s']:17.0f}  "
+                f"{row['gflops']:7.2f}  {100 * row['fraction_of_peak']:6.1f}%"
+            )
     return 0
 
 
@@ -216,8 +260,17 @@ def build_parser() -> argparse.ArgumentParser:
     p_plan.add_argument("--sim", choices=("analytical",), help="also execute it in a simulator")
     p_plan.add_argument("--seed", type=int, default=0, help="trial seed for --sim")
     p_plan.add_argument("--compile", action="store_true", help="torch.compile the rollout step")
+    p_plan.add_argument("--no-llm", action="store_true",
+                        help="do not ask the LLM (geometric candidates only)")  # fmt: skip
     p_plan.add_argument("--json", action="store_true")
     p_plan.set_defaults(func=cmd_plan)
+
+    p_perf = sub.add_parser("perf", help="performance benchmark (surrogate rollout throughput)")
+    p_perf.add_argument("--platform", choices=(*PLATFORMS, "all"), default="all")
+    p_perf.add_argument("--compile", action="store_true", help="torch.compile the step")
+    p_perf.add_argument("--threads", type=int, default=0)
+    p_perf.add_argument("--json", action="store_true")
+    p_perf.set_defaults(func=cmd_perf)
 
     p_srv = sub.add_parser("serve", help="run the HTTP service (placeholder until the API lands)")
     p_srv.add_argument("--host", default="127.0.0.1")

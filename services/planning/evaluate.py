@@ -66,8 +66,15 @@ def collided(mission: Mission, p: list[float]) -> bool:
     return any(b.contains(p, margin=r) for b in mission.boxes_true)
 
 
-def execute(mission: Mission, skeleton: Skeleton, seed: int, model: HybridSurrogate | None = None,
-            mpc: bool = False, use_guard: bool = True, compiled: bool = False) -> TrialResult:  # fmt: skip
+def execute(
+    mission: Mission,
+    skeleton: Skeleton,
+    seed: int,
+    model: HybridSurrogate | None = None,
+    mpc: bool = False,
+    use_guard: bool = True,
+    compiled: bool = False,
+) -> TrialResult:
     """Run ``skeleton`` in the truth simulator; with ``mpc`` replan after every step."""
     veh = make_vehicle(mission.platform).double()
     ms = macro_set(mission.platform)

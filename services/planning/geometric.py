@@ -33,9 +33,10 @@ def _boxes_2d(m: Mission) -> list[tuple[float, float, float, float]]:
         zs = (m.start[2], m.goal[2])
         z_lo, z_hi = min(zs) - 1.0, max(zs) + 1.0
     for b in m.boxes:
-        if m.platform == "auv":
-            if b.center[2] + b.half[2] < z_lo or b.center[2] - b.half[2] > z_hi:
-                continue  # entirely above or below the depths we travel at
+        if m.platform == "auv" and (
+            b.center[2] + b.half[2] < z_lo or b.center[2] - b.half[2] > z_hi
+        ):
+            continue  # entirely above or below the depths we travel at
         cx, cy = b.center[0], b.center[1]
         out.append((cx - b.half[0], cx + b.half[0], cy - b.half[1], cy + b.half[1]))
     return out

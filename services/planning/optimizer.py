@@ -40,7 +40,7 @@ class PhaseInfo:
 
 @dataclass
 class OptimizeResult:
-    """Best durations per skeleton ``(N, K)`` and their cost ``(N,)``, the winner, per-phase info."""
+    """Best durations per skeleton ``(N, K)``, their cost ``(N,)``, the winner, phase info."""
 
     durations: Tensor
     J: Tensor
@@ -81,10 +81,11 @@ def phase2(ev: PlanEvaluator, macro_idx: Tensor, dur: Tensor, J: Tensor, lengths
     level = torch.zeros(N, dtype=torch.long)  # index into DELTAS per skeleton
     deltas = torch.tensor(DELTAS, dtype=dur.dtype)
     rounds = 0
-    for rounds in range(1, max_rounds + 1):
+    while rounds < max_rounds:
         act = (level < len(DELTAS)).nonzero().squeeze(-1)
         if act.numel() == 0:
             break
+        rounds += 1
         step = deltas[level[act]][:, None, None]  # (n, 1, 1)
         cand = (dur[act, None, :] + step * pert[None]).clamp(min=0.0) * mask[act, None, :]
         idx = macro_idx[act].repeat_interleave(2 * K, 0)

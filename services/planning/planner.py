@@ -23,7 +23,7 @@ from services.planning.optimizer import Progress, optimize
 PLANNERS = ("grad_mpc", "gradient", "uniform", "no_wm")
 
 
-class InvalidPlanner(ValueError):
+class UnknownPlannerError(ValueError):
     pass
 
 
@@ -71,12 +71,18 @@ def start_state(model: HybridSurrogate, mission: Mission) -> Tensor:
     return model.vehicle.rest_state(torch.tensor([mission.start], dtype=torch.float32))[0]
 
 
-def plan_mission(mission: Mission, planner: str, model: HybridSurrogate,
-                 llm: LLMOutcome | None = None, x0: Tensor | None = None,
-                 compiled: bool = False, progress: Progress | None = None) -> PlanResult:  # fmt: skip
+def plan_mission(
+    mission: Mission,
+    planner: str,
+    model: HybridSurrogate,
+    llm: LLMOutcome | None = None,
+    x0: Tensor | None = None,
+    compiled: bool = False,
+    progress: Progress | None = None,
+) -> PlanResult:
     """Plan ``mission`` with ``planner``; the LLM outcome (already obtained, once) is reused."""
     if planner not in PLANNERS:
-        raise InvalidPlanner(f"unknown planner {planner!r}; known: {', '.join(PLANNERS)}")
+        raise UnknownPlannerError(f"unknown planner {planner!r}; known: {', '.join(PLANNERS)}")
     t0 = time.perf_counter()
     llm = llm or LLMOutcome()
     ms = macro_set(mission.platform)
@@ -92,7 +98,7 @@ def plan_mission(mission: Mission, planner: str, model: HybridSurrogate,
     if planner == "no_wm":
         with torch.no_grad():
             terms = ev.evaluate(Batch(nominal.macro_idx[:1], nominal.durations[:1]))
-        best, J, durations = 0, terms.J, nominal.durations[0]
+        best, durations = 0, nominal.durations[0]
         phases: list[dict] = []
         all_J = [float(terms.J[0])] + [float("nan")] * (len(skeletons) - 1)
         src = "llm" if llm.skeleton is not None else "naive_kinematics"

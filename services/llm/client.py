@@ -1,0 +1,76 @@
+"""Ollama chat with JSON-schema structured output, a timeout and typed errors.
+
+Uses the official ``ollama`` client (``POST /api/chat``, ``stream=False``). Every failure to get
+an answer -- connection refused, timeout, HTTP error such as 404 model-not-found -- becomes
+:class:`LLMUnavailable` with a reason, so callers can fall back *and say so*.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import time
+from dataclasses import dataclass
+
+import httpx
+import ollama
+
+DEFAULT_MODEL = "gemma4:26b"
+DEFAULT_HOST = "http://127.0.0.1:11434"
+TEMPERATURE = 0.3  # the paper's setting
+
+
+class LLMUnavailable(RuntimeError):  # noqa: N818 (the service-level name in DESIGN.md)
+    """The LLM could not be asked (the reason is in the message)."""
+
+
+@dataclass(frozen=True)
+class LLMReply:
+    content: str
+    model: str
+    latency_s: float
+    prompt_hash: str  # sha256 of the exact messages + schema sent
+
+
+def prompt_hash(messages: list[dict], schema: dict | None) -> str:
+    blob = json.dumps({"messages": messages, "format": schema}, sort_keys=True).encode()
+    return hashlib.sha256(blob).hexdigest()
+
+
+class LLMClient:
+    """Args: host (``http://host:port``), model name, timeout in seconds, temperature."""
+
+    def __init__(self, host: str = DEFAULT_HOST, model: str = DEFAULT_MODEL,
+                 timeout_s: float = 120.0, temperature: float = TEMPERATURE) -> None:  # fmt: skip
+        self.host = host
+        self.model = model
+        self.timeout_s = timeout_s
+        self.temperature = temperature
+        self._client = ollama.Client(host=host, timeout=timeout_s)
+        self.calls = 0  # requests sent (tests assert "exactly one per mission")
+
+    def chat_json(self, system: str, user: str, schema: dict) -> LLMReply:
+        """One chat request; returns the raw assistant content (a JSON string, unparsed)."""
+        messages = [{"role": "system", "content": system}, {"role": "user", "content": user}]
+        t0 = time.perf_counter()
+        self.calls += 1
+        try:
+            opts = {"temperature": self.temperature}
+            resp = self._client.chat(
+                model=self.model, messages=messages, format=schema, options=opts, stream=False
+            )
+        except ollama.ResponseError as exc:
+            hint = (
+                " (pull it with `ollama pull " + self.model + "`)" if exc.status_code == 404 else ""
+            )
+            raise LLMUnavailable(f"ollama at {self.host} answered HTTP {exc.status_code}: "
+                                 f"{exc.error}{hint}") from exc  # fmt: skip
+        except httpx.TimeoutException as exc:
+            raise LLMUnavailable(
+                f"ollama at {self.host} timed out after {self.timeout_s} s"
+            ) from exc
+        except (ConnectionError, httpx.TransportError) as exc:
+            raise LLMUnavailable(f"ollama at {self.host} is unreachable: {exc}") from exc
+        content = resp.message.content or ""
+        return LLMReply(content, self.model, time.perf_counter() - t0,
+                        prompt_hash(messages, schema))  # fmt: skip

@@ -1,0 +1,113 @@
+"""The LLM planning interface: one call per mission for an ordered macro skeleton.
+
+The prompt gives the platform's macro vocabulary (with what each applies), the obstacle boxes,
+the environment and an optional terrain summary; for the ASV it states the no-strafe rule. The
+answer must match :data:`schema` (``{"steps": [{"macro", "duration"}]}``) and is validated:
+non-JSON, unknown macros, sway on the ASV, negative or absurd durations are rejected with a
+reason. Either way the outcome is recorded (model, prompt hash, raw answer, latency).
+"""
+
+from __future__ import annotations
+
+import json
+
+from models.dynamics.macros import macro_set
+from services.domain import MAX_STEP_S, MAX_STEPS, Mission, Skeleton, Step
+from services.llm.client import LLMClient, LLMUnavailable
+from services.planning.planner import LLMOutcome
+
+
+class SkeletonRejected(ValueError):  # noqa: N818
+    pass
+
+
+def schema(platform: str) -> dict:
+    macro = {"type": "string", "enum": list(macro_set(platform).names)}
+    return {
+        "type": "object",
+        "properties": {
+            "steps": {
+                "type": "array",
+                "items": {
+                    "type": "object",
+                    "properties": {"macro": macro, "duration": {"type": "number"}},
+                    "required": ["macro", "duration"],
+                },
+            }
+        },
+        "required": ["steps"],
+    }  # fmt: skip
+
+
+def build_prompt(m: Mission, terrain_summary: str = "") -> tuple[str, str]:
+    """System and user messages for mission ``m``."""
+    ms = macro_set(m.platform)
+    vocab = "\n".join(f"- {mc.name}: {mc.description}" for mc in ms.macros)
+    vehicle = (
+        "BlueROV2 Heavy AUV, 6-DOF, eight thrusters; NED frame, depth is +z"
+        if m.platform == "auv"
+        else "Blueboat ASV, 3-DOF, two differential thrusters"
+    )
+    rules = ""
+    if m.platform == "asv":
+        rules = (
+            "\nThe Blueboat cannot move sideways (no sway macro exists: it has no lateral "
+            "thrust). Reach lateral offsets with turn-forward-turn sequences."
+        )
+    system = (f"You plan missions for a {vehicle} working near offshore wind turbines. "
+              "Answer only with JSON: an ordered list of steps, each a macro from the "
+              "vocabulary and a duration in seconds. A world model refines the durations "
+              f"later, so focus on the order of macros.\nMacros:\n{vocab}{rules}")  # fmt: skip
+    boxes = "\n".join(f"- {b.label or 'obstacle'}: center {b.center} m, half extents {b.half} m"
+                      for b in m.boxes) or "- none"  # fmt: skip
+    env = m.environment
+    user = (f"Start pose {m.start} (x, y{', z' if m.dim == 3 else ''}, angles in rad; heading 0 "
+            f"= north = +x, positive = clockwise). Goal position {m.goal} m.\n"
+            f"Obstacles (axis-aligned boxes, already inflated for safety):\n{boxes}\n"
+            f"Environment: current {env.current_ned} m/s (NED, toward), wind {env.wind_speed} m/s"
+            f" from {env.wind_from_deg} deg, significant wave height {env.wave_hs} m.")  # fmt: skip
+    if terrain_summary:
+        user += f"\nTerrain: {terrain_summary}"
+    return system, user
+
+
+def parse_skeleton(text: str, platform: str) -> Skeleton:
+    """Validate an LLM answer; raises :class:`SkeletonRejected` with the reason."""
+    try:
+        doc = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise SkeletonRejected(f"answer is not JSON: {exc.msg} at char {exc.pos}") from exc
+    steps = doc.get("steps") if isinstance(doc, dict) else None
+    if not isinstance(steps, list) or not steps:
+        raise SkeletonRejected("answer has no non-empty 'steps' list")
+    if len(steps) > MAX_STEPS:
+        raise SkeletonRejected(f"{len(steps)} steps, more than the limit {MAX_STEPS}")
+    ms = macro_set(platform)
+    out = []
+    for i, st in enumerate(steps):
+        if not isinstance(st, dict) or "macro" not in st or "duration" not in st:
+            raise SkeletonRejected(f"steps[{i}] needs 'macro' and 'duration'")
+        mac, dur = st["macro"], st["duration"]
+        if platform == "asv" and isinstance(mac, str) and mac.startswith("sway"):
+            raise SkeletonRejected(f"steps[{i}]: {mac!r} is a sway, which the ASV cannot do")
+        if mac not in ms:
+            raise SkeletonRejected(f"steps[{i}]: unknown macro {mac!r}")
+        if not isinstance(dur, int | float) or isinstance(dur, bool) or not 0 < dur <= MAX_STEP_S:
+            raise SkeletonRejected(f"steps[{i}]: duration {dur!r} outside (0, {MAX_STEP_S}] s")
+        out.append(Step(macro=mac, duration=float(dur)))
+    return Skeleton(steps=out, source="llm")
+
+
+def llm_skeleton(m: Mission, client: LLMClient, terrain_summary: str = "") -> LLMOutcome:
+    """Ask the LLM once; never raises for LLM trouble (the outcome says what happened)."""
+    system, user = build_prompt(m, terrain_summary)
+    try:
+        reply = client.chat_json(system, user, schema(m.platform))
+    except LLMUnavailable as exc:
+        return LLMOutcome("unavailable", None, {"model": client.model, "reason": str(exc)})
+    detail = {"model": reply.model, "prompt_hash": reply.prompt_hash, "raw": reply.content,
+              "latency_s": reply.latency_s}  # fmt: skip
+    try:
+        return LLMOutcome("ok", parse_skeleton(reply.content, m.platform), detail)
+    except SkeletonRejected as exc:
+        return LLMOutcome("rejected", None, {**detail, "reason": str(exc)})
