@@ -124,10 +124,19 @@ class HybridSurrogate(nn.Module):
     def project(self, x_next: Tensor, x_prev: Tensor) -> Tensor:
         """Physical invariants: wrap angles, saturate thrusts, SoC in [0, soc_prev]."""
         x_next = self.vehicle.finish_step(x_next, x_prev)
-        thr = x_next[..., self.thrust_idx].clamp(self.thrust_lo, self.thrust_hi)
-        return torch.cat(
-            (x_next[..., : self.thrust_idx.start], thr, x_next[..., self.thrust_idx.stop :]), -1
-        )
+        lo, hi = self._thrust_bounds(x_next)
+        return torch.minimum(torch.maximum(x_next, lo), hi)
+
+    def _thrust_bounds(self, x: Tensor) -> tuple[Tensor, Tensor]:
+        """Per-component bounds ``(S,)``: thrust limits on the thrust slice, +-inf elsewhere."""
+        key = (x.dtype, x.device)
+        if getattr(self, "_bounds_key", None) != key:
+            S = self.vehicle.state_dim
+            lo = torch.full((S,), -torch.inf, dtype=x.dtype, device=x.device)
+            hi = torch.full((S,), torch.inf, dtype=x.dtype, device=x.device)
+            lo[self.thrust_idx], hi[self.thrust_idx] = self.thrust_lo, self.thrust_hi
+            self._bounds, self._bounds_key = (lo, hi), key
+        return self._bounds
 
     # -- model --------------------------------------------------------------------------------
     def step(self, x: Tensor, a: Tensor, forcing: Tensor, use_residual: bool = True) -> Tensor:

@@ -62,13 +62,20 @@ class Vehicle(nn.Module):
         raise NotImplementedError
 
     def finish_step(self, x_next: Tensor, x_prev: Tensor) -> Tensor:
-        """Enforce the invariants after an integration step: wrap angles, SoC in [0, soc_prev]."""
-        parts = list(x_next.unbind(-1))
-        for i in self.angle_idx:
-            parts[i] = wrap_angle(parts[i])
-        soc_prev = x_prev[..., self.soc_idx]
-        parts[self.soc_idx] = torch.minimum(parts[self.soc_idx], soc_prev).clamp(min=0.0)
-        return torch.stack(parts, -1)
+        """Enforce the invariants after an integration step: wrap angles, SoC in [0, soc_prev].
+
+        Few ops on purpose (this runs once per rollout step): one masked wrap, one clamp.
+        """
+        if not hasattr(self, "_angle_mask"):
+            mask = torch.zeros(self.state_dim, dtype=torch.bool)
+            mask[list(self.angle_idx)] = True
+            self._angle_mask = mask
+        mask = self._angle_mask.to(x_next.device)
+        out = torch.where(mask, wrap_angle(x_next), x_next)
+        soc = torch.minimum(out[..., self.soc_idx], x_prev[..., self.soc_idx]).clamp(min=0.0)
+        return torch.cat(
+            (out[..., : self.soc_idx], soc.unsqueeze(-1), out[..., self.soc_idx + 1 :]), -1
+        )
 
     def rest_state(self, pose: Tensor, soc: float = 1.0) -> Tensor:
         """State at rest at ``pose`` (``(..., n_pose)``, the leading pose entries of the state)."""

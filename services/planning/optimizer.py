@@ -70,8 +70,9 @@ def phase1(ev: PlanEvaluator, nominal: Batch) -> tuple[Tensor, Tensor]:
 
 
 def phase2(ev: PlanEvaluator, macro_idx: Tensor, dur: Tensor, J: Tensor, lengths: list[int],
-           max_rounds: int = MAX_CD_ROUNDS) -> tuple[Tensor, Tensor, int]:  # fmt: skip
+           max_rounds: int | None = None) -> tuple[Tensor, Tensor, int]:  # fmt: skip
     """Adaptive coordinate descent; returns durations, J and the number of batched rounds."""
+    max_rounds = MAX_CD_ROUNDS if max_rounds is None else max_rounds
     N, K = dur.shape
     mask = _mask(Batch(macro_idx, dur), lengths)  # (N, K)
     eye = torch.eye(K, dtype=dur.dtype)
@@ -102,8 +103,9 @@ def phase2(ev: PlanEvaluator, macro_idx: Tensor, dur: Tensor, J: Tensor, lengths
 
 
 def phase3(ev: PlanEvaluator, macro_idx: Tensor, dur: Tensor, J: Tensor, lengths: list[int],
-           iters: int = ADAM_ITERS, lr: float = ADAM_LR) -> tuple[Tensor, Tensor]:  # fmt: skip
+           iters: int | None = None, lr: float = ADAM_LR) -> tuple[Tensor, Tensor]:  # fmt: skip
     """Adam on all durations through the surrogate; keeps each skeleton's best iterate."""
+    iters = ADAM_ITERS if iters is None else iters
     mask = _mask(Batch(macro_idx, dur), lengths).to(dur.dtype)
     p = dur.clone().requires_grad_(True)
     opt = torch.optim.Adam([p], lr=lr)
@@ -147,5 +149,5 @@ def optimize(ev: PlanEvaluator, nominal: Batch, lengths: list[int], phases: int 
     if phases >= 3:
         t0, r0 = time.perf_counter(), ev.n_rollouts
         dur, J = phase3(ev, nominal.macro_idx, dur, J, lengths)
-        record("adam", J, ADAM_ITERS + 1, t0, r0)
+        record("adam", J, ADAM_ITERS + 1, t0, r0)  # iterations + the final scoring
     return OptimizeResult(dur.detach(), J.detach(), int(J.argmin()), info)

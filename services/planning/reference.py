@@ -6,8 +6,8 @@ from __future__ import annotations
 
 import torch
 
+from services.planning import optimizer as opt
 from services.planning.engine import Batch, PlanEvaluator
-from services.planning.optimizer import ADAM_ITERS, ADAM_LR, DELTAS, MAX_CD_ROUNDS, SCALES
 
 
 def _J(ev: PlanEvaluator, idx: list[int], d: list[float]) -> float:
@@ -21,7 +21,7 @@ def optimize_one(ev: PlanEvaluator, idx: list[int], nominal: list[float],
     """Optimize one skeleton: returns its best durations and J."""
     # Phase 1: uniform scales
     best_d, best_J = None, float("inf")
-    for s in SCALES:
+    for s in opt.SCALES:
         d = [s * x for x in nominal]
         J = _J(ev, idx, d)
         if best_J > J:
@@ -29,14 +29,14 @@ def optimize_one(ev: PlanEvaluator, idx: list[int], nominal: list[float],
     assert best_d is not None
     if phases >= 2:  # Phase 2: best single +-delta change per round, shrinking delta when stuck
         level = 0
-        for _ in range(MAX_CD_ROUNDS):
-            if level == len(DELTAS):
+        for _ in range(opt.MAX_CD_ROUNDS):
+            if level == len(opt.DELTAS):
                 break
             round_d, round_J = None, best_J - 1e-4
             for k in range(len(idx)):
                 for sign in (1.0, -1.0):
                     d = list(best_d)
-                    d[k] = max(0.0, d[k] + sign * DELTAS[level])
+                    d[k] = max(0.0, d[k] + sign * opt.DELTAS[level])
                     J = _J(ev, idx, d)
                     if round_J > J:
                         round_d, round_J = d, J
@@ -46,17 +46,17 @@ def optimize_one(ev: PlanEvaluator, idx: list[int], nominal: list[float],
                 best_d, best_J = round_d, round_J
     if phases >= 3:  # Phase 3: Adam through the surrogate
         p = torch.tensor([best_d], dtype=ev.dtype, requires_grad=True)
-        opt = torch.optim.Adam([p], lr=ADAM_LR)
+        adam = torch.optim.Adam([p], lr=opt.ADAM_LR)
         ti = torch.tensor([idx])
-        for it in range(ADAM_ITERS + 1):
-            opt.zero_grad(set_to_none=True)
+        for it in range(opt.ADAM_ITERS + 1):
+            adam.zero_grad(set_to_none=True)
             cost = ev.evaluate(Batch(ti, p.clamp(min=0.0))).J[0]
             if cost.item() < best_J:
                 best_J, best_d = cost.item(), p.clamp(min=0.0)[0].tolist()
-            if it == ADAM_ITERS:
+            if it == opt.ADAM_ITERS:
                 break
             cost.backward()
-            opt.step()
+            adam.step()
     return best_d, best_J
 
 

@@ -1,0 +1,43 @@
+"""A whole planning flow on a short mission: one LLM call, MPC replans without the LLM."""
+
+import json
+
+import torch
+
+from models.dynamics import make_vehicle
+from models.surrogate import HybridSurrogate, SurrogateConfig
+from services.domain import Mission
+from services.llm import LLMClient
+from services.planning.evaluate import execute
+from services.planning.llm_skeleton import llm_skeleton
+from services.planning.planner import plan_mission
+from tests.integration.fake_ollama import FakeOllama
+
+
+def test_one_llm_call_per_mission_and_none_on_replan(monkeypatch) -> None:
+    # a smaller search than the product's, to keep the suite fast; the algorithm is the same
+    from services.planning import optimizer, replan
+
+    monkeypatch.setattr(optimizer, "MAX_CD_ROUNDS", 6)
+    monkeypatch.setattr(optimizer, "ADAM_ITERS", 3)
+    monkeypatch.setattr(replan, "REPLAN_CD_ROUNDS", 2)
+    monkeypatch.setattr(replan, "REPLAN_ADAM_ITERS", 2)
+    torch.manual_seed(0)
+    m = Mission.model_validate({"name": "short", "platform": "asv", "start": [0, 0, 0],
+                                "goal": [6, 1]})  # fmt: skip
+    model = HybridSurrogate(make_vehicle("asv"), SurrogateConfig("asv")).eval()
+    answer = json.dumps({"steps": [{"macro": "turn_right", "duration": 0.5},
+                                   {"macro": "move_forward", "duration": 7}]})  # fmt: skip
+    with FakeOllama() as srv:
+        client = LLMClient(host=srv.url, timeout_s=5)
+        srv.answers = [answer]
+        outcome = llm_skeleton(m, client)
+        res = plan_mission(m, "grad_mpc", model, llm=outcome)
+        trial = execute(m, res.skeleton, seed=1, model=model, mpc=True)
+    assert client.calls == 1 and len(srv.requests) == 1
+    assert res.llm["status"] == "ok" and res.candidates[0]["source"] == "llm"
+    assert min(c["J"] for c in res.candidates) + 1e-6 >= res.J
+    assert len(trial.replans) == len(res.skeleton.steps) - 1
+    for r in trial.replans:
+        assert r["threshold"] == 0.5 and isinstance(r["accepted"], bool)
+    assert trial.d_goal_m < 1.5  # physics-only surrogate = the truth model at a coarser step
