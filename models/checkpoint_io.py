@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import subprocess
+import warnings
 from pathlib import Path
 
 import torch
@@ -96,5 +97,32 @@ def load(platform: str, variant: str = "", path: Path | None = None) -> HybridSu
     if missing or unexpected:
         raise CheckpointError(f"surrogate checkpoint {path} does not match the network "
                               f"(missing {missing}, unexpected {unexpected}); {fix}")  # fmt: skip
+    model.residual_enabled = residual_helps(read_card(path))
+    if not model.residual_enabled:
+        warnings.warn(
+            f"{path.with_suffix('.json')}: the residual network does not beat the physics-only "
+            "step at every validation horizon; planning with the physics-only step",
+            stacklevel=2,
+        )
     model.eval()
     return model
+
+
+def read_card(path: Path) -> dict:
+    """The model card next to a checkpoint ({} if absent or unreadable)."""
+    try:
+        return json.loads(path.with_suffix(".json").read_text())
+    except (OSError, json.JSONDecodeError):
+        return {}
+
+
+def residual_helps(card: dict) -> bool:
+    """True when the card's validation shows lower position RMSE than physics-only at every
+    horizon (or when the card has no validation to judge by)."""
+    val = card.get("validation")
+    if not val:
+        return True
+    return all(
+        val["rmse"][h]["position_m"] < val["physics_only_rmse"][h]["position_m"]
+        for h in val["rmse"]
+    )

@@ -99,6 +99,9 @@ class HybridSurrogate(nn.Module):
         self.register_buffer("res_std", torch.ones(S))
         lo, hi = vehicle.thrust_limits()
         self.thrust_lo, self.thrust_hi = lo, hi
+        # False when the checkpoint's own validation shows the residual does not beat the
+        # physics-only step at every horizon (checkpoint_io.load); rollouts then skip the MLP.
+        self.residual_enabled = True
 
     # -- pieces -------------------------------------------------------------------------------
     def features(self, x: Tensor, a: Tensor, forcing: Tensor) -> Tensor:
@@ -142,7 +145,7 @@ class HybridSurrogate(nn.Module):
     def step(self, x: Tensor, a: Tensor, forcing: Tensor, use_residual: bool = True) -> Tensor:
         """Next state ``(..., S)`` after ``dt`` seconds under command ``a``."""
         xp = self.physics_step(x, a, forcing)
-        if not use_residual:
+        if not (use_residual and self.residual_enabled):
             return xp
         return self.project(xp + self.residual(x, a, forcing), x)
 

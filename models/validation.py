@@ -62,6 +62,7 @@ def _auv_maneuver(model: HybridSurrogate, dt: float) -> dict[str, float]:
 def validate_surrogate(model: HybridSurrogate, seed: int = 1000, n: int = 50) -> dict:
     """RMSE tables of the surrogate and the physics-only baseline (float64 evaluation)."""
     m = copy.deepcopy(model).double().eval()
+    m.residual_enabled = True  # validate the network itself, whatever the loader decided
     veh = m.vehicle
     dt = m.dt
     data = generate(veh, n * round(60 / dt), seed=seed, dt=dt, horizon_s=60.0)
