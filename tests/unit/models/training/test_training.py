@@ -35,7 +35,8 @@ def test_training_reduces_the_residual_error() -> None:
     first = res.history[0]["one_step"]
     assert res.history[-1]["one_step"] < first
     prep = prepare(m, va)
-    assert prep.target.abs().max() < 0.05  # the coarse step is close to truth
+    # the coarse step is close to truth: under 1 mm of position per 0.1 s step
+    assert prep.target[:, :2].abs().max() < 1e-3
 
 
 def test_train_cli_smoke(tmp_path, capsys) -> None:
