@@ -35,9 +35,25 @@ def step_flops(model: HybridSurrogate, batch: int) -> int:
     return fc.get_total_flops()
 
 
-def rollout_throughput(model: HybridSurrogate, batch: int, steps: int = 100,
-                       compiled: bool = False, repeats: int = 3) -> dict:  # fmt: skip
-    """Forward (no-grad) rollout speed at one batch size."""
+def rollout_throughput(
+    model: HybridSurrogate,
+    batch: int,
+    steps: int = 100,
+    compiled: bool = False,
+    repeats: int = 3,
+    residual: bool = True,
+) -> dict:
+    """Forward (no-grad) rollout speed at one batch size, with or without the residual MLP."""
+    enabled = model.residual_enabled
+    model.residual_enabled = residual
+    try:
+        return _throughput(model, batch, steps, compiled, repeats) | {"residual": residual}
+    finally:
+        model.residual_enabled = enabled
+
+
+def _throughput(model: HybridSurrogate, batch: int, steps: int, compiled: bool,
+                repeats: int) -> dict:  # fmt: skip
     veh = model.vehicle
     n_pose = len(veh.pos_idx) + len(model.ang_idx)
     x0 = veh.rest_state(torch.zeros(batch, n_pose))
@@ -62,7 +78,8 @@ def rollout_report(model: HybridSurrogate, batches=(1, 16, 128, 512), compiled: 
     if threads:
         torch.set_num_threads(threads)
     peak = matmul_peak_gflops()
-    rows = [rollout_throughput(model, b, compiled=compiled) for b in batches]
+    rows = [rollout_throughput(model, b, compiled=compiled, residual=res)
+            for res in (True, False) for b in batches]  # fmt: skip
     for r in rows:
         r["fraction_of_peak"] = r["gflops"] / peak
     return {"platform": model.vehicle.name, "threads": torch.get_num_threads(),
