@@ -207,10 +207,13 @@ def cmd_perf(args: argparse.Namespace) -> int:
             f"{r['platform']}: surrogate rollout, {r['threads']} threads, matmul peak "
             f"{r['matmul_peak_gflops']:.1f} GFLOP/s"
         )
-        print("  batch  steps  compiled  ms/step  candidate-steps/s  GFLOP/s  of peak")
+        print(
+            "  model         batch  steps  compiled  ms/step  candidate-steps/s  GFLOP/s  of peak"
+        )
         for row in r["rollout"]:
+            kind = "hybrid" if row["residual"] else "physics-only"
             print(
-                f"  {row['batch']:5d}  {row['steps']:5d}  {str(row['compiled']):>8}  "
+                f"  {kind:<12}  {row['batch']:5d}  {row['steps']:5d}  {str(row['compiled']):>8}  "
                 f"{row['ms_per_step']:7.2f}  {row['candidate_steps_per_s']:17.0f}  "
                 f"{row['gflops']:7.2f}  {100 * row['fraction_of_peak']:6.1f}%"
             )

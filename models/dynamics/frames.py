@@ -21,7 +21,6 @@ __all__ = [
     "coriolis_times",
     "restoring",
     "wrap_angle",
-    "rot2d",
 ]
 
 
@@ -105,12 +104,6 @@ def tzyx(phi: Tensor, theta: Tensor) -> Tensor:
         ),
         -2,
     )
-
-
-def rot2d(psi: Tensor) -> Tensor:
-    """Planar rotation body -> NED, ``(..., 2, 2)``, for yaw ``psi`` ``(...)`` in rad."""
-    c, s = torch.cos(psi), torch.sin(psi)
-    return torch.stack((torch.stack((c, -s), -1), torch.stack((s, c), -1)), -2)
 
 
 def _sym(M: Tensor) -> Tensor:

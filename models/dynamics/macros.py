@@ -190,7 +190,8 @@ def nominal_duration(platform: str, macro: str, amount: float) -> float:
 def steady_rates(platform: str, settle_s: float = 40.0) -> dict[str, tuple[float, ...]]:
     """Steady body velocities each macro reaches from rest in calm water (truth simulator).
 
-    Used for naive kinematic durations (distance over nominal speed) and for prompts.
+    The macros' nominal speeds (checked by the tests; the planner's nominal durations use
+    :func:`response_table`, which includes the start-up transient).
     Returns ``{macro: body velocity at the end of settle_s}`` (``nu``, m/s and rad/s).
     """
     from models.dynamics.integrate import CONTROL_DT, simulate_truth

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import sys
 import time
+from dataclasses import asdict
 from pathlib import Path
 
 import torch
@@ -12,7 +13,7 @@ from models.checkpoint_io import checkpoint_path, code_version, save
 from models.dynamics.macros import make_vehicle
 from models.surrogate import HybridSurrogate, SurrogateConfig
 from models.training.data import generate
-from models.training.train import TrainConfig, config_dict, train
+from models.training.train import TrainConfig, train
 
 DEFAULT_TRANSITIONS = {"auv": 500_000, "asv": 200_000}
 
@@ -51,7 +52,7 @@ def run_training(
                  "horizon_steps": data.actions.shape[1], "seed": seed, "val_fraction": 0.1},
         "train": {"epochs": result.epochs, "best_epoch": result.best_epoch,
                   "stopped": result.stopped, "wall_s": round(result.wall_s, 1),
-                  "data_gen_s": round(gen_s, 1), "config": config_dict(cfg)},
+                  "data_gen_s": round(gen_s, 1), "config": asdict(cfg)},
         "final_losses": result.final_losses,
         "code_version": code_version(),
     }  # fmt: skip

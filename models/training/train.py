@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 
 import torch
 from torch import Tensor
@@ -269,8 +269,3 @@ def _validation_one_step(model: HybridSurrogate, va: Prepared) -> float:
         tot += (((r - va.target[sl]) / res_std) ** 2).sum().item()
         n += r.numel()
     return tot / n
-
-
-def config_dict(cfg: TrainConfig) -> dict:
-    d = asdict(cfg)
-    return d
