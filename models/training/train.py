@@ -70,7 +70,9 @@ class Prepared:
 
 
 def prepare(model: HybridSurrogate, data: TransitionData) -> Prepared:
-    """Compute physics steps and residual targets for every transition (float64, no grad)."""
+    """Compute physics steps and residual targets for every transition (float64, no grad).
+
+    Leaves ``model.vehicle`` in float64 (the caller decides when to go back to float32)."""
     veh = model.vehicle.double()
     N, T, S = data.states.shape[0], data.actions.shape[1], data.states.shape[-1]
     x = data.states[:, :-1].reshape(-1, S)
@@ -84,7 +86,6 @@ def prepare(model: HybridSurrogate, data: TransitionData) -> Prepared:
                 for i in range(0, x.shape[0], 65536)
             ]
         )
-    model.vehicle.float()
     return Prepared(x, a, f, x_next, state_difference(veh, x_next, xp))
 
 
@@ -117,7 +118,6 @@ def _equilibrium_batch(model: HybridSurrogate, n: int, g: torch.Generator) -> tu
     a = ms.commands(F64)[ms.index("stabilize")].expand(n, -1)
     with torch.no_grad():
         x[:, veh.thrust_idx] = veh.double().thrust_command(a)
-        veh.float()
     x[:, veh.soc_idx] = 0.8
     return x, a, torch.zeros(n, FORCING_DIM, dtype=F64)
 
@@ -190,14 +190,12 @@ def train(
     """Train ``model.net`` in place; returns the history. Restores the best validation weights."""
     torch.manual_seed(cfg.seed)
     g = torch.Generator().manual_seed(cfg.seed)
-    model.vehicle.double()  # physics in float64 (the residual is ~1e-6 m; float32 would hide it)
+    # physics in float64 throughout training (the residual is ~1e-6 m; float32 would hide it)
     tr = prepare(model, train_data)
     va = prepare(model, val_data)
-    model.vehicle.double()
     fit_normalization(model, tr)
     state_scale = tr.x.std(0).clamp(min=1e-3)
     eq = _equilibrium_batch(model, 256, g)
-    model.vehicle.double()
     opt = torch.optim.Adam(model.net.parameters(), lr=cfg.lr)
     M = tr.x.shape[0]
     n_batches = math.ceil(M / cfg.batch)
