@@ -186,6 +186,47 @@ def cmd_plan(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_bench(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from models.checkpoint_io import CheckpointError, load
+    from services.bench.tables import run_bench, table_md, write_outputs
+    from services.planning.planner import PLANNERS
+    from services.scenarios import all_missions
+
+    platforms = PLATFORMS if args.platform == "all" else (args.platform,)
+    planners = list(PLANNERS) if args.planners == "all" else args.planners.split(",")
+    bad = [p for p in planners if p not in PLANNERS]
+    if bad:
+        raise SystemExit(f"wmplan: unknown planner(s) {bad}; known: {', '.join(PLANNERS)}")
+    try:
+        models = {p: load(p) for p in platforms}
+    except CheckpointError as exc:
+        print(f"wmplan: {exc}", file=sys.stderr)
+        return 2
+    missions = {p: [m for m in all_missions(p) if not args.missions or m.name in args.missions]
+                for p in platforms}  # fmt: skip
+    llm = None
+    if not args.no_llm:
+        from app.settings import Settings
+        from services.llm import LLMClient
+        from services.planning.llm_skeleton import llm_skeleton
+
+        st = Settings.from_env()
+        client = LLMClient(st.ollama_host, st.llm_model, st.llm_timeout_s)
+
+        def llm(m):
+            return llm_skeleton(m, client)
+
+    print(f"[wmplan bench] seeds {args.seed}..{args.seed + args.trials - 1}", file=sys.stderr)
+    doc = run_bench(models, missions, planners, args.trials, llm=llm, base_seed=args.seed,
+                    compiled=args.compile)  # fmt: skip
+    if args.out:
+        write_outputs(doc, Path(args.out))
+    print(json.dumps(doc, indent=1) if args.json else table_md(doc))
+    return 0
+
+
 def cmd_perf(args: argparse.Namespace) -> int:
     from models.checkpoint_io import CheckpointError, load
     from services.bench.perf import rollout_report
@@ -267,6 +308,19 @@ def build_parser() -> argparse.ArgumentParser:
                         help="do not ask the LLM (geometric candidates only)")  # fmt: skip
     p_plan.add_argument("--json", action="store_true")
     p_plan.set_defaults(func=cmd_plan)
+
+    p_bench = sub.add_parser("bench", help="reproduce the paper's planning table (slow)")
+    p_bench.add_argument("--platform", choices=(*PLATFORMS, "all"), default="all")
+    p_bench.add_argument("--planners", default="all", help="comma list or 'all'")
+    p_bench.add_argument("--trials", type=int, default=3)
+    p_bench.add_argument("--sim", choices=("analytical",), default="analytical")
+    p_bench.add_argument("--missions", nargs="*", help="restrict to these mission names")
+    p_bench.add_argument("--seed", type=int, default=0, help="first trial seed")
+    p_bench.add_argument("--out", help="write results.json and table.md here")
+    p_bench.add_argument("--compile", action="store_true")
+    p_bench.add_argument("--no-llm", action="store_true")
+    p_bench.add_argument("--json", action="store_true")
+    p_bench.set_defaults(func=cmd_bench)
 
     p_perf = sub.add_parser("perf", help="performance benchmark (surrogate rollout throughput)")
     p_perf.add_argument("--platform", choices=(*PLATFORMS, "all"), default="all")

@@ -1,0 +1,100 @@
+"""``wmplan bench``: the paper's planning table (Coll.-Free, Goal Reach, Dist, Coll.) per platform
+and planner, from trials executed in the truth simulator.
+
+Each (mission, planner) is planned once from the nominal start (the LLM, if any, is asked once
+per mission and its outcome shared by all planners), then executed for ``trials`` seeds; seeds
+are ``base_seed + trial`` and are printed in the output.
+"""
+
+from __future__ import annotations
+
+import json
+import statistics
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+from models.surrogate import HybridSurrogate
+from services.domain import Mission
+from services.planning.evaluate import execute
+from services.planning.planner import LLMOutcome, plan_mission
+
+Log = Callable[[str], None]
+
+
+def _stderr(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+def run_bench(
+    platform_models: dict[str, HybridSurrogate],
+    missions: dict[str, list[Mission]],
+    planners: list[str],
+    trials: int,
+    llm: Callable[[Mission], LLMOutcome] | None = None,
+    base_seed: int = 0,
+    compiled: bool = False,
+    log: Log = _stderr,
+) -> dict:
+    """Plan and execute every (platform, mission, planner); returns the ``--json`` document."""
+    mission_rows = []
+    for platform, model in platform_models.items():
+        for m in missions[platform]:
+            outcome = llm(m) if llm else LLMOutcome()
+            for planner in planners:
+                res = plan_mission(m, planner, model, llm=outcome, compiled=compiled)
+                trials_out = []
+                for t in range(trials):
+                    tr = execute(m, res.skeleton, seed=base_seed + t, model=model,
+                                 mpc=planner == "grad_mpc", compiled=compiled)  # fmt: skip
+                    trials_out.append({"seed": base_seed + t, "d_goal_m": tr.d_goal_m,
+                                       "reached": tr.reached, "collisions": tr.collisions,
+                                       "path_m": tr.path_m, "energy_j": tr.energy_j,
+                                       "executed": tr.executed})  # fmt: skip
+                    log(f"[bench] {platform} {m.name} {planner} seed {base_seed + t}: "
+                        f"d_goal {tr.d_goal_m:.3f} m, collisions {tr.collisions}")  # fmt: skip
+                mission_rows.append({
+                    "platform": platform, "mission": m.name, "planner": planner,
+                    "plan_time_s": res.plan_time_s, "llm_status": res.llm["status"],
+                    "durations_source": res.durations_source,
+                    "steps": [s.model_dump() for s in res.skeleton.steps],
+                    "predicted_path": res.predicted_path, "trials": trials_out,
+                })  # fmt: skip
+    return {"sim": "analytical", "trials": trials, "seeds": [base_seed + t for t in range(trials)],
+            "rows": aggregate(mission_rows), "missions": mission_rows}  # fmt: skip
+
+
+def aggregate(mission_rows: list[dict]) -> list[dict]:
+    """Per (platform, planner): collision-free share, goal reach, mean/std distance, collisions."""
+    keys = sorted({(r["platform"], r["planner"]) for r in mission_rows})
+    rows = []
+    for platform, planner in keys:
+        ts = [t for r in mission_rows if (r["platform"], r["planner"]) == (platform, planner)
+              for t in r["trials"]]  # fmt: skip
+        d = [t["d_goal_m"] for t in ts]
+        rows.append({
+            "platform": platform, "planner": planner,
+            "collision_free": sum(t["collisions"] == 0 for t in ts) / len(ts),
+            "goal_reach": sum(t["reached"] for t in ts) / len(ts),
+            "dist_m": statistics.fmean(d), "dist_std_m": statistics.pstdev(d),
+            "collisions": statistics.fmean(t["collisions"] for t in ts),
+        })  # fmt: skip
+    return rows
+
+
+def table_md(doc: dict) -> str:
+    lines = [f"Analytical-simulator planning results (N = {doc['trials']} trials/mission, "
+             f"seeds {doc['seeds']})", "",
+             "| Platform | Planner | Coll.-Free | Goal Reach | Dist. [m] | Coll. |",
+             "|---|---|---|---|---|---|"]  # fmt: skip
+    for r in doc["rows"]:
+        lines.append(f"| {r['platform']} | {r['planner']} | {r['collision_free']:.2f} | "
+                     f"{r['goal_reach']:.2f} | {r['dist_m']:.2f} +- {r['dist_std_m']:.2f} | "
+                     f"{r['collisions']:.1f} |")  # fmt: skip
+    return "\n".join(lines) + "\n"
+
+
+def write_outputs(doc: dict, out: Path) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "results.json").write_text(json.dumps(doc, indent=1) + "\n")
+    (out / "table.md").write_text(table_md(doc))

@@ -1,0 +1,35 @@
+"""The bench aggregation and a one-mission, one-trial run through the CLI."""
+
+import json
+
+from app.cli import main
+from services.bench.tables import aggregate, table_md
+
+
+def test_aggregate_counts_like_the_paper() -> None:
+    rows = [{"platform": "asv", "planner": "gradient", "trials": [
+        {"d_goal_m": 0.2, "reached": True, "collisions": 0},
+        {"d_goal_m": 1.4, "reached": False, "collisions": 2}]}]  # fmt: skip
+    (r,) = aggregate(rows)
+    assert r["collision_free"] == 0.5 and r["goal_reach"] == 0.5
+    assert abs(r["dist_m"] - 0.8) < 1e-12 and abs(r["dist_std_m"] - 0.6) < 1e-12
+    assert r["collisions"] == 1.0
+    assert "| asv | gradient | 0.50 | 0.50 | 0.80 +- 0.60 | 1.0 |" in table_md(
+        {"trials": 2, "seeds": [0, 1], "rows": [r]})
+
+
+def test_bench_cli_one_mission(tmp_path, capsys, monkeypatch) -> None:
+    from services.planning import optimizer
+
+    monkeypatch.setattr(optimizer, "MAX_CD_ROUNDS", 2)
+    monkeypatch.setattr(optimizer, "ADAM_ITERS", 1)
+    rc = main(["bench", "--platform", "asv", "--planners", "uniform,no_wm", "--trials", "1",
+               "--missions", "straight_line", "--no-llm", "--out", str(tmp_path), "--json"])  # fmt: skip
+    doc = json.loads(capsys.readouterr().out)
+    assert rc == 0 and doc["trials"] == 1 and doc["seeds"] == [0]
+    assert {r["planner"] for r in doc["rows"]} == {"uniform", "no_wm"}
+    assert set(doc["rows"][0]) == {"platform", "planner", "collision_free", "goal_reach",
+                                   "dist_m", "dist_std_m", "collisions"}  # fmt: skip
+    no_wm = next(m for m in doc["missions"] if m["planner"] == "no_wm")
+    assert no_wm["durations_source"] == "naive_kinematics"
+    assert (tmp_path / "results.json").exists() and (tmp_path / "table.md").exists()
