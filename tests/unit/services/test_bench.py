@@ -23,8 +23,9 @@ def test_bench_cli_one_mission(tmp_path, capsys, monkeypatch) -> None:
 
     monkeypatch.setattr(optimizer, "MAX_CD_ROUNDS", 2)
     monkeypatch.setattr(optimizer, "ADAM_ITERS", 1)
-    rc = main(["bench", "--platform", "asv", "--planners", "uniform,no_wm", "--trials", "1",
-               "--missions", "straight_line", "--no-llm", "--out", str(tmp_path), "--json"])  # fmt: skip
+    args = ["bench", "--platform", "asv", "--planners", "uniform,no_wm", "--trials", "1",
+            "--missions", "straight_line", "--no-llm", "--out", str(tmp_path), "--json"]  # fmt: skip
+    rc = main(args)
     doc = json.loads(capsys.readouterr().out)
     assert rc == 0 and doc["trials"] == 1 and doc["seeds"] == [0]
     assert {r["planner"] for r in doc["rows"]} == {"uniform", "no_wm"}
