@@ -15,7 +15,8 @@ def test_aggregate_counts_like_the_paper() -> None:
     assert abs(r["dist_m"] - 0.8) < 1e-12 and abs(r["dist_std_m"] - 0.6) < 1e-12
     assert r["collisions"] == 1.0
     assert "| asv | gradient | 0.50 | 0.50 | 0.80 +- 0.60 | 1.0 |" in table_md(
-        {"trials": 2, "seeds": [0, 1], "rows": [r]})
+        {"trials": 2, "seeds": [0, 1], "rows": [r]}
+    )
 
 
 def test_bench_cli_one_mission(tmp_path, capsys, monkeypatch) -> None:
@@ -23,8 +24,21 @@ def test_bench_cli_one_mission(tmp_path, capsys, monkeypatch) -> None:
 
     monkeypatch.setattr(optimizer, "MAX_CD_ROUNDS", 2)
     monkeypatch.setattr(optimizer, "ADAM_ITERS", 1)
-    args = ["bench", "--platform", "asv", "--planners", "uniform,no_wm", "--trials", "1",
-            "--missions", "straight_line", "--no-llm", "--out", str(tmp_path), "--json"]  # fmt: skip
+    args = [
+        "bench",
+        "--platform",
+        "asv",
+        "--planners",
+        "uniform,no_wm",
+        "--trials",
+        "1",
+        "--missions",
+        "straight_line",
+        "--no-llm",
+        "--out",
+        str(tmp_path),
+        "--json",
+    ]
     rc = main(args)
     doc = json.loads(capsys.readouterr().out)
     assert rc == 0 and doc["trials"] == 1 and doc["seeds"] == [0]
