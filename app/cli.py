@@ -129,6 +129,15 @@ def _load_mission(args: argparse.Namespace):
         raise SystemExit(f"wmplan: {exc.args[0]}") from exc
 
 
+def _llm_client():
+    """The Ollama client configured by ``WMPLAN_OLLAMA_HOST`` / ``WMPLAN_LLM_MODEL``."""
+    from app.settings import Settings
+    from services.llm import LLMClient
+
+    st = Settings.from_env()
+    return LLMClient(st.ollama_host, st.llm_model, st.llm_timeout_s)
+
+
 def cmd_plan(args: argparse.Namespace) -> int:
     from models.checkpoint_io import CheckpointError, load
     from services.planning.evaluate import execute
@@ -146,13 +155,9 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
     llm = None
     if not args.no_llm:
-        from app.settings import Settings
-        from services.llm import LLMClient
         from services.planning.llm_skeleton import llm_skeleton
 
-        st = Settings.from_env()
-        client = LLMClient(st.ollama_host, st.llm_model, st.llm_timeout_s)
-        llm = llm_skeleton(mission, client)  # the one LLM call of this mission
+        llm = llm_skeleton(mission, _llm_client())  # the one LLM call of this mission
         if llm.status != "ok":
             print(f"[wmplan plan] LLM {llm.status}: {llm.detail.get('reason')}; planning on "
                   "geometric candidates", file=sys.stderr)  # fmt: skip
@@ -208,12 +213,9 @@ def cmd_bench(args: argparse.Namespace) -> int:
                 for p in platforms}  # fmt: skip
     llm = None
     if not args.no_llm:
-        from app.settings import Settings
-        from services.llm import LLMClient
         from services.planning.llm_skeleton import llm_skeleton
 
-        st = Settings.from_env()
-        client = LLMClient(st.ollama_host, st.llm_model, st.llm_timeout_s)
+        client = _llm_client()
 
         def llm(m):
             return llm_skeleton(m, client)
