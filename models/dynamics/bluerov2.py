@@ -137,6 +137,7 @@ class BlueROV2Heavy(Vehicle):
         self.register_buffer("d_quad", damping_scale * torch.tensor(p.quad_damping, dtype=f64))
         # Rate loop as a thrust correction: f += B^+ [0, 0, 0, -K omega].
         B_pinv = np.linalg.pinv(p.allocation_matrix())
+        self.register_buffer("Bpinv", torch.tensor(B_pinv, dtype=f64))  # wrench -> thrusts (8 x 6)
         G = B_pinv[:, 3:] @ -np.diag(p.rate_gains)
         self.register_buffer("rate_fb", torch.tensor(G, dtype=f64))
         self.register_buffer(

@@ -18,6 +18,7 @@ from torch import Tensor
 from models.dynamics.environment import FORCING_DIM
 from models.dynamics.integrate import TRUTH_DT, rk4_step
 from models.dynamics.macros import macro_set
+from models.dynamics.thrusters import t200_command
 from models.dynamics.vehicle import Vehicle
 
 F64 = torch.float64
@@ -109,11 +110,14 @@ def _auv_wrench_to_command(veh: Vehicle, w4: Tensor) -> Tensor:
     scale = torch.tensor([60.0, 60.0, 50.0, 0.0, 0.0, 2.5], dtype=F64)
     w6 = torch.zeros(*w4.shape[:-1], 6, dtype=F64)
     w6[..., [0, 1, 2, 5]] = w4
-    w6 = w6 * scale
-    w6[..., 2] -= veh.params.weight - veh.params.buoyancy
-    f = w6 @ torch.linalg.pinv(veh.Bmat.to(F64)).T
-    lim = torch.where(f >= 0, veh.params.f_fwd, veh.params.f_rev)
-    return torch.sign(f) * torch.sqrt((f.abs() / lim).clamp(max=1.0))
+    return _auv_allocate(veh, w6 * scale)
+
+
+def _auv_allocate(veh: Vehicle, wrench: Tensor) -> Tensor:
+    """AUV body wrench ``(..., 6)`` plus the trim heave -> T200 commands ``(..., 8)``."""
+    w = wrench.clone()
+    w[..., 2] -= veh.params.weight - veh.params.buoyancy
+    return t200_command(w @ veh.Bpinv.to(F64).T, veh.params.f_fwd, veh.params.f_rev)
 
 
 def _open_loop_commands(veh: Vehicle, kind: Tensor, T: int, g: torch.Generator) -> Tensor:
@@ -162,10 +166,7 @@ def _controller(veh: Vehicle, x: Tensor, g: torch.Generator) -> Tensor:
         wrench[:, [0, 1, 2, 5]] += torch.randn(n, 4, generator=g, dtype=F64) * torch.tensor(
             [9.0, 9.0, 7.5, 0.4], dtype=F64
         )
-        wrench[:, 2] -= veh.params.weight - veh.params.buoyancy
-        f = wrench @ torch.linalg.pinv(veh.Bmat.to(F64)).T
-        lim = torch.where(f >= 0, veh.params.f_fwd, veh.params.f_rev)
-        return (torch.sign(f) * torch.sqrt((f.abs() / lim).clamp(max=1.0))).clamp(-1, 1)
+        return _auv_allocate(veh, wrench).clamp(-1, 1)
     else:
         u, r = x[:, 3], x[:, 5]
         X, N = -40.0 * u, -8.0 * r
