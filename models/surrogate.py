@@ -173,11 +173,32 @@ class HybridSurrogate(nn.Module):
         Returns:
             ``(B, T + 1, S)`` including ``x0``. ``compiled`` runs :meth:`compiled_step`.
         """
-        step = self.compiled_step() if compiled else self.step
+        if compiled:
+            return self._compiled_rollout(x0, actions, forcing, use_residual)
         x = x0
         out = [x0]
         for t in range(actions.shape[1]):
-            x = step(x, actions[:, t], forcing, use_residual)
+            x = self.step(x, actions[:, t], forcing, use_residual)
+            out.append(x)
+        return torch.stack(out, 1)
+
+    def _compiled_rollout(self, x0: Tensor, actions: Tensor, forcing: Tensor,
+                          use_residual: bool) -> Tensor:  # fmt: skip
+        """The compiled step sees one layout only (contiguous, batch >= 2, time-major actions),
+        so one dynamic-batch graph serves every call instead of recompiling per shape."""
+        B = x0.shape[0]
+        if B == 1:  # dynamo specializes size-1 dims: pad to two rows, drop the copy after
+            return self._compiled_rollout(x0.expand(2, -1), actions.expand(2, -1, -1),
+                                          forcing, use_residual)[:1]  # fmt: skip
+        step = self.compiled_step()
+        x = x0.contiguous()
+        acts = actions.transpose(0, 1).contiguous()  # (T, B, A)
+        if forcing.dim() == 2:
+            forcing = forcing.contiguous()
+        out = [x]
+        for t in range(acts.shape[0]):
+            # clone: a view's storage offset would be specialized (t = 0, 1) and recompile
+            x = step(x, acts[t].clone(), forcing, use_residual)
             out.append(x)
         return torch.stack(out, 1)
 

@@ -33,6 +33,13 @@ class Vehicle(nn.Module):
     soc_idx: int
     tau_a: float
 
+    def __init__(self) -> None:
+        super().__init__()
+        mask = torch.zeros(self.state_dim, dtype=torch.bool)
+        mask[list(self.angle_idx)] = True
+        # Not in the state dict: derived from the class's layout, not a parameter.
+        self.register_buffer("angle_mask", mask, persistent=False)
+
     @property
     def state_dim(self) -> int:
         return len(self.state_names)
@@ -66,12 +73,7 @@ class Vehicle(nn.Module):
 
         Few ops on purpose (this runs once per rollout step): one masked wrap, one clamp.
         """
-        if not hasattr(self, "_angle_mask"):
-            mask = torch.zeros(self.state_dim, dtype=torch.bool)
-            mask[list(self.angle_idx)] = True
-            self._angle_mask = mask
-        mask = self._angle_mask.to(x_next.device)
-        out = torch.where(mask, wrap_angle(x_next), x_next)
+        out = torch.where(self.angle_mask, wrap_angle(x_next), x_next)
         soc = torch.minimum(out[..., self.soc_idx], x_prev[..., self.soc_idx]).clamp(min=0.0)
         return torch.cat(
             (out[..., : self.soc_idx], soc.unsqueeze(-1), out[..., self.soc_idx + 1 :]), -1

@@ -4,9 +4,15 @@ Phase 1: ten uniform scales of each skeleton's nominal durations (0.5x-5.0x), ke
 Phase 2: adaptive coordinate descent over the deltas {2.0, 1.0, 0.5, 0.2, 0.05} s: every round
 evaluates, for every skeleton, every step changed by +-delta, and takes each skeleton's best
 single change; a skeleton whose round brings no improvement moves on to the next smaller delta,
-and stops after the smallest. Phase 3: 15 Adam iterations on all durations through the
-differentiable surrogate. Each phase evaluation -- all skeletons, all perturbations -- is one
-batched rollout. The best of the phases per skeleton, and the best skeleton overall, win.
+and stops after the smallest.
+Phase 3: 15 Adam iterations on all durations, on the gradient of J through the surrogate. The
+gradient is taken by central differences of the duration vector in one batched no-grad rollout
+(``grad="central"``, the default) or by reverse-mode autograd (``grad="autograd"``): durations
+enter the rollout through zero-order-hold coverage weights that are linear in each step's
+boundaries, so a 2 ms central difference matches autograd (a test checks it), and on this CPU
+it costs one forward pass instead of a forward with a tape plus a backward (~1.1 s vs ~6-8 s for a
+700-step Blueboat rollout, eager torch 2.13). Best of the phases per skeleton, best skeleton
+overall. Every evaluation of a phase -- all skeletons, all perturbations -- is one batched rollout.
 """
 
 from __future__ import annotations
@@ -25,6 +31,7 @@ DELTAS = (2.0, 1.0, 0.5, 0.2, 0.05)
 ADAM_ITERS = 15
 ADAM_LR = 0.2  # s per step: durations are O(1-30) s
 MAX_CD_ROUNDS = 40
+FD_EPS = 0.002  # s, central-difference half-width of the phase-3 gradient (see the test)
 
 Progress = Callable[[str, float], None]  # (phase, best J so far)
 
@@ -102,29 +109,61 @@ def phase2(ev: PlanEvaluator, macro_idx: Tensor, dur: Tensor, J: Tensor, lengths
     return dur, J, rounds
 
 
+def central_gradient(ev: PlanEvaluator, macro_idx: Tensor, dur: Tensor, mask: Tensor,
+                     eps: float = FD_EPS) -> tuple[Tensor, Tensor]:  # fmt: skip
+    """J ``(N,)`` at ``dur`` ``(N, K)`` and its gradient ``(N, K)`` (s^-1 units of J), by central
+    differences of every real step, all in one batched no-grad rollout of ``N (2K + 1)``."""
+    N, K = dur.shape
+    eye = torch.eye(K, dtype=dur.dtype)
+    lo = (dur[:, None, :] - eps * eye).clamp(min=0.0)  # (N, K, K)
+    hi = dur[:, None, :] + eps * eye
+    cand = torch.cat((dur[:, None, :], hi, lo), 1) * mask[:, None, :]  # (N, 2K + 1, K)
+    idx = macro_idx.repeat_interleave(2 * K + 1, 0)
+    with torch.no_grad():
+        Jc = ev.evaluate(Batch(idx, cand.reshape(-1, K))).J.reshape(N, 2 * K + 1)
+    width = (hi - lo).diagonal(dim1=1, dim2=2)  # (N, K): 2 eps, less where clamped at 0
+    grad = (Jc[:, 1 : K + 1] - Jc[:, K + 1 :]) / width
+    return Jc[:, 0], grad * mask
+
+
 def phase3(ev: PlanEvaluator, macro_idx: Tensor, dur: Tensor, J: Tensor, lengths: list[int],
-           iters: int | None = None, lr: float = ADAM_LR) -> tuple[Tensor, Tensor]:  # fmt: skip
-    """Adam on all durations through the surrogate; keeps each skeleton's best iterate."""
+           iters: int | None = None, lr: float = ADAM_LR,
+           grad: str = "central") -> tuple[Tensor, Tensor]:  # fmt: skip
+    """Adam on all durations through the surrogate; keeps each skeleton's best iterate.
+
+    ``grad``: ``"central"`` (batched central differences, one no-grad rollout per iteration) or
+    ``"autograd"`` (reverse mode through the rollout)."""
+    if grad not in ("central", "autograd"):
+        raise ValueError(f"unknown gradient mode {grad!r}")
     iters = ADAM_ITERS if iters is None else iters
     mask = _mask(Batch(macro_idx, dur), lengths).to(dur.dtype)
     p = dur.clone().requires_grad_(True)
     opt = torch.optim.Adam([p], lr=lr)
     best_d, best_J = dur.clone(), J.clone()
+
+    def keep(cost: Tensor, d: Tensor) -> None:
+        nonlocal best_J
+        better = cost < best_J
+        best_J = torch.where(better, cost, best_J)
+        best_d[better] = d[better]
+
     for _ in range(iters):
         opt.zero_grad(set_to_none=True)
-        cost = ev.evaluate(Batch(macro_idx, p.clamp(min=0.0) * mask)).J
+        d = p.clamp(min=0.0) * mask
+        if grad == "central":
+            cost, g = central_gradient(ev, macro_idx, d.detach(), mask)
+            p.grad = g
+        else:
+            cost = ev.evaluate(Batch(macro_idx, d)).J
+            cost.sum().backward()
+            cost = cost.detach()
         with torch.no_grad():
-            better = cost < best_J
-            best_J = torch.where(better, cost, best_J)
-            best_d[better] = (p.clamp(min=0.0) * mask)[better]
-        cost.sum().backward()
+            keep(cost, d.detach())
         p.grad.mul_(mask)
         opt.step()
     with torch.no_grad():  # score the last step too
-        cost = ev.evaluate(Batch(macro_idx, p.clamp(min=0.0) * mask)).J
-        better = cost < best_J
-        best_J = torch.where(better, cost, best_J)
-        best_d[better] = (p.clamp(min=0.0) * mask)[better]
+        d = p.clamp(min=0.0) * mask
+        keep(ev.evaluate(Batch(macro_idx, d)).J, d)
     return best_d, best_J
 
 

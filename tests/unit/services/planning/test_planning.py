@@ -9,7 +9,7 @@ from services.domain import Mission
 from services.planning.cost import collision_field
 from services.planning.engine import Batch, PlanEvaluator, pad
 from services.planning.geometric import geometric_candidates
-from services.planning.optimizer import optimize
+from services.planning.optimizer import _mask, central_gradient, optimize
 from services.planning.reference import optimize_reference
 from services.planning.replan import guard, guard_threshold
 from services.scenarios import all_missions
@@ -78,3 +78,26 @@ def test_batched_optimizer_matches_the_reference() -> None:
     assert abs(res.best_J - J_ref) <= 1e-3 * max(1.0, J_ref)
     assert res.best == best
     assert ev_ref.n_rollouts > ev.n_rollouts / 10  # same work, one candidate at a time
+
+
+def test_central_gradient_matches_autograd() -> None:
+    m = Mission.model_validate(
+        {
+            "platform": "asv",
+            "start": [0, 0, 0],
+            "goal": [5, 2.5],
+            "boxes": [{"center": [2.5, 0.4], "half": [0.6, 0.6]}],
+        }
+    )
+    model = _physics_model("asv")
+    ev = PlanEvaluator(model, m, model.vehicle.rest_state(torch.zeros(1, 3))[0], settle_s=1.0)
+    idx = torch.tensor([[1, 4, 1], [3, 1, 0]])  # fwd, turn_right, fwd | turn_left, fwd, (pad)
+    d = torch.tensor([[2.03, 0.55, 2.46], [0.81, 4.12, 0.0]])  # no boundary on a 0.1 s tick
+    mask = _mask(Batch(idx, d), [3, 2]).to(d.dtype)
+    J, g = central_gradient(ev, idx, d, mask)
+    p = d.clone().requires_grad_(True)
+    J_ad = ev.evaluate(Batch(idx, p * mask)).J
+    J_ad.sum().backward()
+    assert torch.allclose(J, J_ad.detach(), atol=1e-5)
+    assert (g - p.grad * mask).norm() <= 0.01 * g.norm(), (g, p.grad)
+    assert g[1, 2] == 0  # padded step
