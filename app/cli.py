@@ -97,10 +97,21 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 
 def cmd_serve(args: argparse.Namespace) -> int:
-    from app.placeholder_server import serve
+    from app.server import serve
 
-    serve(args.host, args.port)
-    return 0
+    return serve(args.host, args.port, with_worker=not args.no_worker)
+
+
+def cmd_worker(args: argparse.Namespace) -> int:
+    from app.server import worker
+
+    return worker()
+
+
+def cmd_keys(args: argparse.Namespace) -> int:
+    from app.server import keys_create
+
+    return keys_create(args.role, args.vehicle, args.name, args.json)
 
 
 def _load_mission(args: argparse.Namespace):
@@ -331,11 +342,26 @@ def build_parser() -> argparse.ArgumentParser:
     p_perf.add_argument("--json", action="store_true")
     p_perf.set_defaults(func=cmd_perf)
 
-    p_srv = sub.add_parser("serve", help="run the HTTP service (placeholder until the API lands)")
+    p_srv = sub.add_parser("serve", help="API + in-process worker (+ embedded PostgreSQL when "
+                           "WMPLAN_DATABASE_URL is unset)")  # fmt: skip
     p_srv.add_argument("--host", default="127.0.0.1")
     p_srv.add_argument("--port", type=int, default=8000)
+    p_srv.add_argument("--no-worker", action="store_true", help="API only (run `wmplan worker`)")
     p_srv.add_argument("--json", action="store_true", help="accepted for the CLI contract")
     p_srv.set_defaults(func=cmd_serve)
+
+    p_wrk = sub.add_parser("worker", help="a Procrastinate worker only (any number of machines)")
+    p_wrk.add_argument("--json", action="store_true", help="accepted for the CLI contract")
+    p_wrk.set_defaults(func=cmd_worker)
+
+    p_keys = sub.add_parser("keys", help="API keys")
+    ksub = p_keys.add_subparsers(dest="keys_cmd", required=True)
+    p_kc = ksub.add_parser("create", help="create a key (printed once)")
+    p_kc.add_argument("--role", choices=("operator", "vessel", "viewer"), required=True)
+    p_kc.add_argument("--vehicle", help="vehicle id (vessel keys only)")
+    p_kc.add_argument("--name", default="", help="a label for listings")
+    p_kc.add_argument("--json", action="store_true")
+    p_kc.set_defaults(func=cmd_keys)
     return parser
 
 

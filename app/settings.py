@@ -1,24 +1,31 @@
-"""Service settings from the environment (prefix ``WMPLAN_``); unset means embedded default."""
+"""Service settings from the environment (prefix ``WMPLAN_``); an unset URL means the embedded
+default (PostgreSQL under ``data_dir``, no graph, no LLM until Ollama answers)."""
 
 from __future__ import annotations
 
-import os
-from dataclasses import dataclass
+from pathlib import Path
+
+from pydantic import Field
+from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from services.llm.client import DEFAULT_HOST, DEFAULT_MODEL
 
 
-@dataclass(frozen=True)
-class Settings:
+class Settings(BaseSettings):
+    model_config = SettingsConfigDict(env_prefix="WMPLAN_", extra="ignore")
+
+    database_url: str | None = Field(None, description="PostgreSQL URL; unset: embedded")
+    data_dir: Path = Field(Path("var"), description="embedded database and files")
+    neo4j_uri: str | None = Field(None, description="Bolt URI of the knowledge graph")
     ollama_host: str = DEFAULT_HOST
     llm_model: str = DEFAULT_MODEL
-    llm_timeout_s: float = 120.0
+    llm_timeout_s: float = Field(120.0, gt=0)
+    compile: bool = Field(False, description="torch.compile planning rollouts (~4x, +15 s once)")
+    worker_concurrency: int = Field(1, ge=1, le=16)
+    heartbeat_s: float = Field(10.0, gt=0, description="worker heartbeat interval")
+    stalled_after_s: float = Field(30.0, gt=0, description="a job is retried after this silence")
+    job_retries: int = Field(3, ge=0, le=20)
 
     @classmethod
     def from_env(cls) -> Settings:
-        env = os.environ
-        return cls(
-            ollama_host=env.get("WMPLAN_OLLAMA_HOST", DEFAULT_HOST),
-            llm_model=env.get("WMPLAN_LLM_MODEL", DEFAULT_MODEL),
-            llm_timeout_s=float(env.get("WMPLAN_LLM_TIMEOUT_S", "120")),
-        )
+        return cls()

@@ -168,8 +168,11 @@ def phase3(ev: PlanEvaluator, macro_idx: Tensor, dur: Tensor, J: Tensor, lengths
 
 
 def optimize(ev: PlanEvaluator, nominal: Batch, lengths: list[int], phases: int = 3,
-             progress: Progress | None = None) -> OptimizeResult:  # fmt: skip
-    """Run phases 1..``phases`` on every skeleton of ``nominal`` at once."""
+             progress: Progress | None = None, cd_rounds: int | None = None,
+             adam_iters: int | None = None) -> OptimizeResult:  # fmt: skip
+    """Run phases 1..``phases`` on every skeleton of ``nominal`` at once. ``cd_rounds`` and
+    ``adam_iters`` cap phases 2 and 3 (defaults :data:`MAX_CD_ROUNDS`, :data:`ADAM_ITERS`)."""
+    adam_iters = ADAM_ITERS if adam_iters is None else adam_iters
     info: list[PhaseInfo] = []
 
     def record(name: str, J: Tensor, n_eval: int, t0: float, r0: int) -> None:
@@ -183,10 +186,10 @@ def optimize(ev: PlanEvaluator, nominal: Batch, lengths: list[int], phases: int 
     record("uniform_scale", J, 1, t0, r0)
     if phases >= 2:
         t0, r0 = time.perf_counter(), ev.n_rollouts
-        dur, J, rounds = phase2(ev, nominal.macro_idx, dur, J, lengths)
+        dur, J, rounds = phase2(ev, nominal.macro_idx, dur, J, lengths, max_rounds=cd_rounds)
         record("coordinate_descent", J, rounds, t0, r0)
     if phases >= 3:
         t0, r0 = time.perf_counter(), ev.n_rollouts
-        dur, J = phase3(ev, nominal.macro_idx, dur, J, lengths)
-        record("adam", J, ADAM_ITERS + 1, t0, r0)  # iterations + the final scoring
+        dur, J = phase3(ev, nominal.macro_idx, dur, J, lengths, iters=adam_iters)
+        record("adam", J, adam_iters + 1, t0, r0)  # iterations + the final scoring
     return OptimizeResult(dur.detach(), J.detach(), int(J.argmin()), info)

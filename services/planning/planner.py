@@ -35,6 +35,17 @@ class LLMOutcome:
     skeleton: Skeleton | None = None
     detail: dict = field(default_factory=dict)
 
+    def to_json(self) -> dict:
+        """JSON form, persisted so a retried job never asks the LLM again."""
+        sk = self.skeleton.model_dump() if self.skeleton is not None else None
+        return {"status": self.status, "skeleton": sk, "detail": self.detail}
+
+    @classmethod
+    def from_json(cls, doc: dict) -> LLMOutcome:
+        sk = doc.get("skeleton")
+        return cls(doc["status"], Skeleton.model_validate(sk) if sk else None,
+                   doc.get("detail", {}))  # fmt: skip
+
 
 @dataclass
 class PlanResult:
@@ -79,8 +90,11 @@ def plan_mission(
     x0: Tensor | None = None,
     compiled: bool = False,
     progress: Progress | None = None,
+    cd_rounds: int | None = None,
+    adam_iters: int | None = None,
 ) -> PlanResult:
-    """Plan ``mission`` with ``planner``; the LLM outcome (already obtained, once) is reused."""
+    """Plan ``mission`` with ``planner``; the LLM outcome (already obtained, once) is reused.
+    ``cd_rounds`` / ``adam_iters`` cap the optimizer's phases 2 and 3 (a draft-quality budget)."""
     if planner not in PLANNERS:
         raise UnknownPlannerError(f"unknown planner {planner!r}; known: {', '.join(PLANNERS)}")
     t0 = time.perf_counter()
@@ -104,7 +118,7 @@ def plan_mission(
         src = "llm" if llm.skeleton is not None else "naive_kinematics"
     else:
         res = optimize(ev, nominal, lengths, phases=1 if planner == "uniform" else 3,
-                       progress=progress)  # fmt: skip
+                       progress=progress, cd_rounds=cd_rounds, adam_iters=adam_iters)  # fmt: skip
         best, durations = res.best, res.durations[res.best]
         phases = [vars(p) for p in res.phases]
         all_J = res.J.tolist()

@@ -1,0 +1,131 @@
+"""The HTTP service: ``create_app(runtime)``; routers for missions/plans and replans, plus
+platforms, health, readiness and metrics."""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+
+import httpx
+from fastapi import FastAPI, Request
+from fastapi.responses import JSONResponse, Response
+from prometheus_client import CONTENT_TYPE_LATEST, generate_latest
+from sqlalchemy import text
+from starlette.middleware.base import BaseHTTPMiddleware
+
+from app import plans_api, problems, replan_api
+from app.auth import AS_READER, Principal
+from app.metrics import QUEUE_DEPTH
+from app.queue import make_app
+from app.runtime import Runtime
+from app.schemas import MAX_BODY_BYTES
+from models.dynamics import PLATFORMS, macro_set, make_vehicle
+from services import domain
+
+log = logging.getLogger("wmplan.api")
+VEHICLES = {"auv": "BlueROV2 Heavy (6-DOF, 8 x T200)", "asv": "Blueboat (3-DOF, 2 x T200)"}
+
+
+def platforms_document() -> dict:
+    """Each platform's vehicle, macro vocabulary, state layout and request limits."""
+    out = []
+    for p in PLATFORMS:
+        v = make_vehicle(p)
+        out.append({
+            "platform": p, "vehicle": VEHICLES[p],
+            "macros": [{"name": m.name, "description": m.description} for m in macro_set(p).macros],
+            "state_names": list(v.state_names),
+            "vehicle_radius_m": domain.VEHICLE_RADIUS_M[p],
+            "no_sway": p == "asv",
+        })  # fmt: skip
+    limits = {"max_obstacles": domain.MAX_OBSTACLES, "max_half_extent_m": domain.MAX_HALF_EXTENT_M,
+              "workspace_half_m": domain.WORKSPACE_HALF_M, "max_depth_m": domain.MAX_DEPTH_M,
+              "max_step_s": domain.MAX_STEP_S, "max_steps": domain.MAX_STEPS,
+              "max_body_bytes": MAX_BODY_BYTES}  # fmt: skip
+    return {"platforms": out, "limits": limits}
+
+
+class BodyLimit(BaseHTTPMiddleware):
+    async def dispatch(self, request: Request, call_next):
+        n = request.headers.get("content-length")
+        if n is not None and (not n.isdigit() or int(n) > MAX_BODY_BYTES):
+            return problems.problem_response(413, "Content Too Large",
+                                             f"request bodies are limited to {MAX_BODY_BYTES} "
+                                             "bytes", str(request.url.path))  # fmt: skip
+        return await call_next(request)
+
+
+def create_app(rt: Runtime) -> FastAPI:
+    queue = make_app(rt.db.url, sync=True)
+
+    @contextlib.asynccontextmanager
+    async def lifespan(app: FastAPI):
+        queue.open()
+        try:
+            yield
+        finally:
+            queue.close()
+
+    app = FastAPI(title="wmplan", version="0.1.0", lifespan=lifespan,
+                  description="World-model-grounded LLM planning for marine robots near offshore "
+                  "wind farms. Errors are RFC 9457 problem documents.")  # fmt: skip
+    app.state.rt, app.state.queue = rt, queue
+    app.add_middleware(BodyLimit)
+    problems.install(app)
+    app.include_router(plans_api.router)
+    app.include_router(replan_api.router)
+
+    @app.get("/v1/platforms", responses=problems.ERRORS)
+    def platforms(_: Principal = AS_READER) -> dict:
+        """Vehicles, macro vocabularies, state layouts and request limits."""
+        return platforms_document()
+
+    @app.get("/healthz")
+    def healthz() -> dict:
+        """Liveness: the process serves requests."""
+        return {"status": "ok", "service": "wmplan"}
+
+    @app.get("/readyz", responses={503: {"description": "a required dependency is down"}})
+    def readyz() -> JSONResponse:
+        """Database and queue are required; graph and LLM are reported (planning degrades
+        to geometric skeletons without the LLM)."""
+        checks: dict[str, dict] = {}
+        try:
+            with rt.db.engine.connect() as c:
+                c.execute(text("SELECT 1"))
+            checks["database"] = {"status": "ok", "embedded": rt.embedded}
+        except Exception as exc:
+            checks["database"] = {"status": "down", "error": str(exc)[:200]}
+        try:
+            with rt.db.engine.connect() as c:
+                n = c.execute(text("SELECT count(*) FROM procrastinate_jobs "
+                                   "WHERE status = 'todo'")).scalar_one()  # fmt: skip
+            checks["queue"] = {"status": "ok", "waiting": n}
+        except Exception as exc:
+            checks["queue"] = {"status": "down", "error": str(exc)[:200]}
+        checks["graph"] = ({"status": "not_configured"} if not rt.settings.neo4j_uri
+                           else {"status": "unchecked", "uri": rt.settings.neo4j_uri})  # fmt: skip
+        try:
+            r = httpx.get(rt.settings.ollama_host.rstrip("/") + "/api/version", timeout=1.0)
+            checks["llm"] = {"status": "ok" if r.status_code == 200 else "unavailable",
+                             "model": rt.settings.llm_model}  # fmt: skip
+        except httpx.HTTPError as exc:
+            checks["llm"] = {"status": "unavailable", "model": rt.settings.llm_model,
+                             "error": type(exc).__name__,
+                             "effect": "plans use geometric skeletons"}  # fmt: skip
+        ok = all(checks[k]["status"] == "ok" for k in ("database", "queue"))
+        return JSONResponse({"status": "ready" if ok else "not_ready", "checks": checks},
+                            status_code=200 if ok else 503)  # fmt: skip
+
+    @app.get("/metrics", response_class=Response)
+    def metrics() -> Response:
+        """Prometheus text format."""
+        with contextlib.suppress(Exception), rt.db.engine.connect() as c:
+            rows = c.execute(text("SELECT status::text, count(*) FROM procrastinate_jobs "
+                                  "WHERE status IN ('todo', 'doing') GROUP BY status"))  # fmt: skip
+            counts = dict(rows.all())
+            for st in ("todo", "doing"):
+                QUEUE_DEPTH.labels(st).set(counts.get(st, 0))
+        return Response(generate_latest(), media_type=CONTENT_TYPE_LATEST)
+
+    return app

@@ -1,0 +1,102 @@
+"""API keys and roles.
+
+Keys are random 256-bit tokens (``wmp_...``), shown once at creation and stored as SHA-256
+digests (a slow password hash buys nothing for keys of this entropy). Roles: ``operator``
+(missions, maps, cancel, read), ``vessel`` (telemetry / replan and read, for its own vehicle id
+only), ``viewer`` (read). Sent as ``Authorization: Bearer <key>`` or ``X-API-Key: <key>``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import secrets
+from dataclasses import dataclass
+
+from fastapi import Request
+from sqlalchemy import select
+
+from app.db import ApiKey, Database
+from app.problems import Problem
+
+ROLES = ("operator", "vessel", "viewer")
+
+
+@dataclass(frozen=True)
+class Principal:
+    id: str
+    role: str
+    vehicle_id: str | None
+
+    def may_see_vehicle(self, vehicle_id: str) -> bool:
+        return self.role != "vessel" or self.vehicle_id == vehicle_id
+
+
+def hash_key(key: str) -> str:
+    return hashlib.sha256(key.encode()).hexdigest()
+
+
+def create_key(db: Database, role: str, vehicle_id: str | None = None,
+               name: str = "") -> tuple[ApiKey, str]:  # fmt: skip
+    """Store a new key; returns the row and the plaintext key (the only time it exists)."""
+    if role not in ROLES:
+        raise ValueError(f"unknown role {role!r}; roles: {', '.join(ROLES)}")
+    if role == "vessel" and not vehicle_id:
+        raise ValueError("a vessel key needs --vehicle (the vehicle id it may replan)")
+    if role != "vessel" and vehicle_id:
+        raise ValueError("only vessel keys are bound to a vehicle")
+    key = "wmp_" + secrets.token_urlsafe(32)
+    row = ApiKey(name=name, role=role, vehicle_id=vehicle_id, key_hash=hash_key(key),
+                 prefix=key[:10])  # fmt: skip
+    with db.session() as s:
+        s.add(row)
+    return row, key
+
+
+def count_keys(db: Database) -> int:
+    with db.session() as s:
+        return len(s.scalars(select(ApiKey.id).where(ApiKey.revoked_at.is_(None))).all())
+
+
+def _presented_key(request: Request) -> str | None:
+    auth = request.headers.get("authorization", "")
+    if auth.lower().startswith("bearer "):
+        return auth[7:].strip() or None
+    return request.headers.get("x-api-key") or None
+
+
+def authenticate(request: Request) -> Principal:
+    """FastAPI dependency: the caller, or 401."""
+    key = _presented_key(request)
+    if key is None:
+        raise Problem(401, "Unauthorized", "send an API key: Authorization: Bearer <key>")
+    db: Database = request.app.state.rt.db
+    with db.session() as s:
+        row = s.scalar(select(ApiKey).where(ApiKey.key_hash == hash_key(key)))
+        if row is None or row.revoked_at is not None:
+            raise Problem(401, "Unauthorized", "unknown or revoked API key")
+        return Principal(row.id, row.role, row.vehicle_id)
+
+
+def require(*roles: str):
+    """Dependency factory: the caller, if its role is one of ``roles``; else 403."""
+
+    def dep(request: Request) -> Principal:
+        p = authenticate(request)
+        if p.role not in roles:
+            raise Problem(403, "Forbidden", f"role {p.role!r} may not do this; "
+                          f"needs {' or '.join(roles)}")  # fmt: skip
+        return p
+
+    return dep
+
+
+# Route dependencies (module-level so FastAPI signatures stay short).
+def _dep(*roles: str):
+    from fastapi import Depends
+
+    return Depends(require(*roles))
+
+
+AS_OPERATOR = _dep("operator")
+AS_VESSEL = _dep("vessel")
+AS_READER = _dep("operator", "viewer", "vessel")

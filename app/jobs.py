@@ -1,0 +1,134 @@
+"""The plan job body: stored plan row in, optimized plan (or a failure with a reason) out."""
+
+from __future__ import annotations
+
+import logging
+import time
+
+from pydantic import ValidationError
+from sqlalchemy.exc import OperationalError
+
+from app.db import TERMINAL, Plan, utcnow
+from app.metrics import LLM_FALLBACKS, PLAN_LATENCY, PLANS_FINISHED
+from app.runtime import Runtime
+from services.domain import Mission
+from services.planning.llm_skeleton import llm_skeleton
+from services.planning.planner import LLMOutcome, plan_mission
+
+log = logging.getLogger("wmplan.jobs")
+
+
+class PlanCancelled(Exception):  # noqa: N818
+    pass
+
+
+def _update(rt: Runtime, plan_id: str, **fields) -> Plan | None:
+    with rt.db.session() as s:
+        plan = s.get(Plan, plan_id, with_for_update=True)
+        if plan is None:
+            return None
+        for k, v in fields.items():
+            setattr(plan, k, v)
+        plan.touch()
+        return plan
+
+
+def _status(rt: Runtime, plan_id: str) -> str | None:
+    with rt.db.session() as s:
+        plan = s.get(Plan, plan_id)
+        return plan.status if plan else None
+
+
+def run_plan(rt: Runtime, plan_id: str, attempt: int = 0, max_attempts: int = 1) -> None:
+    """Plan ``plan_id``. Safe to run again for the same plan (retries, stalled workers)."""
+    t0 = time.perf_counter()
+    with rt.db.session() as s:
+        plan = s.get(Plan, plan_id, with_for_update=True)
+        if plan is None:
+            log.warning("plan %s vanished; nothing to do", plan_id)
+            return
+        if plan.status in TERMINAL:
+            log.info("plan %s already %s; nothing to do", plan_id, plan.status)
+            return
+        plan.status = "running"
+        plan.attempts += 1
+        plan.started_at = plan.started_at or utcnow()
+        plan.progress = {"phase": "skeleton", "best_J": None, "attempt": plan.attempts}
+        plan.touch()
+        mission_doc, options, stored_llm = plan.mission, plan.options, plan.llm
+        planner = plan.planner
+    try:
+        mission = Mission.model_validate(mission_doc)
+        if stored_llm is not None:
+            llm = LLMOutcome.from_json(stored_llm)
+        elif options.get("use_llm", True):
+            llm = llm_skeleton(mission, rt.llm_client())  # the one LLM call of this mission
+            _update(rt, plan_id, llm=llm.to_json())  # committed before any optimization
+        else:
+            llm = LLMOutcome("not_configured", None, {"reason": "use_llm is false"})
+            _update(rt, plan_id, llm=llm.to_json())
+        if stored_llm is None and llm.status != "ok":
+            LLM_FALLBACKS.labels(llm.status).inc()
+
+        def progress(phase: str, best: float) -> None:
+            if _status(rt, plan_id) == "cancelled":
+                raise PlanCancelled
+            _update(rt, plan_id, progress={"phase": phase, "best_J": best,
+                                           "attempt": attempt + 1})  # fmt: skip
+
+        budget = options.get("budget") or {}
+        res = plan_mission(mission, planner, rt.model(mission.platform), llm=llm,
+                           compiled=rt.settings.compile, progress=progress,
+                           cd_rounds=budget.get("cd_rounds"),
+                           adam_iters=budget.get("adam_iters"))  # fmt: skip
+    except PlanCancelled:
+        log.info("plan %s cancelled while running", plan_id)
+        return
+    except (OperationalError, OSError) as exc:
+        if attempt + 1 < max_attempts:
+            _safe_progress(rt, plan_id, f"retrying after a transient error: {exc}")
+            raise
+        _fail(rt, plan_id, f"transient error, retries exhausted: {exc}")
+        raise
+    except (ValidationError, ValueError) as exc:
+        _fail(rt, plan_id, f"invalid mission: {exc}")
+        return
+    except Exception as exc:
+        _fail(rt, plan_id, f"internal error: {type(exc).__name__}: {exc}")
+        raise
+    doc = res.as_dict()
+    steps = doc["steps"]
+    with rt.db.session() as s:
+        plan = s.get(Plan, plan_id, with_for_update=True)
+        if plan is None or plan.status == "cancelled":
+            return
+        plan.result = {**doc, "predicted_path": res.predicted_path}
+        plan.execution = {"macros": [st["macro"] for st in steps],
+                          "durations": [st["duration"] for st in steps],
+                          "executed_index": -1, "last_seq": None}  # fmt: skip
+        plan.status = "succeeded"
+        plan.progress = {"phase": "done", "best_J": res.J, "attempt": attempt + 1}
+        plan.finished_at = utcnow()
+        plan.touch()
+    PLAN_LATENCY.labels(mission.platform).observe(time.perf_counter() - t0)
+    PLANS_FINISHED.labels("succeeded").inc()
+
+
+def _safe_progress(rt: Runtime, plan_id: str, note: str) -> None:
+    try:
+        _update(rt, plan_id, progress={"phase": "retrying", "note": note})
+    except Exception:  # the database itself may be what failed
+        log.exception("could not record the retry of plan %s", plan_id)
+
+
+def _fail(rt: Runtime, plan_id: str, reason: str) -> None:
+    log.error("plan %s failed: %s", plan_id, reason)
+    try:
+        with rt.db.session() as s:
+            plan = s.get(Plan, plan_id, with_for_update=True)
+            if plan is not None and plan.status not in TERMINAL:
+                plan.status, plan.error, plan.finished_at = "failed", reason, utcnow()
+                plan.touch()
+        PLANS_FINISHED.labels("failed").inc()
+    except Exception:
+        log.exception("could not mark plan %s failed", plan_id)

@@ -1,0 +1,81 @@
+"""RFC 9457 problem details: every error the API returns is ``application/problem+json``."""
+
+from __future__ import annotations
+
+from fastapi import FastAPI, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
+from pydantic import BaseModel
+from starlette.exceptions import HTTPException as StarletteHTTPException
+
+PROBLEM = "application/problem+json"
+
+
+class ProblemDoc(BaseModel):
+    type: str = "about:blank"
+    title: str
+    status: int
+    detail: str = ""
+    instance: str | None = None
+    errors: list[dict] | None = None
+
+
+class Problem(Exception):  # noqa: N818
+    """Raise to answer with a problem document."""
+
+    def __init__(self, status: int, title: str, detail: str = "", **extra) -> None:
+        super().__init__(detail or title)
+        self.status, self.title, self.detail, self.extra = status, title, detail, extra
+
+
+def problem_response(status: int, title: str, detail: str = "", instance: str | None = None,
+                     headers: dict | None = None, **extra) -> JSONResponse:  # fmt: skip
+    body = {"type": "about:blank", "title": title, "status": status, "detail": detail}
+    if instance:
+        body["instance"] = instance
+    body.update(extra)
+    return JSONResponse(body, status_code=status, media_type=PROBLEM, headers=headers)
+
+
+def _field(loc: tuple | list) -> str:
+    return ".".join(str(p) for p in loc if p not in ("body",)) or "body"
+
+
+def install(app: FastAPI) -> None:
+    @app.exception_handler(Problem)
+    async def _problem(request: Request, exc: Problem):
+        return problem_response(exc.status, exc.title, exc.detail, str(request.url.path),
+                                **exc.extra)  # fmt: skip
+
+    @app.exception_handler(RequestValidationError)
+    async def _invalid(request: Request, exc: RequestValidationError):
+        errors = []
+        for e in exc.errors():
+            msg = str(e.get("msg", "invalid"))
+            errors.append({"field": _field(e.get("loc", ())), "message": msg})
+        detail = "; ".join(f"{e['field']}: {e['message']}" for e in errors[:5])
+        return problem_response(422, "Invalid request", detail, str(request.url.path),
+                                errors=errors)  # fmt: skip
+
+    @app.exception_handler(StarletteHTTPException)
+    async def _http(request: Request, exc: StarletteHTTPException):
+        titles = {404: "Not Found", 405: "Method Not Allowed", 401: "Unauthorized"}
+        return problem_response(exc.status_code, titles.get(exc.status_code, "Error"),
+                                str(exc.detail or ""), str(request.url.path),
+                                headers=getattr(exc, "headers", None))  # fmt: skip
+
+    @app.exception_handler(Exception)
+    async def _crash(request: Request, exc: Exception):  # a bug, never client input
+        import logging
+
+        logging.getLogger("wmplan.api").exception("unhandled error on %s", request.url.path)
+        return problem_response(500, "Internal Server Error",
+                                f"{type(exc).__name__}; see the server log",
+                                str(request.url.path))  # fmt: skip
+
+
+ERRORS = {code: {"model": ProblemDoc, "content": {PROBLEM: {}}, "description": desc}
+          for code, desc in ((401, "missing or unknown API key"),
+                             (403, "the key's role does not allow this"),
+                             (404, "no such resource"), (409, "conflict with the current state"),
+                             (422, "invalid request; `errors` names each field"))}  # fmt: skip

@@ -1,0 +1,98 @@
+"""The job queue: Procrastinate on the service's PostgreSQL.
+
+One task, ``plan_mission``: plan a stored plan row. It is deferred in the same transaction as
+the row (:func:`defer_plan`), retried with backoff on transient errors (database, LLM
+transport), and idempotent: a finished plan is left alone, a plan whose worker died mid-job is
+planned again from the start, reusing the persisted LLM answer (one LLM call per mission,
+whatever the retries). Workers heartbeat; every worker retries the jobs of workers whose
+heartbeat stopped (:func:`recover_stalled`), at start and then periodically.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+
+import procrastinate
+from procrastinate import RetryStrategy
+from sqlalchemy.exc import OperationalError
+from sqlalchemy.orm import Session
+
+from app.db import libpq_url
+
+log = logging.getLogger("wmplan.queue")
+QUEUE = "plans"
+PLAN_TASK = "wmplan.plan_mission"
+
+
+class TransientJobError(RuntimeError):
+    """A failure worth retrying (the database or a dependency blinked)."""
+
+
+RETRY = RetryStrategy(max_attempts=4, exponential_wait=2,
+                      retry_exceptions={TransientJobError, OperationalError})  # fmt: skip
+
+
+def plan_mission_task(context: procrastinate.JobContext, plan_id: str) -> None:
+    from app.jobs import run_plan
+
+    rt = context.additional_context["runtime"]
+    job = context.job
+    run_plan(rt, plan_id, attempt=job.attempts, max_attempts=4)
+
+
+def make_app(url: str, sync: bool) -> procrastinate.App:
+    """A Procrastinate app on ``url``: sync connector for deferring from request handlers,
+    async for workers."""
+    if sync:
+        conn = procrastinate.SyncPsycopgConnector(conninfo=libpq_url(url), min_size=1, max_size=4)
+    else:
+        conn = procrastinate.PsycopgConnector(conninfo=libpq_url(url), min_size=1, max_size=4)
+    app = procrastinate.App(connector=conn)
+    # Registered per app (not a shared Blueprint): each app's task object uses its own manager.
+    app.task(name=PLAN_TASK, queue=QUEUE, pass_context=True, retry=RETRY)(plan_mission_task)
+    return app
+
+
+def defer_plan(app: procrastinate.App, session: Session, plan_id: str) -> int:
+    """Enqueue the plan's job on the session's own connection: it commits (or rolls back) with
+    the plan row. Returns the job id."""
+    raw = session.connection().connection.driver_connection
+    return app.tasks[PLAN_TASK].configure(connection=raw).defer(plan_id=plan_id)
+
+
+async def recover_stalled(app: procrastinate.App, stalled_after_s: float) -> int:
+    """Retry the running jobs of workers silent for ``stalled_after_s``; returns how many."""
+    jobs = await app.job_manager.get_stalled_jobs(seconds_since_heartbeat=stalled_after_s)
+    n = 0
+    for job in jobs:
+        log.warning("job %s (%s) lost its worker; retrying", job.id, job.task_name)
+        await app.job_manager.retry_job(job)
+        n += 1
+    return n
+
+
+async def run_worker(rt, install_signal_handlers: bool = True) -> None:
+    """Run a worker until cancelled (or SIGINT/SIGTERM when it owns the signals)."""
+    st = rt.settings
+    app = make_app(rt.db.url, sync=False)
+    async with app.open_async():
+
+        async def recovery_loop() -> None:
+            while True:
+                with contextlib.suppress(Exception):
+                    await recover_stalled(app, st.stalled_after_s)
+                await asyncio.sleep(max(1.0, st.heartbeat_s))
+
+        loop_task = asyncio.create_task(recovery_loop())
+        try:
+            await app.run_worker_async(
+                queues=[QUEUE], concurrency=st.worker_concurrency,
+                update_heartbeat_interval=st.heartbeat_s,
+                stalled_worker_timeout=st.stalled_after_s,
+                additional_context={"runtime": rt},
+                install_signal_handlers=install_signal_handlers,
+            )  # fmt: skip
+        finally:
+            loop_task.cancel()

@@ -1,0 +1,109 @@
+"""Telemetry and MPC replans: a vessel reports the state after a step; the remaining durations
+are re-optimized from it (no LLM call) and accepted only under the trust-region guard."""
+
+from __future__ import annotations
+
+import hashlib
+import time
+
+import torch
+from fastapi import APIRouter, Request
+from sqlalchemy import select
+
+from app.auth import AS_VESSEL, Principal
+from app.db import Plan, Telemetry
+from app.metrics import REPLAN_DECISIONS, REPLAN_LATENCY
+from app.problems import ERRORS, Problem
+from app.schemas import ReplanOut, ReplanRequest
+from services.domain import Mission
+from services.planning.replan import replan
+
+router = APIRouter(prefix="/v1", responses=ERRORS)
+
+
+def _hash(req: ReplanRequest) -> str:
+    return hashlib.sha256(req.model_dump_json().encode()).hexdigest()
+
+
+def _replayed(t: Telemetry, h: str) -> ReplanOut:
+    if t.request_hash != h:
+        raise Problem(409, "Conflict", f"seq {t.seq} was already used by a different report")
+    return ReplanOut(**{**t.decision, "replayed": True})
+
+
+@router.post("/plans/{plan_id}/replan", response_model=ReplanOut)
+def post_replan(request: Request, plan_id: str, req: ReplanRequest,
+                who: Principal = AS_VESSEL) -> ReplanOut:  # fmt: skip
+    """Store the telemetry and answer the guard's decision with the remaining steps.
+
+    Runs in the server's thread pool (off the event loop). A repeated ``(plan, seq)`` replays the
+    stored answer; a ``seq`` older than the last applied one is 409."""
+    t0 = time.perf_counter()
+    rt = request.app.state.rt
+    h = _hash(req)
+    with rt.db.session() as s:
+        plan = s.get(Plan, plan_id) if len(plan_id) <= 64 else None
+        if plan is None or plan.vehicle_id != who.vehicle_id:
+            raise Problem(404, "Not Found", f"no plan {plan_id!r} for vehicle {who.vehicle_id!r}")
+        old = s.scalar(select(Telemetry).where(Telemetry.plan_id == plan_id,
+                                               Telemetry.seq == req.seq))  # fmt: skip
+        if old is not None:
+            return _replayed(old, h)
+        if plan.status != "succeeded" or plan.execution is None:
+            raise Problem(409, "Conflict", f"plan is {plan.status}; replans need a finished plan")
+        ex = dict(plan.execution)
+        mission = Mission.model_validate(plan.mission)
+    _check(req, ex, mission, rt.model(mission.platform).vehicle.state_dim)
+    macros, durations = ex["macros"], list(ex["durations"])
+    rest_m, rest_d = macros[req.step_index + 1 :], durations[req.step_index + 1 :]
+    if rest_m:
+        model = rt.model(mission.platform)
+        dec = replan(model, mission, rest_m, rest_d,
+                     torch.tensor(req.state, dtype=model.feat_mean.dtype),
+                     wave_hs=req.wave_hs, compiled=rt.settings.compile)  # fmt: skip
+        out = dict(accepted=dec.accepted, reason=dec.reason, threshold=dec.threshold,
+                   warm_total_s=dec.warm_total_s, new_total_s=dec.new_total_s,
+                   proposed_durations=[round(d, 3) for d in dec.proposed],
+                   predicted_d_goal_m=dec.predicted_d_goal_m)  # fmt: skip
+        new_rest = [round(d, 3) for d in dec.durations]
+    else:
+        out = dict(accepted=True, reason="last step executed: nothing left to replan",
+                   threshold=0.0, warm_total_s=0.0, new_total_s=0.0, proposed_durations=[],
+                   predicted_d_goal_m=None)  # fmt: skip
+        new_rest = []
+    decision = ReplanOut(plan_id=plan_id, seq=req.seq, step_index=req.step_index,
+                         remaining_steps=[{"macro": m, "duration": d}
+                                          for m, d in zip(rest_m, new_rest, strict=True)],
+                         **out)  # fmt: skip
+    with rt.db.session() as s:  # apply, unless a concurrent report got there first
+        plan = s.get(Plan, plan_id, with_for_update=True)
+        old = s.scalar(select(Telemetry).where(Telemetry.plan_id == plan_id,
+                                               Telemetry.seq == req.seq))  # fmt: skip
+        if old is not None:
+            return _replayed(old, h)
+        cur = plan.execution
+        if cur["last_seq"] is not None and req.seq < cur["last_seq"]:
+            raise Problem(409, "Conflict", f"seq {req.seq} is older than the last applied "
+                          f"report ({cur['last_seq']})")  # fmt: skip
+        plan.execution = {**cur, "durations": durations[: req.step_index + 1] + new_rest,
+                          "executed_index": req.step_index, "last_seq": req.seq}  # fmt: skip
+        plan.touch()
+        s.add(Telemetry(plan_id=plan_id, seq=req.seq, step_index=req.step_index,
+                        state=req.state, measured_at=req.timestamp, wave_hs=req.wave_hs,
+                        request_hash=h, decision=decision.model_dump(mode="json")))  # fmt: skip
+    REPLAN_DECISIONS.labels("accepted" if decision.accepted else "rejected").inc()
+    REPLAN_LATENCY.observe(time.perf_counter() - t0)
+    return decision
+
+
+def _check(req: ReplanRequest, ex: dict, mission: Mission, S: int) -> None:
+    n = len(ex["macros"])
+    if req.step_index >= n:
+        raise Problem(422, "Invalid request",
+                      f"step_index: {req.step_index} but the plan has {n} steps (0-based)")
+    if ex["last_seq"] is not None and req.seq < ex["last_seq"]:
+        raise Problem(409, "Conflict",
+                      f"seq {req.seq} is older than the last applied report ({ex['last_seq']})")
+    if len(req.state) != S:
+        raise Problem(422, "Invalid request", f"state: {mission.platform} state has {S} values "
+                      f"(see GET /v1/platforms state_names), got {len(req.state)}")  # fmt: skip
