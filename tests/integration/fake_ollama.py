@@ -21,6 +21,15 @@ class FakeOllama:
         outer = self
 
         class Handler(BaseHTTPRequestHandler):
+            def do_GET(self) -> None:  # noqa: N802
+                outer.requests.append({"path": self.path, "body": None})
+                if self.path == "/api/version":
+                    return self._json(200, {"version": "0.13.5"})
+                if self.path == "/api/tags":
+                    return self._json(200, {"models": [{"name": "gemma4:26b",
+                                                        "model": "gemma4:26b"}]})  # fmt: skip
+                return self._json(404, {"error": "404 page not found"})
+
             def do_POST(self) -> None:  # noqa: N802
                 body = json.loads(self.rfile.read(int(self.headers["Content-Length"])))
                 outer.requests.append({"path": self.path, "body": body})
@@ -56,6 +65,10 @@ class FakeOllama:
         self.httpd = ThreadingHTTPServer(("127.0.0.1", 0), Handler)
         self.url = f"http://127.0.0.1:{self.httpd.server_port}"
         self._t = threading.Thread(target=self.httpd.serve_forever, daemon=True)
+
+    @property
+    def chat_calls(self) -> int:
+        return sum(1 for r in self.requests if r["path"] == "/api/chat")
 
     def __enter__(self) -> FakeOllama:
         self._t.start()
