@@ -66,8 +66,8 @@ def test_bad_missions_are_4xx_naming_the_field(api: Api, patch: dict, field: str
 
 
 def test_body_size_limit_and_unknown_plan(api: Api) -> None:
-    r = api.client.post("/v1/missions", content=b"{" + b" " * 300_000 + b"}",
-                        headers={**api.h("operator"), "content-type": "application/json"})  # fmt: skip
+    h = {**api.h("operator"), "content-type": "application/json"}
+    r = api.client.post("/v1/missions", content=b"{" + b" " * 300_000 + b"}", headers=h)
     assert r.status_code == 413
     r = api.client.get("/v1/plans/doesnotexist", headers=api.h("viewer"))
     assert r.status_code == 404 and r.json()["title"] == "Not Found"

@@ -19,7 +19,8 @@ def test_upgrade_head_matches_the_models_and_downgrades(db_url: str) -> None:
         # Procrastinate's tables are the migration's, not our models': ignore those diffs.
         ours = [d for d in diffs if "procrastinate" not in str(d)]
         assert ours == [], ours
-        assert {"plans", "telemetry", "api_keys", "idempotency_keys", "procrastinate_jobs"} <= tables
+        want = {"plans", "telemetry", "api_keys", "idempotency_keys", "procrastinate_jobs"}
+        assert want <= tables
         downgrade(db_url, "base")
         with eng.connect() as conn:
             assert set(inspect(conn).get_table_names()) <= {"alembic_version"}
