@@ -24,7 +24,6 @@ class Settings(BaseSettings):
     worker_concurrency: int = Field(1, ge=1, le=16)
     heartbeat_s: float = Field(10.0, gt=0, description="worker heartbeat interval")
     stalled_after_s: float = Field(30.0, gt=0, description="a job is retried after this silence")
-    job_retries: int = Field(3, ge=0, le=20)
 
     @classmethod
     def from_env(cls) -> Settings:

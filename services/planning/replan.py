@@ -6,6 +6,13 @@ LLM call. The guard rejects a replan whose remaining total duration collapses be
 ``0.5 x`` the warm start (``0.7 x`` when the significant wave height exceeds 1.0 m), keeping the
 previous remaining plan: the surrogate queried from a drifted, off-distribution state tends to
 mis-predict an early goal reach.
+
+The search is built for a synchronous HTTP answer: ``REPLAN_ROUNDS`` (2) rounds, each ONE batched
+rollout of every candidate -- the warm durations, every step changed by each phase-2 delta
+(+-2, 1, 0.5, 0.2, 0.05 s) and the remaining plan rescaled by 0.7-1.3x -- moving to the best.
+That is a warm-started coordinate search with all step sizes tried at once: two sequential
+passes instead of the ~15 of phase 2 + phase 3 (on this CPU ~0.2 s per pass for a 10 s horizon,
+eager).
 """
 
 from __future__ import annotations
@@ -19,13 +26,13 @@ from models.dynamics.macros import macro_set
 from models.surrogate import HybridSurrogate
 from services.domain import Mission
 from services.planning.engine import Batch, PlanEvaluator
-from services.planning.optimizer import phase2, phase3
+from services.planning.optimizer import DELTAS
 
 GUARD_RATIO = 0.5
 GUARD_RATIO_ROUGH = 0.7
 ROUGH_HS_M = 1.0
-REPLAN_CD_ROUNDS = 8
-REPLAN_ADAM_ITERS = 5
+REPLAN_ROUNDS = 2
+REPLAN_SCALES = (0.7, 0.8, 0.9, 1.1, 1.2, 1.3)
 
 
 def guard_threshold(wave_hs: float) -> float:
@@ -71,21 +78,36 @@ def replan(model: HybridSurrogate, mission: Mission, macros: list[str], warm: li
     hs = mission.environment.wave_hs if wave_hs is None else wave_hs
     ms = macro_set(mission.platform)
     ev = PlanEvaluator(model, mission, measured, compiled=compiled)
-    idx = torch.tensor([[ms.index(m) for m in macros]])
-    d0 = torch.tensor([warm], dtype=ev.dtype)
-    with torch.no_grad():
-        J0 = ev.evaluate(Batch(idx, d0)).J
-    lengths = [len(macros)]
-    d, J, _ = phase2(ev, idx, d0.clone(), J0.clone(), lengths, max_rounds=REPLAN_CD_ROUNDS)
-    d, J = phase3(ev, idx, d, J, lengths, iters=REPLAN_ADAM_ITERS)
-    proposed = d[0].tolist()
+    idx = [ms.index(m) for m in macros]
+    d = torch.tensor(warm, dtype=ev.dtype)
+    terms = None
+    for _ in range(REPLAN_ROUNDS):
+        cand = _candidates(d)
+        with torch.no_grad():
+            t = ev.evaluate(Batch(torch.tensor([idx]).expand(len(cand), -1), cand))
+        best = int(t.J.argmin())
+        d, terms = cand[best], {k: float(getattr(t, k)[best]) for k in ("J", "d_goal")}
+    proposed = d.tolist()
     warm_total, new_total = float(sum(warm)), float(sum(proposed))
     if use_guard:
         ok, reason, thr = guard(warm_total, new_total, hs)
     else:
         ok, reason, thr = True, "guard disabled", 0.0
     chosen = proposed if ok else list(warm)
-    with torch.no_grad():
-        terms = ev.evaluate(Batch(idx, torch.tensor([chosen], dtype=ev.dtype)))
+    if not ok:  # report the prediction of the plan actually kept
+        with torch.no_grad():
+            t = ev.evaluate(Batch(torch.tensor([idx]), torch.tensor([chosen], dtype=ev.dtype)))
+        terms = {"J": float(t.J[0]), "d_goal": float(t.d_goal[0])}
     return ReplanDecision(ok, reason, thr, warm_total, new_total, chosen, proposed,
-                          float(terms.d_goal[0]), float(terms.J[0]))  # fmt: skip
+                          terms["d_goal"], terms["J"])  # fmt: skip
+
+
+def _candidates(d: Tensor) -> Tensor:
+    """``(1 + 2 K len(DELTAS) + len(REPLAN_SCALES), K)``: ``d`` itself first, then every step
+    moved by every +-delta, then the whole plan rescaled (all clamped at 0)."""
+    K = d.shape[0]
+    deltas = torch.tensor(DELTAS, dtype=d.dtype)
+    eye = torch.eye(K, dtype=d.dtype)
+    moves = (deltas[:, None, None] * eye[None]).reshape(-1, K)  # (L K, K)
+    scales = torch.tensor(REPLAN_SCALES, dtype=d.dtype)[:, None] * d[None]
+    return torch.cat((d[None], d + moves, d - moves, scales)).clamp(min=0.0)

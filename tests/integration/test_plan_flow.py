@@ -20,8 +20,7 @@ def test_one_llm_call_per_mission_and_none_on_replan(monkeypatch) -> None:
 
     monkeypatch.setattr(optimizer, "MAX_CD_ROUNDS", 6)
     monkeypatch.setattr(optimizer, "ADAM_ITERS", 3)
-    monkeypatch.setattr(replan, "REPLAN_CD_ROUNDS", 2)
-    monkeypatch.setattr(replan, "REPLAN_ADAM_ITERS", 2)
+    monkeypatch.setattr(replan, "REPLAN_ROUNDS", 1)
     torch.manual_seed(0)
     m = Mission.model_validate({"name": "short", "platform": "asv", "start": [0, 0, 0],
                                 "goal": [6, 1]})  # fmt: skip

@@ -3,8 +3,6 @@
 import json
 import subprocess
 import sys
-import threading
-import urllib.request
 
 import pytest
 
@@ -46,23 +44,10 @@ def test_unknown_platform_is_a_usage_error() -> None:
     assert proc.returncode == 2 and "invalid choice: 'rov'" in proc.stderr
 
 
-def test_placeholder_server_serves_platforms() -> None:
-    from http.server import ThreadingHTTPServer
+def test_platforms_document_lists_macros_per_platform() -> None:
+    from app.api import platforms_document
 
-    from app.placeholder_server import _Handler
-
-    httpd = ThreadingHTTPServer(("127.0.0.1", 0), _Handler)
-    t = threading.Thread(target=httpd.serve_forever, daemon=True)
-    t.start()
-    try:
-        base = f"http://127.0.0.1:{httpd.server_port}"
-        with urllib.request.urlopen(base + "/v1/platforms") as r:
-            doc = json.load(r)
-        names = {p["platform"]: [m["name"] for m in p["macros"]] for p in doc["platforms"]}
-        assert "sway_left" in names["auv"] and "sway_left" not in names["asv"]
-        with pytest.raises(urllib.error.HTTPError) as err:
-            urllib.request.urlopen(base + "/nope")
-        assert err.value.code == 404
-        assert err.value.headers["Content-Type"] == "application/problem+json"
-    finally:
-        httpd.shutdown()
+    doc = platforms_document()
+    names = {p["platform"]: [m["name"] for m in p["macros"]] for p in doc["platforms"]}
+    assert "sway_left" in names["auv"] and "sway_left" not in names["asv"]
+    assert doc["limits"]["max_obstacles"] == 64

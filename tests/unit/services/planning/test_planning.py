@@ -101,3 +101,22 @@ def test_central_gradient_matches_autograd() -> None:
     assert torch.allclose(J, J_ad.detach(), atol=1e-5)
     assert (g - p.grad * mask).norm() <= 0.01 * g.norm(), (g, p.grad)
     assert g[1, 2] == 0  # padded step
+
+
+def test_replan_never_worse_than_the_warm_start_and_guard_keeps_warm() -> None:
+    from services.planning.replan import replan
+
+    m = Mission.model_validate({"platform": "asv", "start": [0, 0, 0], "goal": [6, 0]})
+    model = _physics_model("asv")
+    measured = model.vehicle.rest_state(torch.tensor([[2.0, 0.3, 0.0]]))[0]  # drifted ahead
+    warm = [6.0]
+    with torch.no_grad():
+        ev = PlanEvaluator(model, m, measured)
+        J_warm = float(ev.evaluate(Batch(torch.tensor([[1]]), torch.tensor([warm]))).J[0])
+    dec = replan(model, m, ["move_forward"], warm, measured)
+    assert dec.J <= J_warm + 1e-6
+    assert dec.accepted == (dec.new_total_s >= 0.5 * dec.warm_total_s)
+    far = model.vehicle.rest_state(torch.tensor([[5.9, 0.0, 0.0]]))[0]  # almost there: collapse
+    dec = replan(model, m, ["move_forward"], [6.0], far)
+    assert not dec.accepted and dec.durations == [6.0] and "collapsed" in dec.reason
+    assert replan(model, m, ["move_forward"], [6.0], far, use_guard=False).accepted
