@@ -4,6 +4,7 @@ are re-optimized from it (no LLM call) and accepted only under the trust-region 
 from __future__ import annotations
 
 import hashlib
+import threading
 import time
 
 import torch
@@ -19,6 +20,9 @@ from services.domain import Mission
 from services.planning.replan import replan
 
 router = APIRouter(prefix="/v1", responses=ERRORS)
+# One replan computes at a time per process: the rollout is per-op-overhead bound and holds the
+# GIL, so two at once on this CPU finish later than two in a row (measured: 0.97 vs 2.4 req/s).
+_COMPUTE = threading.Lock()
 
 
 def _hash(req: ReplanRequest) -> str:
@@ -58,9 +62,10 @@ def post_replan(request: Request, plan_id: str, req: ReplanRequest,
     rest_m, rest_d = macros[req.step_index + 1 :], durations[req.step_index + 1 :]
     if rest_m:
         model = rt.model(mission.platform)
-        dec = replan(model, mission, rest_m, rest_d,
-                     torch.tensor(req.state, dtype=model.feat_mean.dtype),
-                     wave_hs=req.wave_hs, compiled=rt.settings.compile)  # fmt: skip
+        with _COMPUTE:
+            dec = replan(model, mission, rest_m, rest_d,
+                         torch.tensor(req.state, dtype=model.feat_mean.dtype),
+                         wave_hs=req.wave_hs, compiled=rt.settings.compile)  # fmt: skip
         out = dict(accepted=dec.accepted, reason=dec.reason, threshold=dec.threshold,
                    warm_total_s=dec.warm_total_s, new_total_s=dec.new_total_s,
                    proposed_durations=[round(d, 3) for d in dec.proposed],

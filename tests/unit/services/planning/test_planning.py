@@ -114,7 +114,7 @@ def test_replan_never_worse_than_the_warm_start_and_guard_keeps_warm() -> None:
         ev = PlanEvaluator(model, m, measured)
         J_warm = float(ev.evaluate(Batch(torch.tensor([[1]]), torch.tensor([warm]))).J[0])
     dec = replan(model, m, ["move_forward"], warm, measured)
-    assert dec.J <= J_warm + 1e-6
+    assert J_warm + 1e-6 >= dec.J
     assert dec.accepted == (dec.new_total_s >= 0.5 * dec.warm_total_s)
     far = model.vehicle.rest_state(torch.tensor([[5.9, 0.0, 0.0]]))[0]  # almost there: collapse
     dec = replan(model, m, ["move_forward"], [6.0], far)
