@@ -78,7 +78,7 @@ def run_plan(rt: Runtime, plan_id: str, attempt: int = 0, max_attempts: int = 1)
 
         budget = options.get("budget") or {}
         res = plan_mission(mission, planner, rt.model(mission.platform), llm=llm,
-                           compiled=rt.settings.compile, progress=progress,
+                           compiled=rt.compiled(mission.platform), progress=progress,
                            cd_rounds=budget.get("cd_rounds"),
                            adam_iters=budget.get("adam_iters"))  # fmt: skip
     except PlanCancelled:

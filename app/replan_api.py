@@ -65,7 +65,7 @@ def post_replan(request: Request, plan_id: str, req: ReplanRequest,
         with _COMPUTE:
             dec = replan(model, mission, rest_m, rest_d,
                          torch.tensor(req.state, dtype=model.feat_mean.dtype),
-                         wave_hs=req.wave_hs, compiled=rt.settings.compile)  # fmt: skip
+                         wave_hs=req.wave_hs, compiled=rt.compiled(mission.platform))  # fmt: skip
         out = dict(accepted=dec.accepted, reason=dec.reason, threshold=dec.threshold,
                    warm_total_s=dec.warm_total_s, new_total_s=dec.new_total_s,
                    proposed_durations=[round(d, 3) for d in dec.proposed],

@@ -3,7 +3,8 @@
 Starts ``wmplan serve`` on embedded defaults in a temporary folder, plans one ASV mission per
 client (small budget, no LLM), then each client posts ``M`` telemetry reports for its own plan
 (increasing ``seq``, cycling over the plan's steps, measured state jittered around the start)
-as fast as the server answers. Prints requests/s and p50 / p99 latency.
+as fast as the server answers, after the server compiled its rollout step (unless
+``WMPLAN_COMPILE=0``). Prints requests/s and p50 / p99 latency.
 """
 
 from __future__ import annotations
@@ -68,6 +69,12 @@ def main(argv: list[str] | None = None) -> int:
                 time.sleep(0.5)
             assert doc["status"] == "succeeded", doc
         n_steps = len(doc["steps"])
+        if os.environ.get("WMPLAN_COMPILE", "1") not in ("0", "false"):  # measure warm
+            deadline = time.time() + 300
+            while "compiled the asv" not in (tmp / "serve.log").read_text():
+                if time.time() > deadline:
+                    raise SystemExit("the server never finished compiling; see serve.log")
+                time.sleep(1.0)
         lat: list[float] = []
         codes: dict[int, int] = {}
         lock = threading.Lock()

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import logging
 import threading
+import time
 import warnings
 from dataclasses import dataclass, field
 
@@ -22,6 +23,7 @@ class Runtime:
     embedded: bool = False
     _models: dict[str, HybridSurrogate] = field(default_factory=dict)
     _lock: threading.Lock = field(default_factory=threading.Lock)
+    _compiled: set[str] = field(default_factory=set)  # platforms whose step is compiled
 
     @classmethod
     def start(cls, settings: Settings, migrate: bool = True) -> Runtime:
@@ -52,6 +54,36 @@ class Runtime:
                 for w in caught:
                     log.warning("%s", w.message)
             return self._models[platform]
+
+    def warm_up(self, platforms: tuple[str, ...] = ("asv", "auv")) -> None:
+        """Load the models and, with ``compile`` on, compile their rollout step now (a few
+        seconds to a minute per platform) rather than inside the first plan or replan."""
+        import torch
+
+        for p in platforms:
+            model = self.model(p)
+            if self.settings.compile:
+                t0 = time.perf_counter()
+                n_pose = len(model.vehicle.pos_idx) + len(model.ang_idx)
+                # Two batch sizes: the second call recompiles once with a symbolic batch size,
+                # which then serves every batch (the first graph is specialized to its size).
+                for B in (3, 7):
+                    x0 = model.vehicle.rest_state(torch.zeros(B, n_pose))
+                    with torch.no_grad():
+                        model.rollout(x0, torch.zeros(B, 2, model.vehicle.action_dim),
+                                      torch.zeros(5), compiled=True)  # fmt: skip
+                self._compiled.add(p)
+                log.info("compiled the %s rollout step in %.1f s", p, time.perf_counter() - t0)
+
+    def compiled(self, platform: str) -> bool:
+        """Use the compiled step? Only once :meth:`warm_up` compiled it: until then rollouts
+        run eager (two threads must not compile the same function at once)."""
+        return self.settings.compile and platform in self._compiled
+
+    def warm_up_in_background(self) -> threading.Thread:
+        t = threading.Thread(target=self.warm_up, name="wmplan-warm-up", daemon=True)
+        t.start()
+        return t
 
     def llm_client(self):
         from services.llm import LLMClient

@@ -63,6 +63,7 @@ def serve(host: str, port: int, with_worker: bool = True) -> int:
     st = Settings()
     rt = Runtime.start(st)
     _first_key(rt)
+    rt.warm_up_in_background()
     worker = None
     if with_worker:
         worker = _WorkerThread(rt)
@@ -84,6 +85,7 @@ def worker() -> int:
 
     _logging()
     rt = Runtime.start(Settings())
+    rt.warm_up_in_background()
     print("wmplan: worker running (Ctrl-C to stop)", flush=True)
     asyncio.run(run_worker(rt))
     return 0
