@@ -245,16 +245,26 @@ def cmd_perf(args: argparse.Namespace) -> int:
     from services.bench.perf import rollout_report
 
     platforms = PLATFORMS if args.platform == "all" else (args.platform,)
-    reports = []
+    reports, models = [], {}
     for p in platforms:
         try:
-            model = load(p)
+            models[p] = model = load(p)
         except CheckpointError as exc:
             print(f"wmplan: {exc}", file=sys.stderr)
             return 2
         reports.append(rollout_report(model, compiled=args.compile, threads=args.threads))
+    out: dict = {"rollout": reports}
+    if not args.rollouts_only:
+        from services.bench.latency import plan_and_replan_latency, reference_comparison
+
+        def log(msg: str) -> None:
+            print(f"[wmplan perf] {msg}", file=sys.stderr, flush=True)
+
+        out |= plan_and_replan_latency(models, compiled=args.compile, log=log)
+        out |= reference_comparison(models, log=log)
+        out["compiled"] = args.compile
     if args.json:
-        print(json.dumps({"rollout": reports}, indent=2))
+        print(json.dumps(out, indent=2))
         return 0
     for r in reports:
         print(
@@ -271,6 +281,13 @@ def cmd_perf(args: argparse.Namespace) -> int:
                 f"{row['ms_per_step']:7.2f}  {row['candidate_steps_per_s']:17.0f}  "
                 f"{row['gflops']:7.2f}  {100 * row['fraction_of_peak']:6.1f}%"
             )
+    if not args.rollouts_only:
+        n = len(out["plan_latency_s"]["missions"])
+        print(f"plan latency p50 {out['plan_latency_s']['p50']:.2f} s, replan latency p50 "
+              f"{out['replan_latency_s']['p50']:.3f} s over {n} missions "
+              f"(compiled={args.compile}); batched vs sequential reference: "
+              f"{out['speedup_vs_reference']:.1f}x faster, J ratio "
+              f"{out['j_ratio_vs_reference']:.4f}")  # fmt: skip
     return 0
 
 
@@ -339,6 +356,8 @@ def build_parser() -> argparse.ArgumentParser:
     p_perf.add_argument("--platform", choices=(*PLATFORMS, "all"), default="all")
     p_perf.add_argument("--compile", action="store_true", help="torch.compile the step")
     p_perf.add_argument("--threads", type=int, default=0)
+    p_perf.add_argument("--rollouts-only", action="store_true",
+                        help="skip plan/replan latency and the reference comparison (minutes)")
     p_perf.add_argument("--json", action="store_true")
     p_perf.set_defaults(func=cmd_perf)
 

@@ -1,0 +1,26 @@
+"""The perf latency pieces on one short mission (smoke: shapes and the oracle agreement; the
+numbers themselves come from ``wmplan perf``, never from a test)."""
+
+from models.dynamics import make_vehicle
+from models.surrogate import HybridSurrogate, SurrogateConfig
+from services.bench import latency
+from services.domain import Mission
+from services.planning import optimizer
+
+SHORT = Mission.model_validate({"name": "straight_line", "platform": "asv", "start": [0, 0, 0],
+                                "goal": [4, 1]})  # fmt: skip
+
+
+def test_latency_and_reference_comparison(monkeypatch) -> None:
+    monkeypatch.setattr(latency, "all_missions", lambda platform: [SHORT])
+    monkeypatch.setattr(optimizer, "MAX_CD_ROUNDS", 1)
+    monkeypatch.setattr(optimizer, "ADAM_ITERS", 1)
+    models = {"asv": HybridSurrogate(make_vehicle("asv"), SurrogateConfig("asv")).eval()}
+    out = latency.plan_and_replan_latency(models, compiled=False)
+    assert out["plan_latency_s"]["p50"] > 0 and len(out["plan_latency_s"]["missions"]) == 1
+    assert len(out["replan_latency_s"]["missions"]) == 1
+    cmp = latency.reference_comparison(models, cd_rounds=1)
+    row = cmp["missions"][0]
+    assert row["rollouts_reference"] == row["rollouts_batched"]  # same candidates, one at a time
+    assert cmp["j_ratio_vs_reference"] <= 1.001
+    assert optimizer.MAX_CD_ROUNDS == 1  # restored
