@@ -50,7 +50,7 @@ services:
 
   worker:
     build: .
-    command: ["wmplan", "worker"]
+    command: ["wmplan", "worker", "--metrics-port", "9100"]
     environment:
       <<: *wmplan-env
       WMPLAN_COMPILE: "1"

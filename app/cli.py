@@ -105,7 +105,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
 def cmd_worker(args: argparse.Namespace) -> int:
     from app.server import worker
 
-    return worker()
+    return worker(args.metrics_port)
 
 
 def cmd_keys(args: argparse.Namespace) -> int:
@@ -370,6 +370,7 @@ def build_parser() -> argparse.ArgumentParser:
     p_srv.set_defaults(func=cmd_serve)
 
     p_wrk = sub.add_parser("worker", help="a Procrastinate worker only (any number of machines)")
+    p_wrk.add_argument("--metrics-port", type=int, help="serve this worker's Prometheus metrics")
     p_wrk.add_argument("--json", action="store_true", help="accepted for the CLI contract")
     p_wrk.set_defaults(func=cmd_worker)
 

@@ -12,7 +12,7 @@ from fastapi import APIRouter, Header, Query, Request, Response
 from fastapi.concurrency import run_in_threadpool
 from fastapi.encoders import jsonable_encoder
 from fastapi.responses import JSONResponse, StreamingResponse
-from sqlalchemy import and_, or_, select
+from sqlalchemy import and_, delete, or_, select
 from sqlalchemy.exc import IntegrityError
 
 from app.auth import AS_OPERATOR, AS_READER, Principal
@@ -94,6 +94,19 @@ def _create(request: Request, req: MissionRequest, who: Principal, key: str | No
                     raise Problem(409, "Conflict",
                                   "a request with this Idempotency-Key is in flight")
                 rec.created_at = utcnow()  # abandoned by a crashed request: take it over
+    try:
+        return _create_plan(rt, request, req, who, key)
+    except BaseException:
+        if key is not None:  # release the claim: a retry of this request may go ahead
+            with rt.db.session() as s:
+                s.execute(delete(IdempotencyRecord).where(
+                    IdempotencyRecord.principal == who.id, IdempotencyRecord.key == key,
+                    IdempotencyRecord.state == "in_flight"))  # fmt: skip
+        raise
+
+
+def _create_plan(rt, request: Request, req: MissionRequest, who: Principal,
+                 key: str | None) -> Response:  # fmt: skip
     mission = req.mission()
     with rt.db.session() as s:  # plan row + its job: one transaction
         plan = Plan(platform=req.platform, vehicle_id=req.vehicle_id, planner=req.planner,

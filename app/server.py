@@ -80,10 +80,15 @@ def serve(host: str, port: int, with_worker: bool = True) -> int:
     return 0
 
 
-def worker() -> int:
+def worker(metrics_port: int | None = None) -> int:
     from app.queue import run_worker
 
     _logging()
+    if metrics_port:  # plan latency, LLM fallbacks ... of this process, for Prometheus
+        from prometheus_client import start_http_server
+
+        start_http_server(metrics_port)
+        log.info("worker metrics on :%d/metrics", metrics_port)
     rt = Runtime.start(Settings())
     rt.warm_up_in_background()
     print("wmplan: worker running (Ctrl-C to stop)", flush=True)
