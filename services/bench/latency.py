@@ -110,4 +110,4 @@ def reference_comparison(models: dict[str, HybridSurrogate], missions: tuple[str
             / max(1e-9, sum(r["batched_s"] for r in rows)),
             "j_ratio_vs_reference": max(r["J_batched"] / r["J_reference"] for r in rows),
             "reference_budget": {"phases": 2, "cd_rounds": cd_rounds},
-            "missions": rows}  # fmt: skip
+            "reference_missions": rows}  # fmt: skip

@@ -20,7 +20,7 @@ def test_latency_and_reference_comparison(monkeypatch) -> None:
     assert out["plan_latency_s"]["p50"] > 0 and len(out["plan_latency_s"]["missions"]) == 1
     assert len(out["replan_latency_s"]["missions"]) == 1
     cmp = latency.reference_comparison(models, cd_rounds=1)
-    row = cmp["missions"][0]
+    row = cmp["reference_missions"][0]
     assert row["rollouts_reference"] == row["rollouts_batched"]  # same candidates, one at a time
     assert cmp["j_ratio_vs_reference"] <= 1.001
     assert optimizer.MAX_CD_ROUNDS == 1  # restored
