@@ -235,7 +235,11 @@ def cmd_bench(args: argparse.Namespace) -> int:
     doc = run_bench(models, missions, planners, args.trials, llm=llm, base_seed=args.seed,
                     compiled=args.compile)  # fmt: skip
     if args.out:
+        from services.bench.plots import write_plots
+
         write_outputs(doc, Path(args.out))
+        for f in write_plots(doc, missions, Path(args.out)):
+            print(f"[wmplan bench] wrote {f}", file=sys.stderr)
     print(json.dumps(doc, indent=1) if args.json else table_md(doc))
     return 0
 

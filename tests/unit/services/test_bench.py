@@ -48,3 +48,15 @@ def test_bench_cli_one_mission(tmp_path, capsys, monkeypatch) -> None:
     no_wm = next(m for m in doc["missions"] if m["planner"] == "no_wm")
     assert no_wm["durations_source"] == "naive_kinematics"
     assert (tmp_path / "results.json").exists() and (tmp_path / "table.md").exists()
+    png = tmp_path / "plots" / "asv_straight_line.png"
+    assert png.exists() and png.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_auv_plot_has_a_3d_view(tmp_path) -> None:
+    from services.bench.plots import plot_mission
+    from services.scenarios import load_mission
+
+    m = load_mission("auv", "avoid_turbine")
+    rows = [{"planner": "gradient", "trials": [{"executed": [[0, 0, 5], [5, 1, 5], [10, 0, 6]]}]}]
+    out = plot_mission(m, rows, tmp_path / "auv.png")
+    assert out.stat().st_size > 10_000
