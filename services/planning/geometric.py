@@ -125,7 +125,9 @@ def _step(platform: str, macro: str, amount: float) -> Step:
 def _turn_forward(platform: str, route, psi0: float, corrections: bool = False) -> list[Step]:
     """Turn-forward per leg. With ``corrections`` each leg is split in half around a zero-length
     turn_left / turn_right pair the optimizer may lengthen: the Blueboat's Munk moment turns it
-    in a beam wind (blueboat.py), and only a mid-leg heading correction can take that out."""
+    in a beam wind (blueboat.py), and only a mid-leg heading correction can take that out. The
+    AUV also gets a zero-length sway_left / sway_right pair there: a cross current pushes it off
+    the leg (2.5 m over 20 m in the 0.07 m/s ``straight_line`` current without one)."""
     steps: list[Step] = []
     psi = psi0
     for p, q in pairwise(route):
@@ -136,9 +138,11 @@ def _turn_forward(platform: str, route, psi0: float, corrections: bool = False) 
         dist = math.dist(p, q)
         if corrections and dist > 4.0:
             half = nominal_duration(platform, "move_forward", dist) / 2
+            fix = ["turn_left", "turn_right"]
+            if platform == "auv":
+                fix += ["sway_left", "sway_right"]
             steps += [Step(macro="move_forward", duration=half),
-                      Step(macro="turn_left", duration=0.0),
-                      Step(macro="turn_right", duration=0.0),
+                      *(Step(macro=f, duration=0.0) for f in fix),
                       Step(macro="move_forward", duration=half)]  # fmt: skip
         else:
             steps.append(_step(platform, "move_forward", dist))
@@ -190,7 +194,8 @@ def geometric_candidates(m: Mission) -> list[Skeleton]:
     psi0 = m.start[5]
     depth = _depth_step(m)
     for rt in rts:
-        out.append(Skeleton(steps=depth + _turn_forward("auv", rt, psi0), source="geometric"))
+        out.append(Skeleton(steps=depth + _turn_forward("auv", rt, psi0, corrections=True),
+                            source="geometric"))  # fmt: skip
         trans = _merge(_translate(rt, psi0))
         if trans:
             out.append(Skeleton(steps=depth + trans, source="geometric_holonomic"))
