@@ -360,8 +360,11 @@ def build_parser() -> argparse.ArgumentParser:
     p_perf.add_argument("--platform", choices=(*PLATFORMS, "all"), default="all")
     p_perf.add_argument("--compile", action="store_true", help="torch.compile the step")
     p_perf.add_argument("--threads", type=int, default=0)
-    p_perf.add_argument("--rollouts-only", action="store_true",
-                        help="skip plan/replan latency and the reference comparison (minutes)")
+    p_perf.add_argument(
+        "--rollouts-only",
+        action="store_true",
+        help="skip plan/replan latency and the reference comparison (minutes)",
+    )
     p_perf.add_argument("--json", action="store_true")
     p_perf.set_defaults(func=cmd_perf)
 

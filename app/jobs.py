@@ -91,7 +91,7 @@ def run_plan(rt: Runtime, plan_id: str, attempt: int = 0, max_attempts: int = 1)
         _fail(rt, plan_id, f"transient error, retries exhausted: {exc}")
         raise
     except (ValidationError, ValueError) as exc:
-        _fail(rt, plan_id, f"invalid mission: {exc}")
+        _fail(rt, plan_id, f"cannot plan this mission: {exc}")
         return
     except Exception as exc:
         _fail(rt, plan_id, f"internal error: {type(exc).__name__}: {exc}")

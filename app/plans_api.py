@@ -80,19 +80,24 @@ def _create(request: Request, req: MissionRequest, who: Principal, key: str | No
                 try:
                     s.flush()
                 except IntegrityError:
-                    raise Problem(409, "Conflict",
-                                  "a request with this Idempotency-Key is in flight") from None
+                    raise Problem(
+                        409, "Conflict", "a request with this Idempotency-Key is in flight"
+                    ) from None
             else:
                 if rec.request_hash != h:
-                    raise Problem(422, "Idempotency-Key reused",
-                                  "this Idempotency-Key was used with a different body")
+                    raise Problem(
+                        422,
+                        "Idempotency-Key reused",
+                        "this Idempotency-Key was used with a different body",
+                    )
                 if rec.state == "done":
                     return JSONResponse(rec.response, status_code=rec.status_code or 202,
                                         headers={"Location": rec.location or "",
                                                  "Idempotent-Replayed": "true"})  # fmt: skip
                 if utcnow() - rec.created_at < IDEMPOTENCY_STALE:
-                    raise Problem(409, "Conflict",
-                                  "a request with this Idempotency-Key is in flight")
+                    raise Problem(
+                        409, "Conflict", "a request with this Idempotency-Key is in flight"
+                    )
                 rec.created_at = utcnow()  # abandoned by a crashed request: take it over
     try:
         return _create_plan(rt, request, req, who, key)

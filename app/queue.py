@@ -1,11 +1,12 @@
 """The job queue: Procrastinate on the service's PostgreSQL.
 
 One task, ``plan_mission``: plan a stored plan row. It is deferred in the same transaction as
-the row (:func:`defer_plan`), retried with backoff on transient errors (database, LLM
-transport), and idempotent: a finished plan is left alone, a plan whose worker died mid-job is
-planned again from the start, reusing the persisted LLM answer (one LLM call per mission,
-whatever the retries). Workers heartbeat; every worker retries the jobs of workers whose
-heartbeat stopped (:func:`recover_stalled`), at start and then periodically.
+the row (:func:`defer_plan`), retried with backoff on transient errors (database, I/O; an
+unreachable LLM is not one: the plan degrades to geometric skeletons and says so), and
+idempotent: a finished plan is left alone, a plan whose worker died mid-job is planned again
+from the start, reusing the persisted LLM answer (one LLM call per mission, whatever the
+retries). Workers heartbeat; every worker retries the jobs of workers whose heartbeat stopped
+(:func:`recover_stalled`), at start and then periodically.
 """
 
 from __future__ import annotations

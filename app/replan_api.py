@@ -104,11 +104,17 @@ def post_replan(request: Request, plan_id: str, req: ReplanRequest,
 def _check(req: ReplanRequest, ex: dict, mission: Mission, S: int) -> None:
     n = len(ex["macros"])
     if req.step_index >= n:
-        raise Problem(422, "Invalid request",
-                      f"step_index: {req.step_index} but the plan has {n} steps (0-based)")
+        raise Problem(
+            422,
+            "Invalid request",
+            f"step_index: {req.step_index} but the plan has {n} steps (0-based)",
+        )
     if ex["last_seq"] is not None and req.seq < ex["last_seq"]:
-        raise Problem(409, "Conflict",
-                      f"seq {req.seq} is older than the last applied report ({ex['last_seq']})")
+        raise Problem(
+            409,
+            "Conflict",
+            f"seq {req.seq} is older than the last applied report ({ex['last_seq']})",
+        )
     if len(req.state) != S:
         raise Problem(422, "Invalid request", f"state: {mission.platform} state has {S} values "
                       f"(see GET /v1/platforms state_names), got {len(req.state)}")  # fmt: skip

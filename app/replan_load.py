@@ -48,8 +48,10 @@ def main(argv: list[str] | None = None) -> int:
     env = {**os.environ, "WMPLAN_DATA_DIR": str(tmp / "var"),
            "WMPLAN_OLLAMA_HOST": "http://127.0.0.1:9"}  # fmt: skip
     cli = [sys.executable, "-m", "app.cli"]
-    srv = subprocess.Popen([*cli, "serve", "--port", str(port)], env=env, text=True,
-                           stdout=subprocess.PIPE, stderr=open(tmp / "serve.log", "w"))  # noqa: SIM115
+    log = open(tmp / "serve.log", "w")  # noqa: SIM115 (lives as long as the server)
+    srv = subprocess.Popen(
+        [*cli, "serve", "--port", str(port)], env=env, text=True, stdout=subprocess.PIPE, stderr=log
+    )
     key = None
     for line in srv.stdout:
         if m := re.search(r"(wmp_[A-Za-z0-9_-]+)", line):

@@ -20,8 +20,11 @@ class Settings(BaseSettings):
     ollama_host: str = DEFAULT_HOST
     llm_model: str = DEFAULT_MODEL
     llm_timeout_s: float = Field(120.0, gt=0)
-    compile: bool = Field(True, description="torch.compile rollouts: ~4x faster passes after a "
-                          "one-off 10-40 s compile per platform, done at process start")
+    compile: bool = Field(
+        True,
+        description="torch.compile rollouts: ~4x faster passes after a "
+        "one-off 10-40 s compile per platform, done at process start",
+    )
     worker_concurrency: int = Field(1, ge=1, le=16)
     heartbeat_s: float = Field(10.0, gt=0, description="worker heartbeat interval")
     stalled_after_s: float = Field(30.0, gt=0, description="a job is retried after this silence")

@@ -60,8 +60,9 @@ def upgrade() -> None:
     op.create_table(
         "telemetry",
         sa.Column("id", sa.Integer, primary_key=True, autoincrement=True),
-        sa.Column("plan_id", sa.String(32), sa.ForeignKey("plans.id", ondelete="CASCADE"),
-                  nullable=False),  # fmt: skip
+        sa.Column(
+            "plan_id", sa.String(32), sa.ForeignKey("plans.id", ondelete="CASCADE"), nullable=False
+        ),  # fmt: skip
         sa.Column("seq", sa.Integer, nullable=False),
         sa.Column("step_index", sa.Integer, nullable=False),
         sa.Column("state", JSONB, nullable=False),

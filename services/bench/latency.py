@@ -65,8 +65,10 @@ def plan_and_replan_latency(models: dict[str, HybridSurrogate], compiled: bool, 
             if log:
                 log(f"{platform} {m.name}: plan {res.plan_time_s:.1f} s, replan "
                     f"{replans[-1]['s']:.2f} s")  # fmt: skip
-    return {"plan_latency_s": {"p50": _p50([p["s"] for p in plans]), "missions": plans},
-            "replan_latency_s": {"p50": _p50([r["s"] for r in replans]), "missions": replans}}
+    return {
+        "plan_latency_s": {"p50": _p50([p["s"] for p in plans]), "missions": plans},
+        "replan_latency_s": {"p50": _p50([r["s"] for r in replans]), "missions": replans},
+    }
 
 
 def reference_comparison(models: dict[str, HybridSurrogate], missions: tuple[str, ...] =
