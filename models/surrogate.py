@@ -97,8 +97,13 @@ class HybridSurrogate(nn.Module):
         self.register_buffer("feat_std", torch.ones(self.in_dim))
         self.register_buffer("res_mean", torch.zeros(S))
         self.register_buffer("res_std", torch.ones(S))
+        # Per-component bounds (S,): thrust limits on the thrust slice, +-inf elsewhere. Not in
+        # the state dict: derived from the vehicle, and they follow the model's dtype/device.
         lo, hi = vehicle.thrust_limits()
-        self.thrust_lo, self.thrust_hi = lo, hi
+        lo_s, hi_s = torch.full((S,), -torch.inf), torch.full((S,), torch.inf)
+        lo_s[self.thrust_idx], hi_s[self.thrust_idx] = lo, hi
+        self.register_buffer("state_lo", lo_s, persistent=False)
+        self.register_buffer("state_hi", hi_s, persistent=False)
         # False when the checkpoint's own validation shows the residual does not beat the
         # physics-only step at every horizon (checkpoint_io.load); rollouts then skip the MLP.
         self.residual_enabled = True
@@ -127,19 +132,8 @@ class HybridSurrogate(nn.Module):
     def project(self, x_next: Tensor, x_prev: Tensor) -> Tensor:
         """Physical invariants: wrap angles, saturate thrusts, SoC in [0, soc_prev]."""
         x_next = self.vehicle.finish_step(x_next, x_prev)
-        lo, hi = self._thrust_bounds(x_next)
+        lo, hi = self.state_lo.to(x_next.dtype), self.state_hi.to(x_next.dtype)
         return torch.minimum(torch.maximum(x_next, lo), hi)
-
-    def _thrust_bounds(self, x: Tensor) -> tuple[Tensor, Tensor]:
-        """Per-component bounds ``(S,)``: thrust limits on the thrust slice, +-inf elsewhere."""
-        key = (x.dtype, x.device)
-        if getattr(self, "_bounds_key", None) != key:
-            S = self.vehicle.state_dim
-            lo = torch.full((S,), -torch.inf, dtype=x.dtype, device=x.device)
-            hi = torch.full((S,), torch.inf, dtype=x.dtype, device=x.device)
-            lo[self.thrust_idx], hi[self.thrust_idx] = self.thrust_lo, self.thrust_hi
-            self._bounds, self._bounds_key = (lo, hi), key
-        return self._bounds
 
     # -- model --------------------------------------------------------------------------------
     def step(self, x: Tensor, a: Tensor, forcing: Tensor, use_residual: bool = True) -> Tensor:
