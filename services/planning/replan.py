@@ -80,13 +80,15 @@ def replan(model: HybridSurrogate, mission: Mission, macros: list[str], warm: li
     ev = PlanEvaluator(model, mission, measured, compiled=compiled)
     idx = [ms.index(m) for m in macros]
     d = torch.tensor(warm, dtype=ev.dtype)
-    terms = None
+    warm_terms = terms = None
     for _ in range(REPLAN_ROUNDS):
-        cand = _candidates(d)
+        cand = _candidates(d)  # cand[0] is d itself
         with torch.no_grad():
             t = ev.evaluate(Batch(torch.tensor([idx]).expand(len(cand), -1), cand))
         best = int(t.J.argmin())
-        d, terms = cand[best], {k: float(getattr(t, k)[best]) for k in ("J", "d_goal")}
+        if warm_terms is None:
+            warm_terms = {"J": float(t.J[0]), "d_goal": float(t.d_goal[0])}
+        d, terms = cand[best], {"J": float(t.J[best]), "d_goal": float(t.d_goal[best])}
     proposed = d.tolist()
     warm_total, new_total = float(sum(warm)), float(sum(proposed))
     if use_guard:
@@ -94,10 +96,8 @@ def replan(model: HybridSurrogate, mission: Mission, macros: list[str], warm: li
     else:
         ok, reason, thr = True, "guard disabled", 0.0
     chosen = proposed if ok else list(warm)
-    if not ok:  # report the prediction of the plan actually kept
-        with torch.no_grad():
-            t = ev.evaluate(Batch(torch.tensor([idx]), torch.tensor([chosen], dtype=ev.dtype)))
-        terms = {"J": float(t.J[0]), "d_goal": float(t.d_goal[0])}
+    if not ok:  # report the prediction of the plan actually kept (scored in the first round)
+        terms = warm_terms
     return ReplanDecision(ok, reason, thr, warm_total, new_total, chosen, proposed,
                           terms["d_goal"], terms["J"])  # fmt: skip
 
