@@ -19,7 +19,7 @@ from app.auth import AS_OPERATOR, AS_READER, Principal
 from app.db import TERMINAL, IdempotencyRecord, Plan, utcnow
 from app.problems import ERRORS, Problem
 from app.queue import defer_plan
-from app.schemas import MissionRequest, PlanOut, PlanPage
+from app.schemas import MissionRequest, PlanOut, PlanPage, body_hash
 
 router = APIRouter(prefix="/v1", responses=ERRORS)
 READERS = ("operator", "viewer", "vessel")
@@ -62,13 +62,9 @@ def _cached_json(request: Request, doc, status: int = 200) -> Response:
     return JSONResponse(jsonable_encoder(doc), status_code=status, headers={"ETag": tag})
 
 
-def _body_hash(req: MissionRequest) -> str:
-    return hashlib.sha256(req.model_dump_json().encode()).hexdigest()
-
-
 def _create(request: Request, req: MissionRequest, who: Principal, key: str | None) -> Response:
     rt = request.app.state.rt
-    h = _body_hash(req)
+    h = body_hash(req)
     if key is not None:
         if not 1 <= len(key) <= 200:
             raise Problem(422, "Invalid request", "Idempotency-Key must be 1-200 characters")

@@ -3,7 +3,6 @@ are re-optimized from it (no LLM call) and accepted only under the trust-region 
 
 from __future__ import annotations
 
-import hashlib
 import threading
 import time
 
@@ -15,7 +14,7 @@ from app.auth import AS_VESSEL, Principal
 from app.db import Plan, Telemetry
 from app.metrics import REPLAN_DECISIONS, REPLAN_LATENCY
 from app.problems import ERRORS, Problem
-from app.schemas import ReplanOut, ReplanRequest
+from app.schemas import ReplanOut, ReplanRequest, body_hash
 from services.domain import Mission
 from services.planning.replan import replan
 
@@ -23,10 +22,6 @@ router = APIRouter(prefix="/v1", responses=ERRORS)
 # One replan computes at a time per process: the rollout is per-op-overhead bound and holds the
 # GIL, so two at once on this CPU finish later than two in a row (measured: 0.97 vs 2.4 req/s).
 _COMPUTE = threading.Lock()
-
-
-def _hash(req: ReplanRequest) -> str:
-    return hashlib.sha256(req.model_dump_json().encode()).hexdigest()
 
 
 def _replayed(t: Telemetry, h: str) -> ReplanOut:
@@ -44,7 +39,7 @@ def post_replan(request: Request, plan_id: str, req: ReplanRequest,
     stored answer; a ``seq`` older than the last applied one is 409."""
     t0 = time.perf_counter()
     rt = request.app.state.rt
-    h = _hash(req)
+    h = body_hash(req)
     with rt.db.session() as s:
         plan = s.get(Plan, plan_id) if len(plan_id) <= 64 else None
         if plan is None or plan.vehicle_id != who.vehicle_id:

@@ -2,17 +2,31 @@
 
 from __future__ import annotations
 
+import hashlib
 import math
 from datetime import datetime
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    PrivateAttr,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 
 from services.domain import MAX_OBSTACLES, Box, Environment, Mission, Platform
 
 MAX_BODY_BYTES = 256 * 1024  # a mission with MAX_OBSTACLES boxes is ~10 KiB
 PlannerName = Literal["grad_mpc", "gradient", "uniform", "no_wm"]
 VEHICLE_ID = r"^[A-Za-z0-9._-]{1,64}$"
+
+
+def body_hash(body: BaseModel) -> str:
+    """SHA-256 of a validated request body (idempotency keys, telemetry replays)."""
+    return hashlib.sha256(body.model_dump_json().encode()).hexdigest()
 
 
 class Budget(BaseModel):
@@ -54,13 +68,18 @@ class MissionRequest(BaseModel):
     environment: Environment = Field(default_factory=Environment)
     planner: PlannerName = "gradient"
     options: Options = Field(default_factory=Options)
+    _mission: Mission = PrivateAttr()
 
     @model_validator(mode="after")
     def _as_mission(self) -> MissionRequest:
-        self.mission()  # raises with the domain's message
+        self._mission = self._build()  # raises with the domain's message
         return self
 
     def mission(self) -> Mission:
+        """The validated domain mission (built once, at validation)."""
+        return self._mission
+
+    def _build(self) -> Mission:
         try:
             return Mission(name=self.name, platform=self.platform, start=list(self.start),
                            goal=list(self.goal), boxes=self.boxes,

@@ -101,10 +101,9 @@ def _principal(api: Api) -> str:
 
 
 def _hash(body: dict) -> str:
-    from app.plans_api import _body_hash
-    from app.schemas import MissionRequest
+    from app.schemas import MissionRequest, body_hash
 
-    return _body_hash(MissionRequest.model_validate(body))
+    return body_hash(MissionRequest.model_validate(body))
 
 
 def test_list_filters_cursor_and_etag(api: Api) -> None:
