@@ -350,13 +350,15 @@ def build_parser() -> argparse.ArgumentParser:
     p_bench.add_argument("--sim", choices=("analytical",), default="analytical")
     p_bench.add_argument("--missions", nargs="*", help="restrict to these mission names")
     p_bench.add_argument("--seed", type=int, default=0, help="first trial seed")
-    p_bench.add_argument("--out", help="write results.json and table.md here")
+    p_bench.add_argument("--out", help="write results.json, table.md and plots/*.png here")
     p_bench.add_argument("--compile", action="store_true")
     p_bench.add_argument("--no-llm", action="store_true")
     p_bench.add_argument("--json", action="store_true")
     p_bench.set_defaults(func=cmd_bench)
 
-    p_perf = sub.add_parser("perf", help="performance benchmark (surrogate rollout throughput)")
+    perf_help = ("performance benchmark: rollout throughput vs matmul peak, plan/replan "
+                 "latency, speed-up vs the sequential reference")  # fmt: skip
+    p_perf = sub.add_parser("perf", help=perf_help)
     p_perf.add_argument("--platform", choices=(*PLATFORMS, "all"), default="all")
     p_perf.add_argument("--compile", action="store_true", help="torch.compile the step")
     p_perf.add_argument("--threads", type=int, default=0)
