@@ -222,6 +222,17 @@ def cmd_bench(args: argparse.Namespace) -> int:
         return 2
     missions = {p: [m for m in all_missions(p) if not args.missions or m.name in args.missions]
                 for p in platforms}  # fmt: skip
+    if args.boxes == "map":  # the paper's drop-in: boxes from chart renderings of the scenes
+        from services.mapping.chart_classifier import ChartColourClassifier
+        from services.mapping.evaluation import map_derived
+        from services.mapping.render import SCENE_EXTRAS
+
+        if "auv" in platforms:
+            raise SystemExit("wmplan: --boxes map is for the ASV (maps give 2-D boxes)")
+        missions["asv"] = [map_derived(m, ChartColourClassifier()) for m in missions["asv"]
+                           if m.name in SCENE_EXTRAS]  # fmt: skip
+        for m in missions["asv"]:
+            print(f"[wmplan bench] {m.name}: {len(m.boxes)} map-derived boxes", file=sys.stderr)
     llm = None
     if not args.no_llm:
         from services.planning.llm_skeleton import llm_skeleton
@@ -353,6 +364,9 @@ def build_parser() -> argparse.ArgumentParser:
     p_bench.add_argument("--out", help="write results.json, table.md and plots/*.png here")
     p_bench.add_argument("--compile", action="store_true")
     p_bench.add_argument("--no-llm", action="store_true")
+    p_bench.add_argument("--boxes", choices=("hand", "map"), default="hand",
+                         help="map: replace the ASV missions' boxes by those the map pipeline "
+                              "extracts from chart renderings of their scenes (drop-in check)")  # fmt: skip
     p_bench.add_argument("--json", action="store_true")
     p_bench.set_defaults(func=cmd_bench)
 

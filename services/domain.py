@@ -23,6 +23,7 @@ WORKSPACE_HALF_M = 500.0  # |x|, |y| bound for start and goal
 MAX_DEPTH_M = 300.0
 MAX_STEP_S = 120.0
 MAX_STEPS = 24
+MAX_SUMMARY_CHARS = 600  # terrain summaries stay short (services.mapping.summary)
 # Vehicle radius for collision checks: half the larger hull dimension.
 VEHICLE_RADIUS_M = {"auv": 0.575 / 2 + 0.08, "asv": 0.6}  # BlueROV2 Heavy 457x575 mm (+ frame)
 
@@ -115,6 +116,7 @@ class Mission(BaseModel):
     boxes_true: list[Box] = Field(default_factory=list, max_length=MAX_OBSTACLES)
     environment: Environment = Field(default_factory=Environment)
     description: str = ""
+    terrain_summary: str = Field("", max_length=MAX_SUMMARY_CHARS)  # from a map, for the LLM
 
     @model_validator(mode="after")
     def _check(self) -> Mission:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import threading
 import time
 from dataclasses import dataclass
 
@@ -48,12 +49,18 @@ class LLMClient:
         self.temperature = temperature
         self._client = ollama.Client(host=host, timeout=timeout_s)
         self.calls = 0  # requests sent (tests assert "exactly one per mission")
+        self._calls_lock = threading.Lock()  # the VLM classifier calls from worker threads
 
-    def chat_json(self, system: str, user: str, schema: dict) -> LLMReply:
-        """One chat request; returns the raw assistant content (a JSON string, unparsed)."""
+    def chat_json(self, system: str, user: str, schema: dict,
+                  images: list[bytes] | None = None) -> LLMReply:  # fmt: skip
+        """One chat request; returns the raw assistant content (a JSON string, unparsed).
+        ``images`` (PNG/JPEG bytes) go with the user message (vision models)."""
         messages = [{"role": "system", "content": system}, {"role": "user", "content": user}]
+        if images:
+            messages[1]["images"] = [ollama.Image(value=b) for b in images]
         t0 = time.perf_counter()
-        self.calls += 1
+        with self._calls_lock:
+            self.calls += 1
         try:
             opts = {"temperature": self.temperature}
             resp = self._client.chat(
@@ -72,5 +79,8 @@ class LLMClient:
         except (ConnectionError, httpx.TransportError) as exc:
             raise LLMUnavailable(f"ollama at {self.host} is unreachable: {exc}") from exc
         content = resp.message.content or ""
+        hashed = [{k: v for k, v in m.items() if k != "images"} for m in messages]
+        if images:  # hash the image bytes, not the client's wrapper objects
+            hashed[1]["images"] = [hashlib.sha256(b).hexdigest() for b in images]
         return LLMReply(content, self.model, time.perf_counter() - t0,
-                        prompt_hash(messages, schema))  # fmt: skip
+                        prompt_hash(hashed, schema))  # fmt: skip

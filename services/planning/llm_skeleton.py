@@ -66,6 +66,7 @@ def build_prompt(m: Mission, terrain_summary: str = "") -> tuple[str, str]:
             f"Obstacles (axis-aligned boxes, already inflated for safety):\n{boxes}\n"
             f"Environment: current {env.current_ned} m/s (NED, toward), wind {env.wind_speed} m/s"
             f" from {env.wind_from_deg} deg, significant wave height {env.wave_hs} m.")  # fmt: skip
+    terrain_summary = terrain_summary or m.terrain_summary
     if terrain_summary:
         user += f"\nTerrain: {terrain_summary}"
     return system, user

@@ -24,10 +24,15 @@ SAFETY_M = {"auv": 0.3, "asv": 0.4}  # r_safety: navigation uncertainty margin (
 T_STEP_S = 1.0  # t_step: drift time allowed between replans
 
 
+def inflation_m(platform: str, current_speed: float) -> float:
+    """The paper's ``r_inflate = r_vehicle + r_safety + v_c * t_step`` (m)."""
+    return VEHICLE_RADIUS_M[platform] + SAFETY_M[platform] + current_speed * T_STEP_S
+
+
 def inflate(platform: str, cylinders: list[Cylinder], boxes: list[Box], current_speed: float,
             workspace_z: tuple[float, float] = (0.0, 30.0)) -> list[Box]:  # fmt: skip
     """Planner boxes: each true obstacle's bounding box grown by ``r_inflate``."""
-    r = VEHICLE_RADIUS_M[platform] + SAFETY_M[platform] + current_speed * T_STEP_S
+    r = inflation_m(platform, current_speed)
     out = []
     for c in cylinders:
         h = c.radius + r

@@ -1,0 +1,195 @@
+"""The ingest pipeline: raster + route -> classified corridor cells -> boxes + summary.
+
+Rounds: classify the corridor around the straight line and the geometric candidate routes
+(around the boxes found so far), grow it along obstacles until each is closed, merge, and
+repeat with the new boxes' routes until no new cell is needed (at most MAX_ROUNDS). Then attach
+forecasts, inflate the boxes by the current, and write the summary. Pure computation: the graph
+and database writes are the caller's (app.map_jobs).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+
+from pydantic import ValidationError
+
+from services.domain import Box, Environment, Mission
+from services.forecast.base import ForecastPoint, ForecastProvider, ForecastUnavailable
+from services.mapping.classes import (
+    REVIEW_BELOW,
+    TRAVERSABLE_MIN,
+    CellClass,
+    CellClassifier,
+    CellRecord,
+)
+from services.mapping.corridor import corridor_cells, growth
+from services.mapping.merge import CellRect, limit_boxes, rectangle_cover, to_boxes
+from services.mapping.raster import GeoRaster, MapInputError
+from services.mapping.summary import terrain_summary
+from services.planning.geometric import routes as geometric_routes
+from services.scenarios import inflation_m
+
+MAX_ROUNDS = 3
+MAX_CELLS = 20_000  # a corridor this large means a wrong georeference or a huge map
+ROUGH_HS_M = 1.0  # above this the replan guard uses 0.7 (services.planning.replan)
+
+
+@dataclass
+class MapResult:
+    """Everything the ingest produced. ``box_cells[k]`` are the cell ids merged into box k."""
+
+    cells: list[CellRecord]
+    boxes: list[Box]
+    box_cells: list[list[str]]
+    summary: str
+    class_counts: dict[str, int]
+    review: list[str]
+    classifier: str
+    classifier_notes: list[str]
+    forecast_source: str
+    forecast_notes: list[str]
+    max_wave_hs: float
+    environment: Environment
+    rounds: int
+    stats: dict = field(default_factory=dict)
+
+    def to_json(self) -> dict:
+        """The stored/served form (cells omitted: they live in the graph)."""
+        return {
+            "boxes": [b.model_dump() for b in self.boxes], "summary": self.summary,
+            "class_counts": self.class_counts, "review": self.review,
+            "classifier": self.classifier, "classifier_notes": self.classifier_notes,
+            "forecast_source": self.forecast_source, "forecast_notes": self.forecast_notes,
+            "max_wave_hs": self.max_wave_hs, "environment": self.environment.model_dump(),
+            "cells": len(self.cells), "rounds": self.rounds, "stats": self.stats,
+            "guard_ratio": 0.7 if self.max_wave_hs > ROUGH_HS_M else 0.5,
+        }  # fmt: skip
+
+
+def _label(classes: list[CellClass]) -> str:
+    if any(c.wind_turbine for c in classes):
+        return "wind turbine"
+    return Counter(c.terrain_class for c in classes).most_common(1)[0][0].replace("_", " ")
+
+
+def ingest(raster: GeoRaster, start: list[float], goal: list[float], classifier: CellClassifier,
+           forecast: ForecastProvider, fallback_forecast: ForecastProvider | None = None,
+           when: datetime | None = None, map_id: str = "map", platform: str = "asv",
+           progress: Callable[[str], None] | None = None) -> MapResult:  # fmt: skip
+    """Run the pipeline for a route from ``start`` ([north, east, psi] or [north, east]) to
+    ``goal`` ([north, east]) over ``raster``. Raises :class:`MapInputError` when the route is
+    off the map or the goal is blocked."""
+    if platform != "asv":
+        raise MapInputError("map ingest produces 2-D boxes for the ASV; AUV obstacles come "
+                            "from structural drawings (send boxes)")  # fmt: skip
+    when = when or datetime.now(UTC)
+    for name, p in (("start", start), ("goal", goal)):
+        if not raster.contains_cell(*raster.cell_of(p[0], p[1])):
+            raise MapInputError(f"route {name} {p[:2]} lies outside the map")
+    say = progress or (lambda s: None)
+    known: dict[tuple[int, int], CellClass] = {}
+    r_guess = inflation_m(platform, 0.0)
+    boxes: list[Box] = []
+    rounds = 0
+    for rounds in range(1, MAX_ROUNDS + 1):  # noqa: B007 (rounds is reported)
+        try:
+            m = Mission(platform="asv", start=[start[0], start[1], 0.0], goal=list(goal[:2]),
+                        boxes=boxes)  # fmt: skip
+        except ValidationError as exc:
+            raise MapInputError("the route's goal lies on or next to a non-traversable cell: "
+                                + exc.errors()[0]["msg"]) from None  # fmt: skip
+        routes = [[(start[0], start[1]), (goal[0], goal[1])], *geometric_routes(m)]
+        todo = corridor_cells(raster, routes) - known.keys()
+        if not todo:
+            break
+        while todo:
+            if len(known) + len(todo) > MAX_CELLS:
+                raise MapInputError(f"more than {MAX_CELLS} cells to classify; check the "
+                                    "georeference (m_per_px) and the route")  # fmt: skip
+            order = sorted(todo)
+            say(f"round {rounds}: classifying {len(order)} cells ({len(known)} done)")
+            for rc, ans in zip(order, classifier.classify([raster.patch(*rc) for rc in order]),
+                               strict=True):  # fmt: skip
+                known[rc] = ans
+            blocked = {rc for rc in order if known[rc].traversability < TRAVERSABLE_MIN}
+            todo = growth(raster, blocked, known.keys())
+        blocked = {rc for rc, a in known.items() if a.traversability < TRAVERSABLE_MIN}
+        rects = limit_boxes(rectangle_cover(blocked), blocked)
+        boxes = to_boxes(raster, rects, r_guess)
+    # forecasts: one query per distinct ~100 m point (the models' grids are 800 m - 4 km)
+    say(f"forecast for {len(known)} cells from {forecast.name}")
+    fc_notes: list[str] = []
+    fc_source = forecast.name
+    cache: dict[tuple, ForecastPoint] = {}
+    cells: list[CellRecord] = []
+    for (r, c), a in sorted(known.items()):
+        n, e = raster.cell_center(r, c)
+        ll = raster.latlon(n, e)
+        key = (round(ll[0], 3), round(ll[1], 3)) if ll else ("local",)
+        if key not in cache:
+            try:
+                cache[key] = forecast.at(ll[0] if ll else None, ll[1] if ll else None, n, e, when)
+            except ForecastUnavailable as exc:
+                if fallback_forecast is None:
+                    raise
+                fc_notes.append(f"{forecast.name}: {exc}; used {fallback_forecast.name}")
+                fc_source = fallback_forecast.name
+                cache[key] = fallback_forecast.at(ll[0] if ll else None, ll[1] if ll else None,
+                                                  n, e, when)  # fmt: skip
+            fc_notes += [x for x in cache[key].notes if x not in fc_notes]
+        f = cache[key]
+        cells.append(CellRecord(
+            cell_id=f"{map_id}:{r}:{c}", row=r, col=c, north=n, east=e,
+            terrain_class=a.terrain_class, wind_turbine=a.wind_turbine,
+            traversability=a.traversability, confidence=a.confidence, classifier=a.source,
+            wind_ms=f.wind_ms, wind_dir_deg=f.wind_dir_deg, current_ms=f.current_ms,
+            current_dir_deg=f.current_dir_deg, wave_height_m=f.wave_height_m,
+            tidal_state=f.tidal_state, lat=ll[0] if ll else None, lon=ll[1] if ll else None,
+        ))  # fmt: skip
+    points = list(cache.values())
+    v_c = max(p.current_ms for p in points)  # conservative: the strongest current on the route
+    max_hs = max(p.wave_height_m for p in points)
+    blocked = {rc for rc, a in known.items() if a.traversability < TRAVERSABLE_MIN}
+    rects: list[CellRect] = limit_boxes(rectangle_cover(blocked), blocked)
+    members = [[f"{map_id}:{r}:{c}" for r in range(rc.r0, rc.r1) for c in range(rc.c0, rc.c1)
+                if (r, c) in blocked] for rc in rects]  # fmt: skip
+    labels = [_label([known[(r, c)] for r in range(rc.r0, rc.r1) for c in range(rc.c0, rc.c1)
+                      if (r, c) in blocked]) for rc in rects]  # fmt: skip
+    boxes = to_boxes(raster, rects, inflation_m(platform, v_c), labels)
+    env = _mean_environment(points)
+    counts = Counter(cl.terrain_class for cl in cells)
+    review = [cl.cell_id for cl in cells if cl.confidence < REVIEW_BELOW]
+    summary = terrain_summary(counts, boxes, labels, env.wind_speed, env.wind_from_deg,
+                              math.hypot(*env.current_ned[:2]),
+                              math.degrees(math.atan2(env.current_ned[1], env.current_ned[0]))
+                              % 360.0, max_hs, len(review))  # fmt: skip
+    stats = dict(getattr(getattr(classifier, "stats", None), "__dict__", {}))
+    notes = []
+    if stats.get("gave_up"):
+        notes.append(stats["gave_up"])
+    if stats.get("fallback_cells"):
+        notes.append(f"{stats['fallback_cells']} of {len(cells)} cells classified by the chart "
+                     "classifier (VLM failed or answered invalidly)")  # fmt: skip
+    used = classifier.name if not stats.get("gave_up") or stats.get("answered") else "chart"
+    return MapResult(cells=cells, boxes=boxes, box_cells=members, summary=summary,
+                     class_counts=dict(counts), review=review, classifier=used,
+                     classifier_notes=notes, forecast_source=fc_source, forecast_notes=fc_notes,
+                     max_wave_hs=max_hs, environment=env, rounds=rounds, stats=stats)  # fmt: skip
+
+
+def _mean_environment(points: list[ForecastPoint]) -> Environment:
+    """Route-mean wind and current, worst sea state, as a mission environment."""
+    k = len(points)
+    cn = sum(p.current_ms * math.cos(math.radians(p.current_dir_deg)) for p in points) / k
+    ce = sum(p.current_ms * math.sin(math.radians(p.current_dir_deg)) for p in points) / k
+    wx = sum(p.wind_ms * math.cos(math.radians(p.wind_dir_deg)) for p in points) / k
+    wy = sum(p.wind_ms * math.sin(math.radians(p.wind_dir_deg)) for p in points) / k
+    tp = [p.wave_period_s for p in points if p.wave_period_s]
+    return Environment(current_ned=[cn, ce, 0.0], wind_speed=min(math.hypot(wx, wy), 40.0),
+                       wind_from_deg=math.degrees(math.atan2(wy, wx)) % 360.0,
+                       wave_hs=min(max(p.wave_height_m for p in points), 15.0),
+                       wave_tp=min(max(tp), 30.0) if tp else 0.0)  # fmt: skip
