@@ -364,9 +364,13 @@ def build_parser() -> argparse.ArgumentParser:
     p_bench.add_argument("--out", help="write results.json, table.md and plots/*.png here")
     p_bench.add_argument("--compile", action="store_true")
     p_bench.add_argument("--no-llm", action="store_true")
-    p_bench.add_argument("--boxes", choices=("hand", "map"), default="hand",
-                         help="map: replace the ASV missions' boxes by those the map pipeline "
-                              "extracts from chart renderings of their scenes (drop-in check)")  # fmt: skip
+    p_bench.add_argument(
+        "--boxes",
+        choices=("hand", "map"),
+        default="hand",
+        help="map: replace the ASV missions' boxes by those the map pipeline "
+        "extracts from chart renderings of their scenes (drop-in check)",
+    )
     p_bench.add_argument("--json", action="store_true")
     p_bench.set_defaults(func=cmd_bench)
 

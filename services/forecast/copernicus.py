@@ -26,8 +26,10 @@ class CopernicusForecast:
     def __init__(self, username: str | None, password: str | None,
                  currents_dataset: str = CURRENTS, waves_dataset: str = WAVES) -> None:  # fmt: skip
         if not username or not password:
-            raise ForecastUnavailable("Copernicus Marine needs credentials: set "
-                                      "WMPLAN_COPERNICUS_USERNAME and WMPLAN_COPERNICUS_PASSWORD")  # fmt: skip
+            raise ForecastUnavailable(
+                "Copernicus Marine needs credentials: set "
+                "WMPLAN_COPERNICUS_USERNAME and WMPLAN_COPERNICUS_PASSWORD"
+            )
         try:
             import copernicusmarine  # noqa: F401
         except ImportError:

@@ -23,7 +23,12 @@ from pathlib import Path
 
 import httpx
 
-from services.forecast.base import ForecastPoint, ForecastProvider, ForecastUnavailable, OutsideCoverage
+from services.forecast.base import (
+    ForecastPoint,
+    ForecastProvider,
+    ForecastUnavailable,
+    OutsideCoverage,
+)
 
 log = logging.getLogger(__name__)
 BASE_URL = "https://api.met.no/weatherapi"
@@ -55,8 +60,10 @@ class MetNoForecast:
                  clock: Callable[[], float] = time.time) -> None:  # fmt: skip
         ua = (user_agent or "").strip()
         if not ua or any(g in ua.lower() for g in GENERIC_AGENTS):
-            raise ValueError("MET Norway needs an identifying User-Agent with a contact, e.g. "
-                             "'wmplan/0.1 ops@example.com' (set WMPLAN_METNO_USER_AGENT)")  # fmt: skip
+            raise ValueError(
+                "MET Norway needs an identifying User-Agent with a contact, e.g. "
+                "'wmplan/0.1 ops@example.com' (set WMPLAN_METNO_USER_AGENT)"
+            )
         self.base_url = base_url.rstrip("/")
         self.cache_dir = cache_dir
         self.ocean_fallback = ocean_fallback
@@ -68,8 +75,11 @@ class MetNoForecast:
         self.requests = 0  # HTTP requests sent (tests check the cache)
         self._mem: dict[str, dict] = {}
         self._lock = threading.Lock()
-        self._http = httpx.Client(timeout=timeout_s, follow_redirects=True,
-                                  headers={"User-Agent": ua, "Accept-Encoding": "gzip, deflate"})  # fmt: skip
+        self._http = httpx.Client(
+            timeout=timeout_s,
+            follow_redirects=True,
+            headers={"User-Agent": ua, "Accept-Encoding": "gzip, deflate"},
+        )
 
     def close(self) -> None:
         self._http.close()
@@ -148,8 +158,10 @@ class MetNoForecast:
             if r.status_code == 422:
                 raise OutsideCoverage(f"{product} does not cover lat {query} (HTTP 422)")
             if r.status_code == 403:
-                raise ForecastUnavailable("MET Norway refused the request (HTTP 403): check that "
-                                          "WMPLAN_METNO_USER_AGENT identifies this service")  # fmt: skip
+                raise ForecastUnavailable(
+                    "MET Norway refused the request (HTTP 403): check that "
+                    "WMPLAN_METNO_USER_AGENT identifies this service"
+                )
             if r.status_code == 404:
                 raise ForecastUnavailable(f"MET Norway has no {product} data for {query}")
             if r.status_code == 429 or r.status_code >= 500:

@@ -90,8 +90,11 @@ class GraphStore:
         pairs = [[cid, index[(r + dr, c + dc)]] for (r, c), cid in index.items()
                  for dr, dc in ((0, 1), (1, 0)) if (r + dr, c + dc) in index]  # fmt: skip
         for b in _batches(pairs):
-            self._run("UNWIND $pairs AS p MATCH (a:Cell {cell_id: p[0]}) "
-                      "MATCH (b:Cell {cell_id: p[1]}) MERGE (a)-[:ADJACENT]->(b)", pairs=b)  # fmt: skip
+            self._run(
+                "UNWIND $pairs AS p MATCH (a:Cell {cell_id: p[0]}) "
+                "MATCH (b:Cell {cell_id: p[1]}) MERGE (a)-[:ADJACENT]->(b)",
+                pairs=b,
+            )
         # obstacles are re-derived on every ingest: replace them
         self._run("MATCH (o:Obstacle {map_id: $map_id}) DETACH DELETE o", map_id=map_id)
         obs = [{"obstacle_id": o["obstacle_id"], "center": o["center"], "half": o["half"],

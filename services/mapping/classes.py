@@ -7,13 +7,25 @@ from typing import Literal, Protocol
 
 TerrainClass = Literal["open_water", "shallow_water", "submerged_rock", "surface_obstacle",
                        "navigable_channel", "restricted_zone"]  # fmt: skip
-TERRAIN_CLASSES: tuple[str, ...] = ("open_water", "shallow_water", "submerged_rock",
-                                    "surface_obstacle", "navigable_channel", "restricted_zone")  # fmt: skip
+TERRAIN_CLASSES: tuple[str, ...] = (
+    "open_water",
+    "shallow_water",
+    "submerged_rock",
+    "surface_obstacle",
+    "navigable_channel",
+    "restricted_zone",
+)
 # Traversability 0..1 for a Blueboat (draft ~0.1 m): shallow water is passable but slower and
 # riskier; rocks, structures and restricted areas are not (restricted = not allowed, not
 # physically blocked). A cell is an obstacle below TRAVERSABLE_MIN.
-TRAVERSABILITY = {"open_water": 1.0, "navigable_channel": 1.0, "shallow_water": 0.6,
-                  "submerged_rock": 0.0, "surface_obstacle": 0.0, "restricted_zone": 0.0}  # fmt: skip
+TRAVERSABILITY = {
+    "open_water": 1.0,
+    "navigable_channel": 1.0,
+    "shallow_water": 0.6,
+    "submerged_rock": 0.0,
+    "surface_obstacle": 0.0,
+    "restricted_zone": 0.0,
+}
 TRAVERSABLE_MIN = 0.5
 NAVIGABLE = frozenset(c for c, t in TRAVERSABILITY.items() if t >= TRAVERSABLE_MIN)
 REVIEW_BELOW = 0.7  # cells below this confidence are flagged for review (the paper's rule)

@@ -17,8 +17,11 @@ BLUEBOAT_BEAM_M = 0.6  # hull beam, about 0.6 m (reference/vehicles.md, unverifi
 CORRIDOR_BEAMS = 3.0  # the paper: cells within 3x the vehicle beam of a route
 
 
-def corridor_cells(raster: GeoRaster, routes: list[list[tuple[float, float]]],
-                   half_width_m: float = CORRIDOR_BEAMS * BLUEBOAT_BEAM_M) -> set[tuple[int, int]]:  # fmt: skip
+def corridor_cells(
+    raster: GeoRaster,
+    routes: list[list[tuple[float, float]]],
+    half_width_m: float = CORRIDOR_BEAMS * BLUEBOAT_BEAM_M,
+) -> set[tuple[int, int]]:
     """Cells (row, col) whose centre is within ``half_width_m`` of any route segment; routes
     are NED (north, east) waypoint lists."""
     rows, cols = np.meshgrid(np.arange(raster.rows), np.arange(raster.cols), indexing="ij")
@@ -29,7 +32,11 @@ def corridor_cells(raster: GeoRaster, routes: list[list[tuple[float, float]]],
         for (an, ae), (bn, be) in zip(route[:-1], route[1:], strict=True):
             dn, de = bn - an, be - ae
             L2 = dn * dn + de * de
-            t = np.zeros_like(cn) if L2 == 0 else np.clip(((cn - an) * dn + (ce - ae) * de) / L2, 0, 1)
+            t = (
+                np.zeros_like(cn)
+                if L2 == 0
+                else np.clip(((cn - an) * dn + (ce - ae) * de) / L2, 0, 1)
+            )
             d2 = (cn - (an + t * dn)) ** 2 + (ce - (ae + t * de)) ** 2
             near |= d2 <= half_width_m**2
     return {(int(r), int(c)) for r, c in zip(*np.nonzero(near), strict=True)}

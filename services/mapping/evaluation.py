@@ -53,10 +53,23 @@ def build_evalset(out: Path = EVALSET_DIR) -> dict:
             for k in rng.permutation(len(pool))[:PER_CLASS_EXTRA]:
                 cells.add(pool[int(k)])
         Image.fromarray(raster.pixels).save(out / f"{name}.png")
-        maps.append({"mission": name, "image": f"{name}.png", "seed": EVAL_SEED,
-                     "georef": raster.georef.model_dump(exclude_none=True),
-                     "cells": [{"row": r, "col": c, "terrain_class": every[(r, c)][0],
-                                "wind_turbine": every[(r, c)][1]} for r, c in sorted(cells)]})  # fmt: skip
+        maps.append(
+            {
+                "mission": name,
+                "image": f"{name}.png",
+                "seed": EVAL_SEED,
+                "georef": raster.georef.model_dump(exclude_none=True),
+                "cells": [
+                    {
+                        "row": r,
+                        "col": c,
+                        "terrain_class": every[(r, c)][0],
+                        "wind_turbine": every[(r, c)][1],
+                    }
+                    for r, c in sorted(cells)
+                ],
+            }
+        )
     doc = {"description": "wmplan map evaluation set: chart renderings with per-cell labels "
                           "from the scene geometry (services/mapping/evaluation.py)",
            "maps": maps}  # fmt: skip

@@ -88,8 +88,13 @@ def to_boxes(raster: GeoRaster, rects: list[CellRect], r_inflate: float,
 def box_error_m(reference: Box, derived: list[Box]) -> float | None:
     """Largest edge distance (m) between ``reference`` and the bounding box of the derived
     boxes that overlap it; None when none does (the obstacle was missed)."""
-    hits = [b for b in derived if all(abs(b.center[k] - reference.center[k])
-                                      < b.half[k] + reference.half[k] for k in range(2))]  # fmt: skip
+    hits = [
+        b
+        for b in derived
+        if all(
+            abs(b.center[k] - reference.center[k]) < b.half[k] + reference.half[k] for k in range(2)
+        )
+    ]
     if not hits:
         return None
     err = 0.0

@@ -91,11 +91,14 @@ def ingest(raster: GeoRaster, start: list[float], goal: list[float], classifier:
         if not raster.contains_cell(*raster.cell_of(p[0], p[1])):
             raise MapInputError(f"route {name} {p[:2]} lies outside the map")
     say = progress or (lambda s: None)
+    fc = _Forecasts(raster, forecast, fallback_forecast, when)
+    # the inflation depends on the current: ask at the route's ends first, so every round's
+    # routes use the final boxes' size (routes around smaller boxes would leave the corridor)
+    v_c = max(fc.at(p[0], p[1]).current_ms for p in (start, goal))
     known: dict[tuple[int, int], CellClass] = {}
-    r_guess = inflation_m(platform, 0.0)
-    boxes: list[Box] = []
-    rounds = 0
+    rounds, converged = 0, True
     for rounds in range(1, MAX_ROUNDS + 1):  # noqa: B007 (rounds is reported)
+        boxes = _boxes(raster, known, inflation_m(platform, v_c))[0]
         try:
             m = Mission(platform="asv", start=[start[0], start[1], 0.0], goal=list(goal[:2]),
                         boxes=boxes)  # fmt: skip
@@ -117,31 +120,15 @@ def ingest(raster: GeoRaster, start: list[float], goal: list[float], classifier:
                 known[rc] = ans
             blocked = {rc for rc in order if known[rc].traversability < TRAVERSABLE_MIN}
             todo = growth(raster, blocked, known.keys())
-        blocked = {rc for rc, a in known.items() if a.traversability < TRAVERSABLE_MIN}
-        rects = limit_boxes(rectangle_cover(blocked), blocked)
-        boxes = to_boxes(raster, rects, r_guess)
-    # forecasts: one query per distinct ~100 m point (the models' grids are 800 m - 4 km)
+        v_c = max(v_c, max(fc.at(*raster.cell_center(*rc)).current_ms for rc in known))
+    else:
+        converged = False
     say(f"forecast for {len(known)} cells from {forecast.name}")
-    fc_notes: list[str] = []
-    fc_source = forecast.name
-    cache: dict[tuple, ForecastPoint] = {}
     cells: list[CellRecord] = []
     for (r, c), a in sorted(known.items()):
         n, e = raster.cell_center(r, c)
+        f = fc.at(n, e)
         ll = raster.latlon(n, e)
-        key = (round(ll[0], 3), round(ll[1], 3)) if ll else ("local",)
-        if key not in cache:
-            try:
-                cache[key] = forecast.at(ll[0] if ll else None, ll[1] if ll else None, n, e, when)
-            except ForecastUnavailable as exc:
-                if fallback_forecast is None:
-                    raise
-                fc_notes.append(f"{forecast.name}: {exc}; used {fallback_forecast.name}")
-                fc_source = fallback_forecast.name
-                cache[key] = fallback_forecast.at(ll[0] if ll else None, ll[1] if ll else None,
-                                                  n, e, when)  # fmt: skip
-            fc_notes += [x for x in cache[key].notes if x not in fc_notes]
-        f = cache[key]
         cells.append(CellRecord(
             cell_id=f"{map_id}:{r}:{c}", row=r, col=c, north=n, east=e,
             terrain_class=a.terrain_class, wind_turbine=a.wind_turbine,
@@ -150,16 +137,10 @@ def ingest(raster: GeoRaster, start: list[float], goal: list[float], classifier:
             current_dir_deg=f.current_dir_deg, wave_height_m=f.wave_height_m,
             tidal_state=f.tidal_state, lat=ll[0] if ll else None, lon=ll[1] if ll else None,
         ))  # fmt: skip
-    points = list(cache.values())
-    v_c = max(p.current_ms for p in points)  # conservative: the strongest current on the route
+    points = list(fc.cache.values())
     max_hs = max(p.wave_height_m for p in points)
-    blocked = {rc for rc, a in known.items() if a.traversability < TRAVERSABLE_MIN}
-    rects: list[CellRect] = limit_boxes(rectangle_cover(blocked), blocked)
-    members = [[f"{map_id}:{r}:{c}" for r in range(rc.r0, rc.r1) for c in range(rc.c0, rc.c1)
-                if (r, c) in blocked] for rc in rects]  # fmt: skip
-    labels = [_label([known[(r, c)] for r in range(rc.r0, rc.r1) for c in range(rc.c0, rc.c1)
-                      if (r, c) in blocked]) for rc in rects]  # fmt: skip
-    boxes = to_boxes(raster, rects, inflation_m(platform, v_c), labels)
+    # v_c: the strongest current on the route (conservative), as used by the last round
+    boxes, members, labels = _boxes(raster, known, inflation_m(platform, v_c), map_id)
     env = _mean_environment(points)
     counts = Counter(cl.terrain_class for cl in cells)
     review = [cl.cell_id for cl in cells if cl.confidence < REVIEW_BELOW]
@@ -168,7 +149,8 @@ def ingest(raster: GeoRaster, start: list[float], goal: list[float], classifier:
                               math.degrees(math.atan2(env.current_ned[1], env.current_ned[0]))
                               % 360.0, max_hs, len(review))  # fmt: skip
     stats = dict(getattr(getattr(classifier, "stats", None), "__dict__", {}))
-    notes = []
+    notes = [] if converged else [f"corridor still growing after {MAX_ROUNDS} rounds: the "
+                                  "last routes' cells are not all classified"]  # fmt: skip
     if stats.get("gave_up"):
         notes.append(stats["gave_up"])
     if stats.get("fallback_cells"):
@@ -177,8 +159,49 @@ def ingest(raster: GeoRaster, start: list[float], goal: list[float], classifier:
     used = classifier.name if not stats.get("gave_up") or stats.get("answered") else "chart"
     return MapResult(cells=cells, boxes=boxes, box_cells=members, summary=summary,
                      class_counts=dict(counts), review=review, classifier=used,
-                     classifier_notes=notes, forecast_source=fc_source, forecast_notes=fc_notes,
+                     classifier_notes=notes, forecast_source=fc.source, forecast_notes=fc.notes,
                      max_wave_hs=max_hs, environment=env, rounds=rounds, stats=stats)  # fmt: skip
+
+
+def _boxes(raster: GeoRaster, known: dict[tuple[int, int], CellClass], r_inflate: float,
+           map_id: str = "map") -> tuple[list[Box], list[list[str]], list[str]]:  # fmt: skip
+    """Rectangle cover of the non-traversable cells: boxes, member cell ids, labels."""
+    blocked = {rc for rc, a in known.items() if a.traversability < TRAVERSABLE_MIN}
+    rects: list[CellRect] = limit_boxes(rectangle_cover(blocked), blocked)
+    cover = [[(r, c) for r in range(rc.r0, rc.r1) for c in range(rc.c0, rc.c1)
+              if (r, c) in blocked] for rc in rects]  # fmt: skip
+    labels = [_label([known[rc] for rc in cs]) for cs in cover]
+    members = [[f"{map_id}:{r}:{c}" for r, c in cs] for cs in cover]
+    return to_boxes(raster, rects, r_inflate, labels), members, labels
+
+
+class _Forecasts:
+    """Forecast lookups, one per distinct ~100 m point (the models' grids are 0.8-4 km), with
+    the fallback provider used -- and noted -- when the chosen one has no answer."""
+
+    def __init__(self, raster: GeoRaster, provider: ForecastProvider,
+                 fallback: ForecastProvider | None, when: datetime) -> None:  # fmt: skip
+        self.raster, self.provider, self.fallback, self.when = raster, provider, fallback, when
+        self.cache: dict[tuple, ForecastPoint] = {}
+        self.notes: list[str] = []
+        self.source = provider.name
+
+    def at(self, north: float, east: float) -> ForecastPoint:
+        ll = self.raster.latlon(north, east)
+        key = (round(ll[0], 3), round(ll[1], 3)) if ll else ("local",)
+        if key not in self.cache:
+            lat, lon = ll if ll else (None, None)
+            try:
+                f = self.provider.at(lat, lon, north, east, self.when)
+            except ForecastUnavailable as exc:
+                if self.fallback is None:
+                    raise
+                self.notes.append(f"{self.provider.name}: {exc}; used {self.fallback.name}")
+                self.source = self.fallback.name
+                f = self.fallback.at(lat, lon, north, east, self.when)
+            self.notes += [x for x in f.notes if x not in self.notes]
+            self.cache[key] = f
+        return self.cache[key]
 
 
 def _mean_environment(points: list[ForecastPoint]) -> Environment:

@@ -123,7 +123,12 @@ class GeoRaster:
     def cell_bounds(self, row: int, col: int) -> tuple[float, float, float, float]:
         """(north_min, north_max, east_min, east_max) of a cell, m."""
         n0, e0 = self.georef.top_left()
-        return n0 - (row + 1) * CELL_M, n0 - row * CELL_M, e0 + col * CELL_M, e0 + (col + 1) * CELL_M
+        return (
+            n0 - (row + 1) * CELL_M,
+            n0 - row * CELL_M,
+            e0 + col * CELL_M,
+            e0 + (col + 1) * CELL_M,
+        )
 
     def contains_cell(self, row: int, col: int) -> bool:
         return 0 <= row < self.rows and 0 <= col < self.cols

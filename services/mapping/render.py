@@ -19,7 +19,7 @@ import numpy as np
 from PIL import Image
 
 from services.domain import Mission
-from services.mapping.raster import CELL_M, Georef, GeoRaster
+from services.mapping.raster import CELL_M, GeoRaster, Georef
 
 # Palette (RGB). Approximations of the S-52 day colours as Kartverket charts print them.
 DEEP = (252, 252, 250)  # depth area beyond the safety contour: white
@@ -126,13 +126,13 @@ def render(scene: Scene, seed: int = 0) -> GeoRaster:
     for s in scene.shallows:
         img[((N - s.north) / s.rn) ** 2 + ((E - s.east) / s.re) ** 2 <= 1] = SHALLOW
     for r in scene.channels:
-        inside = (N >= r.n0) & (N <= r.n1) & (E >= r.e0) & (E <= r.e1)
+        inside = (r.n0 <= N) & (r.n1 >= N) & (r.e0 <= E) & (r.e1 >= E)
         img[inside] = CHANNEL
-        dash = (np.floor((E - r.e0) / 0.6) % 2 == 0) & (E >= r.e0) & (E <= r.e1)
+        dash = (np.floor((E - r.e0) / 0.6) % 2 == 0) & (r.e0 <= E) & (r.e1 >= E)
         for n_edge in (r.n0, r.n1):  # dashed limits along the long (east) sides
             img[(np.abs(N - n_edge) <= 0.05) & dash] = INK
     for r in scene.restricted:
-        inside = (N >= r.n0) & (N <= r.n1) & (E >= r.e0) & (E <= r.e1)
+        inside = (r.n0 <= N) & (r.n1 >= N) & (r.e0 <= E) & (r.e1 >= E)
         hatch = np.abs(((N + E) / 0.7) % 1.0 - 0.5) < 0.09
         img[inside & hatch] = MAGENTA
         edge = inside & ((np.minimum(N - r.n0, r.n1 - N) <= 0.08)
@@ -147,14 +147,16 @@ def render(scene: Scene, seed: int = 0) -> GeoRaster:
             dots |= (dn - sn * 0.25) ** 2 + (de - se * 0.25) ** 2 <= 0.08**2
         img[arm | dots] = INK
     for r in scene.hulls:
-        img[(N >= r.n0) & (N <= r.n1) & (E >= r.e0) & (E <= r.e1)] = INK
+        img[(r.n0 <= N) & (r.n1 >= N) & (r.e0 <= E) & (r.e1 >= E)] = INK
     for d in scene.structures:
         dn, de = N - d.north, E - d.east
         img[dn**2 + de**2 <= d.radius**2] = INK
         if d.turbine:  # magenta three-blade symbol on the foundation
             ang = np.arctan2(de, dn)
             rr = np.hypot(dn, de)
-            blade = (np.abs(((ang / (2 * math.pi / 3)) % 1.0) - 0.5) > 0.44) & (rr <= 0.8 * d.radius)
+            blade = (np.abs(((ang / (2 * math.pi / 3)) % 1.0) - 0.5) > 0.44) & (
+                rr <= 0.8 * d.radius
+            )
             img[blade | (rr <= 0.25 * d.radius) & (rr >= 0.18 * d.radius)] = MAGENTA
     _soundings(scene, img, N, E, k, rng)
     # anti-alias, scan noise, JPEG
@@ -201,8 +203,11 @@ def truth(scene: Scene, raster: GeoRaster, row: int, col: int) -> tuple[str, boo
     turbine = False
     if cls == "surface_obstacle":
         cn, ce = 0.5 * (nmin + nmax), 0.5 * (emin + emax)
-        turbine = any(math.hypot(cn - d.north, ce - d.east) <= d.radius + 0.71
-                      for d in scene.structures if d.turbine)
+        turbine = any(
+            math.hypot(cn - d.north, ce - d.east) <= d.radius + 0.71
+            for d in scene.structures
+            if d.turbine
+        )
     return cls, turbine
 
 
@@ -210,22 +215,30 @@ def truth(scene: Scene, raster: GeoRaster, row: int, col: int) -> tuple[str, boo
 # evaluation sees all six classes. Dev scenes (for tuning the chart classifier) and evaluation
 # scenes (held out) are different missions and different seeds.
 SCENE_EXTRAS: dict[str, dict] = {
-    "avoid_tower": dict(shallows=[Ellipse(6.0, -1.0, 3.0, 2.5)],
-                        channels=[Rect(22.0, 35.0, -1.5, 1.5)],
-                        restricted=[Rect(24.0, 30.0, -6.5, -3.0)],
-                        rocks=[(5.4, -1.6), (27.3, 4.4)]),
-    "slalom": dict(shallows=[Ellipse(30.0, 3.0, 3.0, 2.0)],
-                   channels=[Rect(0.0, 6.0, -1.2, 1.2)],
-                   restricted=[Rect(4.0, 8.0, -7.0, -3.5)],
-                   rocks=[(18.4, 2.7), (31.6, -2.4)]),
-    "obstacle_field": dict(shallows=[Ellipse(4.0, 4.0, 2.5, 3.0)],
-                           channels=[Rect(30.0, 38.0, 4.0, 7.5)],
-                           restricted=[Rect(14.0, 18.0, -7.0, -4.0)],
-                           rocks=[(15.5, 3.5)]),
-    "diagonal_survey": dict(shallows=[Ellipse(12.0, 9.0, 3.0, 3.0)],
-                            channels=[Rect(0.0, 5.0, -1.0, 2.0)],
-                            restricted=[Rect(18.0, 22.0, 8.0, 11.0)],
-                            rocks=[(7.3, 6.6), (20.5, 15.2)]),
+    "avoid_tower": dict(
+        shallows=[Ellipse(6.0, -1.0, 3.0, 2.5)],
+        channels=[Rect(22.0, 35.0, -1.5, 1.5)],
+        restricted=[Rect(24.0, 30.0, -6.5, -3.0)],
+        rocks=[(5.4, -1.6), (27.3, 4.4)],
+    ),
+    "slalom": dict(
+        shallows=[Ellipse(30.0, 3.0, 3.0, 2.0)],
+        channels=[Rect(0.0, 6.0, -1.2, 1.2)],
+        restricted=[Rect(4.0, 8.0, -7.0, -3.5)],
+        rocks=[(18.4, 2.7), (31.6, -2.4)],
+    ),
+    "obstacle_field": dict(
+        shallows=[Ellipse(4.0, 4.0, 2.5, 3.0)],
+        channels=[Rect(30.0, 38.0, 4.0, 7.5)],
+        restricted=[Rect(14.0, 18.0, -7.0, -4.0)],
+        rocks=[(15.5, 3.5)],
+    ),
+    "diagonal_survey": dict(
+        shallows=[Ellipse(12.0, 9.0, 3.0, 3.0)],
+        channels=[Rect(0.0, 5.0, -1.0, 2.0)],
+        restricted=[Rect(18.0, 22.0, 8.0, 11.0)],
+        rocks=[(7.3, 6.6), (20.5, 15.2)],
+    ),
 }
 EVAL_MISSIONS = ("avoid_tower", "slalom")
 DEV_MISSIONS = ("obstacle_field", "diagonal_survey")

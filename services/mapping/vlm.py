@@ -20,7 +20,13 @@ import numpy as np
 from PIL import Image
 
 from services.llm.client import LLMClient, LLMUnavailable
-from services.mapping.classes import TERRAIN_CLASSES, TRAVERSABILITY, CellClass, CellClassifier, CellPatch
+from services.mapping.classes import (
+    TERRAIN_CLASSES,
+    TRAVERSABILITY,
+    CellClass,
+    CellClassifier,
+    CellPatch,
+)
 
 SCHEMA = {
     "type": "object",
@@ -129,8 +135,10 @@ class VLMClassifier:
                 self.stats.note(str(exc))
                 self._consecutive += 1
                 if self._consecutive >= self.max_consecutive_failures and not self.stats.gave_up:
-                    self.stats.gave_up = (f"{self._consecutive} VLM requests in a row failed "
-                                          f"({exc}); the rest of the map used the chart classifier")  # fmt: skip
+                    self.stats.gave_up = (
+                        f"{self._consecutive} VLM requests in a row failed "
+                        f"({exc}); the rest of the map used the chart classifier"
+                    )
             return self.fallback.classify([p])[0]
         except CellAnswerRejected as exc:
             with self._lock:
