@@ -13,12 +13,12 @@ from prometheus_client import CONTENT_TYPE_LATEST, generate_latest
 from sqlalchemy import text
 from starlette.middleware.base import BaseHTTPMiddleware
 
-from app import plans_api, problems, replan_api
+from app import maps_api, plans_api, problems, replan_api
 from app.auth import AS_READER, Principal
 from app.metrics import QUEUE_DEPTH
 from app.queue import make_app
 from app.runtime import Runtime
-from app.schemas import MAX_BODY_BYTES
+from app.schemas import MAX_BODY_BYTES, MAX_MAP_BODY_BYTES
 from models.dynamics import PLATFORMS, macro_set, make_vehicle
 from services import domain
 
@@ -41,18 +41,33 @@ def platforms_document() -> dict:
     limits = {"max_obstacles": domain.MAX_OBSTACLES, "max_half_extent_m": domain.MAX_HALF_EXTENT_M,
               "workspace_half_m": domain.WORKSPACE_HALF_M, "max_depth_m": domain.MAX_DEPTH_M,
               "max_step_s": domain.MAX_STEP_S, "max_steps": domain.MAX_STEPS,
-              "max_body_bytes": MAX_BODY_BYTES}  # fmt: skip
+              "max_body_bytes": MAX_BODY_BYTES,
+              "max_map_body_bytes": MAX_MAP_BODY_BYTES}  # fmt: skip
     return {"platforms": out, "limits": limits}
 
 
 class BodyLimit(BaseHTTPMiddleware):
     async def dispatch(self, request: Request, call_next):
         n = request.headers.get("content-length")
-        if n is not None and (not n.isdigit() or int(n) > MAX_BODY_BYTES):
+        limit = MAX_MAP_BODY_BYTES if request.url.path == "/v1/maps" else MAX_BODY_BYTES
+        if n is not None and (not n.isdigit() or int(n) > limit):
             return problems.problem_response(413, "Content Too Large",
-                                             f"request bodies are limited to {MAX_BODY_BYTES} "
-                                             "bytes", str(request.url.path))  # fmt: skip
+                                             f"request bodies are limited to {limit} bytes "
+                                             "here", str(request.url.path))  # fmt: skip
         return await call_next(request)
+
+
+def graph_check(rt: Runtime) -> dict:
+    """The knowledge graph: reported, not required (only map ingest needs it; its jobs retry)."""
+    effect = "map ingest jobs retry until it is back"
+    if not rt.settings.neo4j_uri and not rt.graph_started():
+        return {"status": "not_started", "embedded": True,
+                "effect": "started by the first map ingest"}  # fmt: skip
+    try:
+        agent = rt.graph().ping()
+        return {"status": "ok", "server": agent, "embedded": not rt.settings.neo4j_uri}
+    except Exception as exc:
+        return {"status": "down", "error": str(exc)[:200], "effect": effect}
 
 
 def create_app(rt: Runtime) -> FastAPI:
@@ -74,6 +89,7 @@ def create_app(rt: Runtime) -> FastAPI:
     problems.install(app)
     app.include_router(plans_api.router)
     app.include_router(replan_api.router)
+    app.include_router(maps_api.router)
 
     @app.get("/v1/platforms", responses=problems.ERRORS)
     def platforms(_: Principal = AS_READER) -> dict:
@@ -88,7 +104,7 @@ def create_app(rt: Runtime) -> FastAPI:
     @app.get("/readyz", responses={503: {"description": "a required dependency is down"}})
     def readyz() -> JSONResponse:
         """Database and queue are required; graph and LLM are reported (planning degrades
-        to geometric skeletons without the LLM)."""
+        to geometric skeletons without the LLM; map ingest waits for the graph)."""
         checks: dict[str, dict] = {}
         try:
             with rt.db.engine.connect() as c:
@@ -103,8 +119,7 @@ def create_app(rt: Runtime) -> FastAPI:
             checks["queue"] = {"status": "ok", "waiting": n}
         except Exception as exc:
             checks["queue"] = {"status": "down", "error": str(exc)[:200]}
-        checks["graph"] = ({"status": "not_configured"} if not rt.settings.neo4j_uri
-                           else {"status": "unchecked", "uri": rt.settings.neo4j_uri})  # fmt: skip
+        checks["graph"] = graph_check(rt)
         try:
             r = httpx.get(rt.settings.ollama_host.rstrip("/") + "/api/version", timeout=1.0)
             checks["llm"] = {"status": "ok" if r.status_code == 200 else "unavailable",

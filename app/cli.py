@@ -306,6 +306,87 @@ def cmd_perf(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_map_render(args: argparse.Namespace) -> int:
+    from PIL import Image
+
+    from services.mapping.render import render, scene_for
+    from services.scenarios import load_mission
+
+    m = load_mission("asv", args.mission)
+    raster = render(scene_for(m), seed=args.seed)
+    Image.fromarray(raster.pixels).save(args.out)
+    doc = {"image": args.out, "georef": raster.georef.model_dump(exclude_none=True),
+           "start": m.start, "goal": m.goal}  # fmt: skip
+    _print(doc, args.json, f"wrote {args.out}; georef {doc['georef']}")
+    return 0
+
+
+def cmd_map_ingest(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from app.map_jobs import choose_classifier, choose_forecast
+    from app.settings import Settings
+    from services.domain import Environment
+    from services.forecast.base import ForecastUnavailable
+    from services.mapping.pipeline import ingest
+    from services.mapping.raster import Georef, MapInputError, load_raster
+
+    class _Rt:  # the settings-only part of a Runtime the choosers need
+        settings = Settings.from_env()
+
+    try:
+        georef = Georef(m_per_px=args.m_per_px, top_left_ned=args.top_left_ned,
+                        top_left_latlon=args.top_left_latlon,
+                        origin_latlon=args.origin_latlon)  # fmt: skip
+        raster = load_raster(Path(args.image).read_bytes(), georef)
+        env = Environment.model_validate_json(Path(args.environment).read_text()) if \
+            args.environment else Environment()  # fmt: skip
+        classifier, note = choose_classifier(_Rt, args.classifier)
+        forecast, fallback = choose_forecast(_Rt, args.forecast, env)
+        res = ingest(raster, args.start, args.goal, classifier, forecast, fallback,
+                     map_id=Path(args.image).stem,
+                     progress=lambda s: print(f"[wmplan map] {s}", file=sys.stderr))  # fmt: skip
+    except (OSError, ValueError, MapInputError, ForecastUnavailable) as exc:
+        print(f"wmplan map ingest: {exc}", file=sys.stderr)
+        return 2
+    doc = res.to_json()
+    if note:
+        doc["classifier_notes"].insert(0, note)
+    if args.graph:
+        from app.runtime import Runtime
+
+        rt = Runtime(_Rt.settings, db=None)  # the graph only: no database needed here
+        map_id = Path(args.image).stem
+        cells = [c.to_dict() for c in res.cells]
+        doc["graph"] = rt.graph().write_map(map_id, {"summary": res.summary}, cells,
+                                            res.graph_obstacles(map_id))  # fmt: skip
+    text = (f"{len(res.cells)} cells ({res.classifier}), {len(res.boxes)} boxes\n"
+            f"{res.summary}\n" + "\n".join(f"  {b.label}: center {b.center} half {b.half}"
+                                           for b in res.boxes))  # fmt: skip
+    _print(doc, args.json, text)
+    return 0
+
+
+def cmd_map_eval(args: argparse.Namespace) -> int:
+    from services.mapping.chart_classifier import ChartColourClassifier
+    from services.mapping.evaluation import evaluate
+
+    clf = ChartColourClassifier()
+    if args.classifier == "vlm":
+        from services.mapping.vlm import VLMClassifier
+
+        st_client = _llm_client()
+        clf = VLMClassifier(st_client, clf)
+    doc = evaluate(clf)
+    text = (f"{doc['cells']} cells, classifier {doc['classifier']}: navigable accuracy "
+            f"{doc['navigable_accuracy']:.3f} (target >= 0.96), six-class "
+            f"{doc['six_class_accuracy']:.3f} (>= 0.87), box max error "
+            f"{doc['box_max_error_m']:.2f} m (<= 0.75); missed: "
+            f"{doc['boxes_missed'] or 'none'}")  # fmt: skip
+    _print(doc, args.json, text)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="wmplan",
@@ -400,6 +481,41 @@ def build_parser() -> argparse.ArgumentParser:
     p_wrk.add_argument("--metrics-port", type=int, help="serve this worker's Prometheus metrics")
     p_wrk.add_argument("--json", action="store_true", help="accepted for the CLI contract")
     p_wrk.set_defaults(func=cmd_worker)
+
+    p_map = sub.add_parser("map", help="map ingest: chart raster -> obstacle boxes")
+    msub = p_map.add_subparsers(dest="map_cmd", required=True)
+    p_mi = msub.add_parser("ingest", help="run the map pipeline on an image (no service needed)")
+    p_mi.add_argument("--image", required=True, help="PNG or JPEG chart raster")
+    p_mi.add_argument("--m-per-px", type=float, required=True, help="metres per pixel")
+    where = p_mi.add_mutually_exclusive_group(required=True)
+    where.add_argument("--top-left-ned", type=float, nargs=2, metavar=("NORTH", "EAST"))
+    where.add_argument("--top-left-latlon", type=float, nargs=2, metavar=("LAT", "LON"))
+    p_mi.add_argument("--origin-latlon", type=float, nargs=2, metavar=("LAT", "LON"),
+                      help="the mission frame's origin (needed for live forecasts)")  # fmt: skip
+    p_mi.add_argument("--start", type=float, nargs=2, required=True, metavar=("NORTH", "EAST"))
+    p_mi.add_argument("--goal", type=float, nargs=2, required=True, metavar=("NORTH", "EAST"))
+    p_mi.add_argument("--classifier", choices=("auto", "chart"), default="auto",
+                      help="auto: the VLM when Ollama answers, else chart colours")  # fmt: skip
+    p_mi.add_argument("--forecast", choices=("scenario", "metno", "copernicus"),
+                      default="scenario")  # fmt: skip
+    p_mi.add_argument("--environment", help="environment JSON for the scenario forecast")
+    p_mi.add_argument(
+        "--graph",
+        action="store_true",
+        help="also write the knowledge graph (WMPLAN_NEO4J_URI or embedded)",
+    )
+    p_mi.add_argument("--json", action="store_true")
+    p_mi.set_defaults(func=cmd_map_ingest)
+    p_me = msub.add_parser("eval", help="accuracy on the labelled evaluation set")
+    p_me.add_argument("--classifier", choices=("chart", "vlm"), default="chart")
+    p_me.add_argument("--json", action="store_true")
+    p_me.set_defaults(func=cmd_map_eval)
+    p_mr = msub.add_parser("render", help="draw a benchmark mission's scene as a chart image")
+    p_mr.add_argument("--mission", required=True, help="an ASV mission name")
+    p_mr.add_argument("--out", required=True, help="PNG path")
+    p_mr.add_argument("--seed", type=int, default=0)
+    p_mr.add_argument("--json", action="store_true")
+    p_mr.set_defaults(func=cmd_map_render)
 
     p_keys = sub.add_parser("keys", help="API keys")
     ksub = p_keys.add_subparsers(dest="keys_cmd", required=True)

@@ -53,7 +53,7 @@ def _etag(doc) -> str:
     return 'W/"' + hashlib.sha256(raw).hexdigest()[:20] + '"'
 
 
-def _cached_json(request: Request, doc, status: int = 200) -> Response:
+def cached_json(request: Request, doc, status: int = 200) -> Response:
     """JSON with an ETag; ``304`` when ``If-None-Match`` already has it."""
     tag = _etag(doc)
     inm = request.headers.get("if-none-match", "")
@@ -106,9 +106,34 @@ def _create(request: Request, req: MissionRequest, who: Principal, key: str | No
         raise
 
 
+def _mission_for(rt, req: MissionRequest):
+    """The domain mission; with ``map_id``, on that map's boxes (422/409 when it cannot be)."""
+    if req.map_id is None:
+        return req.mission()
+    from app.db import MapRecord
+
+    with rt.db.session() as s:
+        m = s.get(MapRecord, req.map_id)
+        status, result, error = (m.status, m.result, m.error) if m else (None, None, None)
+    if status is None:
+        raise Problem(422, "Invalid request", f"map_id: no map {req.map_id!r}",
+                      errors=[{"field": "map_id", "message": "no such map"}])  # fmt: skip
+    if status in ("queued", "running"):
+        raise Problem(409, "Conflict", f"map {req.map_id} is still {status}; post the mission "
+                      "when GET /v1/maps/{id} says succeeded")  # fmt: skip
+    if status != "succeeded":
+        raise Problem(422, "Invalid request", f"map_id: map {req.map_id} {status}: {error}",
+                      errors=[{"field": "map_id", "message": f"map {status}"}])  # fmt: skip
+    try:
+        return req.with_map(result)
+    except ValueError as exc:
+        raise Problem(422, "Invalid request", f"mission on map {req.map_id}: {exc}",
+                      errors=[{"field": "map_id", "message": str(exc)}]) from None  # fmt: skip
+
+
 def _create_plan(rt, request: Request, req: MissionRequest, who: Principal,
                  key: str | None) -> Response:  # fmt: skip
-    mission = req.mission()
+    mission = _mission_for(rt, req)
     with rt.db.session() as s:  # plan row + its job: one transaction
         plan = Plan(platform=req.platform, vehicle_id=req.vehicle_id, planner=req.planner,
                     mission=mission.model_dump(), options=req.options.model_dump(),
@@ -149,7 +174,7 @@ def _get_plan(request: Request, plan_id: str, who: Principal) -> Plan:
             responses={304: {"description": "unchanged (If-None-Match)"}})  # fmt: skip
 def get_plan(request: Request, plan_id: str, who: Principal = AS_READER):
     """Status, progress (phase, best J so far), steps, predicted metrics, LLM info, timings."""
-    return _cached_json(request, plan_out(_get_plan(request, plan_id, who)))
+    return cached_json(request, plan_out(_get_plan(request, plan_id, who)))
 
 
 def _encode_cursor(p: Plan) -> str:
@@ -190,7 +215,7 @@ def list_plans(request: Request, who: Principal = AS_READER,
         rows = list(s.scalars(q))
     nxt = _encode_cursor(rows[limit - 1]) if len(rows) > limit else None
     page = PlanPage(items=[plan_out(p) for p in rows[:limit]], next_cursor=nxt)
-    return _cached_json(request, page)
+    return cached_json(request, page)
 
 
 @router.post("/plans/{plan_id}/cancel", response_model=PlanOut)

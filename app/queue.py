@@ -1,12 +1,13 @@
 """The job queue: Procrastinate on the service's PostgreSQL.
 
-One task, ``plan_mission``: plan a stored plan row. It is deferred in the same transaction as
-the row (:func:`defer_plan`), retried with backoff on transient errors (database, I/O; an
-unreachable LLM is not one: the plan degrades to geometric skeletons and says so), and
-idempotent: a finished plan is left alone, a plan whose worker died mid-job is planned again
-from the start, reusing the persisted LLM answer (one LLM call per mission, whatever the
-retries). Workers heartbeat; every worker retries the jobs of workers whose heartbeat stopped
-(:func:`recover_stalled`), at start and then periodically.
+Two tasks: ``plan_mission`` (queue ``plans``: plan a stored plan row) and ``ingest_map``
+(queue ``maps``: the map pipeline on a stored upload, see ``app.map_jobs``). Each is deferred
+in the same transaction as its row (:func:`defer_plan`, :func:`defer_map`), retried with
+backoff on transient errors (database, graph, I/O; an unreachable LLM is not one: the plan
+degrades to geometric skeletons and says so), and idempotent: a finished job is left alone, one
+whose worker died mid-job runs again from the start, a plan reusing the persisted LLM answer
+(one LLM call per mission, whatever the retries). Workers heartbeat; every worker retries the
+jobs of workers whose heartbeat stopped (:func:`recover_stalled`), at start and periodically.
 """
 
 from __future__ import annotations
@@ -24,7 +25,9 @@ from app.db import libpq_url
 
 log = logging.getLogger("wmplan.queue")
 QUEUE = "plans"
+MAP_QUEUE = "maps"
 PLAN_TASK = "wmplan.plan_mission"
+MAP_TASK = "wmplan.ingest_map"
 
 
 class TransientJobError(RuntimeError):
@@ -43,6 +46,13 @@ def plan_mission_task(context: procrastinate.JobContext, plan_id: str) -> None:
     run_plan(rt, plan_id, attempt=job.attempts, max_attempts=4)
 
 
+def ingest_map_task(context: procrastinate.JobContext, map_id: str) -> None:
+    from app.map_jobs import run_map
+
+    rt = context.additional_context["runtime"]
+    run_map(rt, map_id, attempt=context.job.attempts, max_attempts=4)
+
+
 def make_app(url: str, sync: bool) -> procrastinate.App:
     """A Procrastinate app on ``url``: sync connector for deferring from request handlers,
     async for workers."""
@@ -53,6 +63,7 @@ def make_app(url: str, sync: bool) -> procrastinate.App:
     app = procrastinate.App(connector=conn)
     # Registered per app (not a shared Blueprint): each app's task object uses its own manager.
     app.task(name=PLAN_TASK, queue=QUEUE, pass_context=True, retry=RETRY)(plan_mission_task)
+    app.task(name=MAP_TASK, queue=MAP_QUEUE, pass_context=True, retry=RETRY)(ingest_map_task)
     return app
 
 
@@ -61,6 +72,12 @@ def defer_plan(app: procrastinate.App, session: Session, plan_id: str) -> int:
     the plan row. Returns the job id."""
     raw = session.connection().connection.driver_connection
     return app.tasks[PLAN_TASK].configure(connection=raw).defer(plan_id=plan_id)
+
+
+def defer_map(app: procrastinate.App, session: Session, map_id: str) -> int:
+    """Enqueue a map ingest with its row (same transaction as :func:`defer_plan`)."""
+    raw = session.connection().connection.driver_connection
+    return app.tasks[MAP_TASK].configure(connection=raw).defer(map_id=map_id)
 
 
 async def recover_stalled(app: procrastinate.App, stalled_after_s: float) -> int:
@@ -89,7 +106,7 @@ async def run_worker(rt, install_signal_handlers: bool = True) -> None:
         loop_task = asyncio.create_task(recovery_loop())
         try:
             await app.run_worker_async(
-                queues=[QUEUE], concurrency=st.worker_concurrency,
+                queues=[QUEUE, MAP_QUEUE], concurrency=st.worker_concurrency,
                 update_heartbeat_interval=st.heartbeat_s,
                 stalled_worker_timeout=st.stalled_after_s,
                 additional_context={"runtime": rt},

@@ -24,6 +24,7 @@ class Runtime:
     _models: dict[str, HybridSurrogate] = field(default_factory=dict)
     _lock: threading.Lock = field(default_factory=threading.Lock)
     _compiled: set[str] = field(default_factory=set)  # platforms whose step is compiled
+    _graph: object | None = None  # services.graph.store.GraphStore, opened on first use
 
     @classmethod
     def start(cls, settings: Settings, migrate: bool = True) -> Runtime:
@@ -84,6 +85,27 @@ class Runtime:
         t = threading.Thread(target=self.warm_up, name="wmplan-warm-up", daemon=True)
         t.start()
         return t
+
+    def graph(self):
+        """The knowledge-graph store: ``WMPLAN_NEO4J_URI``, or the embedded ArcadeDB started
+        (or attached to) under ``data_dir`` on first use."""
+        with self._lock:
+            if self._graph is None:
+                from services.graph.store import GraphStore
+
+                st = self.settings
+                if st.neo4j_uri:
+                    self._graph = GraphStore(st.neo4j_uri, st.neo4j_user, st.neo4j_password,
+                                             st.neo4j_database)  # fmt: skip
+                else:
+                    from app.embedded_graph import start_graph
+
+                    g = start_graph(st.data_dir)
+                    self._graph = GraphStore(g.uri, g.user, g.password, g.database)
+            return self._graph
+
+    def graph_started(self) -> bool:
+        return self._graph is not None
 
     def llm_client(self):
         from services.llm import LLMClient

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import base64
+import binascii
 import hashlib
 import math
 from datetime import datetime
@@ -18,8 +20,11 @@ from pydantic import (
 )
 
 from services.domain import MAX_OBSTACLES, Box, Environment, Mission, Platform
+from services.mapping.raster import Georef, MapInputError, probe_image
 
 MAX_BODY_BYTES = 256 * 1024  # a mission with MAX_OBSTACLES boxes is ~10 KiB
+MAX_IMAGE_BYTES = 8 * 1024 * 1024  # an uploaded chart raster (PNG/JPEG)
+MAX_MAP_BODY_BYTES = MAX_IMAGE_BYTES * 4 // 3 + 64 * 1024  # base64 of it + the JSON around
 PlannerName = Literal["grad_mpc", "gradient", "uniform", "no_wm"]
 VEHICLE_ID = r"^[A-Za-z0-9._-]{1,64}$"
 
@@ -65,6 +70,9 @@ class MissionRequest(BaseModel):
     start: list[float] = Field(min_length=3, max_length=6)
     goal: list[float] = Field(min_length=2, max_length=3)
     boxes: list[Box] = Field(default_factory=list, max_length=MAX_OBSTACLES)
+    map_id: str | None = Field(None, pattern=r"^[0-9a-f]{32}$",
+                               description="an ingested map (POST /v1/maps) whose boxes and "
+                               "terrain summary replace ``boxes`` (ASV)")  # fmt: skip
     environment: Environment = Field(default_factory=Environment)
     planner: PlannerName = "gradient"
     options: Options = Field(default_factory=Options)
@@ -72,18 +80,32 @@ class MissionRequest(BaseModel):
 
     @model_validator(mode="after")
     def _as_mission(self) -> MissionRequest:
-        self._mission = self._build()  # raises with the domain's message
+        if self.map_id is not None:
+            if self.boxes:
+                raise ValueError("give either boxes or map_id, not both")
+            if self.platform != "asv":
+                raise ValueError("map_id is for the ASV (maps give 2-D boxes)")
+        self._mission = self._build(self.boxes, self.environment)  # the domain's messages
         return self
 
     def mission(self) -> Mission:
-        """The validated domain mission (built once, at validation)."""
+        """The validated domain mission (built once, at validation; without a map's boxes)."""
         return self._mission
 
-    def _build(self) -> Mission:
+    def with_map(self, result: dict) -> Mission:
+        """The mission on a map's result: its boxes and terrain summary; its environment unless
+        the request gave one; the sea state never below the map's (the replan guard then uses
+        0.7 when the map saw Hs > 1 m). Raises ValueError (e.g. the goal in a map box)."""
+        env = self.environment if "environment" in self.model_fields_set else Environment(
+            **result["environment"])  # fmt: skip
+        env = env.model_copy(update={"wave_hs": max(env.wave_hs, result["max_wave_hs"])})
+        m = self._build([Box(**b) for b in result["boxes"]], env)
+        return m.model_copy(update={"terrain_summary": result["summary"]})
+
+    def _build(self, boxes: list[Box], env: Environment) -> Mission:
         try:
             return Mission(name=self.name, platform=self.platform, start=list(self.start),
-                           goal=list(self.goal), boxes=self.boxes,
-                           environment=self.environment)  # fmt: skip
+                           goal=list(self.goal), boxes=boxes, environment=env)  # fmt: skip
         except ValidationError as exc:
             raise ValueError("; ".join(e["msg"].removeprefix("Value error, ")
                                        for e in exc.errors())) from None  # fmt: skip
@@ -170,3 +192,68 @@ class ReplanOut(BaseModel):
     proposed_durations: list[float]
     predicted_d_goal_m: float | None
     replayed: bool = False
+
+
+class MapRequest(BaseModel):
+    """A chart raster to turn into obstacle boxes along a route. ``image_base64``: PNG or JPEG
+    (at most 8 MiB); ``georef``: where it lies; ``start``/``goal``: the route ([north, east]
+    m in the mission frame; ``start`` may carry a heading). ``classifier``: ``auto`` (the VLM
+    when Ollama answers, else the chart-colour classifier) or ``chart``. ``forecast``:
+    ``scenario`` (from ``environment``), ``metno`` or ``copernicus`` (live; the scenario answers
+    where they cannot, and the result says so)."""
+
+    model_config = ConfigDict(extra="forbid")
+    platform: Literal["asv"] = "asv"
+    name: str = Field("map", max_length=120)
+    image_base64: str = Field(min_length=16, max_length=MAX_IMAGE_BYTES * 4 // 3 + 4)
+    georef: Georef
+    start: list[float] = Field(min_length=2, max_length=3)
+    goal: list[float] = Field(min_length=2, max_length=2)
+    classifier: Literal["auto", "chart"] = "auto"
+    forecast: Literal["scenario", "metno", "copernicus"] = "scenario"
+    environment: Environment = Field(default_factory=Environment)
+    _image: bytes = PrivateAttr()
+
+    @model_validator(mode="after")
+    def _check(self) -> MapRequest:
+        _finite_list(self.start, "start")
+        _finite_list(self.goal, "goal")
+        try:
+            self._image = base64.b64decode(self.image_base64, validate=True)
+        except (binascii.Error, ValueError):
+            raise ValueError("image_base64 is not valid base64") from None
+        try:
+            probe_image(self._image, self.georef, [self.start, self.goal])
+        except MapInputError as exc:
+            raise ValueError(str(exc)) from None
+        return self
+
+    def image(self) -> bytes:
+        return self._image
+
+    def stored(self) -> dict:
+        """The request without the image (stored beside it)."""
+        return self.model_dump(exclude={"image_base64"})
+
+
+class MapOut(BaseModel):
+    id: str
+    status: Literal["queued", "running", "succeeded", "failed", "cancelled"]
+    platform: str
+    name: str
+    progress: dict
+    classifier: str | None = Field(None, description="the classifier that answered")
+    forecast_source: str | None = None
+    class_counts: dict[str, int] | None = None
+    boxes: list[Box] | None = Field(None, description="merged, inflated obstacle boxes")
+    summary: str | None = Field(None, description="terrain summary given to the LLM")
+    review: list[str] | None = Field(None, description="cells below 0.7 confidence")
+    max_wave_hs: float | None = None
+    guard_ratio: float | None = Field(None, description="replan guard for missions on it")
+    result: dict | None = Field(None, description="everything else the ingest reported")
+    error: str | None = None
+    attempts: int
+    version: int
+    created_at: datetime
+    finished_at: datetime | None = None
+    links: dict[str, str]

@@ -1,5 +1,5 @@
 """Service settings from the environment (prefix ``WMPLAN_``); an unset URL means the embedded
-default (PostgreSQL under ``data_dir``, no graph, no LLM until Ollama answers)."""
+default (PostgreSQL and the ArcadeDB graph under ``data_dir``; no LLM until Ollama answers)."""
 
 from __future__ import annotations
 
@@ -16,7 +16,18 @@ class Settings(BaseSettings):
 
     database_url: str | None = Field(None, description="PostgreSQL URL; unset: embedded")
     data_dir: Path = Field(Path("var"), description="embedded database and files")
-    neo4j_uri: str | None = Field(None, description="Bolt URI of the knowledge graph")
+    neo4j_uri: str | None = Field(None, description="Bolt URI of the knowledge graph; unset: "
+                                  "embedded ArcadeDB (speaks Bolt) under data_dir")  # fmt: skip
+    neo4j_user: str = "neo4j"
+    neo4j_password: str = ""
+    neo4j_database: str | None = Field(None, description="unset: the server's default")
+    vlm_concurrency: int = Field(4, ge=1, le=32, description="VLM cell requests in flight")
+    vlm_timeout_s: float = Field(60.0, gt=0, description="per-cell VLM timeout")
+    metno_user_agent: str | None = Field(None, description="identifying User-Agent for MET "
+                                         "Norway, with a contact (required to use it)")  # fmt: skip
+    metno_base_url: str = "https://api.met.no/weatherapi"
+    copernicus_username: str | None = None
+    copernicus_password: str | None = None
     ollama_host: str = DEFAULT_HOST
     llm_model: str = DEFAULT_MODEL
     llm_timeout_s: float = Field(120.0, gt=0)

@@ -87,18 +87,13 @@ def to_boxes(raster: GeoRaster, rects: list[CellRect], r_inflate: float,
 
 def box_error_m(reference: Box, derived: list[Box]) -> float | None:
     """Largest edge distance (m) between ``reference`` and the bounding box of the derived
-    boxes that overlap it; None when none does (the obstacle was missed)."""
-    hits = [
-        b
-        for b in derived
-        if all(
-            abs(b.center[k] - reference.center[k]) < b.half[k] + reference.half[k] for k in range(2)
-        )
-    ]
+    boxes centred inside it (the pieces of that obstacle's rectangle cover); None when there
+    are none (the obstacle was missed)."""
+    hits = [b for b in derived if reference.contains(b.center)]
     if not hits:
         return None
     err = 0.0
-    for k in range(2):
+    for k in range(len(reference.center)):
         lo = min(b.center[k] - b.half[k] for b in hits)
         hi = max(b.center[k] + b.half[k] for b in hits)
         err = max(err, abs(lo - (reference.center[k] - reference.half[k])),

@@ -57,6 +57,19 @@ class MapResult:
     rounds: int
     stats: dict = field(default_factory=dict)
 
+    def graph_obstacles(self, map_id: str) -> list[dict]:
+        """Obstacle rows for :meth:`services.graph.store.GraphStore.write_map`."""
+        return [
+            {
+                "obstacle_id": f"{map_id}:o{k}",
+                "center": b.center,
+                "half": b.half,
+                "label": b.label,
+                "cells": cells,
+            }
+            for k, (b, cells) in enumerate(zip(self.boxes, self.box_cells, strict=True))
+        ]
+
     def to_json(self) -> dict:
         """The stored/served form (cells omitted: they live in the graph)."""
         return {

@@ -149,6 +149,29 @@ class GeoRaster:
         return None if o is None else ned_to_latlon(o[0], o[1], north, east)
 
 
+def probe_image(data: bytes, georef: Georef, points: list[list[float]]) -> tuple[int, int]:
+    """Check an upload without decoding its pixels: format, size, at least one cell, and that
+    ``points`` ([north, east, ...] m) lie on the map. Returns (width, height) px."""
+    try:
+        img = Image.open(io.BytesIO(data))
+    except (UnidentifiedImageError, OSError) as exc:
+        raise MapInputError(f"the image cannot be read: {exc}") from None
+    if img.format not in ("PNG", "JPEG"):
+        raise MapInputError(f"image format {img.format} is not supported (PNG or JPEG)")
+    if img.width * img.height > MAX_PIXELS:
+        raise MapInputError(f"raster {img.width}x{img.height} px is too large (at most "
+                            f"{MAX_PIXELS} px); crop it to the mission area")  # fmt: skip
+    n0, e0 = georef.top_left()
+    h_m, w_m = img.height * georef.m_per_px, img.width * georef.m_per_px
+    if h_m < CELL_M or w_m < CELL_M:
+        raise MapInputError("the raster covers less than one 1 m cell; check m_per_px")
+    for p in points:
+        if not (n0 - h_m <= p[0] <= n0 and e0 <= p[1] <= e0 + w_m):
+            raise MapInputError(f"point {p[:2]} lies outside the map (north {n0 - h_m:.1f}.."
+                                f"{n0:.1f}, east {e0:.1f}..{e0 + w_m:.1f} m)")  # fmt: skip
+    return img.width, img.height
+
+
 def load_raster(data: bytes, georef: Georef) -> GeoRaster:
     """Decode a PNG/JPEG; raises :class:`MapInputError` for unreadable or oversized images."""
     try:
