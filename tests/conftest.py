@@ -57,3 +57,11 @@ def db_url(pg_admin_url: str) -> str:
     yield f"{base.rsplit('/', 1)[0]}/{name}?{query}"
     with psycopg.connect(pg_admin_url, autocommit=True) as c:
         c.execute(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
+
+
+@pytest.fixture(scope="session")
+def graph_server(tmp_path_factory):
+    """The session's ArcadeDB server over Bolt (the embedded graph default), started once."""
+    from app.embedded_graph import start_graph
+
+    return start_graph(tmp_path_factory.mktemp("graph"))
