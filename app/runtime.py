@@ -96,12 +96,13 @@ class Runtime:
                 st = self.settings
                 if st.neo4j_uri:
                     self._graph = GraphStore(st.neo4j_uri, st.neo4j_user, st.neo4j_password,
-                                             st.neo4j_database)  # fmt: skip
+                                             st.neo4j_database, st.graph_timeout_s)  # fmt: skip
                 else:
                     from app.embedded_graph import start_graph
 
                     g = start_graph(st.data_dir)
-                    self._graph = GraphStore(g.uri, g.user, g.password, g.database)
+                    self._graph = GraphStore(g.uri, g.user, g.password, g.database,
+                                             st.graph_timeout_s)  # fmt: skip
             return self._graph
 
     def graph_started(self) -> bool:

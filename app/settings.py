@@ -21,6 +21,7 @@ class Settings(BaseSettings):
     neo4j_user: str = "neo4j"
     neo4j_password: str = ""
     neo4j_database: str | None = Field(None, description="unset: the server's default")
+    graph_timeout_s: float = Field(10.0, gt=0, description="graph connect/retry bound")
     vlm_concurrency: int = Field(4, ge=1, le=32, description="VLM cell requests in flight")
     vlm_timeout_s: float = Field(60.0, gt=0, description="per-cell VLM timeout")
     metno_user_agent: str | None = Field(None, description="identifying User-Agent for MET "

@@ -42,9 +42,12 @@ class GraphStore:
                  timeout_s: float = 10.0) -> None:  # fmt: skip
         self.uri = uri
         self.database = database
+        # the driver retries transient failures for max_transaction_retry_time (default 30 s);
+        # bounded here so a job or a readiness probe learns of an outage in seconds
         self._driver = GraphDatabase.driver(uri, auth=(user, password),
                                             connection_timeout=timeout_s,
-                                            connection_acquisition_timeout=timeout_s)  # fmt: skip
+                                            connection_acquisition_timeout=timeout_s,
+                                            max_transaction_retry_time=timeout_s)  # fmt: skip
         self._schema_done = False
 
     def close(self) -> None:

@@ -19,7 +19,9 @@ EXPIRES = "Sun, 13 Dec 2026 11:33:07 GMT"
 
 def location_doc(lat: float, lon: float) -> dict:
     steps = []
-    for h, (ws, wd, gust) in enumerate([(7.4, 238.1, 10.9), (8.2, 246.7, 12.3), (8.9, 251.0, 13.0)]):
+    for h, (ws, wd, gust) in enumerate(
+        [(7.4, 238.1, 10.9), (8.2, 246.7, 12.3), (8.9, 251.0, 13.0)]
+    ):
         steps.append({"time": f"2026-12-13T{12 + h:02d}:00:00Z", "data": {
             "instant": {"details": {
                 "air_pressure_at_sea_level": 1002.7, "air_temperature": 5.8,

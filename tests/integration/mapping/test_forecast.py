@@ -45,7 +45,9 @@ def test_forecast_point_from_both_products_with_identification_and_4_decimals():
         fc = _client(srv, Clock(datetime(2026, 12, 13, 11, 10, tzinfo=UTC).timestamp()), [])
         p = fc.at(59.123456789, 4.987654321, 0.0, 0.0, WHEN)
         assert {r["path"] for r in srv.requests} == {
-            "/weatherapi/locationforecast/2.0/complete", "/weatherapi/oceanforecast/2.0/complete"}
+            "/weatherapi/locationforecast/2.0/complete",
+            "/weatherapi/oceanforecast/2.0/complete",
+        }
         for r in srv.requests:
             assert r["query"] == {"lat": "59.1235", "lon": "4.9877"}
             assert r["headers"]["User-Agent"] == UA
