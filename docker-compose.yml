@@ -40,6 +40,8 @@ services:
     environment: &wmplan-env
       WMPLAN_DATABASE_URL: postgresql://wmplan:wmplan@postgres:5432/wmplan
       WMPLAN_NEO4J_URI: bolt://neo4j:7687
+      WMPLAN_NEO4J_USER: neo4j
+      WMPLAN_NEO4J_PASSWORD: wmplan-graph
       WMPLAN_OLLAMA_HOST: http://ollama:11434
       WMPLAN_LLM_MODEL: gemma4:26b
       WMPLAN_LLM_TIMEOUT_S: "120"

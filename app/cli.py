@@ -229,10 +229,21 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
         if "auv" in platforms:
             raise SystemExit("wmplan: --boxes map is for the ASV (maps give 2-D boxes)")
-        missions["asv"] = [map_derived(m, ChartColourClassifier()) for m in missions["asv"]
-                           if m.name in SCENE_EXTRAS]  # fmt: skip
+        from services.planning.planner import LLMOutcome, plan_mission
+
+        def predicted(mm):  # the plan the bench will make, to check it stays on the map
+            return plan_mission(mm, "gradient", models["asv"], llm=LLMOutcome(),
+                                compiled=args.compile).predicted_path  # fmt: skip
+
+        derived = []
         for m in missions["asv"]:
-            print(f"[wmplan bench] {m.name}: {len(m.boxes)} map-derived boxes", file=sys.stderr)
+            if m.name in SCENE_EXTRAS:
+                mm, info = map_derived(m, ChartColourClassifier(), planner=predicted)
+                print(f"[wmplan bench] {m.name}: {len(mm.boxes)} map-derived boxes from "
+                      f"{info['cells']} cells; unmapped points on the predicted path per "
+                      f"check: {info['unmapped_points']}", file=sys.stderr)  # fmt: skip
+                derived.append(mm)
+        missions["asv"] = derived
     llm = None
     if not args.no_llm:
         from services.planning.llm_skeleton import llm_skeleton

@@ -1,7 +1,8 @@
 """The embedded knowledge-graph default: an ArcadeDB server (``arcadedb-embedded`` wheel: its
 bundled JRE and jars) as a child process speaking Bolt on loopback, data under
 ``<data_dir>/arcadedb``. A second process on the same data dir attaches to the running server
-(``server.json`` records its port and pid); the process that started it stops it at exit."""
+(``server.json`` records its port and pid); the process that started it stops it at exit, and
+:mod:`app.graph_sitter` stops it if that process is killed."""
 
 from __future__ import annotations
 
@@ -13,6 +14,7 @@ import os
 import secrets
 import socket
 import subprocess
+import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -98,8 +100,9 @@ def start_graph(data_dir: Path) -> EmbeddedGraph:
            f"-Darcadedb.server.defaultDatabases={DATABASE}[{USER}]",
            "com.arcadedb.server.ArcadeDBServer"]  # fmt: skip
     logf = open(root / "server.log", "ab")  # noqa: SIM115 (the child keeps it)
-    proc = subprocess.Popen(cmd, stdout=logf, stderr=subprocess.STDOUT, cwd=root,
-                            start_new_session=True)  # fmt: skip
+    sitter = [sys.executable, "-m", "app.graph_sitter", str(os.getpid())]
+    proc = subprocess.Popen(sitter + cmd, stdout=logf, stderr=subprocess.STDOUT, cwd=root,
+                            stdin=subprocess.DEVNULL, start_new_session=True)  # fmt: skip
     deadline = time.monotonic() + START_TIMEOUT_S
     while not (_answers(bolt) and _database_ready(bolt, password)):
         if proc.poll() is not None or time.monotonic() > deadline:

@@ -19,7 +19,7 @@ from app.auth import AS_OPERATOR, AS_READER, Principal
 from app.db import TERMINAL, IdempotencyRecord, Plan, utcnow
 from app.problems import ERRORS, Problem
 from app.queue import defer_plan
-from app.schemas import MissionRequest, PlanOut, PlanPage, body_hash
+from app.schemas import VEHICLE_ID, MissionRequest, PlanOut, PlanPage, body_hash
 
 router = APIRouter(prefix="/v1", responses=ERRORS)
 READERS = ("operator", "viewer", "vessel")
@@ -195,7 +195,7 @@ def _decode_cursor(c: str) -> tuple[datetime, str]:
 def list_plans(request: Request, who: Principal = AS_READER,
                status: str | None = Query(None, pattern=STATUS_PATTERN),
                platform: str | None = Query(None, pattern="^(auv|asv)$"),
-               vehicle: str | None = Query(None, max_length=64),
+               vehicle: str | None = Query(None, pattern=VEHICLE_ID),
                limit: int = Query(20, ge=1, le=100),
                cursor: str | None = Query(None, max_length=400)):  # fmt: skip
     """Newest first; pass ``next_cursor`` back as ``cursor`` for the next page."""

@@ -6,6 +6,7 @@ from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from pydantic import BaseModel
+from sqlalchemy.exc import DataError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 PROBLEM = "application/problem+json"
@@ -63,6 +64,12 @@ def install(app: FastAPI) -> None:
         return problem_response(exc.status_code, titles.get(exc.status_code, "Error"),
                                 str(exc.detail or ""), str(request.url.path),
                                 headers=getattr(exc, "headers", None))  # fmt: skip
+
+    @app.exception_handler(DataError)
+    async def _unstorable(request: Request, exc: DataError):  # e.g. NUL in a text field
+        first = str(exc.orig).splitlines()[0] if exc.orig else "invalid value"
+        return problem_response(422, "Invalid request", f"a value cannot be stored: {first}",
+                                str(request.url.path))  # fmt: skip
 
     @app.exception_handler(Exception)
     async def _crash(request: Request, exc: Exception):  # a bug, never client input

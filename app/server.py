@@ -54,6 +54,19 @@ class _WorkerThread(threading.Thread):
         self.join(timeout)
 
 
+def _start_graph_in_background(rt: Runtime) -> None:
+    """Open the graph (start the embedded ArcadeDB) now, not in the first map job; a failure
+    is logged and shows in /readyz, and map jobs retry it."""
+
+    def run() -> None:
+        try:
+            rt.graph().ping()
+        except Exception as exc:  # noqa: BLE001 (reported, not fatal: planning needs no graph)
+            logging.getLogger("wmplan").warning("knowledge graph unavailable: %s", exc)
+
+    threading.Thread(target=run, name="wmplan-graph", daemon=True).start()
+
+
 def serve(host: str, port: int, with_worker: bool = True) -> int:
     import uvicorn
 
@@ -64,6 +77,7 @@ def serve(host: str, port: int, with_worker: bool = True) -> int:
     rt = Runtime.start(st)
     _first_key(rt)
     rt.warm_up_in_background()
+    _start_graph_in_background(rt)
     worker = None
     if with_worker:
         worker = _WorkerThread(rt)

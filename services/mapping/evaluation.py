@@ -14,6 +14,7 @@ import io
 import json
 import math
 from collections import Counter
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -24,7 +25,7 @@ from services.forecast.scenario import ScenarioForecast
 from services.mapping.classes import TERRAIN_CLASSES, CellClassifier, navigable
 from services.mapping.corridor import corridor_cells
 from services.mapping.merge import box_error_m
-from services.mapping.pipeline import ingest
+from services.mapping.pipeline import MapResult, ingest
 from services.mapping.raster import GeoRaster, Georef, load_raster
 from services.mapping.render import EVAL_MISSIONS, render, scene_for, truth
 from services.planning.geometric import routes as geometric_routes
@@ -138,11 +139,38 @@ def png_bytes(raster: GeoRaster) -> bytes:
     return buf.getvalue()
 
 
-def map_derived(m: Mission, classifier: CellClassifier, seed: int = EVAL_SEED) -> Mission:
+def unmapped_points(raster: GeoRaster, res: MapResult, path: list[list[float]]) -> int:
+    """Points of a (predicted) path, on the map, whose cell was never classified."""
+    known = {(c.row, c.col) for c in res.cells}
+    cells = [raster.cell_of(p[0], p[1]) for p in path]
+    return sum(1 for rc in cells if raster.contains_cell(*rc) and rc not in known)
+
+
+def map_derived(m: Mission, classifier: CellClassifier, seed: int = EVAL_SEED,
+                planner: Callable[[Mission], list[list[float]]] | None = None,
+                verify_rounds: int = 2) -> tuple[Mission, dict]:  # fmt: skip
     """The paper's drop-in: ``m`` with its hand-specified boxes replaced by the boxes the
     pipeline extracts from a chart rendering of its scene (true geometry unchanged, so
-    collisions are still counted against the real towers)."""
+    collisions are still counted against the real towers).
+
+    With ``planner`` (mission -> predicted 1 Hz path), the plan is checked against the map: if
+    its predicted path crosses cells never classified (the corridor covers the candidate
+    routes, not wherever the optimizer wanders), their corridor is classified too and the boxes
+    rebuilt, up to ``verify_rounds`` times. Returns the mission and what was done."""
     raster = render(scene_for(m), seed=seed)
-    res = ingest(raster, m.start, m.goal, classifier, ScenarioForecast(m.environment),
-                 map_id=m.name)  # fmt: skip
-    return m.model_copy(update={"boxes": res.boxes, "terrain_summary": res.summary})
+    extra: list[list[tuple[float, float]]] = []
+    info = {"rounds": 0, "unmapped_points": []}
+    while True:
+        res = ingest(raster, m.start, m.goal, classifier, ScenarioForecast(m.environment),
+                     map_id=m.name, extra_routes=extra)  # fmt: skip
+        mm = m.model_copy(update={"boxes": res.boxes, "terrain_summary": res.summary})
+        info["cells"], info["boxes"] = len(res.cells), len(res.boxes)
+        if planner is None or info["rounds"] >= verify_rounds:
+            return mm, info
+        path = planner(mm)
+        n = unmapped_points(raster, res, path)
+        info["unmapped_points"].append(n)
+        if n == 0:
+            return mm, info
+        extra.append([(p[0], p[1]) for p in path])
+        info["rounds"] += 1

@@ -92,9 +92,11 @@ def _label(classes: list[CellClass]) -> str:
 def ingest(raster: GeoRaster, start: list[float], goal: list[float], classifier: CellClassifier,
            forecast: ForecastProvider, fallback_forecast: ForecastProvider | None = None,
            when: datetime | None = None, map_id: str = "map", platform: str = "asv",
-           progress: Callable[[str], None] | None = None) -> MapResult:  # fmt: skip
+           progress: Callable[[str], None] | None = None,
+           extra_routes: list[list[tuple[float, float]]] | None = None) -> MapResult:  # fmt: skip
     """Run the pipeline for a route from ``start`` ([north, east, psi] or [north, east]) to
-    ``goal`` ([north, east]) over ``raster``. Raises :class:`MapInputError` when the route is
+    ``goal`` ([north, east]) over ``raster``; ``extra_routes`` (NED waypoint lists, e.g. a
+    plan's predicted path) get a corridor too. Raises :class:`MapInputError` when the route is
     off the map or the goal is blocked."""
     if platform != "asv":
         raise MapInputError("map ingest produces 2-D boxes for the ASV; AUV obstacles come "
@@ -118,7 +120,8 @@ def ingest(raster: GeoRaster, start: list[float], goal: list[float], classifier:
         except ValidationError as exc:
             raise MapInputError("the route's goal lies on or next to a non-traversable cell: "
                                 + exc.errors()[0]["msg"]) from None  # fmt: skip
-        routes = [[(start[0], start[1]), (goal[0], goal[1])], *geometric_routes(m)]
+        routes = [[(start[0], start[1]), (goal[0], goal[1])], *geometric_routes(m),
+                  *(extra_routes or [])]  # fmt: skip
         todo = corridor_cells(raster, routes) - known.keys()
         if not todo:
             break

@@ -58,10 +58,15 @@ def test_map_ingest_end_to_end_and_a_mission_on_it(mapi: Api, slalom_upload: dic
     assert r.headers["Location"] == f"/v1/maps/{map_id}" and r.json()["status"] == "queued"
     assert c.get(f"/v1/maps/{map_id}", headers=mapi.h("viewer")).json()["status"] == "queued"
     # a mission on a map that is not ready yet: 409, nothing queued
-    mission = {"platform": "asv", "vehicle_id": "bb1", "name": "slalom-on-map",
-               "start": slalom_upload["start"], "goal": slalom_upload["goal"],
-               "map_id": map_id, "options": {"use_llm": False,
-                                             "budget": {"cd_rounds": 1, "adam_iters": 0}}}  # fmt: skip
+    mission = {
+        "platform": "asv",
+        "vehicle_id": "bb1",
+        "name": "slalom-on-map",
+        "start": slalom_upload["start"],
+        "goal": slalom_upload["goal"],
+        "map_id": map_id,
+        "options": {"use_llm": False, "budget": {"cd_rounds": 1, "adam_iters": 0}},
+    }
     early = c.post("/v1/missions", json=mission, headers=mapi.h("operator"))
     assert early.status_code == 409 and "still queued" in early.json()["detail"]
 
@@ -77,8 +82,8 @@ def test_map_ingest_end_to_end_and_a_mission_on_it(mapi: Api, slalom_upload: dic
     assert g["cells"] == sum(doc["class_counts"].values()) and g["obstacles"] == len(doc["boxes"])
     assert mapi.rt.graph().counts(map_id)["part_of"] == g["part_of"] > 0
     etag = c.get(f"/v1/maps/{map_id}", headers=mapi.h("viewer")).headers["ETag"]
-    assert c.get(f"/v1/maps/{map_id}", headers={**mapi.h("viewer"),
-                                                "If-None-Match": etag}).status_code == 304  # fmt: skip
+    again = c.get(f"/v1/maps/{map_id}", headers={**mapi.h("viewer"), "If-None-Match": etag})
+    assert again.status_code == 304
 
     r = c.post("/v1/missions", json=mission, headers=mapi.h("operator"))
     assert r.status_code == 202, r.text
