@@ -378,6 +378,38 @@ def cmd_map_ingest(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_map_fetch(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from PIL import Image
+
+    from app.settings import Settings
+    from services.mapping.kartverket import ATTRIBUTION, KartverketCharts
+    from services.mapping.raster import MapInputError
+
+    st = Settings.from_env()
+    if not st.user_agent:
+        print("wmplan map fetch: set WMPLAN_USER_AGENT (identify this service and a contact)",
+              file=sys.stderr)  # fmt: skip
+        return 2
+    charts = KartverketCharts(st.user_agent, st.data_dir / "cache" / "kartverket",
+                              base_url=args.base_url)  # fmt: skip
+    try:
+        raster = charts.chart(tuple(args.origin_latlon), tuple(args.north), tuple(args.east),
+                              zoom=args.zoom, m_per_px=args.m_per_px)  # fmt: skip
+    except MapInputError as exc:
+        print(f"wmplan map fetch: {exc}", file=sys.stderr)
+        return 2
+    finally:
+        charts.close()
+    Image.fromarray(raster.pixels).save(args.out)
+    doc = {"image": args.out, "georef": raster.georef.model_dump(exclude_none=True),
+           "tiles_fetched": charts.requests, "attribution": ATTRIBUTION}  # fmt: skip
+    _print(doc, args.json, f"wrote {args.out} ({charts.requests} tiles fetched); "
+                           f"georef {doc['georef']}; {ATTRIBUTION}")  # fmt: skip
+    return 0 if Path(args.out).exists() else 1
+
+
 def cmd_map_eval(args: argparse.Namespace) -> int:
     from services.mapping.chart_classifier import ChartColourClassifier
     from services.mapping.evaluation import evaluate
@@ -521,6 +553,17 @@ def build_parser() -> argparse.ArgumentParser:
     p_me.add_argument("--classifier", choices=("chart", "vlm"), default="chart")
     p_me.add_argument("--json", action="store_true")
     p_me.set_defaults(func=cmd_map_eval)
+    p_mf = msub.add_parser("fetch", help="Kartverket sea-chart tiles -> a georeferenced PNG")
+    p_mf.add_argument("--origin-latlon", type=float, nargs=2, required=True,
+                      metavar=("LAT", "LON"), help="the mission frame's origin")  # fmt: skip
+    p_mf.add_argument("--north", type=float, nargs=2, required=True, metavar=("MIN", "MAX"))
+    p_mf.add_argument("--east", type=float, nargs=2, required=True, metavar=("MIN", "MAX"))
+    p_mf.add_argument("--zoom", type=int, default=18)
+    p_mf.add_argument("--m-per-px", type=float, default=0.1)
+    p_mf.add_argument("--base-url", default="https://cache.kartverket.no/v1/wmts/1.0.0")
+    p_mf.add_argument("--out", required=True, help="PNG path")
+    p_mf.add_argument("--json", action="store_true")
+    p_mf.set_defaults(func=cmd_map_fetch)
     p_mr = msub.add_parser("render", help="draw a benchmark mission's scene as a chart image")
     p_mr.add_argument("--mission", required=True, help="an ASV mission name")
     p_mr.add_argument("--out", required=True, help="PNG path")

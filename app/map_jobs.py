@@ -74,10 +74,10 @@ def choose_forecast(rt: Runtime, requested: str, env: Environment):
     if requested == "metno":
         from services.forecast.metno import MetNoForecast
 
-        if not st.metno_user_agent:
-            raise ForecastUnavailable("forecast 'metno' needs WMPLAN_METNO_USER_AGENT (an "
+        if not st.user_agent:
+            raise ForecastUnavailable("forecast 'metno' needs WMPLAN_USER_AGENT (an "
                                       "identifying User-Agent with a contact)")  # fmt: skip
-        return MetNoForecast(st.metno_user_agent, st.metno_base_url,
+        return MetNoForecast(st.user_agent, st.metno_base_url,
                              cache_dir=st.data_dir / "cache" / "metno",
                              ocean_fallback=scenario), scenario  # fmt: skip
     from services.forecast.copernicus import CopernicusForecast
@@ -101,7 +101,7 @@ def run_map(rt: Runtime, map_id: str, attempt: int = 0, max_attempts: int = 1) -
         env = Environment(**req.get("environment", {}))
         classifier, cls_note = choose_classifier(rt, req.get("classifier", "auto"))
         forecast, fallback = choose_forecast(rt, req.get("forecast", "scenario"), env)
-        res = ingest(raster, req["start"], req["goal"], classifier, forecast, fallback,
+        res = ingest(raster, req.get("start"), req.get("goal"), classifier, forecast, fallback,
                      map_id=map_id, platform=req.get("platform", "asv"),
                      progress=lambda note: _update(rt, map_id, progress={
                          "phase": "classify", "note": note, "attempt": attempt + 1}))  # fmt: skip

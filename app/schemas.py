@@ -20,6 +20,7 @@ from pydantic import (
 )
 
 from services.domain import MAX_OBSTACLES, Box, Environment, Mission, Platform
+from services.mapping.pipeline import MAX_CELLS
 from services.mapping.raster import Georef, MapInputError, probe_image
 
 MAX_BODY_BYTES = 256 * 1024  # a mission with MAX_OBSTACLES boxes is ~10 KiB
@@ -197,8 +198,9 @@ class ReplanOut(BaseModel):
 class MapRequest(BaseModel):
     """A chart raster to turn into obstacle boxes along a route. ``image_base64``: PNG or JPEG
     (at most 8 MiB); ``georef``: where it lies; ``start``/``goal``: the route ([north, east]
-    m in the mission frame; ``start`` may carry a heading). ``classifier``: ``auto`` (the VLM
-    when Ollama answers, else the chart-colour classifier) or ``chart``. ``forecast``:
+    m in the mission frame; ``start`` may carry a heading; both omitted: the whole map).
+    ``classifier``: ``auto`` (the VLM when Ollama answers, else the chart-colour classifier) or
+    ``chart``. ``forecast``:
     ``scenario`` (from ``environment``), ``metno`` or ``copernicus`` (live; the scenario answers
     where they cannot, and the result says so)."""
 
@@ -207,8 +209,8 @@ class MapRequest(BaseModel):
     name: str = Field("map", max_length=120)
     image_base64: str = Field(min_length=16, max_length=MAX_IMAGE_BYTES * 4 // 3 + 4)
     georef: Georef
-    start: list[float] = Field(min_length=2, max_length=3)
-    goal: list[float] = Field(min_length=2, max_length=2)
+    start: list[float] | None = Field(None, min_length=2, max_length=3)
+    goal: list[float] | None = Field(None, min_length=2, max_length=2)
     classifier: Literal["auto", "chart"] = "auto"
     forecast: Literal["scenario", "metno", "copernicus"] = "scenario"
     environment: Environment = Field(default_factory=Environment)
@@ -216,16 +218,22 @@ class MapRequest(BaseModel):
 
     @model_validator(mode="after")
     def _check(self) -> MapRequest:
-        _finite_list(self.start, "start")
-        _finite_list(self.goal, "goal")
+        if (self.start is None) != (self.goal is None):
+            raise ValueError("give both start and goal, or neither (the whole map is classified)")
+        route = [] if self.start is None else [_finite_list(self.start, "start"),
+                                               _finite_list(self.goal, "goal")]  # fmt: skip
         try:
             self._image = base64.b64decode(self.image_base64, validate=True)
         except (binascii.Error, ValueError):
             raise ValueError("image_base64 is not valid base64") from None
         try:
-            probe_image(self._image, self.georef, [self.start, self.goal])
+            w, h = probe_image(self._image, self.georef, route)
         except MapInputError as exc:
             raise ValueError(str(exc)) from None
+        cells = int(w * self.georef.m_per_px) * int(h * self.georef.m_per_px)
+        if not route and cells > MAX_CELLS:
+            raise ValueError(f"without a route every cell is classified: {cells} cells is more "
+                             f"than {MAX_CELLS}; give start and goal")  # fmt: skip
         return self
 
     def image(self) -> bytes:

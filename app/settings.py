@@ -24,8 +24,11 @@ class Settings(BaseSettings):
     graph_timeout_s: float = Field(10.0, gt=0, description="graph connect/retry bound")
     vlm_concurrency: int = Field(4, ge=1, le=32, description="VLM cell requests in flight")
     vlm_timeout_s: float = Field(60.0, gt=0, description="per-cell VLM timeout")
-    metno_user_agent: str | None = Field(None, description="identifying User-Agent for MET "
-                                         "Norway, with a contact (required to use it)")  # fmt: skip
+    user_agent: str | None = Field(
+        None,
+        description="identifying User-Agent with a contact "
+        "for MET Norway and Kartverket (required to use them)",
+    )
     metno_base_url: str = "https://api.met.no/weatherapi"
     copernicus_username: str | None = None
     copernicus_password: str | None = None

@@ -62,7 +62,7 @@ class MetNoForecast:
         if not ua or any(g in ua.lower() for g in GENERIC_AGENTS):
             raise ValueError(
                 "MET Norway needs an identifying User-Agent with a contact, e.g. "
-                "'wmplan/0.1 ops@example.com' (set WMPLAN_METNO_USER_AGENT)"
+                "'wmplan/0.1 ops@example.com' (set WMPLAN_USER_AGENT)"
             )
         self.base_url = base_url.rstrip("/")
         self.cache_dir = cache_dir
@@ -160,7 +160,7 @@ class MetNoForecast:
             if r.status_code == 403:
                 raise ForecastUnavailable(
                     "MET Norway refused the request (HTTP 403): check that "
-                    "WMPLAN_METNO_USER_AGENT identifies this service"
+                    "WMPLAN_USER_AGENT identifies this service"
                 )
             if r.status_code == 404:
                 raise ForecastUnavailable(f"MET Norway has no {product} data for {query}")

@@ -89,40 +89,38 @@ def _label(classes: list[CellClass]) -> str:
     return Counter(c.terrain_class for c in classes).most_common(1)[0][0].replace("_", " ")
 
 
-def ingest(raster: GeoRaster, start: list[float], goal: list[float], classifier: CellClassifier,
+def ingest(raster: GeoRaster, start: list[float] | None, goal: list[float] | None,
+           classifier: CellClassifier,
            forecast: ForecastProvider, fallback_forecast: ForecastProvider | None = None,
            when: datetime | None = None, map_id: str = "map", platform: str = "asv",
            progress: Callable[[str], None] | None = None,
            extra_routes: list[list[tuple[float, float]]] | None = None) -> MapResult:  # fmt: skip
     """Run the pipeline for a route from ``start`` ([north, east, psi] or [north, east]) to
     ``goal`` ([north, east]) over ``raster``; ``extra_routes`` (NED waypoint lists, e.g. a
-    plan's predicted path) get a corridor too. Raises :class:`MapInputError` when the route is
-    off the map or the goal is blocked."""
+    plan's predicted path) get a corridor too. Without a route (both None) every cell of the
+    map is classified (at most MAX_CELLS). Raises :class:`MapInputError` when the route is off
+    the map or the goal is blocked."""
     if platform != "asv":
         raise MapInputError("map ingest produces 2-D boxes for the ASV; AUV obstacles come "
                             "from structural drawings (send boxes)")  # fmt: skip
     when = when or datetime.now(UTC)
-    for name, p in (("start", start), ("goal", goal)):
+    if (start is None) != (goal is None):
+        raise MapInputError("give both start and goal, or neither (the whole map)")
+    ends = [] if start is None else [("start", start), ("goal", goal)]
+    for name, p in ends:
         if not raster.contains_cell(*raster.cell_of(p[0], p[1])):
             raise MapInputError(f"route {name} {p[:2]} lies outside the map")
     say = progress or (lambda s: None)
     fc = _Forecasts(raster, forecast, fallback_forecast, when)
     # the inflation depends on the current: ask at the route's ends first, so every round's
     # routes use the final boxes' size (routes around smaller boxes would leave the corridor)
-    v_c = max(fc.at(p[0], p[1]).current_ms for p in (start, goal))
+    probes = [p for _, p in ends] or [raster.cell_center(raster.rows // 2, raster.cols // 2)]
+    v_c = max(fc.at(p[0], p[1]).current_ms for p in probes)
     known: dict[tuple[int, int], CellClass] = {}
     rounds, converged = 0, True
     for rounds in range(1, MAX_ROUNDS + 1):  # noqa: B007 (rounds is reported)
         boxes = _boxes(raster, known, inflation_m(platform, v_c))[0]
-        try:
-            m = Mission(platform="asv", start=[start[0], start[1], 0.0], goal=list(goal[:2]),
-                        boxes=boxes)  # fmt: skip
-        except ValidationError as exc:
-            raise MapInputError("the route's goal lies on or next to a non-traversable cell: "
-                                + exc.errors()[0]["msg"]) from None  # fmt: skip
-        routes = [[(start[0], start[1]), (goal[0], goal[1])], *geometric_routes(m),
-                  *(extra_routes or [])]  # fmt: skip
-        todo = corridor_cells(raster, routes) - known.keys()
+        todo = _wanted(raster, start, goal, boxes, extra_routes or []) - known.keys()
         if not todo:
             break
         while todo:
@@ -177,6 +175,27 @@ def ingest(raster: GeoRaster, start: list[float], goal: list[float], classifier:
                      class_counts=dict(counts), review=review, classifier=used,
                      classifier_notes=notes, forecast_source=fc.source, forecast_notes=fc.notes,
                      max_wave_hs=max_hs, environment=env, rounds=rounds, stats=stats)  # fmt: skip
+
+
+def _wanted(
+    raster: GeoRaster,
+    start: list[float] | None,
+    goal: list[float] | None,
+    boxes: list[Box],
+    extra: list[list[tuple[float, float]]],
+) -> set[tuple[int, int]]:
+    """Cells to classify: the corridor of the straight line, the geometric candidate routes
+    around ``boxes`` and ``extra``; every cell when there is no route."""
+    if start is None:
+        return {(r, c) for r in range(raster.rows) for c in range(raster.cols)}
+    try:
+        m = Mission(platform="asv", start=[start[0], start[1], 0.0], goal=list(goal[:2]),
+                    boxes=boxes)  # fmt: skip
+    except ValidationError as exc:
+        raise MapInputError("the route's goal lies on or next to a non-traversable cell: "
+                            + exc.errors()[0]["msg"]) from None  # fmt: skip
+    routes = [[(start[0], start[1]), (goal[0], goal[1])], *geometric_routes(m), *extra]
+    return corridor_cells(raster, routes)
 
 
 def _boxes(raster: GeoRaster, known: dict[tuple[int, int], CellClass], r_inflate: float,

@@ -114,7 +114,7 @@ def test_422_outside_coverage_uses_the_fallback_with_a_note_and_403_is_clear():
         with pytest.raises(OutsideCoverage):
             fc.get("oceanforecast/2.0/complete", 71.5, 30.0)
         srv.script["locationforecast/2.0/complete"] = [(403, {})]
-        with pytest.raises(ForecastUnavailable, match="403.*WMPLAN_METNO_USER_AGENT"):
+        with pytest.raises(ForecastUnavailable, match="403.*WMPLAN_USER_AGENT"):
             _client(srv, Clock(0.0), []).get("locationforecast/2.0/complete", 60.0, 5.0)
 
 

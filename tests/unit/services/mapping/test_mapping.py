@@ -153,3 +153,13 @@ def test_pipeline_refuses_a_goal_on_an_obstacle_and_a_route_off_the_map():
         ingest(r, m.start, [400.0, 0.0], ChartColourClassifier(), fc)
     with pytest.raises(MapInputError, match="for the ASV"):
         ingest(r, m.start, m.goal, ChartColourClassifier(), fc, platform="auv")
+
+
+def test_without_a_route_the_whole_map_is_classified():
+    m = load_mission("asv", "slalom")
+    r = render(scene_for(m), seed=5)
+    res = ingest(r, None, None, ChartColourClassifier(), ScenarioForecast(m.environment))
+    assert len(res.cells) == r.rows * r.cols
+    assert sum(1 for b in m.boxes if box_error_m(b, res.boxes) is not None) == len(m.boxes)
+    with pytest.raises(MapInputError, match="both start and goal"):
+        ingest(r, m.start, None, ChartColourClassifier(), ScenarioForecast(m.environment))
