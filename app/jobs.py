@@ -97,6 +97,8 @@ def run_plan(rt: Runtime, plan_id: str, attempt: int = 0, max_attempts: int = 1)
         _fail(rt, plan_id, f"internal error: {type(exc).__name__}: {exc}")
         raise
     doc = res.as_dict()
+    if options.get("map_id"):
+        doc["map_check"] = _map_check(rt, options["map_id"], res.predicted_path)
     steps = doc["steps"]
     with rt.db.session() as s:
         plan = s.get(Plan, plan_id, with_for_update=True)
@@ -112,6 +114,27 @@ def run_plan(rt: Runtime, plan_id: str, attempt: int = 0, max_attempts: int = 1)
         plan.touch()
     PLAN_LATENCY.labels(mission.platform).observe(time.perf_counter() - t0)
     PLANS_FINISHED.labels("succeeded").inc()
+
+
+def _map_check(rt: Runtime, map_id: str, path: list[list[float]]) -> dict:
+    """Does the predicted path stay on the map's classified cells? (The corridor covers the
+    candidate routes; the optimizer may wander off them, where obstacles are unknown.)"""
+    from app.db import MapRecord
+    from services.mapping.pipeline import unmapped_points
+    from services.mapping.raster import Georef
+
+    with rt.db.session() as s:
+        m = s.get(MapRecord, map_id)
+        georef, grid = Georef(**m.request["georef"]), (m.result or {}).get("grid")
+    if grid is None:
+        return {"map_id": map_id, "status": "unknown"}
+    n = unmapped_points(georef, grid, path)
+    out = {"map_id": map_id, "unmapped_points": n, "status": "ok" if n == 0 else "warning"}
+    if n:
+        out["warning"] = (f"{n} predicted 1 Hz positions cross cells the map never classified "
+                          "(obstacles there are unknown); ingest the map without start/goal "
+                          "to classify all of it")  # fmt: skip
+    return out
 
 
 def _safe_progress(rt: Runtime, plan_id: str, note: str) -> None:

@@ -22,6 +22,7 @@ RESULT_FIELDS = ("classifier", "forecast_source", "class_counts", "boxes", "summ
 
 def map_out(m: MapRecord) -> MapOut:
     res = dict(m.result or {})
+    res.pop("grid", None)  # the classified-cell list is for plan checks, not for clients
     top = {k: res.pop(k, None) for k in RESULT_FIELDS}
     return MapOut(id=m.id, status=m.status, platform=m.platform, name=m.name,
                   progress=m.progress or {}, result=res or None, error=m.error,

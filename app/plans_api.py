@@ -40,6 +40,7 @@ def plan_out(p: Plan) -> PlanOut:
         planner=p.planner, name=p.mission.get("name", "mission"), progress=p.progress or {},
         steps=steps, predicted=res.get("predicted"), predicted_path=res.get("predicted_path"),
         candidates=res.get("candidates"), phases=res.get("phases"),
+        map_check=res.get("map_check"),
         llm=p.llm and {"status": p.llm["status"], **p.llm.get("detail", {})},
         error=p.error, attempts=p.attempts, version=p.version, created_at=p.created_at,
         started_at=p.started_at, finished_at=p.finished_at, plan_time_s=res.get("plan_time_s"),
@@ -135,8 +136,9 @@ def _create_plan(rt, request: Request, req: MissionRequest, who: Principal,
                  key: str | None) -> Response:  # fmt: skip
     mission = _mission_for(rt, req)
     with rt.db.session() as s:  # plan row + its job: one transaction
+        options = {**req.options.model_dump(), "map_id": req.map_id}
         plan = Plan(platform=req.platform, vehicle_id=req.vehicle_id, planner=req.planner,
-                    mission=mission.model_dump(), options=req.options.model_dump(),
+                    mission=mission.model_dump(), options=options,
                     progress={"phase": "queued"}, attempts=0, version=1,
                     created_by=who.id)  # fmt: skip
         s.add(plan)

@@ -138,6 +138,8 @@ class PlanOut(BaseModel):
     candidates: list[dict] | None = None
     phases: list[dict] | None = None
     llm: dict | None = None
+    map_check: dict | None = Field(None, description="missions on a map: does the predicted "
+                                   "path stay on cells the map classified")  # fmt: skip
     error: str | None = None
     attempts: int
     version: int

@@ -25,7 +25,7 @@ from services.forecast.scenario import ScenarioForecast
 from services.mapping.classes import TERRAIN_CLASSES, CellClassifier, navigable
 from services.mapping.corridor import corridor_cells
 from services.mapping.merge import box_error_m
-from services.mapping.pipeline import MapResult, ingest
+from services.mapping.pipeline import ingest, unmapped_points
 from services.mapping.raster import GeoRaster, Georef, load_raster
 from services.mapping.render import EVAL_MISSIONS, render, scene_for, truth
 from services.planning.geometric import routes as geometric_routes
@@ -139,13 +139,6 @@ def png_bytes(raster: GeoRaster) -> bytes:
     return buf.getvalue()
 
 
-def unmapped_points(raster: GeoRaster, res: MapResult, path: list[list[float]]) -> int:
-    """Points of a (predicted) path, on the map, whose cell was never classified."""
-    known = {(c.row, c.col) for c in res.cells}
-    cells = [raster.cell_of(p[0], p[1]) for p in path]
-    return sum(1 for rc in cells if raster.contains_cell(*rc) and rc not in known)
-
-
 def map_derived(m: Mission, classifier: CellClassifier, seed: int = EVAL_SEED,
                 planner: Callable[[Mission], list[list[float]]] | None = None,
                 verify_rounds: int = 2) -> tuple[Mission, dict]:  # fmt: skip
@@ -168,7 +161,7 @@ def map_derived(m: Mission, classifier: CellClassifier, seed: int = EVAL_SEED,
         if planner is None or info["rounds"] >= verify_rounds:
             return mm, info
         path = planner(mm)
-        n = unmapped_points(raster, res, path)
+        n = unmapped_points(raster.georef, res.to_json()["grid"], path)
         info["unmapped_points"].append(n)
         if n == 0:
             return mm, info

@@ -28,7 +28,7 @@ from services.mapping.classes import (
 )
 from services.mapping.corridor import corridor_cells, growth
 from services.mapping.merge import CellRect, limit_boxes, rectangle_cover, to_boxes
-from services.mapping.raster import GeoRaster, MapInputError
+from services.mapping.raster import GeoRaster, Georef, MapInputError
 from services.mapping.summary import terrain_summary
 from services.planning.geometric import routes as geometric_routes
 from services.scenarios import inflation_m
@@ -55,6 +55,8 @@ class MapResult:
     max_wave_hs: float
     environment: Environment
     rounds: int
+    rows: int = 0  # the raster's cell grid
+    cols: int = 0
     stats: dict = field(default_factory=dict)
 
     def graph_obstacles(self, map_id: str) -> list[dict]:
@@ -80,6 +82,8 @@ class MapResult:
             "max_wave_hs": self.max_wave_hs, "environment": self.environment.model_dump(),
             "cells": len(self.cells), "rounds": self.rounds, "stats": self.stats,
             "guard_ratio": 0.7 if self.max_wave_hs > ROUGH_HS_M else 0.5,
+            "grid": {"rows": self.rows, "cols": self.cols,
+                     "classified": [[c.row, c.col] for c in self.cells]},
         }  # fmt: skip
 
 
@@ -174,7 +178,20 @@ def ingest(raster: GeoRaster, start: list[float] | None, goal: list[float] | Non
     return MapResult(cells=cells, boxes=boxes, box_cells=members, summary=summary,
                      class_counts=dict(counts), review=review, classifier=used,
                      classifier_notes=notes, forecast_source=fc.source, forecast_notes=fc.notes,
-                     max_wave_hs=max_hs, environment=env, rounds=rounds, stats=stats)  # fmt: skip
+                     max_wave_hs=max_hs, environment=env, rounds=rounds, rows=raster.rows,
+                     cols=raster.cols, stats=stats)  # fmt: skip
+
+
+def unmapped_points(georef: Georef, grid: dict, path: list[list[float]]) -> int:
+    """Points of a path ([north, east, ...] m) on the map whose cell was never classified
+    (``grid`` as in :meth:`MapResult.to_json`): the plan left the mapped corridor there."""
+    known = {tuple(rc) for rc in grid["classified"]}
+    n = 0
+    for p in path:
+        r, c = georef.cell_of(p[0], p[1])
+        if 0 <= r < grid["rows"] and 0 <= c < grid["cols"] and (r, c) not in known:
+            n += 1
+    return n
 
 
 def _wanted(

@@ -87,6 +87,11 @@ class Georef(BaseModel):
             return 0.0, 0.0
         return latlon_offset_m(*self.origin_latlon, *self.top_left_latlon)
 
+    def cell_of(self, north: float, east: float) -> tuple[int, int]:
+        """Grid (row, col) of a NED point (may lie outside the raster)."""
+        n0, e0 = self.top_left()
+        return int(math.floor((n0 - north) / CELL_M)), int(math.floor((east - e0) / CELL_M))
+
     def frame_origin_latlon(self) -> tuple[float, float] | None:
         if self.origin_latlon is not None:
             return self.origin_latlon[0], self.origin_latlon[1]
@@ -113,8 +118,7 @@ class GeoRaster:
 
     def cell_of(self, north: float, east: float) -> tuple[int, int]:
         """Grid (row, col) of a NED point (may lie outside the grid)."""
-        n0, e0 = self.georef.top_left()
-        return int(math.floor((n0 - north) / CELL_M)), int(math.floor((east - e0) / CELL_M))
+        return self.georef.cell_of(north, east)
 
     def cell_center(self, row: int, col: int) -> tuple[float, float]:
         n0, e0 = self.georef.top_left()

@@ -12,6 +12,7 @@ from fastapi.testclient import TestClient
 from app.api import create_app
 from app.auth import create_key
 from app.db import Database, MapRecord, Plan
+from app.jobs import run_plan
 from app.map_jobs import run_map
 from app.migrate import upgrade
 from app.queue import TransientJobError
@@ -87,11 +88,19 @@ def test_map_ingest_end_to_end_and_a_mission_on_it(mapi: Api, slalom_upload: dic
 
     r = c.post("/v1/missions", json=mission, headers=mapi.h("operator"))
     assert r.status_code == 202, r.text
+    pid = r.json()["id"]
     with mapi.rt.db.session() as s:
-        stored = s.get(Plan, r.json()["id"]).mission
+        stored = s.get(Plan, pid).mission
     assert len(stored["boxes"]) == len(doc["boxes"])
     assert stored["terrain_summary"] == doc["summary"]
     assert stored["environment"]["wave_hs"] == pytest.approx(doc["max_wave_hs"])
+    assert "grid" not in doc["result"]  # kept for the plan check, not served
+    run_plan(mapi.rt, pid)
+    plan = c.get(f"/v1/plans/{pid}", headers=mapi.h("viewer")).json()
+    assert plan["status"] == "succeeded", plan
+    check = plan["map_check"]
+    assert check["map_id"] == map_id and check["status"] in ("ok", "warning")
+    assert (check["unmapped_points"] == 0) == (check["status"] == "ok")
 
 
 def test_rough_sea_on_the_map_raises_the_guard_threshold(mapi: Api, slalom_upload: dict) -> None:
