@@ -238,7 +238,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
         derived = []
         for m in missions["asv"]:
             if m.name in SCENE_EXTRAS:
-                mm, info = map_derived(m, ChartColourClassifier(), planner=predicted)
+                mm, info = map_derived(m, ChartColourClassifier(), planner=predicted,
+                                       extras=args.map_extras)  # fmt: skip
                 print(f"[wmplan bench] {m.name}: {len(mm.boxes)} map-derived boxes from "
                       f"{info['cells']} cells; unmapped points on the predicted path per "
                       f"check: {info['unmapped_points']}", file=sys.stderr)  # fmt: skip
@@ -495,6 +496,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="map: replace the ASV missions' boxes by those the map pipeline "
         "extracts from chart renderings of their scenes (drop-in check)",
     )
+    p_bench.add_argument("--map-extras", action="store_true",
+                         help="with --boxes map: also draw the evaluation scenes' rocks, "
+                              "shallows, channel and restricted area on the charts")  # fmt: skip
     p_bench.add_argument("--json", action="store_true")
     p_bench.set_defaults(func=cmd_bench)
 

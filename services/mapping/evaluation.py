@@ -141,16 +141,20 @@ def png_bytes(raster: GeoRaster) -> bytes:
 
 def map_derived(m: Mission, classifier: CellClassifier, seed: int = EVAL_SEED,
                 planner: Callable[[Mission], list[list[float]]] | None = None,
-                verify_rounds: int = 2) -> tuple[Mission, dict]:  # fmt: skip
+                verify_rounds: int = 2, extras: bool = False) -> tuple[Mission, dict]:  # fmt: skip
     """The paper's drop-in: ``m`` with its hand-specified boxes replaced by the boxes the
     pipeline extracts from a chart rendering of its scene (true geometry unchanged, so
-    collisions are still counted against the real towers).
+    collisions are still counted against the real towers). By default the chart shows only the
+    mission's true obstacles (``extras=False``): the comparison with hand-specified boxes is then
+    like for like; with ``extras`` the rocks, shallows, channel and restricted area of the
+    evaluation scenes are on the chart too (a harder mission: those are not in the true geometry
+    used to count collisions).
 
     With ``planner`` (mission -> predicted 1 Hz path), the plan is checked against the map: if
     its predicted path crosses cells never classified (the corridor covers the candidate
     routes, not wherever the optimizer wanders), their corridor is classified too and the boxes
     rebuilt, up to ``verify_rounds`` times. Returns the mission and what was done."""
-    raster = render(scene_for(m), seed=seed)
+    raster = render(scene_for(m, extras=extras), seed=seed)
     extra: list[list[tuple[float, float]]] = []
     info = {"rounds": 0, "unmapped_points": []}
     while True:

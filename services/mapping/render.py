@@ -245,9 +245,11 @@ DEV_MISSIONS = ("obstacle_field", "diagonal_survey")
 MARGIN_M = 8.0
 
 
-def scene_for(m: Mission) -> Scene:
-    """The chart scene of an ASV mission: its true towers (and moored boxes) plus extras."""
-    extras = SCENE_EXTRAS.get(m.name, {})
+def scene_for(m: Mission, extras: bool = True) -> Scene:
+    """The chart scene of an ASV mission: its true towers (and moored boxes), plus the extra
+    features of SCENE_EXTRAS unless ``extras`` is False (then the chart shows exactly the
+    obstacles the hand-specified boxes stand for)."""
+    extras = SCENE_EXTRAS.get(m.name, {}) if extras else {}
     structures = [Disc(c.center[0], c.center[1], c.radius, True, c.label)
                   for c in m.cylinders_true]  # fmt: skip
     hulls = [Rect(b.center[0] - b.half[0], b.center[0] + b.half[0], b.center[1] - b.half[1],
