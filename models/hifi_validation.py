@@ -1,0 +1,75 @@
+"""Open-loop validation of a surrogate against the hi-fi simulator (``--sim hifi``).
+
+Macro-action trajectories (the planner's commands: random macro sequences, 2-10 s per step,
+60 s), each with its own random mean current, wind and sea state; the hi-fi world adds its
+Gauss-Markov current and waves, which the surrogate does not see (it gets the mean forcing, as
+the planner does). Position RMSE at 10 / 30 / 60 s.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+
+import torch
+
+from models.dynamics.environment import Environment
+from models.dynamics.hifi import HifiWorld, make_hifi_vehicle, simulate_hifi
+from models.dynamics.macros import macro_set
+from models.surrogate import HybridSurrogate
+
+F64 = torch.float64
+HORIZONS_S = (10, 30, 60)
+
+
+def macro_trajectories(
+    platform: str, n: int, seed: int, horizon_s: float = 60.0, dt: float = 0.1
+) -> tuple[torch.Tensor, list[Environment], torch.Tensor]:
+    """``n`` random macro sequences ``(n, T, A)``, their environments, start states ``(n, S)``."""
+    g = torch.Generator().manual_seed(seed)
+    ms = macro_set(platform)
+    cmds = ms.commands(F64)
+    T = round(horizon_s / dt)
+    acts = torch.empty(n, T, cmds.shape[1], dtype=F64)
+    envs = []
+    for i in range(n):
+        t = 0
+        while t < T:
+            k = int(torch.randint(len(ms.names), (1,), generator=g))
+            steps = int(torch.randint(20, 101, (1,), generator=g))
+            acts[i, t : t + steps] = cmds[k]
+            t += steps
+        r = torch.rand(6, generator=g, dtype=F64)
+        ang = 2 * math.pi * r[0].item()
+        cur = 0.15 * r[1].item()
+        envs.append(Environment(
+            current_ned=(cur * math.cos(ang), cur * math.sin(ang), 0.0),
+            wind_speed=8.0 * r[2].item() if platform == "asv" else 0.0,
+            wind_from_deg=360.0 * r[3].item(), wave_hs=1.2 * r[4].item(),
+            wave_tp=4.0 + 3.0 * r[5].item()))  # fmt: skip
+    veh = make_hifi_vehicle(platform).double()
+    n_pose = 6 if platform == "auv" else 3
+    pose = torch.zeros(n, n_pose, dtype=F64)
+    if platform == "auv":
+        pose[:, 2] = 5.0  # working depth
+    return acts, envs, veh.rest_state(pose)
+
+
+def validate_hifi(model: HybridSurrogate, n: int = 50, seed: int = 2000) -> dict:
+    """Position RMSE (m) of ``model`` vs the hi-fi simulator at 10/30/60 s."""
+    m = copy.deepcopy(model).double().eval()
+    platform = m.vehicle.name
+    acts, envs, x0 = macro_trajectories(platform, n, seed, dt=m.dt)
+    veh = make_hifi_vehicle(platform).double()
+    forcing = torch.stack([e.forcing(F64) for e in envs])
+    world = HifiWorld(envs, veh.hp, torch.Generator().manual_seed(seed + 1))
+    truth = simulate_hifi(veh, x0, acts, world, dt=m.dt)
+    with torch.no_grad():
+        pred = m.rollout(x0, acts, forcing)
+    pi = list(veh.pos_idx)
+    out = {}
+    for h in HORIZONS_S:
+        k = round(h / m.dt)
+        out[str(h)] = {"position_m": (pred[:, k, pi] - truth[:, k, pi]).norm(dim=-1).pow(2)
+                       .mean().sqrt().item()}  # fmt: skip
+    return {"trajectories": n, "seed": seed, "family": "macro", "rmse": out}
