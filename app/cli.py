@@ -34,7 +34,16 @@ def cmd_validate(args: argparse.Namespace) -> int:
             except CheckpointError as exc:
                 print(f"wmplan: {exc}", file=sys.stderr)
                 return 2
-            rep.update(validate_surrogate(model, seed=args.seed))
+            if args.sim == "hifi":
+                from models.hifi_validation import validate_hifi
+
+                rep["hifi"] = {
+                    "before_finetune": validate_hifi(model),
+                    "after_finetune": None,
+                    "note": "no *-hifi checkpoint yet (fine-tuning not built)",
+                }
+            else:
+                rep.update(validate_surrogate(model, seed=args.seed))
         reports.append(rep)
     if args.json:
         print(json.dumps(reports[0] if len(reports) == 1 else reports, indent=2))
@@ -55,6 +64,12 @@ def cmd_validate(args: argparse.Namespace) -> int:
                         f"    {h:>5} s  {v['position_m']:17.5f}  {v['yaw_rad']:9.5f}  |"
                         f" {b['position_m']:20.5f}  {b['yaw_rad']:9.5f}"
                     )
+            if "hifi" in rep:
+                before = rep["hifi"]["before_finetune"]["rmse"]
+                print(
+                    "  open-loop position RMSE vs the hi-fi simulator (macro trajectories): "
+                    + ", ".join(f"{h} s {v['position_m']:.3f} m" for h, v in before.items())
+                )
             if "maneuver_120s" in rep:
                 mv = rep["maneuver_120s"]
                 print(
@@ -176,8 +191,15 @@ def cmd_plan(args: argparse.Namespace) -> int:
                        progress=progress)  # fmt: skip
     out = {"mission": mission.name, "platform": mission.platform, **res.as_dict()}
     if args.sim:
-        trial = execute(mission, res.skeleton, seed=args.seed, model=model,
-                        mpc=args.planner == "grad_mpc", compiled=args.compile)  # fmt: skip
+        trial = execute(
+            mission,
+            res.skeleton,
+            seed=args.seed,
+            model=model,
+            mpc=args.planner == "grad_mpc",
+            compiled=args.compile,
+            sim=args.sim,
+        )
         out["executed"] = {"sim": args.sim, "seed": args.seed, **trial.as_dict()}
     if args.json:
         print(json.dumps(out, indent=2))
@@ -256,7 +278,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
     print(f"[wmplan bench] seeds {args.seed}..{args.seed + args.trials - 1}", file=sys.stderr)
     doc = run_bench(models, missions, planners, args.trials, llm=llm, base_seed=args.seed,
-                    compiled=args.compile)  # fmt: skip
+                    compiled=args.compile, sim=args.sim, use_guard=not args.no_guard)  # fmt: skip
     if args.out:
         from services.bench.plots import write_plots
 
@@ -448,6 +470,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="only the twelve component checks (default: checks + surrogate RMSE table)",
     )
     p_val.add_argument("--seed", type=int, default=1000, help="seed of the validation set")
+    p_val.add_argument(
+        "--sim",
+        choices=("analytical", "hifi"),
+        default="analytical",
+        help="hifi: 60 s open-loop RMSE vs the hi-fi simulator (macro trajectories)",
+    )
     p_val.add_argument("--json", action="store_true", help="machine-readable output")
     p_val.set_defaults(func=cmd_validate)
 
@@ -471,7 +499,11 @@ def build_parser() -> argparse.ArgumentParser:
     src.add_argument("--mission", help="a benchmark mission name")
     src.add_argument("--file", help="a mission JSON file")
     p_plan.add_argument("--planner", choices=PLANNERS, default="gradient")
-    p_plan.add_argument("--sim", choices=("analytical",), help="also execute it in a simulator")
+    p_plan.add_argument(
+        "--sim",
+        choices=("analytical", "hifi"),
+        help="also execute it in a simulator (hifi: the stand-in for GazeboSim)",
+    )
     p_plan.add_argument("--seed", type=int, default=0, help="trial seed for --sim")
     p_plan.add_argument("--compile", action="store_true", help="torch.compile the rollout step")
     p_plan.add_argument("--no-llm", action="store_true",
@@ -483,7 +515,17 @@ def build_parser() -> argparse.ArgumentParser:
     p_bench.add_argument("--platform", choices=(*PLATFORMS, "all"), default="all")
     p_bench.add_argument("--planners", default="all", help="comma list or 'all'")
     p_bench.add_argument("--trials", type=int, default=3)
-    p_bench.add_argument("--sim", choices=("analytical",), default="analytical")
+    p_bench.add_argument(
+        "--sim",
+        choices=("analytical", "hifi"),
+        default="analytical",
+        help="execute in the analytical truth simulator or the hi-fi stand-in",
+    )
+    p_bench.add_argument(
+        "--no-guard",
+        action="store_true",
+        help="grad_mpc replans without the trust-region guard (ablation)",
+    )
     p_bench.add_argument("--missions", nargs="*", help="restrict to these mission names")
     p_bench.add_argument("--seed", type=int, default=0, help="first trial seed")
     p_bench.add_argument("--out", help="write results.json, table.md and plots/*.png here")

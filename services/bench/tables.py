@@ -35,6 +35,8 @@ def run_bench(
     base_seed: int = 0,
     compiled: bool = False,
     log: Log = _stderr,
+    sim: str = "analytical",
+    use_guard: bool = True,
 ) -> dict:
     """Plan and execute every (platform, mission, planner); returns the ``--json`` document."""
     mission_rows = []
@@ -46,7 +48,8 @@ def run_bench(
                 trials_out = []
                 for t in range(trials):
                     tr = execute(m, res.skeleton, seed=base_seed + t, model=model,
-                                 mpc=planner == "grad_mpc", compiled=compiled)  # fmt: skip
+                                 mpc=planner == "grad_mpc", compiled=compiled, sim=sim,
+                                 use_guard=use_guard)  # fmt: skip
                     trials_out.append({"seed": base_seed + t, "d_goal_m": tr.d_goal_m,
                                        "reached": tr.reached, "collisions": tr.collisions,
                                        "path_m": tr.path_m, "energy_j": tr.energy_j,
@@ -60,7 +63,8 @@ def run_bench(
                     "steps": [s.model_dump() for s in res.skeleton.steps],
                     "predicted_path": res.predicted_path, "trials": trials_out,
                 })  # fmt: skip
-    return {"sim": "analytical", "trials": trials, "seeds": [base_seed + t for t in range(trials)],
+    return {"sim": sim, "guard": use_guard, "trials": trials,
+            "seeds": [base_seed + t for t in range(trials)],
             "rows": aggregate(mission_rows), "missions": mission_rows}  # fmt: skip
 
 

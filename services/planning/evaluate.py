@@ -25,6 +25,7 @@ from services.planning.engine import SETTLE_S
 from services.planning.replan import replan
 
 GOAL_RADIUS_M = 1.0
+HIFI_REFRESH = 10  # truth steps between hi-fi forcing updates (0.1 s)
 F64 = torch.float64
 
 
@@ -74,13 +75,25 @@ def execute(
     mpc: bool = False,
     use_guard: bool = True,
     compiled: bool = False,
+    sim: str = "analytical",
 ) -> TrialResult:
-    """Run ``skeleton`` in the truth simulator; with ``mpc`` replan after every step."""
-    veh = make_vehicle(mission.platform).double()
+    """Run ``skeleton`` in the truth simulator (``sim="analytical"``) or the hi-fi stand-in
+    (``"hifi"``: its thrusters, drag, Gauss-Markov current and waves; forcing refreshed every
+    0.1 s); with ``mpc`` replan after every step."""
+    if sim not in ("analytical", "hifi"):
+        raise ValueError(f"unknown simulator {sim!r}; known: analytical, hifi")
     ms = macro_set(mission.platform)
     cmds = ms.commands(F64)
     pose, env, g = trial_conditions(mission, seed)
     forcing = env.forcing(F64)
+    world = None
+    if sim == "hifi":
+        from models.dynamics.hifi import HifiWorld, make_hifi_vehicle
+
+        veh = make_hifi_vehicle(mission.platform).double()
+        world = HifiWorld([env], veh.hp, generator=torch.Generator().manual_seed(10_000 + seed))
+    else:
+        veh = make_vehicle(mission.platform).double()
     x = veh.rest_state(pose[None])[0]
     soc0 = float(x[veh.soc_idx])
     sensor = sensor_for(mission.platform)
@@ -90,8 +103,12 @@ def execute(
     samples = [veh.position(x).tolist()]
 
     def run(cmd: torch.Tensor, seconds: float) -> None:
-        nonlocal x, t_since_sample
-        for _ in range(round(seconds / TRUTH_DT)):
+        nonlocal x, t_since_sample, forcing
+        for i in range(round(seconds / TRUTH_DT)):
+            if world is not None and i % HIFI_REFRESH == 0:
+                depth = x[None, 2] if mission.platform == "auv" else None
+                forcing = world.forcing(depth)[0]
+                world.step(HIFI_REFRESH * TRUTH_DT)
             x = rk4_step(veh, x, cmd, forcing, TRUTH_DT)
             t_since_sample += TRUTH_DT
             positions.append(veh.position(x).tolist())
