@@ -41,6 +41,19 @@ class Base(DeclarativeBase):
     pass
 
 
+class Tracked:
+    """Job rows (plans, maps): a version bumped on every change (ETag, events) and timestamps."""
+
+    version: Mapped[int] = mapped_column(Integer, default=1)
+    updated_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    started_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
+    finished_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
+
+    def touch(self) -> None:
+        self.version = (self.version or 0) + 1
+        self.updated_at = utcnow()
+
+
 class ApiKey(Base):
     __tablename__ = "api_keys"
     id: Mapped[str] = mapped_column(String(32), primary_key=True, default=new_id)
@@ -53,7 +66,7 @@ class ApiKey(Base):
     revoked_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
 
 
-class Plan(Base):
+class Plan(Tracked, Base):
     """One mission's plan. ``version`` increases on every change (ETag, events)."""
 
     __tablename__ = "plans"
@@ -71,20 +84,12 @@ class Plan(Base):
     error: Mapped[str | None] = mapped_column(Text, nullable=True)
     attempts: Mapped[int] = mapped_column(Integer, default=0)
     job_id: Mapped[int | None] = mapped_column(Integer, nullable=True)
-    version: Mapped[int] = mapped_column(Integer, default=1)
     created_by: Mapped[str | None] = mapped_column(ForeignKey("api_keys.id"), nullable=True)
     created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow,
                                                  index=True)  # fmt: skip
-    updated_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
-    started_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
-    finished_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
-
-    def touch(self) -> None:
-        self.version = (self.version or 0) + 1
-        self.updated_at = utcnow()
 
 
-class MapRecord(Base):
+class MapRecord(Tracked, Base):
     """One map ingest: the uploaded raster (kept so a retry on any worker can redo the job),
     the request, and the result (boxes, summary, counts, sources)."""
 
@@ -101,16 +106,8 @@ class MapRecord(Base):
     error: Mapped[str | None] = mapped_column(Text, nullable=True)
     attempts: Mapped[int] = mapped_column(Integer, default=0)
     job_id: Mapped[int | None] = mapped_column(Integer, nullable=True)
-    version: Mapped[int] = mapped_column(Integer, default=1)
     created_by: Mapped[str | None] = mapped_column(ForeignKey("api_keys.id"), nullable=True)
     created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
-    updated_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
-    started_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
-    finished_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
-
-    def touch(self) -> None:
-        self.version = (self.version or 0) + 1
-        self.updated_at = utcnow()
 
 
 class Telemetry(Base):

@@ -139,12 +139,17 @@ class Blueboat(Vehicle):
         """Saturated thrust target [port, stbd], N ``(..., 2)``: linear in the command, plus the
         yaw-rate loop's differential thrust when the yaw rate ``r`` ``(...)`` is given."""
         p = self.params
-        f = p.t_max * a.clamp(-1.0, 1.0)
+        f = self.thruster_curve(a)
         if r is None:
             return f
         dn = -p.yaw_rate_gain * r / p.beam  # N = 0.5 B (T_p - c T_s) = -K r
         f = f + torch.stack((dn, -dn / p.c), -1)
-        return f.clamp(-p.t_max, p.t_max)
+        lo, hi = self.thrust_limits()
+        return f.clamp(lo, hi)
+
+    def thruster_curve(self, a: Tensor) -> Tensor:
+        """Open-loop thrust of commands ``a`` ``(..., 2)``, N: linear and symmetric."""
+        return self.params.t_max * a.clamp(-1.0, 1.0)
 
     def thrust_target(self, x: Tensor, a: Tensor) -> Tensor:
         return self.thrust_command(a, x[..., 5])

@@ -155,13 +155,17 @@ class BlueROV2Heavy(Vehicle):
         """Saturated thrust target, N ``(..., 8)``: the T200 curve of the command plus the
         autopilot's rate loop and roll/pitch hold (when body rates ``omega`` ``(..., 3)`` and
         ``roll_pitch`` ``(..., 2)`` are given)."""
-        f = t200_thrust(a, self.params.f_fwd, self.params.f_rev)
+        f = self.thruster_curve(a)
         if omega is None:
             return f
         f = f + omega @ self.rate_fb.T
         if roll_pitch is not None:
             f = f + roll_pitch @ self.att_fb.T
         return f.clamp(-self.params.f_rev, self.params.f_fwd)
+
+    def thruster_curve(self, a: Tensor) -> Tensor:
+        """Open-loop thrust of commands ``a`` ``(..., 8)``, N: the T200 curve."""
+        return t200_thrust(a, self.params.f_fwd, self.params.f_rev)
 
     def thrust_target(self, x: Tensor, a: Tensor) -> Tensor:
         return self.thrust_command(a, x[..., 9:12], x[..., 3:5])

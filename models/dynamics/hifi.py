@@ -32,7 +32,7 @@ from models.dynamics.blueboat import Blueboat
 from models.dynamics.bluerov2 import BlueROV2Heavy
 from models.dynamics.environment import FORCING_DIM, Environment
 from models.dynamics.frames import rzyx
-from models.dynamics.thrusters import T200_MAX_FORWARD_N, T200_MAX_REVERSE_N, t200_thrust
+from models.dynamics.thrusters import T200_MAX_FORWARD_N, T200_MAX_REVERSE_N
 
 HIFI_FORCING_DIM = FORCING_DIM + 3
 G = 9.81
@@ -86,13 +86,8 @@ class BlueboatHifi(Blueboat):
         self.hp = hp
         self.tau_a = hp.tau_a
 
-    def thrust_command(self, a: Tensor, r: Tensor | None = None) -> Tensor:
-        p = self.params
-        f = _hifi_thrust(p.t_max * a.clamp(-1.0, 1.0), a, self.hp)
-        if r is not None:  # the same autopilot yaw-rate loop as the analytical model
-            dn = -p.yaw_rate_gain * r / p.beam
-            f = f + torch.stack((dn, -dn / p.c), -1)
-        return f.clamp(-T200_MAX_REVERSE_N, T200_MAX_FORWARD_N)
+    def thruster_curve(self, a: Tensor) -> Tensor:
+        return _hifi_thrust(super().thruster_curve(a), a, self.hp)
 
     def thrust_limits(self) -> tuple[float, float]:
         return (-T200_MAX_REVERSE_N, T200_MAX_FORWARD_N)
@@ -123,15 +118,8 @@ class BlueROV2Hifi(BlueROV2Heavy):
         self.hp = hp
         self.tau_a = hp.tau_a
 
-    def thrust_command(self, a: Tensor, omega: Tensor | None = None,
-                       roll_pitch: Tensor | None = None) -> Tensor:  # fmt: skip
-        f = _hifi_thrust(t200_thrust(a, self.params.f_fwd, self.params.f_rev), a, self.hp)
-        if omega is None:
-            return f
-        f = f + omega @ self.rate_fb.T
-        if roll_pitch is not None:
-            f = f + roll_pitch @ self.att_fb.T
-        return f.clamp(-self.params.f_rev, self.params.f_fwd)
+    def thruster_curve(self, a: Tensor) -> Tensor:
+        return _hifi_thrust(super().thruster_curve(a), a, self.hp)
 
     def deriv(self, x: Tensor, a: Tensor, forcing: Tensor) -> Tensor:
         d = super().deriv(x, a, forcing)
