@@ -65,11 +65,11 @@ def cmd_validate(args: argparse.Namespace) -> int:
                         f" {b['position_m']:20.5f}  {b['yaw_rad']:9.5f}"
                     )
             if "hifi" in rep:
-                before = rep["hifi"]["before_finetune"]["rmse"]
-                print(
-                    "  open-loop position RMSE vs the hi-fi simulator (macro trajectories): "
-                    + ", ".join(f"{h} s {v['position_m']:.3f} m" for h, v in before.items())
-                )
+                for which in ("before_finetune", "after_finetune"):
+                    t = (rep["hifi"][which] or {}).get("rmse")
+                    text = ", ".join(f"{h} s {v['position_m']:.3f} m" for h, v in t.items()) \
+                        if t else rep["hifi"].get("note", "none")  # fmt: skip
+                    print(f"  hi-fi open-loop position RMSE, {which.replace('_', ' ')}: {text}")
             if "maneuver_120s" in rep:
                 mv = rep["maneuver_120s"]
                 print(
@@ -89,10 +89,25 @@ def cmd_train(args: argparse.Namespace) -> int:
         import torch
 
         torch.set_num_threads(args.threads)
-    cfg = TrainConfig(seed=args.seed, max_minutes=args.max_minutes, max_epochs=args.max_epochs)
+    minutes = args.max_minutes if args.max_minutes is not None else (15.0 if args.hifi else 40.0)
+    cfg = TrainConfig(seed=args.seed, max_minutes=minutes, max_epochs=args.max_epochs)
+    out = Path(args.out) if args.out else None
+    if args.hifi:
+        from models.training.pipeline import run_finetune
+
+        card = run_finetune(args.platform, n_transitions=args.transitions, seed=args.seed,
+                            cfg=cfg, out=out, progress=not args.json)  # fmt: skip
+        b, a = card["before_finetune"]["rmse"]["60"], card["validation"]["rmse"]["60"]
+        print(
+            f"[wmplan train] {args.platform} hi-fi 60 s open-loop RMSE: before "
+            f"{b['position_m']:.3f} m, after {a['position_m']:.3f} m",
+            file=sys.stderr,
+        )
+        if args.json:
+            print(json.dumps(card, indent=2))
+        return 0
     card = run_training(args.platform, n_transitions=args.transitions, seed=args.seed, cfg=cfg,
-                        out=Path(args.out) if args.out else None,
-                        validate=not args.no_validate, progress=not args.json)  # fmt: skip
+                        out=out, validate=not args.no_validate, progress=not args.json)  # fmt: skip
     if args.json:
         print(json.dumps(card, indent=2))
     else:
@@ -164,14 +179,29 @@ def _llm_client():
     return LLMClient(st.ollama_host, st.llm_model, st.llm_timeout_s)
 
 
+def _planning_model(platform: str, sim: str | None):
+    """The surrogate to plan with: for ``--sim hifi`` the fine-tuned ``P-hifi`` checkpoint when
+    there is one (as the paper planned for GazeboSim), else the shipped one, said on stderr."""
+    from models.checkpoint_io import checkpoint_path, load
+
+    if sim == "hifi":
+        if checkpoint_path(platform, "hifi").exists():
+            print(f"[wmplan] planning {platform} with the hi-fi fine-tuned surrogate",
+                  file=sys.stderr)  # fmt: skip
+            return load(platform, "hifi")
+        print(f"[wmplan] no {platform}-hifi checkpoint: planning with the analytical surrogate "
+              f"(run `wmplan train --platform {platform} --hifi`)", file=sys.stderr)  # fmt: skip
+    return load(platform)
+
+
 def cmd_plan(args: argparse.Namespace) -> int:
-    from models.checkpoint_io import CheckpointError, load
+    from models.checkpoint_io import CheckpointError
     from services.planning.evaluate import execute
     from services.planning.planner import plan_mission
 
     mission = _load_mission(args)
     try:
-        model = load(mission.platform)
+        model = _planning_model(mission.platform, args.sim)
     except CheckpointError as exc:
         print(f"wmplan: {exc}", file=sys.stderr)
         return 2
@@ -227,7 +257,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
 def cmd_bench(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from models.checkpoint_io import CheckpointError, load
+    from models.checkpoint_io import CheckpointError
     from services.bench.tables import run_bench, table_md, write_outputs
     from services.planning.planner import PLANNERS
     from services.scenarios import all_missions
@@ -238,7 +268,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
     if bad:
         raise SystemExit(f"wmplan: unknown planner(s) {bad}; known: {', '.join(PLANNERS)}")
     try:
-        models = {p: load(p) for p in platforms}
+        models = {p: _planning_model(p, args.sim) for p in platforms}
     except CheckpointError as exc:
         print(f"wmplan: {exc}", file=sys.stderr)
         return 2
@@ -483,7 +513,18 @@ def build_parser() -> argparse.ArgumentParser:
     p_tr.add_argument("--platform", choices=PLATFORMS, required=True)
     p_tr.add_argument("--transitions", type=int, help="default: auv 500000, asv 200000")
     p_tr.add_argument("--seed", type=int, default=0)
-    p_tr.add_argument("--max-minutes", type=float, default=40.0, help="wall-clock budget")
+    p_tr.add_argument(
+        "--max-minutes",
+        type=float,
+        default=None,
+        help="wall-clock budget (default 40, 15 with --hifi)",
+    )
+    p_tr.add_argument(
+        "--hifi",
+        action="store_true",
+        help="fine-tune the shipped residual on hi-fi transitions (default 250k) "
+        "and write models/checkpoints/P-hifi.pt",
+    )
     p_tr.add_argument("--max-epochs", type=int, default=200)
     p_tr.add_argument("--threads", type=int, default=0, help="torch threads (0: torch default)")
     p_tr.add_argument("--out", help="checkpoint path (default: the shipped one)")

@@ -58,6 +58,7 @@ def macro_trajectories(
 def validate_hifi(model: HybridSurrogate, n: int = 50, seed: int = 2000) -> dict:
     """Position RMSE (m) of ``model`` vs the hi-fi simulator at 10/30/60 s."""
     m = copy.deepcopy(model).double().eval()
+    enabled = m.residual_enabled  # as the planner would use it (the loader may have disabled it)
     platform = m.vehicle.name
     acts, envs, x0 = macro_trajectories(platform, n, seed, dt=m.dt)
     veh = make_hifi_vehicle(platform).double()
@@ -65,11 +66,17 @@ def validate_hifi(model: HybridSurrogate, n: int = 50, seed: int = 2000) -> dict
     world = HifiWorld(envs, veh.hp, torch.Generator().manual_seed(seed + 1))
     truth = simulate_hifi(veh, x0, acts, world, dt=m.dt)
     with torch.no_grad():
-        pred = m.rollout(x0, acts, forcing)
+        pred = m.rollout(x0, acts, forcing, use_residual=enabled)
+        phys = m.rollout(x0, acts, forcing, use_residual=False)
     pi = list(veh.pos_idx)
-    out = {}
-    for h in HORIZONS_S:
-        k = round(h / m.dt)
-        out[str(h)] = {"position_m": (pred[:, k, pi] - truth[:, k, pi]).norm(dim=-1).pow(2)
-                       .mean().sqrt().item()}  # fmt: skip
-    return {"trajectories": n, "seed": seed, "family": "macro", "rmse": out}
+
+    def table(p: torch.Tensor) -> dict:
+        out = {}
+        for h in HORIZONS_S:
+            k = round(h / m.dt)
+            err = (p[:, k, pi] - truth[:, k, pi]).norm(dim=-1)
+            out[str(h)] = {"position_m": err.pow(2).mean().sqrt().item()}
+        return out
+
+    return {"trajectories": n, "seed": seed, "family": "macro", "rmse": table(pred),
+            "physics_only_rmse": table(phys)}  # fmt: skip

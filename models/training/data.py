@@ -183,6 +183,7 @@ def generate(
     dt: float = 0.1,
     horizon_s: float = 10.0,
     progress: bool = False,
+    hifi: bool = False,
 ) -> TransitionData:
     """Generate about ``n_transitions`` truth transitions in trajectories of ``horizon_s``.
 
@@ -191,8 +192,16 @@ def generate(
         n_transitions: total transitions (rounded up to whole trajectories).
         seed: generator seed; the same seed gives the same data.
         dt: planning step, s (multiple of TRUTH_DT).
+        hifi: simulate with the hi-fi stand-in instead (its vehicle, and a world per trajectory
+            with the Gauss-Markov current and waves of a random sea state around the sampled
+            mean forcing); ``forcing`` stays the mean, which is what the planner knows.
     """
     veh = vehicle.double()
+    world = None
+    if hifi:
+        from models.dynamics.hifi import HifiWorld, make_hifi_vehicle
+
+        veh = make_hifi_vehicle(vehicle.name).double()
     T = round(horizon_s / dt)
     n = math.ceil(n_transitions / T)
     g = torch.Generator().manual_seed(seed)
@@ -202,6 +211,8 @@ def generate(
     x = _random_initial(veh, n, near_eq, g)
     forcing = _random_forcing(veh, n, near_eq, g)
     acts = _open_loop_commands(veh, kind, T, g)
+    if hifi:
+        world = HifiWorld(_environments(forcing, g), veh.hp, generator=g)
     ctrl = kind == 2
     sub = round(dt / TRUTH_DT)
     states = [x]
@@ -215,7 +226,25 @@ def generate(
             if ctrl.any():
                 acts[ctrl, t] = _controller(veh, x[ctrl], g)
             a = acts[:, t]
+            f = forcing
+            if world is not None:
+                f = world.forcing(x[:, 2] if veh.name == "auv" else None)
+                world.step(dt)
             for _ in range(sub):
-                x = rk4_step(veh, x, a, forcing, TRUTH_DT)
+                x = rk4_step(veh, x, a, f, TRUTH_DT)
             states.append(x)
     return TransitionData(torch.stack(states, 1), acts, forcing, kind, dt)
+
+
+def _environments(forcing: Tensor, g: torch.Generator) -> list:
+    """Mean conditions of each trajectory (from its forcing) plus a random sea state."""
+    from models.dynamics.environment import Environment
+
+    hs = torch.rand(forcing.shape[0], generator=g, dtype=F64) * 1.2
+    tp = 4.0 + 3.0 * torch.rand(forcing.shape[0], generator=g, dtype=F64)
+    out = []
+    for f, h, p in zip(forcing.tolist(), hs.tolist(), tp.tolist(), strict=True):
+        speed = math.hypot(f[3], f[4])
+        frm = math.degrees(math.atan2(-f[4], -f[3])) % 360.0  # wind comes from opposite "toward"
+        out.append(Environment((f[0], f[1], f[2]), speed, frm, h, p))
+    return out

@@ -64,3 +64,54 @@ def run_training(
     save(model, path, card)
     print(f"[wmplan train] wrote {path} and {path.with_suffix('.json')}", file=sys.stderr)
     return card
+
+
+HIFI_TRANSITIONS = 250_000
+
+
+def run_finetune(
+    platform: str,
+    n_transitions: int | None = None,
+    seed: int = 0,
+    cfg: TrainConfig | None = None,
+    out: Path | None = None,
+    progress: bool = True,
+) -> dict:
+    """Fine-tune the shipped surrogate's residual network on hi-fi transitions (the analytical
+    step is not trainable: only the MLP learns) and write the ``{platform}-hifi`` checkpoint.
+
+    The card's ``validation`` is the open-loop table against the hi-fi simulator (so the
+    loader's "does the residual help" rule judges it there); ``before_finetune`` is the shipped
+    model on the same trajectories."""
+    from models.checkpoint_io import load
+    from models.hifi_validation import validate_hifi
+
+    cfg = cfg or TrainConfig(seed=seed, max_minutes=15.0)
+    n = n_transitions or HIFI_TRANSITIONS
+    t0 = time.monotonic()
+    model = load(platform)
+    before = validate_hifi(model)
+    model.residual_enabled = True
+    print(f"[wmplan train] {platform}: generating {n} hi-fi transitions (seed {seed})",
+          file=sys.stderr, flush=True)  # fmt: skip
+    data = generate(make_vehicle(platform), n, seed=seed, progress=progress, hifi=True)
+    tr, va = data.split(0.1, torch.Generator().manual_seed(seed + 1))
+    gen_s = time.monotonic() - t0
+    result = train(model, tr, va, cfg, progress=progress)
+    card = {
+        "platform": platform, "variant": "hifi", "dt_s": model.dt,
+        "hidden": list(model.config.hidden), "in_dim": model.in_dim,
+        "state_dim": model.vehicle.state_dim, "base": "the shipped analytical checkpoint",
+        "data": {"simulator": "hifi", "transitions": data.n_transitions,
+                 "trajectories": data.states.shape[0], "horizon_steps": data.actions.shape[1],
+                 "seed": seed, "val_fraction": 0.1},
+        "train": {"epochs": result.epochs, "best_epoch": result.best_epoch,
+                  "stopped": result.stopped, "wall_s": round(result.wall_s, 1),
+                  "data_gen_s": round(gen_s, 1), "config": asdict(cfg)},
+        "final_losses": result.final_losses, "code_version": code_version(),
+        "before_finetune": before, "validation": validate_hifi(model),
+    }  # fmt: skip
+    path = out or checkpoint_path(platform, "hifi")
+    save(model, path, card)
+    print(f"[wmplan train] wrote {path} and {path.with_suffix('.json')}", file=sys.stderr)
+    return card

@@ -47,3 +47,19 @@ def test_train_cli_smoke(tmp_path, capsys) -> None:
     assert rc == 0 and card["data"]["transitions"] == 3000 and card["train"]["epochs"] == 2
     assert json.loads(out.with_suffix(".json").read_text())["platform"] == "asv"
     assert load("asv", path=out).in_dim == card["in_dim"]
+
+
+def test_hifi_data_and_finetune_smoke(tmp_path, capsys) -> None:
+    hifi = generate(make_vehicle("asv"), 2000, seed=0, hifi=True)
+    plain = generate(make_vehicle("asv"), 2000, seed=0)
+    assert hifi.states.shape == plain.states.shape
+    assert torch.equal(hifi.forcing, plain.forcing)  # the surrogate sees the mean forcing
+    assert (hifi.states[:, -1, :2] - plain.states[:, -1, :2]).norm(dim=-1).mean() > 0.01
+    out = tmp_path / "asv-hifi.pt"
+    rc = main(["train", "--platform", "asv", "--hifi", "--transitions", "3000", "--max-epochs",
+               "2", "--out", str(out), "--json"])  # fmt: skip
+    card = json.loads(capsys.readouterr().out)
+    assert rc == 0 and card["variant"] == "hifi" and card["data"]["simulator"] == "hifi"
+    assert set(card["before_finetune"]["rmse"]) == set(card["validation"]["rmse"]) == {
+        "10", "30", "60"}  # fmt: skip
+    assert load("asv", path=out).in_dim == card["in_dim"]
