@@ -388,16 +388,14 @@ def cmd_map_render(args: argparse.Namespace) -> int:
 def cmd_map_ingest(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from app.map_jobs import choose_classifier, choose_forecast
+    from app.map_jobs import ingest_with, write_graph
     from app.settings import Settings
     from services.domain import Environment
     from services.forecast.base import ForecastUnavailable
-    from services.mapping.pipeline import ingest
     from services.mapping.raster import Georef, MapInputError, load_raster
 
-    class _Rt:  # the settings-only part of a Runtime the choosers need
-        settings = Settings.from_env()
-
+    st = Settings.from_env()
+    map_id = Path(args.image).stem
     try:
         georef = Georef(m_per_px=args.m_per_px, top_left_ned=args.top_left_ned,
                         top_left_latlon=args.top_left_latlon,
@@ -405,25 +403,19 @@ def cmd_map_ingest(args: argparse.Namespace) -> int:
         raster = load_raster(Path(args.image).read_bytes(), georef)
         env = Environment.model_validate_json(Path(args.environment).read_text()) if \
             args.environment else Environment()  # fmt: skip
-        classifier, note = choose_classifier(_Rt, args.classifier)
-        forecast, fallback = choose_forecast(_Rt, args.forecast, env)
-        res = ingest(raster, args.start, args.goal, classifier, forecast, fallback,
-                     map_id=Path(args.image).stem,
-                     progress=lambda s: print(f"[wmplan map] {s}", file=sys.stderr))  # fmt: skip
+
+        def say(note: str) -> None:
+            print(f"[wmplan map] {note}", file=sys.stderr)
+
+        res, doc = ingest_with(st, raster, args.start, args.goal, args.classifier,
+                               args.forecast, env, map_id, progress=say)  # fmt: skip
     except (OSError, ValueError, MapInputError, ForecastUnavailable) as exc:
         print(f"wmplan map ingest: {exc}", file=sys.stderr)
         return 2
-    doc = res.to_json()
-    if note:
-        doc["classifier_notes"].insert(0, note)
     if args.graph:
-        from app.runtime import Runtime
+        from app.runtime import open_graph
 
-        rt = Runtime(_Rt.settings, db=None)  # the graph only: no database needed here
-        map_id = Path(args.image).stem
-        cells = [c.to_dict() for c in res.cells]
-        doc["graph"] = rt.graph().write_map(map_id, {"summary": res.summary}, cells,
-                                            res.graph_obstacles(map_id))  # fmt: skip
+        doc["graph"] = write_graph(open_graph(st), map_id, res, {"summary": res.summary})
     text = (f"{len(res.cells)} cells ({res.classifier}), {len(res.boxes)} boxes\n"
             f"{res.summary}\n" + "\n".join(f"  {b.label}: center {b.center} half {b.half}"
                                            for b in res.boxes))  # fmt: skip

@@ -10,19 +10,21 @@ the result, with the reason for any fallback.
 from __future__ import annotations
 
 import logging
+from collections.abc import Callable
 
 import httpx
 
 from app.db import TERMINAL, MapRecord, utcnow
 from app.queue import TransientJobError
 from app.runtime import Runtime
+from app.settings import Settings
 from services.domain import Environment
 from services.forecast.base import ForecastUnavailable
 from services.forecast.scenario import ScenarioForecast
-from services.graph.store import GraphUnavailable
+from services.graph.store import GraphStore, GraphUnavailable
 from services.mapping.chart_classifier import ChartColourClassifier
-from services.mapping.pipeline import ingest
-from services.mapping.raster import Georef, MapInputError, load_raster
+from services.mapping.pipeline import MapResult, ingest
+from services.mapping.raster import GeoRaster, Georef, MapInputError, load_raster
 
 log = logging.getLogger("wmplan.maps")
 
@@ -45,13 +47,13 @@ def _fail(rt: Runtime, map_id: str, reason: str) -> None:
             row.touch()
 
 
-def choose_classifier(rt: Runtime, requested: str):
+def choose_classifier(st: Settings, requested: str):
     """``chart``: the chart-colour classifier. ``auto``: the VLM when Ollama answers, else the
     chart classifier; returns ``(classifier, note or None)``."""
     chart = ChartColourClassifier()
     if requested == "chart":
         return chart, None
-    host = rt.settings.ollama_host.rstrip("/")
+    host = st.ollama_host.rstrip("/")
     try:
         httpx.get(host + "/api/version", timeout=2.0).raise_for_status()
     except httpx.HTTPError as exc:
@@ -60,15 +62,13 @@ def choose_classifier(rt: Runtime, requested: str):
     from services.llm.client import LLMClient
     from services.mapping.vlm import VLMClassifier
 
-    st = rt.settings
     client = LLMClient(st.ollama_host, st.llm_model, st.vlm_timeout_s)
     return VLMClassifier(client, chart, concurrency=st.vlm_concurrency), None
 
 
-def choose_forecast(rt: Runtime, requested: str, env: Environment):
+def choose_forecast(st: Settings, requested: str, env: Environment):
     """``(provider, fallback)``: the scenario adapter answers when a live one cannot."""
     scenario = ScenarioForecast(env)
-    st = rt.settings
     if requested == "scenario":
         return scenario, None
     if requested == "metno":
@@ -85,6 +85,29 @@ def choose_forecast(rt: Runtime, requested: str, env: Environment):
     return CopernicusForecast(st.copernicus_username, st.copernicus_password), scenario
 
 
+def ingest_with(st: Settings, raster: GeoRaster, start: list[float] | None,
+                goal: list[float] | None, classifier: str, forecast: str, env: Environment,
+                map_id: str, platform: str = "asv",
+                progress: Callable[[str], None] | None = None,
+                ) -> tuple[MapResult, dict]:  # fmt: skip
+    """The pipeline with the classifier and forecast chosen from settings (job and CLI alike):
+    the result and its stored form, any classifier fallback noted first."""
+    clf, note = choose_classifier(st, classifier)
+    provider, fallback = choose_forecast(st, forecast, env)
+    res = ingest(raster, start, goal, clf, provider, fallback, map_id=map_id, platform=platform,
+                 progress=progress)  # fmt: skip
+    doc = res.to_json()
+    if note:
+        doc["classifier_notes"] = [note, *doc["classifier_notes"]]
+    return res, doc
+
+
+def write_graph(graph: GraphStore, map_id: str, res: MapResult, props: dict) -> dict:
+    """Cells, adjacency, obstacles and membership of one ingest into the graph."""
+    return graph.write_map(map_id, props, [c.to_dict() for c in res.cells],
+                           res.graph_obstacles(map_id))  # fmt: skip
+
+
 def run_map(rt: Runtime, map_id: str, attempt: int = 0, max_attempts: int = 1) -> None:
     """Ingest ``map_id``. Safe to run again for the same map."""
     with rt.db.session() as s:
@@ -98,19 +121,17 @@ def run_map(rt: Runtime, map_id: str, attempt: int = 0, max_attempts: int = 1) -
         req, data = row.request, row.image
     try:
         raster = load_raster(data, Georef(**req["georef"]))
-        env = Environment(**req.get("environment", {}))
-        classifier, cls_note = choose_classifier(rt, req.get("classifier", "auto"))
-        forecast, fallback = choose_forecast(rt, req.get("forecast", "scenario"), env)
-        res = ingest(raster, req.get("start"), req.get("goal"), classifier, forecast, fallback,
-                     map_id=map_id, platform=req.get("platform", "asv"),
-                     progress=lambda note: _update(rt, map_id, progress={
-                         "phase": "classify", "note": note, "attempt": attempt + 1}))  # fmt: skip
+        res, doc = ingest_with(
+            rt.settings, raster, req.get("start"), req.get("goal"),
+            req.get("classifier", "auto"), req.get("forecast", "scenario"),
+            Environment(**req.get("environment", {})), map_id, req.get("platform", "asv"),
+            progress=lambda note: _update(rt, map_id, progress={
+                "phase": "classify", "note": note, "attempt": attempt + 1}))  # fmt: skip
         _update(rt, map_id, progress={"phase": "graph", "note": "", "attempt": attempt + 1})
-        obstacles = res.graph_obstacles(map_id)
         props = {"name": req.get("name", "map"), "platform": req.get("platform", "asv"),
                  "summary": res.summary}  # fmt: skip
         graph = rt.graph()
-        written = graph.write_map(map_id, props, [c.to_dict() for c in res.cells], obstacles)
+        written = write_graph(graph, map_id, res, props)
     except (MapInputError, ForecastUnavailable, ValueError) as exc:
         _fail(rt, map_id, f"cannot ingest this map: {exc}")
         return
@@ -123,9 +144,6 @@ def run_map(rt: Runtime, map_id: str, attempt: int = 0, max_attempts: int = 1) -
     except Exception as exc:
         _fail(rt, map_id, f"internal error: {type(exc).__name__}: {exc}")
         raise
-    doc = res.to_json()
-    if cls_note:
-        doc["classifier_notes"] = [cls_note, *doc["classifier_notes"]]
     doc["graph"] = {"uri": graph.uri, **written}
     doc["attribution"] = ["Chart: as uploaded (not for navigation)"] + [
         n for n in doc["forecast_notes"] if "CC BY" in n or "Copernicus" in n]  # fmt: skip

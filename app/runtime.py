@@ -16,6 +16,20 @@ from models.surrogate import HybridSurrogate
 log = logging.getLogger("wmplan")
 
 
+def open_graph(st: Settings):
+    """A :class:`services.graph.store.GraphStore` on ``WMPLAN_NEO4J_URI``, or on the embedded
+    ArcadeDB started (or attached to) under ``data_dir``."""
+    from services.graph.store import GraphStore
+
+    if st.neo4j_uri:
+        return GraphStore(st.neo4j_uri, st.neo4j_user, st.neo4j_password, st.neo4j_database,
+                          st.graph_timeout_s)  # fmt: skip
+    from app.embedded_graph import start_graph
+
+    g = start_graph(st.data_dir)
+    return GraphStore(g.uri, g.user, g.password, g.database, st.graph_timeout_s)
+
+
 @dataclass
 class Runtime:
     settings: Settings
@@ -87,22 +101,10 @@ class Runtime:
         return t
 
     def graph(self):
-        """The knowledge-graph store: ``WMPLAN_NEO4J_URI``, or the embedded ArcadeDB started
-        (or attached to) under ``data_dir`` on first use."""
+        """The knowledge-graph store (:func:`open_graph`), opened on first use."""
         with self._lock:
             if self._graph is None:
-                from services.graph.store import GraphStore
-
-                st = self.settings
-                if st.neo4j_uri:
-                    self._graph = GraphStore(st.neo4j_uri, st.neo4j_user, st.neo4j_password,
-                                             st.neo4j_database, st.graph_timeout_s)  # fmt: skip
-                else:
-                    from app.embedded_graph import start_graph
-
-                    g = start_graph(st.data_dir)
-                    self._graph = GraphStore(g.uri, g.user, g.password, g.database,
-                                             st.graph_timeout_s)  # fmt: skip
+                self._graph = open_graph(self.settings)
             return self._graph
 
     def graph_started(self) -> bool:

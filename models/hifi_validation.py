@@ -3,7 +3,7 @@
 Macro-action trajectories (the planner's commands: random macro sequences, 2-10 s per step,
 60 s), each with its own random mean current, wind and sea state; the hi-fi world adds its
 Gauss-Markov current and waves, which the surrogate does not see (it gets the mean forcing, as
-the planner does). Position RMSE at 10 / 30 / 60 s.
+the planner does). Position and yaw RMSE at 10 / 30 / 60 s (:func:`models.validation.rmse_table`).
 """
 
 from __future__ import annotations
@@ -17,9 +17,9 @@ from models.dynamics.environment import Environment
 from models.dynamics.hifi import HifiWorld, make_hifi_vehicle, simulate_hifi
 from models.dynamics.macros import macro_set
 from models.surrogate import HybridSurrogate
+from models.validation import rmse_table
 
 F64 = torch.float64
-HORIZONS_S = (10, 30, 60)
 
 
 def macro_trajectories(
@@ -56,7 +56,8 @@ def macro_trajectories(
 
 
 def validate_hifi(model: HybridSurrogate, n: int = 50, seed: int = 2000) -> dict:
-    """Position RMSE (m) of ``model`` vs the hi-fi simulator at 10/30/60 s."""
+    """Position (m) and yaw (rad) RMSE of ``model`` vs the hi-fi simulator at 10/30/60 s, and
+    of its physics-only step."""
     m = copy.deepcopy(model).double().eval()
     enabled = m.residual_enabled  # as the planner would use it (the loader may have disabled it)
     platform = m.vehicle.name
@@ -68,15 +69,6 @@ def validate_hifi(model: HybridSurrogate, n: int = 50, seed: int = 2000) -> dict
     with torch.no_grad():
         pred = m.rollout(x0, acts, forcing, use_residual=enabled)
         phys = m.rollout(x0, acts, forcing, use_residual=False)
-    pi = list(veh.pos_idx)
-
-    def table(p: torch.Tensor) -> dict:
-        out = {}
-        for h in HORIZONS_S:
-            k = round(h / m.dt)
-            err = (p[:, k, pi] - truth[:, k, pi]).norm(dim=-1)
-            out[str(h)] = {"position_m": err.pow(2).mean().sqrt().item()}
-        return out
-
-    return {"trajectories": n, "seed": seed, "family": "macro", "rmse": table(pred),
-            "physics_only_rmse": table(phys)}  # fmt: skip
+    return {"trajectories": n, "seed": seed, "family": "macro",
+            "rmse": rmse_table(veh, pred, truth, m.dt),
+            "physics_only_rmse": rmse_table(veh, phys, truth, m.dt)}  # fmt: skip

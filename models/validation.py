@@ -22,7 +22,7 @@ F64 = torch.float64
 HORIZONS_S = (10, 30, 60)
 
 
-def _rmse_table(veh, pred: Tensor, truth: Tensor, dt: float) -> dict[str, dict[str, float]]:
+def rmse_table(veh, pred: Tensor, truth: Tensor, dt: float) -> dict[str, dict[str, float]]:
     out = {}
     pi = list(veh.pos_idx)
     yaw = veh.angle_idx[-1]
@@ -75,8 +75,8 @@ def validate_surrogate(model: HybridSurrogate, seed: int = 1000, n: int = 50) ->
         "trajectories": int(truth.shape[0]),
         "seed": seed,
         "dt_s": dt,
-        "rmse": _rmse_table(veh, pred, truth, dt),
-        "physics_only_rmse": _rmse_table(veh, phys, truth, dt),
+        "rmse": rmse_table(veh, pred, truth, dt),
+        "physics_only_rmse": rmse_table(veh, phys, truth, dt),
     }
     if veh.name == "auv":
         report["maneuver_120s"] = _auv_maneuver(m, dt)

@@ -78,6 +78,13 @@ def _hifi_thrust(base: Tensor, a: Tensor, hp: HifiParams) -> Tensor:
     return base * live * shape * gain
 
 
+def _wave_force(forcing: Tensor, x: Tensor) -> Tensor:
+    """The NED wave force ``(..., 3)`` N of a hi-fi forcing vector; zero for an analytical one."""
+    if forcing.shape[-1] > FORCING_DIM:
+        return forcing[..., FORCING_DIM : FORCING_DIM + 3].expand(*x.shape[:-1], 3)
+    return torch.zeros(*x.shape[:-1], 3, dtype=x.dtype, device=x.device)
+
+
 class BlueboatHifi(Blueboat):
     """The Blueboat with the hi-fi thrusters, drag and wave forcing."""
 
@@ -99,8 +106,7 @@ class BlueboatHifi(Blueboat):
         psi = x[..., 2]
         u, v, r = x[..., 3], x[..., 4], x[..., 5]
         c, s = torch.cos(psi), torch.sin(psi)
-        fx = torch.zeros_like(u) if forcing.shape[-1] <= FORCING_DIM else forcing[..., 5]
-        fy = torch.zeros_like(u) if forcing.shape[-1] <= FORCING_DIM else forcing[..., 6]
+        fx, fy, _ = _wave_force(forcing, x).unbind(-1)
         extra = torch.stack((
             -hp.k_surge_from_sway * v * v.abs() + hp.k_surge_sway_yaw * v * r + c * fx + s * fy,
             -s * fx + c * fy,
@@ -126,9 +132,7 @@ class BlueROV2Hifi(BlueROV2Heavy):
         hp = self.hp
         f_dot = d[..., 12:20].clamp(-hp.slew_n_per_s, hp.slew_n_per_s)
         u, v, r = x[..., 6], x[..., 7], x[..., 11]
-        wave = (
-            forcing[..., 5:8] if forcing.shape[-1] > FORCING_DIM else torch.zeros_like(x[..., :3])
-        )
+        wave = _wave_force(forcing, x)
         R = rzyx(x[..., 3], x[..., 4], x[..., 5])
         wave_body = (R.transpose(-1, -2) @ wave.unsqueeze(-1)).squeeze(-1)
         z = torch.zeros_like(u)

@@ -18,6 +18,33 @@ from models.training.train import TrainConfig, train
 DEFAULT_TRANSITIONS = {"auv": 500_000, "asv": 200_000}
 
 
+def _fit(model: HybridSurrogate, n: int, seed: int, cfg: TrainConfig, progress: bool,
+         hifi: bool) -> dict:  # fmt: skip
+    """Generate ``n`` transitions (truth or hi-fi simulator), train ``model``'s residual network
+    on them, and return the model card's common fields."""
+    platform = model.vehicle.name
+    sim = "hifi" if hifi else "truth"
+    t0 = time.monotonic()
+    print(f"[wmplan train] {platform}: generating {n} {sim} transitions (seed {seed})",
+          file=sys.stderr, flush=True)  # fmt: skip
+    data = generate(make_vehicle(platform), n, seed=seed, progress=progress, hifi=hifi)
+    tr, va = data.split(0.1, torch.Generator().manual_seed(seed + 1))
+    gen_s = time.monotonic() - t0
+    result = train(model, tr, va, cfg, progress=progress)
+    return {
+        "platform": platform, "variant": "hifi" if hifi else "analytical", "dt_s": model.dt,
+        "hidden": list(model.config.hidden), "in_dim": model.in_dim,
+        "state_dim": model.vehicle.state_dim,
+        "data": {"simulator": sim, "transitions": data.n_transitions,
+                 "trajectories": data.states.shape[0], "horizon_steps": data.actions.shape[1],
+                 "seed": seed, "val_fraction": 0.1},
+        "train": {"epochs": result.epochs, "best_epoch": result.best_epoch,
+                  "stopped": result.stopped, "wall_s": round(result.wall_s, 1),
+                  "data_gen_s": round(gen_s, 1), "config": asdict(cfg)},
+        "final_losses": result.final_losses, "code_version": code_version(),
+    }  # fmt: skip
+
+
 def run_training(
     platform: str,
     n_transitions: int | None = None,
@@ -33,29 +60,8 @@ def run_training(
     """
     cfg = cfg or TrainConfig(seed=seed)
     n = n_transitions or DEFAULT_TRANSITIONS[platform]
-    t0 = time.monotonic()
-    print(f"[wmplan train] {platform}: generating {n} truth transitions (seed {seed})",
-          file=sys.stderr, flush=True)  # fmt: skip
-    data = generate(make_vehicle(platform), n, seed=seed, progress=progress)
-    tr, va = data.split(0.1, torch.Generator().manual_seed(seed + 1))
     model = HybridSurrogate(make_vehicle(platform), SurrogateConfig(platform))
-    gen_s = time.monotonic() - t0
-    result = train(model, tr, va, cfg, progress=progress)
-    card = {
-        "platform": platform,
-        "variant": "analytical",
-        "dt_s": model.dt,
-        "hidden": list(model.config.hidden),
-        "in_dim": model.in_dim,
-        "state_dim": model.vehicle.state_dim,
-        "data": {"transitions": data.n_transitions, "trajectories": data.states.shape[0],
-                 "horizon_steps": data.actions.shape[1], "seed": seed, "val_fraction": 0.1},
-        "train": {"epochs": result.epochs, "best_epoch": result.best_epoch,
-                  "stopped": result.stopped, "wall_s": round(result.wall_s, 1),
-                  "data_gen_s": round(gen_s, 1), "config": asdict(cfg)},
-        "final_losses": result.final_losses,
-        "code_version": code_version(),
-    }  # fmt: skip
+    card = _fit(model, n, seed, cfg, progress, hifi=False)
     if validate:
         from models.validation import validate_surrogate
 
@@ -88,29 +94,12 @@ def run_finetune(
 
     cfg = cfg or TrainConfig(seed=seed, max_minutes=15.0)
     n = n_transitions or HIFI_TRANSITIONS
-    t0 = time.monotonic()
     model = load(platform)
     before = validate_hifi(model)
     model.residual_enabled = True
-    print(f"[wmplan train] {platform}: generating {n} hi-fi transitions (seed {seed})",
-          file=sys.stderr, flush=True)  # fmt: skip
-    data = generate(make_vehicle(platform), n, seed=seed, progress=progress, hifi=True)
-    tr, va = data.split(0.1, torch.Generator().manual_seed(seed + 1))
-    gen_s = time.monotonic() - t0
-    result = train(model, tr, va, cfg, progress=progress)
-    card = {
-        "platform": platform, "variant": "hifi", "dt_s": model.dt,
-        "hidden": list(model.config.hidden), "in_dim": model.in_dim,
-        "state_dim": model.vehicle.state_dim, "base": "the shipped analytical checkpoint",
-        "data": {"simulator": "hifi", "transitions": data.n_transitions,
-                 "trajectories": data.states.shape[0], "horizon_steps": data.actions.shape[1],
-                 "seed": seed, "val_fraction": 0.1},
-        "train": {"epochs": result.epochs, "best_epoch": result.best_epoch,
-                  "stopped": result.stopped, "wall_s": round(result.wall_s, 1),
-                  "data_gen_s": round(gen_s, 1), "config": asdict(cfg)},
-        "final_losses": result.final_losses, "code_version": code_version(),
-        "before_finetune": before, "validation": validate_hifi(model),
-    }  # fmt: skip
+    card = _fit(model, n, seed, cfg, progress, hifi=True)
+    card.update(base="the shipped analytical checkpoint", before_finetune=before,
+                validation=validate_hifi(model))  # fmt: skip
     path = out or checkpoint_path(platform, "hifi")
     save(model, path, card)
     print(f"[wmplan train] wrote {path} and {path.with_suffix('.json')}", file=sys.stderr)

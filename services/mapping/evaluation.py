@@ -165,7 +165,7 @@ def map_derived(m: Mission, classifier: CellClassifier, seed: int = EVAL_SEED,
         if planner is None or info["rounds"] >= verify_rounds:
             return mm, info
         path = planner(mm)
-        n = unmapped_points(raster.georef, res.to_json()["grid"], path)
+        n = unmapped_points(raster.georef, res.grid(), path)
         info["unmapped_points"].append(n)
         if n == 0:
             return mm, info

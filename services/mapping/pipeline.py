@@ -72,6 +72,11 @@ class MapResult:
             for k, (b, cells) in enumerate(zip(self.boxes, self.box_cells, strict=True))
         ]
 
+    def grid(self) -> dict:
+        """The raster's cell grid and the cells classified (for :func:`unmapped_points`)."""
+        return {"rows": self.rows, "cols": self.cols,
+                "classified": [[c.row, c.col] for c in self.cells]}  # fmt: skip
+
     def to_json(self) -> dict:
         """The stored/served form (cells omitted: they live in the graph)."""
         return {
@@ -82,8 +87,7 @@ class MapResult:
             "max_wave_hs": self.max_wave_hs, "environment": self.environment.model_dump(),
             "cells": len(self.cells), "rounds": self.rounds, "stats": self.stats,
             "guard_ratio": 0.7 if self.max_wave_hs > ROUGH_HS_M else 0.5,
-            "grid": {"rows": self.rows, "cols": self.cols,
-                     "classified": [[c.row, c.col] for c in self.cells]},
+            "grid": self.grid(),
         }  # fmt: skip
 
 
