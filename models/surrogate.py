@@ -146,9 +146,15 @@ class HybridSurrogate(nn.Module):
     def compiled_step(self):
         """``step`` under ``torch.compile`` (dynamic batch), built once per model. The first call
         compiles (tens of seconds on a 2-core CPU; inductor caches it on disk), later calls run
-        the fused kernels: ~5x fewer seconds per step than eager at planning batch sizes."""
+        the fused kernel: ~10x fewer seconds per step than eager at planning batch sizes."""
         if getattr(self, "_compiled", None) is None:
-            self._compiled = torch.compile(self.step, dynamic=True)
+            # Python floats (vehicle parameters, dt) become graph constants instead of lifted
+            # scalar inputs re-wrapped every call, and the C++ wrapper replaces inductor's Python
+            # call glue: together ~3-4x less per-step overhead at planning batch sizes (the step
+            # itself is one fused kernel; see frames.matvec).
+            torch._dynamo.config.specialize_float = True
+            self._compiled = torch.compile(self.step, dynamic=True,
+                                           options={"cpp_wrapper": True})  # fmt: skip
         return self._compiled
 
     def rollout(

@@ -38,7 +38,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from models.dynamics.frames import coriolis_times
+from models.dynamics.frames import coriolis_times, matvec
 from models.dynamics.thrusters import (
     BATTERY_PACK_J,
     T200_MAX_FORWARD_N,
@@ -210,7 +210,7 @@ class Blueboat(Vehicle):
         nu_r = torch.stack((nu[..., 0] - uc, nu[..., 1] - vc, r), -1)
         tau = self.wrench(n) + self.wind_force(nu, torch.stack((uw, vw), -1))
         rhs = tau - coriolis_times(self.M, nu_r) - self.damping_force(nu_r)
-        nu_r_dot = rhs @ self.Minv.T
+        nu_r_dot = matvec(self.Minv, rhs)
         # d/dt R^T v_c = [r v_c, -r u_c] for a current constant in NED.
         nu_dot = nu_r_dot + torch.stack((r * vc, -r * uc, torch.zeros_like(r)), -1)
         u, v = nu[..., 0], nu[..., 1]

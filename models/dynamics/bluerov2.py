@@ -19,7 +19,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from models.dynamics.frames import coriolis_times, restoring, rzyx, tzyx
+from models.dynamics.frames import coriolis_times, matvec, restoring, rzyx, tzyx
 from models.dynamics.thrusters import (
     BATTERY_PACK_J,
     T200_MAX_FORWARD_N,
@@ -158,9 +158,9 @@ class BlueROV2Heavy(Vehicle):
         f = self.thruster_curve(a)
         if omega is None:
             return f
-        f = f + omega @ self.rate_fb.T
+        f = f + matvec(self.rate_fb, omega)
         if roll_pitch is not None:
-            f = f + roll_pitch @ self.att_fb.T
+            f = f + matvec(self.att_fb, roll_pitch)
         return f.clamp(-self.params.f_rev, self.params.f_fwd)
 
     def thruster_curve(self, a: Tensor) -> Tensor:
@@ -186,10 +186,10 @@ class BlueROV2Heavy(Vehicle):
         vc_body = (R.transpose(-1, -2) @ forcing[..., :3].unsqueeze(-1)).squeeze(-1)
         omega = nu[..., 3:]
         nu_r = torch.cat((nu[..., :3] - vc_body, omega), -1)
-        tau = f @ self.Bmat.T
+        tau = matvec(self.Bmat, f)
         g = restoring(self.W, self.B, phi, theta, self.r_g, self.r_b)
         rhs = tau - coriolis_times(self.M, nu_r) - self.damping_force(nu_r) - g
-        nu_r_dot = rhs @ self.Minv.T
+        nu_r_dot = matvec(self.Minv, rhs)
         # d/dt (R^T v_c) = -omega x nu_c for a current constant in NED.
         vc_dot = -torch.linalg.cross(omega, vc_body, dim=-1)
         nu_dot = nu_r_dot + torch.cat((vc_dot, torch.zeros_like(vc_dot)), -1)

@@ -149,6 +149,13 @@ def coriolis(M: Tensor, nu: Tensor) -> Tensor:
     raise ValueError(f"coriolis: nu must have length 6 or 3, got {n}")
 
 
+def matvec(A: Tensor, x: Tensor) -> Tensor:
+    """``A @ x`` for a small constant matrix ``A`` ``(m, n)`` and a batch ``x`` ``(..., n)``:
+    ``(..., m)``. Written as a broadcast product and sum so ``torch.compile`` fuses it with
+    the surrounding pointwise code; a matmul is an opaque library call per RK4 stage."""
+    return (x.unsqueeze(-2) * A).sum(-1)
+
+
 def coriolis_times(M: Tensor, nu: Tensor) -> Tensor:
     """C(nu) @ nu without building C (the rollout hot path).
 
@@ -163,7 +170,7 @@ def coriolis_times(M: Tensor, nu: Tensor) -> Tensor:
     M = _sym(M)
     n = nu.shape[-1]
     if n == 6:
-        a = nu @ M.T  # (..., 6): [a1, a2] = M nu
+        a = matvec(M, nu)  # (..., 6): [a1, a2] = M nu
         nu1, nu2, a1, a2 = nu[..., :3], nu[..., 3:], a[..., :3], a[..., 3:]
         # [-S(a1) nu2, -S(a1) nu1 - S(a2) nu2] = [nu2 x a1, nu1 x a1 + nu2 x a2]
         f = torch.linalg.cross(nu2, a1, dim=-1)

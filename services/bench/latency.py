@@ -2,7 +2,8 @@
 reference (the paper's Algorithm 1, one rollout at a time) at equal cost quality.
 
 - ``plan_latency``: ``gradient`` planner on every benchmark mission (geometric candidates, no
-  LLM: the LLM call is not ours to time), full phase budgets.
+  LLM: the LLM call is not ours to time), full phase budgets; compiled, after one untimed
+  warm-up plan per platform (compilation is a process start-up cost, not a plan's).
 - ``replan_latency``: one replan per mission after its first step, from the plan's predicted
   state there displaced by a seeded 0.3 m error.
 - ``reference_comparison``: batched vs sequential optimizer on the same skeletons, start state and
@@ -42,6 +43,8 @@ def plan_and_replan_latency(models: dict[str, HybridSurrogate], compiled: bool, 
     g = torch.Generator().manual_seed(seed)
     plans, replans = [], []
     for platform, model in models.items():
+        if compiled:  # untimed: the first plan of a process compiles (the service does it at start)
+            plan_mission(all_missions(platform)[0], "gradient", model, compiled=True)
         for m in all_missions(platform):
             res = plan_mission(m, "gradient", model, compiled=compiled)
             plans.append({"platform": platform, "mission": m.name, "s": res.plan_time_s,

@@ -2,9 +2,9 @@
 
 Phase 1: ten uniform scales of each skeleton's nominal durations (0.5x-5.0x), keep the best.
 Phase 2: adaptive coordinate descent over the deltas {2.0, 1.0, 0.5, 0.2, 0.05} s: every round
-evaluates, for every skeleton, every step changed by +-delta, and takes each skeleton's best
-single change; a skeleton whose round brings no improvement moves on to the next smaller delta,
-and stops after the smallest.
+evaluates, for every skeleton, every step changed by +-delta for its current delta and every
+smaller one, and takes each skeleton's best single change; the skeleton's delta becomes the one
+that won (it never grows again), and a round without improvement ends the skeleton.
 Phase 3: 15 Adam iterations on all durations, on the gradient of J through the surrogate. The
 gradient is taken by central differences of the duration vector in one batched no-grad rollout
 (``grad="central"``, the default) or by reverse-mode autograd (``grad="autograd"``): durations
@@ -13,6 +13,8 @@ boundaries, so a 2 ms central difference matches autograd (a test checks it), an
 it costs one forward pass instead of a forward with a tape plus a backward (~1.1 s vs ~6-8 s for a
 700-step Blueboat rollout, eager torch 2.13). Best of the phases per skeleton, best skeleton
 overall. Every evaluation of a phase -- all skeletons, all perturbations -- is one batched rollout.
+Skeletons far behind the best are dropped between phases and rounds (:func:`prune`): a batch
+rolls out to its longest candidate's horizon, and the stragglers hold the longest durations.
 """
 
 from __future__ import annotations
@@ -32,6 +34,14 @@ ADAM_ITERS = 15
 ADAM_LR = 0.2  # s per step: durations are O(1-30) s
 MAX_CD_ROUNDS = 40
 FD_EPS = 0.002  # s, central-difference half-width of the phase-3 gradient (see the test)
+# After phase 1, before every phase-2 round and before phase 3, only skeletons with
+# J <= PRUNE_RATIO * J_best + PRUNE_SLACK go on; the others keep their result so far. J >= 0,
+# and a skeleton far behind is typically one whose uniform scale had to stretch it out of an
+# obstacle: it holds the longest durations, and a batched rollout runs to the batch's longest
+# horizon (two AUV holonomic skeletons at J 84-88 vs the best 10.9 made every obstacle_field
+# rollout ~2800 steps, not ~700).
+PRUNE_RATIO = 3.0
+PRUNE_SLACK = 5.0  # J units (m), so short missions with a small J_best keep their alternatives
 
 Progress = Callable[[str, float], None]  # (phase, best J so far)
 
@@ -40,6 +50,7 @@ Progress = Callable[[str, float], None]  # (phase, best J so far)
 class PhaseInfo:
     phase: str
     best_J: float
+    skeletons: int  # skeletons optimized in this phase
     evaluations: int
     rollouts: int
     wall_s: float
@@ -77,36 +88,52 @@ def phase1(ev: PlanEvaluator, nominal: Batch) -> tuple[Tensor, Tensor]:
 
 
 def phase2(ev: PlanEvaluator, macro_idx: Tensor, dur: Tensor, J: Tensor, lengths: list[int],
-           max_rounds: int | None = None) -> tuple[Tensor, Tensor, int]:  # fmt: skip
-    """Adaptive coordinate descent; returns durations, J and the number of batched rounds."""
+           max_rounds: int | None = None) -> tuple[Tensor, Tensor, int, list[int]]:  # fmt: skip
+    """Adaptive coordinate descent; returns durations, J, the number of batched rounds and the
+    skeletons still kept (:func:`prune` is applied before every round and at the end).
+
+    A skeleton at delta level ``l`` tries, in one round, every real step changed by
+    ``+-DELTAS[j]`` for every ``j >= l`` (its current delta and all smaller ones) and takes the
+    best single change; the level moves to the delta that won, and a round without any
+    improvement ends that skeleton. That is the sequential "shrink the delta when stuck" search
+    with the shrinking done in the same batched pass: several times fewer rounds, each a
+    somewhat larger batch (the per-step cost on this CPU is overhead, nearly flat in batch)."""
     max_rounds = MAX_CD_ROUNDS if max_rounds is None else max_rounds
     N, K = dur.shape
-    mask = _mask(Batch(macro_idx, dur), lengths)  # (N, K)
+    mask = _mask(Batch(macro_idx, dur), lengths).to(dur.dtype)  # (N, K)
     eye = torch.eye(K, dtype=dur.dtype)
     sign = torch.tensor([1.0, -1.0], dtype=dur.dtype)
-    pert = (eye[:, None, :] * sign[None, :, None]).reshape(2 * K, K)  # step k, +- (unit)
-    valid = mask.repeat_interleave(2, 1)  # (N, 2K)
-    level = torch.zeros(N, dtype=torch.long)  # index into DELTAS per skeleton
-    deltas = torch.tensor(DELTAS, dtype=dur.dtype)
+    level = [0] * N  # index into DELTAS per skeleton; len(DELTAS) = done
+    alive = list(range(N))
     rounds = 0
     while rounds < max_rounds:
-        act = (level < len(DELTAS)).nonzero().squeeze(-1)
-        if act.numel() == 0:
+        alive = [i for i in alive if i in set(prune(J).tolist())]
+        act = [i for i in alive if level[i] < len(DELTAS)]
+        if not act:
             break
         rounds += 1
-        step = deltas[level[act]][:, None, None]  # (n, 1, 1)
-        cand = (dur[act, None, :] + step * pert[None]).clamp(min=0.0) * mask[act, None, :]
-        idx = macro_idx[act].repeat_interleave(2 * K, 0)
+        cands, owners, levels = [], [], []
+        for i in act:
+            n = lengths[i]
+            pert = (eye[:n, None, :] * sign[None, :, None]).reshape(2 * n, K)  # step-major, +-
+            for j in range(level[i], len(DELTAS)):
+                cands.append((dur[i] + DELTAS[j] * pert).clamp(min=0.0) * mask[i])
+                owners += [i] * (2 * n)
+                levels += [j] * (2 * n)
+        cand = torch.cat(cands)  # (M, K)
+        idx = macro_idx[torch.tensor(owners)]
         with torch.no_grad():
-            Jc = ev.evaluate(Batch(idx, cand.reshape(-1, K))).J.reshape(len(act), 2 * K)
-        Jc = torch.where(valid[act], Jc, torch.full_like(Jc, float("inf")))
-        best_j, arg = Jc.min(1)
-        improved = best_j < J[act] - 1e-4
-        upd = act[improved]
-        dur[upd] = cand[improved, arg[improved]]
-        J[upd] = best_j[improved]
-        level[act[~improved]] += 1
-    return dur, J, rounds
+            Jc = ev.evaluate(Batch(idx, cand)).J
+        start = 0
+        for i in act:
+            count = owners.count(i)
+            best = int(Jc[start : start + count].argmin()) + start
+            if Jc[best] < J[i] - 1e-4:
+                dur[i], J[i], level[i] = cand[best], Jc[best], levels[best]
+            else:
+                level[i] = len(DELTAS)
+            start += count
+    return dur, J, rounds, [i for i in alive if i in set(prune(J).tolist())]
 
 
 def central_gradient(ev: PlanEvaluator, macro_idx: Tensor, dur: Tensor, mask: Tensor,
@@ -175,21 +202,34 @@ def optimize(ev: PlanEvaluator, nominal: Batch, lengths: list[int], phases: int 
     adam_iters = ADAM_ITERS if adam_iters is None else adam_iters
     info: list[PhaseInfo] = []
 
-    def record(name: str, J: Tensor, n_eval: int, t0: float, r0: int) -> None:
-        info.append(PhaseInfo(name, float(J.min()), n_eval, ev.n_rollouts - r0,
+    def record(name: str, J: Tensor, n: int, n_eval: int, t0: float, r0: int) -> None:
+        info.append(PhaseInfo(name, float(J.min()), n, n_eval, ev.n_rollouts - r0,
                               time.perf_counter() - t0))  # fmt: skip
         if progress:
             progress(name, float(J.min()))
 
     t0, r0 = time.perf_counter(), ev.n_rollouts
     dur, J = phase1(ev, nominal)
-    record("uniform_scale", J, 1, t0, r0)
+    N = len(lengths)
+    record("uniform_scale", J, N, 1, t0, r0)
+    keep = prune(J)  # skeleton indices still optimized
     if phases >= 2:
         t0, r0 = time.perf_counter(), ev.n_rollouts
-        dur, J, rounds = phase2(ev, nominal.macro_idx, dur, J, lengths, max_rounds=cd_rounds)
-        record("coordinate_descent", J, rounds, t0, r0)
+        lens = [lengths[i] for i in keep.tolist()]
+        d, j, rounds, alive = phase2(ev, nominal.macro_idx[keep], dur[keep], J[keep], lens,
+                                     max_rounds=cd_rounds)  # fmt: skip
+        dur[keep], J[keep] = d, j
+        record("coordinate_descent", J, len(keep), rounds, t0, r0)
+        keep = keep[alive]
     if phases >= 3:
         t0, r0 = time.perf_counter(), ev.n_rollouts
-        dur, J = phase3(ev, nominal.macro_idx, dur, J, lengths, iters=adam_iters)
-        record("adam", J, adam_iters + 1, t0, r0)  # iterations + the final scoring
+        lens = [lengths[i] for i in keep.tolist()]
+        d, j = phase3(ev, nominal.macro_idx[keep], dur[keep], J[keep], lens, iters=adam_iters)
+        dur[keep], J[keep] = d, j
+        record("adam", J, len(keep), adam_iters + 1, t0, r0)  # iterations + the final scoring
     return OptimizeResult(dur.detach(), J.detach(), int(J.argmin()), info)
+
+
+def prune(J: Tensor) -> Tensor:
+    """Indices ``(n,)`` of the skeletons whose phase-1 J ``(N,)`` lets them go on to phases 2-3."""
+    return (PRUNE_RATIO * J.min() + PRUNE_SLACK >= J).nonzero().squeeze(-1)

@@ -16,10 +16,8 @@ def _J(ev: PlanEvaluator, idx: list[int], d: list[float]) -> float:
         return float(ev.evaluate(b).J[0])
 
 
-def optimize_one(ev: PlanEvaluator, idx: list[int], nominal: list[float],
-                 phases: int = 3) -> tuple[list[float], float]:  # fmt: skip
-    """Optimize one skeleton: returns its best durations and J."""
-    # Phase 1: uniform scales
+def uniform_one(ev: PlanEvaluator, idx: list[int], nominal: list[float]) -> tuple[list, float]:
+    """Phase 1 for one skeleton: the best uniform scale's durations and J."""
     best_d, best_J = None, float("inf")
     for s in opt.SCALES:
         d = [s * x for x in nominal]
@@ -27,43 +25,70 @@ def optimize_one(ev: PlanEvaluator, idx: list[int], nominal: list[float],
         if best_J > J:
             best_d, best_J = d, J
     assert best_d is not None
-    if phases >= 2:  # Phase 2: best single +-delta change per round, shrinking delta when stuck
-        level = 0
-        for _ in range(opt.MAX_CD_ROUNDS):
-            if level == len(opt.DELTAS):
-                break
-            round_d, round_J = None, best_J - 1e-4
-            for k in range(len(idx)):
-                for sign in (1.0, -1.0):
-                    d = list(best_d)
-                    d[k] = max(0.0, d[k] + sign * opt.DELTAS[level])
-                    J = _J(ev, idx, d)
-                    if round_J > J:
-                        round_d, round_J = d, J
-            if round_d is None:
-                level += 1
-            else:
-                best_d, best_J = round_d, round_J
-    if phases >= 3:  # Phase 3: Adam through the surrogate
-        p = torch.tensor([best_d], dtype=ev.dtype, requires_grad=True)
-        adam = torch.optim.Adam([p], lr=opt.ADAM_LR)
-        ti = torch.tensor([idx])
-        for it in range(opt.ADAM_ITERS + 1):
-            adam.zero_grad(set_to_none=True)
-            cost = ev.evaluate(Batch(ti, p.clamp(min=0.0))).J[0]
-            if cost.item() < best_J:
-                best_J, best_d = cost.item(), p.clamp(min=0.0)[0].tolist()
-            if it == opt.ADAM_ITERS:
-                break
-            cost.backward()
-            adam.step()
     return best_d, best_J
+
+
+def cd_round(ev: PlanEvaluator, idx: list[int], best_d: list[float], best_J: float,
+             level: int) -> tuple[list[float], float, int]:  # fmt: skip
+    """One phase-2 round for one skeleton: the best single +-delta change over the current delta
+    and every smaller one; returns the new durations, J and delta level (``len(DELTAS)``: done)."""
+    round_d, round_J, round_level = None, best_J - 1e-4, level
+    for j in range(level, len(opt.DELTAS)):
+        for k in range(len(idx)):
+            for sign in (1.0, -1.0):
+                d = list(best_d)
+                d[k] = max(0.0, d[k] + sign * opt.DELTAS[j])
+                J = _J(ev, idx, d)
+                if round_J > J:
+                    round_d, round_J, round_level = d, J, j
+    if round_d is None:
+        return best_d, best_J, len(opt.DELTAS)
+    return round_d, round_J, round_level
+
+
+def adam_one(ev: PlanEvaluator, idx: list[int], best_d: list[float],
+             best_J: float) -> tuple[list[float], float]:  # fmt: skip
+    """Phase 3 for one skeleton: Adam through the surrogate by reverse-mode autograd."""
+    p = torch.tensor([best_d], dtype=ev.dtype, requires_grad=True)
+    adam = torch.optim.Adam([p], lr=opt.ADAM_LR)
+    ti = torch.tensor([idx])
+    for it in range(opt.ADAM_ITERS + 1):
+        adam.zero_grad(set_to_none=True)
+        cost = ev.evaluate(Batch(ti, p.clamp(min=0.0))).J[0]
+        if cost.item() < best_J:
+            best_J, best_d = cost.item(), p.clamp(min=0.0)[0].tolist()
+        if it == opt.ADAM_ITERS:
+            break
+        cost.backward()
+        adam.step()
+    return best_d, best_J
+
+
+def _kept(J: list[float], i: int) -> bool:
+    return J[i] <= opt.PRUNE_RATIO * min(J) + opt.PRUNE_SLACK
 
 
 def optimize_reference(
     ev: PlanEvaluator, skeletons: list[list[int]], nominals: list[list[float]], phases: int = 3
 ) -> tuple[int, list, float]:
-    """Algorithm 1: every skeleton in turn; returns (best index, its durations, its J)."""
-    results = [optimize_one(ev, s, n, phases) for s, n in zip(skeletons, nominals, strict=True)]
-    best = min(range(len(results)), key=lambda i: results[i][1])
-    return best, results[best][0], results[best][1]
+    """Algorithm 1 with the batched optimizer's pruning: phase 1 for every skeleton; phase 2 in
+    rounds, each kept skeleton's round in turn; phase 3 for every skeleton still kept. Returns
+    (best index, its durations, its J)."""
+    res = [uniform_one(ev, s, n) for s, n in zip(skeletons, nominals, strict=True)]
+    D, J = [r[0] for r in res], [r[1] for r in res]
+    alive = [i for i in range(len(J)) if _kept(J, i)]
+    if phases >= 2:
+        level = dict.fromkeys(alive, 0)
+        for _ in range(opt.MAX_CD_ROUNDS):
+            alive = [i for i in alive if _kept(J, i)]
+            active = [i for i in alive if level[i] < len(opt.DELTAS)]
+            if not active:
+                break
+            for i in active:
+                D[i], J[i], level[i] = cd_round(ev, skeletons[i], D[i], J[i], level[i])
+        alive = [i for i in alive if _kept(J, i)]
+        if phases >= 3:
+            for i in alive:
+                D[i], J[i] = adam_one(ev, skeletons[i], D[i], J[i])
+    best = min(range(len(J)), key=lambda i: J[i])
+    return best, D[best], J[best]

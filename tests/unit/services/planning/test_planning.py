@@ -9,7 +9,7 @@ from services.domain import Mission
 from services.planning.cost import collision_field
 from services.planning.engine import Batch, PlanEvaluator, pad
 from services.planning.geometric import geometric_candidates
-from services.planning.optimizer import _mask, central_gradient, optimize
+from services.planning.optimizer import SCALES, _mask, central_gradient, optimize
 from services.planning.reference import optimize_reference
 from services.planning.replan import guard, guard_threshold
 from services.scenarios import all_missions
@@ -77,7 +77,21 @@ def test_batched_optimizer_matches_the_reference() -> None:
     best, _, J_ref = optimize_reference(ev_ref, skels, nominal, phases=2)
     assert abs(res.best_J - J_ref) <= 1e-3 * max(1.0, J_ref)
     assert res.best == best
-    assert ev_ref.n_rollouts > ev.n_rollouts / 10  # same work, one candidate at a time
+    assert ev_ref.n_rollouts == ev.n_rollouts  # the same candidates, one at a time
+
+
+def test_a_skeleton_far_behind_after_phase_1_is_pruned() -> None:
+    box = {"center": [-4.0, 0.0], "half": [3.0, 1.5]}
+    m = Mission.model_validate({"platform": "asv", "start": [0, 0, 0], "goal": [5, 0],
+                                "boxes": [box]})  # fmt: skip
+    model = _physics_model("asv")
+    ev = PlanEvaluator(model, m, model.vehicle.rest_state(torch.zeros(1, 3))[0], settle_s=1.0)
+    skels, nominal = [[1], [2]], [[4.0], [8.0]]  # forward to the goal | backward into the box
+    res = optimize(ev, pad(skels, nominal, torch.float32), [1, 1], phases=3, adam_iters=2)
+    assert [p.skeletons for p in res.phases] == [2, 1, 1]
+    assert res.best == 0 and res.J[1] > 3 * res.J[0] + 5
+    scale = float(res.durations[1, 0]) / 8.0  # the pruned one kept its phase-1 result
+    assert min(abs(scale - s) for s in SCALES) < 1e-5
 
 
 def test_central_gradient_matches_autograd() -> None:
