@@ -7,6 +7,13 @@ exact zero-order-hold average, whose derivative with respect to a step's start a
 non-zero on the step where the switch happens. After the plan ends the vehicle holds
 ``stabilize``; the cost is read ``settle_s`` later, interpolated between planning steps.
 One tensor op sequence per time step serves every candidate.
+
+A planning step is a control tick: the vehicle takes one command per ``dt`` (0.1 s, 10 Hz) and
+the executor sends the same mixed command on a tick where a step ends (:func:`tick_commands`).
+Switching at the exact instant instead is a different input: the T200 curve is quadratic in
+the command, so a 0.05 s step at full command gives twice the impulse of a half-weighted 0.1 s
+tick, and the optimizer used such short steps to place the AUV (AUV ``slalom``: predicted
+0.01 m, exact switching 1.5 m off, the tick commands 0.01 m).
 """
 
 from __future__ import annotations
@@ -68,17 +75,7 @@ class PlanEvaluator:
 
     def actions(self, batch: Batch, T: int) -> Tensor:
         """Command sequence ``(B, T, A)`` for the batch's (differentiable) durations."""
-        d = batch.durations.clamp(min=0.0)
-        ends = d.cumsum(-1)
-        starts = ends - d
-        t0 = torch.arange(T, dtype=self.dtype) * self.dt  # (T,)
-        lo = torch.maximum(starts.unsqueeze(-1), t0)  # (B, K, T)
-        hi = torch.minimum(ends.unsqueeze(-1), t0 + self.dt)
-        w = (hi - lo).clamp(min=0.0) / self.dt
-        cmds = self.commands[batch.macro_idx]  # (B, K, A)
-        a = torch.einsum("bkt,bka->bta", w, cmds)
-        rest = (1.0 - w.sum(1)).clamp(min=0.0).unsqueeze(-1)  # (B, T, 1)
-        return a + rest * self.hold
+        return tick_commands(self.commands, self.hold, batch, T, self.dt)
 
     def horizon(self, batch: Batch) -> int:
         total = batch.durations.detach().clamp(min=0.0).sum(-1).max().item()
@@ -110,6 +107,24 @@ class PlanEvaluator:
         path = (seg * m).sum(-1)
         coll = (collision_field(P[:, 1:], self.centers, self.halves) * m).sum(-1)
         return plan_cost(d_goal, path, coll, final)
+
+
+def tick_commands(commands: Tensor, hold: Tensor, batch: Batch, T: int, dt: float) -> Tensor:
+    """The command of each control tick ``(B, T, A)``: tick ``[t, t + dt)`` holds the
+    coverage-weighted mix of the macros active in it (``commands`` ``(n_macros, A)``), and
+    ``hold`` ``(A,)`` for the share after the plan. The planner rolls these out and the executor
+    (``evaluate.execute``) sends exactly these, one per tick: a plan means one thing to both."""
+    d = batch.durations.clamp(min=0.0)
+    ends = d.cumsum(-1)
+    starts = ends - d
+    t0 = torch.arange(T, dtype=d.dtype) * dt  # (T,)
+    lo = torch.maximum(starts.unsqueeze(-1), t0)  # (B, K, T)
+    hi = torch.minimum(ends.unsqueeze(-1), t0 + dt)
+    w = (hi - lo).clamp(min=0.0) / dt
+    cmds = commands.to(d.dtype)[batch.macro_idx]  # (B, K, A)
+    a = torch.einsum("bkt,bka->bta", w, cmds)
+    rest = (1.0 - w.sum(1)).clamp(min=0.0).unsqueeze(-1)  # (B, T, 1)
+    return a + rest * hold.to(d.dtype)
 
 
 def pad(skeleton_idx: list[list[int]], durations: list[list[float]], dtype: torch.dtype) -> Batch:

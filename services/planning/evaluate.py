@@ -1,14 +1,17 @@
 """Execute a plan in the fine truth simulator and score it like the paper.
 
-A trial perturbs the start pose, the current and the sensor noise (all from one seed). Steps are
-executed at 0.01 s; with ``mpc`` the measured state (GPS for the ASV, DVL navigation for the AUV)
-after each step goes to :func:`services.planning.replan.replan`. Metrics: final goal distance
+A trial perturbs the start pose, the current and the sensor noise (all from one seed). The
+vehicle takes one command per 0.1 s control tick, the planner's tick commands (a tick where a
+step ends mixes the two macros by time share, ``engine.tick_commands``), integrated at 0.01 s;
+with ``mpc`` the measured state (GPS for the ASV, DVL navigation for the AUV) after each tick
+in which a step ended goes to :func:`services.planning.replan.replan`. Metrics: final goal distance
 (``SETTLE_S`` after the last step), goal reached (< 1.0 m), collisions (1 Hz samples of the
 executed path within the vehicle radius of a true obstacle), path length, energy, planning time.
 """
 
 from __future__ import annotations
 
+import itertools
 import math
 import time
 from dataclasses import asdict, dataclass, field
@@ -16,12 +19,12 @@ from dataclasses import asdict, dataclass, field
 import torch
 
 from models.dynamics.environment import Environment as DynEnv
-from models.dynamics.integrate import TRUTH_DT, rk4_step
+from models.dynamics.integrate import CONTROL_DT, TRUTH_DT, rk4_step
 from models.dynamics.macros import macro_set, make_vehicle
 from models.dynamics.sensors import sensor_for
 from models.surrogate import HybridSurrogate
 from services.domain import VEHICLE_RADIUS_M, Mission, Skeleton
-from services.planning.engine import SETTLE_S
+from services.planning.engine import SETTLE_S, Batch, tick_commands
 from services.planning.replan import replan
 
 GOAL_RADIUS_M = 1.0
@@ -116,18 +119,37 @@ def execute(
                 t_since_sample = 0.0
                 samples.append(positions[-1])
 
-    for k in range(len(macros)):
-        run(cmds[ms.index(macros[k])], durs[k])
-        if mpc and model is not None and k + 1 < len(macros):
-            measured = sensor.measure(x, generator=g).to(torch.float32)
-            t0 = time.perf_counter()
-            dec = replan(model, mission, macros[k + 1 :], durs[k + 1 :], measured,
-                         use_guard=use_guard, compiled=compiled)  # fmt: skip
-            rec = dec.as_dict()
-            rec["step"], rec["latency_s"] = k, time.perf_counter() - t0
-            replans.append(rec)
-            durs[k + 1 :] = dec.durations
-    run(cmds[ms.index("stabilize")], SETTLE_S)
+    # One command per control tick, as planned (engine.tick_commands); after every tick in which
+    # a step ended, with ``mpc``, the remaining steps are replanned from the measured state.
+    base, dt = 0, CONTROL_DT  # base: original index of macros[0]
+    hold = cmds[ms.index("stabilize")]
+
+    def ticks(ms_: list[str], ds: list[float]) -> torch.Tensor:
+        b = Batch(torch.tensor([[ms.index(m) for m in ms_]]), torch.tensor([ds], dtype=F64))
+        return tick_commands(cmds, hold, b, math.ceil(sum(ds) / dt) + 1, dt)[0]
+
+    seq, tick = ticks(macros, durs), 0
+    while tick * dt < sum(durs) - 1e-9:
+        run(seq[tick], dt)
+        tick += 1
+        t = tick * dt
+        ends = list(itertools.accumulate(durs))
+        done = sum(e <= t + 1e-9 for e in ends)  # steps finished by now
+        if not (mpc and model is not None and 0 < done < len(macros)):
+            continue
+        rest = [ends[done] - t] + durs[done + 1 :]  # step `done` may have begun in this tick
+        measured = sensor.measure(x, generator=g).to(torch.float32)
+        t0 = time.perf_counter()
+        dec = replan(model, mission, macros[done:], rest, measured, use_guard=use_guard,
+                     compiled=compiled)  # fmt: skip
+        rec = dec.as_dict()
+        rec["step"], rec["latency_s"] = base + done - 1, time.perf_counter() - t0
+        replans.append(rec)
+        base += done
+        macros, durs = macros[done:], list(dec.durations)
+        seq, tick = ticks(macros, durs), 0
+    # the rest of the last tick and the settle hold, to exactly SETTLE_S after the plan's end
+    run(hold, sum(durs) + SETTLE_S - tick * dt)
     final = veh.position(x).tolist()
     d_goal = math.dist(final, mission.goal)
     path = sum(math.dist(a, b) for a, b in zip(positions[:-1], positions[1:], strict=True))

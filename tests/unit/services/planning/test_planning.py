@@ -4,12 +4,14 @@ import pytest
 import torch
 
 from models.dynamics import make_vehicle
+from models.dynamics.macros import macro_set
 from models.surrogate import HybridSurrogate, SurrogateConfig
-from services.domain import Mission
+from services.domain import Mission, Skeleton, Step
 from services.planning.cost import collision_field
 from services.planning.engine import Batch, PlanEvaluator, pad
 from services.planning.geometric import geometric_candidates
 from services.planning.optimizer import SCALES, _mask, central_gradient, optimize
+from services.planning.planner import start_state
 from services.planning.reference import optimize_reference
 from services.planning.replan import guard, guard_threshold
 from services.scenarios import all_missions
@@ -92,6 +94,26 @@ def test_a_skeleton_far_behind_after_phase_1_is_pruned() -> None:
     assert res.best == 0 and res.J[1] > 3 * res.J[0] + 5
     scale = float(res.durations[1, 0]) / 8.0  # the pruned one kept its phase-1 result
     assert min(abs(scale - s) for s in SCALES) < 1e-5
+
+
+def test_nominal_execution_lands_where_the_plan_predicted(monkeypatch) -> None:
+    from services.planning import evaluate
+
+    m = Mission.model_validate({"platform": "auv", "start": [0, 0, 5, 0, 0, 0], "goal": [6, 1, 5]})
+    model = _physics_model("auv")
+    steps = [("move_forward", 3.37), ("sway_right", 0.05), ("turn_right", 0.43),
+             ("sway_right", 0.12), ("move_forward", 2.21)]  # fmt: skip
+    sk = Skeleton(steps=[Step(macro=a, duration=d) for a, d in steps], source="test")
+    ms = macro_set("auv")
+    ev = PlanEvaluator(model.double(), m, start_state(model, m).double())
+    with torch.no_grad():
+        pred = ev.evaluate(pad([[ms.index(a) for a, _ in steps]], [sk.durations], ev.dtype))
+    nominal = lambda mission, seed: (torch.tensor(mission.start, dtype=torch.float64),  # noqa: E731
+                                     mission.environment.dynamics(), torch.Generator())  # fmt: skip
+    monkeypatch.setattr(evaluate, "trial_conditions", nominal)
+    trial = evaluate.execute(m, sk, seed=0)
+    # the same tick commands, integrated at 0.01 s instead of one RK4 step per 0.1 s tick
+    assert abs(trial.d_goal_m - float(pred.d_goal[0])) < 0.01
 
 
 def test_central_gradient_matches_autograd() -> None:
