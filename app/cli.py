@@ -258,15 +258,15 @@ def cmd_bench(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from models.checkpoint_io import CheckpointError
-    from services.bench.tables import run_bench, table_md, write_outputs
+    from services.bench.tables import BENCH_PLANNERS, run_bench, table_md, write_outputs
     from services.planning.planner import PLANNERS
     from services.scenarios import all_missions
 
     platforms = PLATFORMS if args.platform == "all" else (args.platform,)
     planners = list(PLANNERS) if args.planners == "all" else args.planners.split(",")
-    bad = [p for p in planners if p not in PLANNERS]
+    bad = [p for p in planners if p not in BENCH_PLANNERS]
     if bad:
-        raise SystemExit(f"wmplan: unknown planner(s) {bad}; known: {', '.join(PLANNERS)}")
+        raise SystemExit(f"wmplan: unknown planner(s) {bad}; known: {', '.join(BENCH_PLANNERS)}")
     try:
         models = {p: _planning_model(p, args.sim) for p in platforms}
     except CheckpointError as exc:
@@ -546,7 +546,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     p_bench = sub.add_parser("bench", help="reproduce the paper's planning table (slow)")
     p_bench.add_argument("--platform", choices=(*PLATFORMS, "all"), default="all")
-    p_bench.add_argument("--planners", default="all", help="comma list or 'all'")
+    p_bench.add_argument(
+        "--planners",
+        default="all",
+        help="comma list or 'all' (the four planners); grad_mpc_noguard = grad_mpc replanning "
+        "without the trust-region guard, for the ablation side by side with grad_mpc",
+    )
     p_bench.add_argument("--trials", type=int, default=3)
     p_bench.add_argument(
         "--sim",

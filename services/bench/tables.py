@@ -17,9 +17,13 @@ from pathlib import Path
 from models.surrogate import HybridSurrogate
 from services.domain import Mission
 from services.planning.evaluate import execute
-from services.planning.planner import LLMOutcome, plan_mission
+from services.planning.planner import PLANNERS, LLMOutcome, plan_mission
 
 Log = Callable[[str], None]
+# Bench rows: the planners, plus the guard ablation -- grad_mpc's plan, replanned without the
+# trust-region guard -- so both print side by side in one table.
+NO_GUARD = "grad_mpc_noguard"
+BENCH_PLANNERS = (*PLANNERS, NO_GUARD)
 
 
 def _stderr(msg: str) -> None:
@@ -38,26 +42,35 @@ def run_bench(
     sim: str = "analytical",
     use_guard: bool = True,
 ) -> dict:
-    """Plan and execute every (platform, mission, planner); returns the ``--json`` document."""
+    """Plan and execute every (platform, mission, planner); returns the ``--json`` document.
+    ``planners`` are :data:`BENCH_PLANNERS`; ``use_guard=False`` turns the guard off for all."""
     mission_rows = []
     for platform, model in platform_models.items():
         for m in missions[platform]:
             outcome = llm(m) if llm else LLMOutcome()
+            plans: dict = {}
             for planner in planners:
-                res = plan_mission(m, planner, model, llm=outcome, compiled=compiled)
+                base = "grad_mpc" if planner == NO_GUARD else planner
+                if base not in plans:
+                    plans[base] = plan_mission(m, base, model, llm=outcome, compiled=compiled)
+                res = plans[base]
                 trials_out = []
                 for t in range(trials):
                     tr = execute(m, res.skeleton, seed=base_seed + t, model=model,
-                                 mpc=planner == "grad_mpc", compiled=compiled, sim=sim,
-                                 use_guard=use_guard)  # fmt: skip
+                                 mpc=base == "grad_mpc", compiled=compiled, sim=sim,
+                                 use_guard=use_guard and planner != NO_GUARD)  # fmt: skip
                     trials_out.append({"seed": base_seed + t, "d_goal_m": tr.d_goal_m,
                                        "reached": tr.reached, "collisions": tr.collisions,
                                        "path_m": tr.path_m, "energy_j": tr.energy_j,
+                                       "replans": len(tr.replans),
+                                       "replans_rejected": sum(not r["accepted"]
+                                                               for r in tr.replans),
                                        "executed": tr.executed})  # fmt: skip
                     log(f"[bench] {platform} {m.name} {planner} seed {base_seed + t}: "
                         f"d_goal {tr.d_goal_m:.3f} m, collisions {tr.collisions}")  # fmt: skip
                 mission_rows.append({
                     "platform": platform, "mission": m.name, "planner": planner,
+                    "guard": base == "grad_mpc" and use_guard and planner != NO_GUARD,
                     "plan_time_s": res.plan_time_s, "llm_status": res.llm["status"],
                     "durations_source": res.durations_source,
                     "steps": [s.model_dump() for s in res.skeleton.steps],

@@ -60,3 +60,26 @@ def test_auv_plot_has_a_3d_view(tmp_path) -> None:
     rows = [{"planner": "gradient", "trials": [{"executed": [[0, 0, 5], [5, 1, 5], [10, 0, 6]]}]}]
     out = plot_mission(m, rows, tmp_path / "auv.png")
     assert out.stat().st_size > 10_000
+
+
+def test_guard_ablation_rows_side_by_side(monkeypatch) -> None:
+    from models.dynamics import make_vehicle
+    from models.surrogate import HybridSurrogate, SurrogateConfig
+    from services.bench.tables import run_bench
+    from services.domain import Mission
+    from services.planning import optimizer, replan
+
+    monkeypatch.setattr(optimizer, "MAX_CD_ROUNDS", 2)
+    monkeypatch.setattr(optimizer, "ADAM_ITERS", 1)
+    monkeypatch.setattr(replan, "REPLAN_ROUNDS", 1)
+    m = Mission.model_validate({"name": "short", "platform": "asv", "start": [0, 0, 0],
+                                "goal": [6, 1]})  # fmt: skip
+    model = HybridSurrogate(make_vehicle("asv"), SurrogateConfig("asv")).eval()
+    doc = run_bench({"asv": model}, {"asv": [m]}, ["grad_mpc", "grad_mpc_noguard"], trials=1,
+                    log=lambda _: None)  # fmt: skip
+    on, off = doc["missions"]
+    assert (on["planner"], off["planner"]) == ("grad_mpc", "grad_mpc_noguard")
+    assert on["steps"] == off["steps"]  # one plan, executed twice
+    assert (on["guard"], off["guard"]) == (True, False)
+    assert on["trials"][0]["replans"] >= 1 and off["trials"][0]["replans_rejected"] == 0
+    assert [r["planner"] for r in doc["rows"]] == ["grad_mpc", "grad_mpc_noguard"]
