@@ -106,13 +106,18 @@ def phase2(ev: PlanEvaluator, macro_idx: Tensor, dur: Tensor, J: Tensor, lengths
     level = [0] * N  # index into DELTAS per skeleton; len(DELTAS) = done
     alive = list(range(N))
     rounds = 0
+
+    def still_kept(idx: list[int]) -> list[int]:
+        kept = set(prune(J).tolist())
+        return [i for i in idx if i in kept]
+
     while rounds < max_rounds:
-        alive = [i for i in alive if i in set(prune(J).tolist())]
+        alive = still_kept(alive)
         act = [i for i in alive if level[i] < len(DELTAS)]
         if not act:
             break
         rounds += 1
-        cands, owners, levels = [], [], []
+        cands, owners, levels, counts = [], [], [], []
         for i in act:
             n = lengths[i]
             pert = (eye[:n, None, :] * sign[None, :, None]).reshape(2 * n, K)  # step-major, +-
@@ -120,20 +125,19 @@ def phase2(ev: PlanEvaluator, macro_idx: Tensor, dur: Tensor, J: Tensor, lengths
                 cands.append((dur[i] + DELTAS[j] * pert).clamp(min=0.0) * mask[i])
                 owners += [i] * (2 * n)
                 levels += [j] * (2 * n)
+            counts.append(2 * n * (len(DELTAS) - level[i]))
         cand = torch.cat(cands)  # (M, K)
-        idx = macro_idx[torch.tensor(owners)]
         with torch.no_grad():
-            Jc = ev.evaluate(Batch(idx, cand)).J
+            Jc = ev.evaluate(Batch(macro_idx[torch.tensor(owners)], cand)).J  # (M,)
         start = 0
-        for i in act:
-            count = owners.count(i)
+        for i, count in zip(act, counts, strict=True):
             best = int(Jc[start : start + count].argmin()) + start
             if Jc[best] < J[i] - 1e-4:
                 dur[i], J[i], level[i] = cand[best], Jc[best], levels[best]
             else:
                 level[i] = len(DELTAS)
             start += count
-    return dur, J, rounds, [i for i in alive if i in set(prune(J).tolist())]
+    return dur, J, rounds, still_kept(alive)
 
 
 def central_gradient(ev: PlanEvaluator, macro_idx: Tensor, dur: Tensor, mask: Tensor,
