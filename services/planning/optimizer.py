@@ -2,9 +2,9 @@
 
 Phase 1: ten uniform scales of each skeleton's nominal durations (0.5x-5.0x), keep the best.
 Phase 2: adaptive coordinate descent over the deltas {2.0, 1.0, 0.5, 0.2, 0.05} s: every round
-evaluates, for every skeleton, every step changed by +-delta for its current delta and every
-smaller one, and takes each skeleton's best single change; the skeleton's delta becomes the one
-that won (it never grows again), and a round without improvement ends the skeleton.
+evaluates, for every skeleton, every step changed by every +-delta, and takes each skeleton's
+best single change (the step size adapts round by round); a round without improvement ends the
+skeleton.
 Phase 3: 15 Adam iterations on all durations, on the gradient of J through the surrogate. The
 gradient is taken by central differences of the duration vector in one batched no-grad rollout
 (``grad="central"``, the default) or by reverse-mode autograd (``grad="autograd"``): durations
@@ -92,18 +92,18 @@ def phase2(ev: PlanEvaluator, macro_idx: Tensor, dur: Tensor, J: Tensor, lengths
     """Adaptive coordinate descent; returns durations, J, the number of batched rounds and the
     skeletons still kept (:func:`prune` is applied before every round and at the end).
 
-    A skeleton at delta level ``l`` tries, in one round, every real step changed by
-    ``+-DELTAS[j]`` for every ``j >= l`` (its current delta and all smaller ones) and takes the
-    best single change; the level moves to the delta that won, and a round without any
-    improvement ends that skeleton. That is the sequential "shrink the delta when stuck" search
-    with the shrinking done in the same batched pass: several times fewer rounds, each a
-    somewhat larger batch (the per-step cost on this CPU is overhead, nearly flat in batch)."""
+    Every round tries, for every skeleton still going, every real step changed by +-delta for
+    every delta of :data:`DELTAS` in one batched pass, and takes the best single change, so the
+    step size adapts round by round; a round without improvement ends the skeleton. (Moving to
+    the winning delta for good was tried: one small winning change early froze out the large
+    ones, and ASV ``obstacle_field`` ran into the round cap at J 23.5.) The per-step cost on this
+    CPU is overhead, nearly flat in batch, so trying all deltas at once costs little."""
     max_rounds = MAX_CD_ROUNDS if max_rounds is None else max_rounds
     N, K = dur.shape
     mask = _mask(Batch(macro_idx, dur), lengths).to(dur.dtype)  # (N, K)
     eye = torch.eye(K, dtype=dur.dtype)
     sign = torch.tensor([1.0, -1.0], dtype=dur.dtype)
-    level = [0] * N  # index into DELTAS per skeleton; len(DELTAS) = done
+    going = [True] * N  # False: a round brought no improvement
     alive = list(range(N))
     rounds = 0
 
@@ -113,19 +113,18 @@ def phase2(ev: PlanEvaluator, macro_idx: Tensor, dur: Tensor, J: Tensor, lengths
 
     while rounds < max_rounds:
         alive = still_kept(alive)
-        act = [i for i in alive if level[i] < len(DELTAS)]
+        act = [i for i in alive if going[i]]
         if not act:
             break
         rounds += 1
-        cands, owners, levels, counts = [], [], [], []
+        cands, owners, counts = [], [], []
         for i in act:
             n = lengths[i]
             pert = (eye[:n, None, :] * sign[None, :, None]).reshape(2 * n, K)  # step-major, +-
-            for j in range(level[i], len(DELTAS)):
-                cands.append((dur[i] + DELTAS[j] * pert).clamp(min=0.0) * mask[i])
-                owners += [i] * (2 * n)
-                levels += [j] * (2 * n)
-            counts.append(2 * n * (len(DELTAS) - level[i]))
+            for delta in DELTAS:
+                cands.append((dur[i] + delta * pert).clamp(min=0.0) * mask[i])
+            owners += [i] * (2 * n * len(DELTAS))
+            counts.append(2 * n * len(DELTAS))
         cand = torch.cat(cands)  # (M, K)
         with torch.no_grad():
             Jc = ev.evaluate(Batch(macro_idx[torch.tensor(owners)], cand)).J  # (M,)
@@ -133,9 +132,9 @@ def phase2(ev: PlanEvaluator, macro_idx: Tensor, dur: Tensor, J: Tensor, lengths
         for i, count in zip(act, counts, strict=True):
             best = int(Jc[start : start + count].argmin()) + start
             if Jc[best] < J[i] - 1e-4:
-                dur[i], J[i], level[i] = cand[best], Jc[best], levels[best]
+                dur[i], J[i] = cand[best], Jc[best]
             else:
-                level[i] = len(DELTAS)
+                going[i] = False
             start += count
     return dur, J, rounds, still_kept(alive)
 

@@ -28,22 +28,22 @@ def uniform_one(ev: PlanEvaluator, idx: list[int], nominal: list[float]) -> tupl
     return best_d, best_J
 
 
-def cd_round(ev: PlanEvaluator, idx: list[int], best_d: list[float], best_J: float,
-             level: int) -> tuple[list[float], float, int]:  # fmt: skip
-    """One phase-2 round for one skeleton: the best single +-delta change over the current delta
-    and every smaller one; returns the new durations, J and delta level (``len(DELTAS)``: done)."""
-    round_d, round_J, round_level = None, best_J - 1e-4, level
-    for j in range(level, len(opt.DELTAS)):
+def cd_round(ev: PlanEvaluator, idx: list[int], best_d: list[float],
+             best_J: float) -> tuple[list[float], float, bool]:  # fmt: skip
+    """One phase-2 round for one skeleton: the best single +-delta change over every delta;
+    returns the new durations, J and whether it improved."""
+    round_d, round_J = None, best_J - 1e-4
+    for delta in opt.DELTAS:
         for k in range(len(idx)):
             for sign in (1.0, -1.0):
                 d = list(best_d)
-                d[k] = max(0.0, d[k] + sign * opt.DELTAS[j])
+                d[k] = max(0.0, d[k] + sign * delta)
                 J = _J(ev, idx, d)
                 if round_J > J:
-                    round_d, round_J, round_level = d, J, j
+                    round_d, round_J = d, J
     if round_d is None:
-        return best_d, best_J, len(opt.DELTAS)
-    return round_d, round_J, round_level
+        return best_d, best_J, False
+    return round_d, round_J, True
 
 
 def adam_one(ev: PlanEvaluator, idx: list[int], best_d: list[float],
@@ -78,14 +78,14 @@ def optimize_reference(
     D, J = [r[0] for r in res], [r[1] for r in res]
     alive = [i for i in range(len(J)) if _kept(J, i)]
     if phases >= 2:
-        level = dict.fromkeys(alive, 0)
+        going = dict.fromkeys(alive, True)
         for _ in range(opt.MAX_CD_ROUNDS):
             alive = [i for i in alive if _kept(J, i)]
-            active = [i for i in alive if level[i] < len(opt.DELTAS)]
+            active = [i for i in alive if going[i]]
             if not active:
                 break
             for i in active:
-                D[i], J[i], level[i] = cd_round(ev, skeletons[i], D[i], J[i], level[i])
+                D[i], J[i], going[i] = cd_round(ev, skeletons[i], D[i], J[i])
         alive = [i for i in alive if _kept(J, i)]
         if phases >= 3:
             for i in alive:
