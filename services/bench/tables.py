@@ -54,11 +54,12 @@ def run_bench(
                 if base not in plans:
                     plans[base] = plan_mission(m, base, model, llm=outcome, compiled=compiled)
                 res = plans[base]
+                guard = base == "grad_mpc" and use_guard and planner != NO_GUARD
                 trials_out = []
                 for t in range(trials):
                     tr = execute(m, res.skeleton, seed=base_seed + t, model=model,
                                  mpc=base == "grad_mpc", compiled=compiled, sim=sim,
-                                 use_guard=use_guard and planner != NO_GUARD)  # fmt: skip
+                                 use_guard=guard)  # fmt: skip
                     trials_out.append({"seed": base_seed + t, "d_goal_m": tr.d_goal_m,
                                        "reached": tr.reached, "collisions": tr.collisions,
                                        "path_m": tr.path_m, "energy_j": tr.energy_j,
@@ -70,7 +71,7 @@ def run_bench(
                         f"d_goal {tr.d_goal_m:.3f} m, collisions {tr.collisions}")  # fmt: skip
                 mission_rows.append({
                     "platform": platform, "mission": m.name, "planner": planner,
-                    "guard": base == "grad_mpc" and use_guard and planner != NO_GUARD,
+                    "guard": guard,
                     "plan_time_s": res.plan_time_s, "llm_status": res.llm["status"],
                     "durations_source": res.durations_source,
                     "steps": [s.model_dump() for s in res.skeleton.steps],

@@ -82,7 +82,8 @@ def execute(
 ) -> TrialResult:
     """Run ``skeleton`` in the truth simulator (``sim="analytical"``) or the hi-fi stand-in
     (``"hifi"``: its thrusters, drag, Gauss-Markov current and waves; forcing refreshed every
-    0.1 s); with ``mpc`` replan after every step."""
+    0.1 s); one command per control tick; with ``mpc`` replan after every tick in which a step
+    ended."""
     if sim not in ("analytical", "hifi"):
         raise ValueError(f"unknown simulator {sim!r}; known: analytical, hifi")
     ms = macro_set(mission.platform)
@@ -128,12 +129,11 @@ def execute(
         b = Batch(torch.tensor([[ms.index(m) for m in ms_]]), torch.tensor([ds], dtype=F64))
         return tick_commands(cmds, hold, b, math.ceil(sum(ds) / dt) + 1, dt)[0]
 
-    seq, tick = ticks(macros, durs), 0
-    while tick * dt < sum(durs) - 1e-9:
+    seq, tick, ends = ticks(macros, durs), 0, list(itertools.accumulate(durs))
+    while tick * dt < ends[-1] - 1e-9:
         run(seq[tick], dt)
         tick += 1
         t = tick * dt
-        ends = list(itertools.accumulate(durs))
         done = sum(e <= t + 1e-9 for e in ends)  # steps finished by now
         if not (mpc and model is not None and 0 < done < len(macros)):
             continue
@@ -147,9 +147,9 @@ def execute(
         replans.append(rec)
         base += done
         macros, durs = macros[done:], list(dec.durations)
-        seq, tick = ticks(macros, durs), 0
+        seq, tick, ends = ticks(macros, durs), 0, list(itertools.accumulate(durs))
     # the rest of the last tick and the settle hold, to exactly SETTLE_S after the plan's end
-    run(hold, sum(durs) + SETTLE_S - tick * dt)
+    run(hold, ends[-1] + SETTLE_S - tick * dt)
     final = veh.position(x).tolist()
     d_goal = math.dist(final, mission.goal)
     path = sum(math.dist(a, b) for a, b in zip(positions[:-1], positions[1:], strict=True))

@@ -107,12 +107,8 @@ def phase2(ev: PlanEvaluator, macro_idx: Tensor, dur: Tensor, J: Tensor, lengths
     alive = list(range(N))
     rounds = 0
 
-    def still_kept(idx: list[int]) -> list[int]:
-        kept = set(prune(J).tolist())
-        return [i for i in idx if i in kept]
-
     while rounds < max_rounds:
-        alive = still_kept(alive)
+        alive = kept(J, alive)
         act = [i for i in alive if going[i]]
         if not act:
             break
@@ -136,7 +132,7 @@ def phase2(ev: PlanEvaluator, macro_idx: Tensor, dur: Tensor, J: Tensor, lengths
             else:
                 going[i] = False
             start += count
-    return dur, J, rounds, still_kept(alive)
+    return dur, J, rounds, kept(J, alive)
 
 
 def central_gradient(ev: PlanEvaluator, macro_idx: Tensor, dur: Tensor, mask: Tensor,
@@ -231,6 +227,12 @@ def optimize(ev: PlanEvaluator, nominal: Batch, lengths: list[int], phases: int 
         dur[keep], J[keep] = d, j
         record("adam", J, len(keep), adam_iters + 1, t0, r0)  # iterations + the final scoring
     return OptimizeResult(dur.detach(), J.detach(), int(J.argmin()), info)
+
+
+def kept(J: Tensor, idx: list[int]) -> list[int]:
+    """The skeletons of ``idx`` that :func:`prune` keeps at costs ``J`` ``(N,)``."""
+    keep = set(prune(J).tolist())
+    return [i for i in idx if i in keep]
 
 
 def prune(J: Tensor) -> Tensor:

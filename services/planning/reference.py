@@ -64,10 +64,6 @@ def adam_one(ev: PlanEvaluator, idx: list[int], best_d: list[float],
     return best_d, best_J
 
 
-def _kept(J: list[float], i: int) -> bool:
-    return J[i] <= opt.PRUNE_RATIO * min(J) + opt.PRUNE_SLACK
-
-
 def optimize_reference(
     ev: PlanEvaluator, skeletons: list[list[int]], nominals: list[list[float]], phases: int = 3
 ) -> tuple[int, list, float]:
@@ -76,17 +72,17 @@ def optimize_reference(
     (best index, its durations, its J)."""
     res = [uniform_one(ev, s, n) for s, n in zip(skeletons, nominals, strict=True)]
     D, J = [r[0] for r in res], [r[1] for r in res]
-    alive = [i for i in range(len(J)) if _kept(J, i)]
+    alive = opt.kept(torch.tensor(J), list(range(len(J))))
     if phases >= 2:
         going = dict.fromkeys(alive, True)
         for _ in range(opt.MAX_CD_ROUNDS):
-            alive = [i for i in alive if _kept(J, i)]
+            alive = opt.kept(torch.tensor(J), alive)
             active = [i for i in alive if going[i]]
             if not active:
                 break
             for i in active:
                 D[i], J[i], going[i] = cd_round(ev, skeletons[i], D[i], J[i])
-        alive = [i for i in alive if _kept(J, i)]
+        alive = opt.kept(torch.tensor(J), alive)
         if phases >= 3:
             for i in alive:
                 D[i], J[i] = adam_one(ev, skeletons[i], D[i], J[i])
