@@ -15,6 +15,7 @@ it costs one forward pass instead of a forward with a tape plus a backward (~1.1
 overall. Every evaluation of a phase -- all skeletons, all perturbations -- is one batched rollout.
 Skeletons far behind the best are dropped between phases and rounds (:func:`prune`): a batch
 rolls out to its longest candidate's horizon, and the stragglers hold the longest durations.
+Phase 3 refines only the phase-2 winner and skeletons within 2 % of it (:data:`REFINE_RATIO`).
 """
 
 from __future__ import annotations
@@ -42,6 +43,11 @@ FD_EPS = 0.002  # s, central-difference half-width of the phase-3 gradient (see 
 # rollout ~2800 steps, not ~700).
 PRUNE_RATIO = 3.0
 PRUNE_SLACK = 5.0  # J units (m), so short missions with a small J_best keep their alternatives
+# Phase 3 refines only the skeletons within 2 % of the phase-2 best: it is a local refinement
+# (15 Adam steps), and over the ten benchmark missions it never changed a J by more than 0.001
+# while the phase-2 runner-up was always >= 0.12 behind the winner (measured 2026-12-13); the
+# runners-up cost 30-50 % of phase 3 and set its horizon (AUV obstacle_field: 1600 vs 900 steps).
+REFINE_RATIO = 1.02
 
 Progress = Callable[[str, float], None]  # (phase, best J so far)
 
@@ -222,6 +228,7 @@ def optimize(ev: PlanEvaluator, nominal: Batch, lengths: list[int], phases: int 
         keep = keep[alive]
     if phases >= 3:
         t0, r0 = time.perf_counter(), ev.n_rollouts
+        keep = torch.tensor(refined(J, keep.tolist()), dtype=torch.long)
         lens = [lengths[i] for i in keep.tolist()]
         d, j = phase3(ev, nominal.macro_idx[keep], dur[keep], J[keep], lens, iters=adam_iters)
         dur[keep], J[keep] = d, j
@@ -233,6 +240,13 @@ def kept(J: Tensor, idx: list[int]) -> list[int]:
     """The skeletons of ``idx`` that :func:`prune` keeps at costs ``J`` ``(N,)``."""
     keep = set(prune(J).tolist())
     return [i for i in idx if i in keep]
+
+
+def refined(J: Tensor, idx: list[int]) -> list[int]:
+    """The skeletons of ``idx`` that phase 3 refines: J within :data:`REFINE_RATIO` of the best
+    of all ``J`` ``(N,)``."""
+    limit = REFINE_RATIO * float(J.min())
+    return [i for i in idx if float(J[i]) <= limit]
 
 
 def prune(J: Tensor) -> Tensor:

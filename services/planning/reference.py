@@ -68,8 +68,8 @@ def optimize_reference(
     ev: PlanEvaluator, skeletons: list[list[int]], nominals: list[list[float]], phases: int = 3
 ) -> tuple[int, list, float]:
     """Algorithm 1 with the batched optimizer's pruning: phase 1 for every skeleton; phase 2 in
-    rounds, each kept skeleton's round in turn; phase 3 for every skeleton still kept. Returns
-    (best index, its durations, its J)."""
+    rounds, each kept skeleton's round in turn; phase 3 for the skeletons within
+    ``REFINE_RATIO`` of the best. Returns (best index, its durations, its J)."""
     res = [uniform_one(ev, s, n) for s, n in zip(skeletons, nominals, strict=True)]
     D, J = [r[0] for r in res], [r[1] for r in res]
     alive = opt.kept(torch.tensor(J), list(range(len(J))))
@@ -84,7 +84,7 @@ def optimize_reference(
                 D[i], J[i], going[i] = cd_round(ev, skeletons[i], D[i], J[i])
         alive = opt.kept(torch.tensor(J), alive)
         if phases >= 3:
-            for i in alive:
+            for i in opt.refined(torch.tensor(J), alive):
                 D[i], J[i] = adam_one(ev, skeletons[i], D[i], J[i])
     best = min(range(len(J)), key=lambda i: J[i])
     return best, D[best], J[best]

@@ -9,7 +9,8 @@ mis-predict an early goal reach.
 
 The search is built for a synchronous HTTP answer: ``REPLAN_ROUNDS`` (2) rounds, each ONE batched
 rollout of every candidate -- the warm durations, every step changed by each phase-2 delta
-(+-2, 1, 0.5, 0.2, 0.05 s) and the remaining plan rescaled by 0.7-1.3x -- moving to the best.
+(+-2, 1, 0.5, 0.2, 0.05 s) and the remaining plan rescaled by 0.8, 0.9 and 1.1x -- moving to
+the best; when the warm start stays best, the second round (the same candidates) is skipped.
 That is a warm-started coordinate search with all step sizes tried at once: two sequential
 passes instead of the ~15 of phase 2 + phase 3 (on this CPU ~0.2 s per pass for a 10 s horizon,
 eager).
@@ -32,7 +33,10 @@ GUARD_RATIO = 0.5
 GUARD_RATIO_ROUGH = 0.7
 ROUGH_HS_M = 1.0
 REPLAN_ROUNDS = 2
-REPLAN_SCALES = (0.7, 0.8, 0.9, 1.1, 1.2, 1.3)
+# Whole-plan rescales. 0.7, 1.2 and 1.3 were tried too: over 98 replans of ASV avoid_tower,
+# AUV slalom and ASV straight_line (grad_mpc, seeds 0-1) they never won (1.1 once), and the
+# 1.3x candidate alone set the horizon of every pass (1.3x the remaining plan, not ~1.0x).
+REPLAN_SCALES = (0.8, 0.9, 1.1)
 
 
 def guard_threshold(wave_hs: float) -> float:
@@ -89,6 +93,8 @@ def replan(model: HybridSurrogate, mission: Mission, macros: list[str], warm: li
         if warm_terms is None:
             warm_terms = {"J": float(t.J[0]), "d_goal": float(t.d_goal[0])}
         d, terms = cand[best], {"J": float(t.J[best]), "d_goal": float(t.d_goal[best])}
+        if best == 0:  # the warm start stayed best: another round would score the same set
+            break
     proposed = d.tolist()
     warm_total, new_total = float(sum(warm)), float(sum(proposed))
     if use_guard:

@@ -96,6 +96,25 @@ def test_a_skeleton_far_behind_after_phase_1_is_pruned() -> None:
     assert min(abs(scale - s) for s in SCALES) < 1e-5
 
 
+def test_phase_3_refines_only_the_skeletons_near_the_best(monkeypatch) -> None:
+    from services.planning import optimizer
+
+    monkeypatch.setattr(optimizer, "PRUNE_RATIO", 1e9)  # both skeletons reach phase 3
+    box = {"center": [-4.0, 0.0], "half": [3.0, 1.5]}
+    m = Mission.model_validate({"platform": "asv", "start": [0, 0, 0], "goal": [5, 0],
+                                "boxes": [box]})  # fmt: skip
+    model = _physics_model("asv")
+    ev = PlanEvaluator(model, m, model.vehicle.rest_state(torch.zeros(1, 3))[0], settle_s=1.0)
+    skels, nominal = [[1], [2]], [[4.0], [8.0]]  # forward to the goal | backward into the box
+    batch = pad(skels, nominal, torch.float32)
+    two = optimize(ev, batch, [1, 1], phases=2)
+    three = optimize(ev, batch, [1, 1], phases=3, adam_iters=2)
+    assert [p.skeletons for p in three.phases] == [2, 2, 1]
+    assert float(two.J[1]) > optimizer.REFINE_RATIO * float(two.J[0])
+    assert torch.equal(three.durations[1], two.durations[1])  # kept its phase-2 result
+    assert three.best == 0 and float(three.J[0]) <= float(two.J[0])
+
+
 def test_nominal_execution_lands_where_the_plan_predicted(monkeypatch) -> None:
     from services.planning import evaluate
 
