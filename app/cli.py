@@ -35,13 +35,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
                 print(f"wmplan: {exc}", file=sys.stderr)
                 return 2
             if args.sim == "hifi":
-                from models.hifi_validation import validate_hifi
-
-                rep["hifi"] = {
-                    "before_finetune": validate_hifi(model),
-                    "after_finetune": None,
-                    "note": "no *-hifi checkpoint yet (fine-tuning not built)",
-                }
+                rep["hifi"] = _hifi_report(p, model)
             else:
                 rep.update(validate_surrogate(model, seed=args.seed))
         reports.append(rep)
@@ -70,6 +64,8 @@ def cmd_validate(args: argparse.Namespace) -> int:
                     text = ", ".join(f"{h} s {v['position_m']:.3f} m" for h, v in t.items()) \
                         if t else rep["hifi"].get("note", "none")  # fmt: skip
                     print(f"  hi-fi open-loop position RMSE, {which.replace('_', ' ')}: {text}")
+                if rep["hifi"].get("reduction_60s") is not None:
+                    print(f"  60 s reduction: {100 * rep['hifi']['reduction_60s']:.0f} %")
             if "maneuver_120s" in rep:
                 mv = rep["maneuver_120s"]
                 print(
@@ -77,6 +73,26 @@ def cmd_validate(args: argparse.Namespace) -> int:
                     f" energy R^2 {mv['energy_r2']:.6f}"
                 )
     return 1 if failed else 0
+
+
+def _hifi_report(platform: str, model) -> dict:
+    """``validate --sim hifi``: the shipped surrogate and, when it exists, the fine-tuned
+    ``P-hifi`` checkpoint on the same hi-fi trajectories, and the 60 s RMSE reduction."""
+    from models.checkpoint_io import checkpoint_path, load
+    from models.hifi_validation import validate_hifi
+
+    before = validate_hifi(model)
+    if not checkpoint_path(platform, "hifi").exists():
+        return {"before_finetune": before, "after_finetune": None,
+                "note": f"no {platform}-hifi checkpoint: run `wmplan train --platform "
+                        f"{platform} --hifi`"}  # fmt: skip
+    after = validate_hifi(load(platform, "hifi"))
+    b, a = before["rmse"]["60"]["position_m"], after["rmse"]["60"]["position_m"]
+    return {
+        "before_finetune": before,
+        "after_finetune": after,
+        "reduction_60s": 1.0 - a / b if b > 0 else None,
+    }
 
 
 def cmd_train(args: argparse.Namespace) -> int:
@@ -93,8 +109,9 @@ def cmd_train(args: argparse.Namespace) -> int:
     cfg = TrainConfig(seed=args.seed, max_minutes=minutes, max_epochs=args.max_epochs)
     out = Path(args.out) if args.out else None
     if args.hifi:
-        from models.training.pipeline import run_finetune
+        from models.training.pipeline import finetune_config, run_finetune
 
+        cfg = finetune_config(args.seed, minutes, args.max_epochs)
         card = run_finetune(args.platform, n_transitions=args.transitions, seed=args.seed,
                             cfg=cfg, out=out, progress=not args.json)  # fmt: skip
         b, a = card["before_finetune"]["rmse"]["60"], card["validation"]["rmse"]["60"]

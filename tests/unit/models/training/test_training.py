@@ -63,3 +63,13 @@ def test_hifi_data_and_finetune_smoke(tmp_path, capsys) -> None:
     assert set(card["before_finetune"]["rmse"]) == set(card["validation"]["rmse"]) == {
         "10", "30", "60"}  # fmt: skip
     assert load("asv", path=out).in_dim == card["in_dim"]
+
+
+def test_validate_hifi_reports_the_shipped_finetune(capsys) -> None:
+    rc = main(["validate", "--platform", "asv", "--sim", "hifi", "--json"])
+    rep = json.loads(capsys.readouterr().out)["hifi"]
+    assert rc == 0 and rep["after_finetune"] is not None, rep.get("note")
+    b = rep["before_finetune"]["rmse"]["60"]["position_m"]
+    a = rep["after_finetune"]["rmse"]["60"]["position_m"]
+    assert abs(rep["reduction_60s"] - (1 - a / b)) < 1e-12
+    assert a < b  # the fine-tuned residual is closer to the hi-fi simulator than physics-only
