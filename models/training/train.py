@@ -3,7 +3,8 @@
 Terms (all on normalized quantities, see :func:`composite_loss`): one-step residual (w1),
 absolute next state after the invariant projection (w2), angle-aware sin/cos (w3), 50-step
 rollout (w4), equilibrium (w_eq), residual magnitude (w_res). Adam, lr 1e-3, batch 512, early
-stopping on the validation one-step loss (patience 15 epochs) or a wall-clock budget.
+stopping on the validation one-step loss (patience 15 epochs) or a wall-clock budget, checked
+before every batch (an epoch cut short is still validated and kept if it is the best).
 """
 
 from __future__ import annotations
@@ -212,7 +213,10 @@ def train(
         model.train()
         perm = torch.randperm(M, generator=g)
         sums: dict[str, float] = {}
+        done = 0  # batches of this epoch (the time budget may end it early)
         for b in range(n_batches):
+            if (time.monotonic() - t0) / 60.0 > cfg.max_minutes:
+                break
             idx = perm[b * cfg.batch : (b + 1) * cfg.batch]
             loss, parts = composite_loss(model, tr.x[idx], tr.a[idx], tr.f[idx], tr.x_next[idx],
                                          tr.target[idx], cfg.weights, eq, state_scale)  # fmt: skip
@@ -225,13 +229,17 @@ def train(
             opt.step()
             for k, v in parts.items():
                 sums[k] = sums.get(k, 0.0) + v
+            done += 1
+        if done == 0:  # the budget ran out at the start of an epoch: nothing new to score
+            stopped = "time_budget"
+            break
         model.eval()
         with torch.no_grad():
             val = _validation_one_step(model, va)
         rec = {"epoch": epoch, "val_one_step": val,
-               **{k: v / n_batches for k, v in sums.items() if k != "rollout"}}  # fmt: skip
+               **{k: v / done for k, v in sums.items() if k != "rollout"}}  # fmt: skip
         if "rollout" in sums:
-            rec["rollout"] = sums["rollout"] / math.ceil(n_batches / cfg.rollout_every)
+            rec["rollout"] = sums["rollout"] / math.ceil(done / cfg.rollout_every)
         history.append(rec)
         if val < best - 1e-6:
             best, best_epoch, bad = val, epoch, 0
@@ -244,7 +252,7 @@ def train(
         if bad >= cfg.patience:
             stopped = "early_stopping"
             break
-        if (time.monotonic() - t0) / 60.0 > cfg.max_minutes:
+        if done < n_batches or (time.monotonic() - t0) / 60.0 > cfg.max_minutes:
             stopped = "time_budget"
             break
     if bar is not None:

@@ -24,6 +24,10 @@ Log = Callable[[str], None]
 # trust-region guard -- so both print side by side in one table.
 NO_GUARD = "grad_mpc_noguard"
 BENCH_PLANNERS = (*PLANNERS, NO_GUARD)
+MPC = ("grad_mpc", NO_GUARD)
+# grad_mpc starts from exactly the gradient planner's plan (phases 1-3, then replans while it
+# executes), so a bench plans it once for all three rows.
+PLAN_OF = {"grad_mpc": "gradient", NO_GUARD: "gradient"}
 
 
 def _stderr(msg: str) -> None:
@@ -50,16 +54,16 @@ def run_bench(
             outcome = llm(m) if llm else LLMOutcome()
             plans: dict = {}
             for planner in planners:
-                base = "grad_mpc" if planner == NO_GUARD else planner
+                base = PLAN_OF.get(planner, planner)
                 if base not in plans:
                     plans[base] = plan_mission(m, base, model, llm=outcome, compiled=compiled)
                 res = plans[base]
-                guard = base == "grad_mpc" and use_guard and planner != NO_GUARD
+                mpc = planner in MPC
+                guard = mpc and use_guard and planner != NO_GUARD
                 trials_out = []
                 for t in range(trials):
-                    tr = execute(m, res.skeleton, seed=base_seed + t, model=model,
-                                 mpc=base == "grad_mpc", compiled=compiled, sim=sim,
-                                 use_guard=guard)  # fmt: skip
+                    tr = execute(m, res.skeleton, seed=base_seed + t, model=model, mpc=mpc,
+                                 compiled=compiled, sim=sim, use_guard=guard)  # fmt: skip
                     trials_out.append({"seed": base_seed + t, "d_goal_m": tr.d_goal_m,
                                        "reached": tr.reached, "collisions": tr.collisions,
                                        "path_m": tr.path_m, "energy_j": tr.energy_j,

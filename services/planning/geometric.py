@@ -22,6 +22,12 @@ from models.dynamics.macros import nominal_duration
 from services.domain import Mission, Skeleton, Step
 
 CORNER_MARGIN_M = 1.0  # corners sit this far outside each box (sigmoid field ~1e-4 there)
+# A leg longer than 4 m is split into segments of at most this length, with a correction pair
+# between segments. grad_mpc replans when a step ends, so a segment is also the longest stretch
+# flown without feedback: with one mid-leg pair, ASV straight_line flew its last 23 s open loop
+# and ended 0.9-1.85 m out (bench, seeds 0-2). The AUV keeps one pair per leg (it reaches every
+# goal with it, and each of its pairs is four more steps to optimize).
+SEGMENT_M = {"asv": 10.0, "auv": 1e9}
 MIN_TURN_RAD = math.radians(2.0)
 MAX_CANDIDATES = 4
 
@@ -123,11 +129,12 @@ def _step(platform: str, macro: str, amount: float) -> Step:
 
 
 def _turn_forward(platform: str, route, psi0: float, corrections: bool = False) -> list[Step]:
-    """Turn-forward per leg. With ``corrections`` each leg is split in half around a zero-length
-    turn_left / turn_right pair the optimizer may lengthen: the Blueboat's Munk moment turns it
-    in a beam wind (blueboat.py), and only a mid-leg heading correction can take that out. The
-    AUV also gets a zero-length sway_left / sway_right pair there: a cross current pushes it off
-    the leg (2.5 m over 20 m in the 0.07 m/s ``straight_line`` current without one)."""
+    """Turn-forward per leg. With ``corrections`` each leg over 4 m is split into equal segments
+    (two, or more of at most :data:`SEGMENT_M`) around zero-length turn_left / turn_right pairs
+    the optimizer may lengthen: the Blueboat's Munk moment turns it in a beam wind
+    (blueboat.py), and only a heading correction can take that out. The AUV also gets a
+    zero-length sway_left / sway_right pair there: a cross current pushes it off the leg (2.5 m
+    over 20 m in the 0.07 m/s ``straight_line`` current without one)."""
     steps: list[Step] = []
     psi = psi0
     for p, q in pairwise(route):
@@ -137,13 +144,15 @@ def _turn_forward(platform: str, route, psi0: float, corrections: bool = False) 
             steps.append(_step(platform, "turn_right" if dpsi > 0 else "turn_left", abs(dpsi)))
         dist = math.dist(p, q)
         if corrections and dist > 4.0:
-            half = nominal_duration(platform, "move_forward", dist) / 2
+            n = max(2, math.ceil(dist / SEGMENT_M[platform]))
+            seg = nominal_duration(platform, "move_forward", dist) / n
             fix = ["turn_left", "turn_right"]
             if platform == "auv":
                 fix += ["sway_left", "sway_right"]
-            steps += [Step(macro="move_forward", duration=half),
-                      *(Step(macro=f, duration=0.0) for f in fix),
-                      Step(macro="move_forward", duration=half)]  # fmt: skip
+            for i in range(n):
+                if i:
+                    steps += [Step(macro=f, duration=0.0) for f in fix]
+                steps.append(Step(macro="move_forward", duration=seg))
         else:
             steps.append(_step(platform, "move_forward", dist))
         psi = heading

@@ -74,12 +74,20 @@ def test_guard_ablation_rows_side_by_side(monkeypatch) -> None:
     monkeypatch.setattr(replan, "REPLAN_ROUNDS", 1)
     m = Mission.model_validate({"name": "short", "platform": "asv", "start": [0, 0, 0],
                                 "goal": [6, 1]})  # fmt: skip
+    from services.bench import tables
+
+    planned = []
+    real_plan = tables.plan_mission
+    monkeypatch.setattr(tables, "plan_mission",
+                        lambda *a, **k: planned.append(a[1]) or real_plan(*a, **k))  # fmt: skip
     model = HybridSurrogate(make_vehicle("asv"), SurrogateConfig("asv")).eval()
-    doc = run_bench({"asv": model}, {"asv": [m]}, ["grad_mpc", "grad_mpc_noguard"], trials=1,
-                    log=lambda _: None)  # fmt: skip
-    on, off = doc["missions"]
+    doc = run_bench({"asv": model}, {"asv": [m]}, ["grad_mpc", "grad_mpc_noguard", "gradient"],
+                    trials=1, log=lambda _: None)  # fmt: skip
+    on, off, grad = doc["missions"]
     assert (on["planner"], off["planner"]) == ("grad_mpc", "grad_mpc_noguard")
-    assert on["steps"] == off["steps"]  # one plan, executed twice
-    assert (on["guard"], off["guard"]) == (True, False)
+    assert planned == ["gradient"]  # grad_mpc starts from the gradient plan: planned once
+    assert on["steps"] == off["steps"] == grad["steps"]
+    assert (on["guard"], off["guard"], grad["guard"]) == (True, False, False)
     assert on["trials"][0]["replans"] >= 1 and off["trials"][0]["replans_rejected"] == 0
-    assert [r["planner"] for r in doc["rows"]] == ["grad_mpc", "grad_mpc_noguard"]
+    assert grad["trials"][0]["replans"] == 0  # open loop
+    assert [r["planner"] for r in doc["rows"]] == ["grad_mpc", "grad_mpc_noguard", "gradient"]
