@@ -2,8 +2,9 @@
 and planner, from trials executed in the truth simulator.
 
 Each (mission, planner) is planned once from the nominal start (the LLM, if any, is asked once
-per mission and its outcome shared by all planners), then executed for ``trials`` seeds; seeds
-are ``base_seed + trial`` and are printed in the output.
+per mission and its outcome shared by all planners; ``grad_mpc`` rows reuse the ``gradient``
+plan they start from), then executed for ``trials`` seeds; seeds are ``base_seed + trial`` and
+are printed in the output.
 """
 
 from __future__ import annotations
