@@ -82,14 +82,19 @@ def test_batched_optimizer_matches_the_reference() -> None:
     assert ev_ref.n_rollouts == ev.n_rollouts  # the same candidates, one at a time
 
 
-def test_a_skeleton_far_behind_after_phase_1_is_pruned() -> None:
+def _forward_and_backward_into_a_box() -> tuple[PlanEvaluator, Batch]:
+    """An ASV evaluator and two one-step skeletons: forward to the goal, backward into a box."""
     box = {"center": [-4.0, 0.0], "half": [3.0, 1.5]}
     m = Mission.model_validate({"platform": "asv", "start": [0, 0, 0], "goal": [5, 0],
                                 "boxes": [box]})  # fmt: skip
     model = _physics_model("asv")
     ev = PlanEvaluator(model, m, model.vehicle.rest_state(torch.zeros(1, 3))[0], settle_s=1.0)
-    skels, nominal = [[1], [2]], [[4.0], [8.0]]  # forward to the goal | backward into the box
-    res = optimize(ev, pad(skels, nominal, torch.float32), [1, 1], phases=3, adam_iters=2)
+    return ev, pad([[1], [2]], [[4.0], [8.0]], torch.float32)
+
+
+def test_a_skeleton_far_behind_after_phase_1_is_pruned() -> None:
+    ev, batch = _forward_and_backward_into_a_box()
+    res = optimize(ev, batch, [1, 1], phases=3, adam_iters=2)
     assert [p.skeletons for p in res.phases] == [2, 1, 1]
     assert res.best == 0 and res.J[1] > 3 * res.J[0] + 5
     scale = float(res.durations[1, 0]) / 8.0  # the pruned one kept its phase-1 result
@@ -100,13 +105,7 @@ def test_phase_3_refines_only_the_skeletons_near_the_best(monkeypatch) -> None:
     from services.planning import optimizer
 
     monkeypatch.setattr(optimizer, "PRUNE_RATIO", 1e9)  # both skeletons reach phase 3
-    box = {"center": [-4.0, 0.0], "half": [3.0, 1.5]}
-    m = Mission.model_validate({"platform": "asv", "start": [0, 0, 0], "goal": [5, 0],
-                                "boxes": [box]})  # fmt: skip
-    model = _physics_model("asv")
-    ev = PlanEvaluator(model, m, model.vehicle.rest_state(torch.zeros(1, 3))[0], settle_s=1.0)
-    skels, nominal = [[1], [2]], [[4.0], [8.0]]  # forward to the goal | backward into the box
-    batch = pad(skels, nominal, torch.float32)
+    ev, batch = _forward_and_backward_into_a_box()
     two = optimize(ev, batch, [1, 1], phases=2)
     three = optimize(ev, batch, [1, 1], phases=3, adam_iters=2)
     assert [p.skeletons for p in three.phases] == [2, 2, 1]
