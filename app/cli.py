@@ -109,9 +109,8 @@ def cmd_train(args: argparse.Namespace) -> int:
     cfg = TrainConfig(seed=args.seed, max_minutes=minutes, max_epochs=args.max_epochs)
     out = Path(args.out) if args.out else None
     if args.hifi:
-        from models.training.pipeline import finetune_config, run_finetune
+        from models.training.pipeline import run_finetune
 
-        cfg = finetune_config(args.seed, minutes, args.max_epochs)
         card = run_finetune(args.platform, n_transitions=args.transitions, seed=args.seed,
                             cfg=cfg, out=out, progress=not args.json)  # fmt: skip
         b, a = card["before_finetune"]["rmse"]["60"], card["validation"]["rmse"]["60"]

@@ -13,7 +13,7 @@ from models.checkpoint_io import checkpoint_path, code_version, save
 from models.dynamics.macros import make_vehicle
 from models.surrogate import HybridSurrogate, SurrogateConfig
 from models.training.data import generate
-from models.training.train import LossWeights, TrainConfig, train
+from models.training.train import TrainConfig, train
 
 DEFAULT_TRANSITIONS = {"auv": 500_000, "asv": 200_000}
 
@@ -76,18 +76,6 @@ HIFI_TRANSITIONS = 250_000
 FINETUNE_MINUTES = 15.0
 
 
-def finetune_config(seed: int = 0, max_minutes: float = FINETUNE_MINUTES,
-                    max_epochs: int = 200) -> TrainConfig:  # fmt: skip
-    """The fine-tuning recipe: the paper's loss weights with the 50-step rollout term 8x
-    heavier (weight 4.0, was 0.5) and evaluated on every batch (was every 8th). The hi-fi gap
-    compounds over a rollout (thruster lag 3x the analytical one, coupling drag), and what the
-    planner needs is the open-loop trajectory, not the one-step fit. Measured on the AUV,
-    5-minute fine-tunes, 60 s hi-fi RMSE from 3.52 m: paper weights 2.17 m, rollout 2.0 every
-    2nd batch 1.58 m, rollout 4.0 every batch 1.42 m, 100-step rollouts 1.76 m."""
-    return TrainConfig(seed=seed, max_minutes=max_minutes, max_epochs=max_epochs,
-                       rollout_every=1, weights=LossWeights(rollout=4.0))  # fmt: skip
-
-
 def run_finetune(
     platform: str,
     n_transitions: int | None = None,
@@ -105,7 +93,7 @@ def run_finetune(
     from models.checkpoint_io import load
     from models.hifi_validation import validate_hifi
 
-    cfg = cfg or finetune_config(seed)
+    cfg = cfg or TrainConfig(seed=seed, max_minutes=FINETUNE_MINUTES)
     n = n_transitions or HIFI_TRANSITIONS
     model = load(platform)
     before = validate_hifi(model)
