@@ -33,7 +33,7 @@ GUARD_RATIO = 0.5
 GUARD_RATIO_ROUGH = 0.7
 ROUGH_HS_M = 1.0
 REPLAN_ROUNDS = 2
-# Whole-plan rescales. 0.7, 1.2 and 1.3 were tried too: over 98 replans of ASV avoid_tower,
+# Whole-plan rescales. 0.7, 1.2 and 1.3 were tried too: over 93 replans of ASV avoid_tower,
 # AUV slalom and ASV straight_line (grad_mpc, seeds 0-1) they never won (1.1 once), and the
 # 1.3x candidate alone set the horizon of every pass (1.3x the remaining plan, not ~1.0x).
 REPLAN_SCALES = (0.8, 0.9, 1.1)
