@@ -204,6 +204,10 @@ def train(
     history: list[dict[str, float]] = []
     t0 = time.monotonic()
     stopped = "max_epochs"
+
+    def out_of_time() -> bool:
+        return (time.monotonic() - t0) / 60.0 > cfg.max_minutes
+
     bar = None
     if progress:
         from tqdm import tqdm
@@ -215,7 +219,7 @@ def train(
         sums: dict[str, float] = {}
         done = 0  # batches of this epoch (the time budget may end it early)
         for b in range(n_batches):
-            if (time.monotonic() - t0) / 60.0 > cfg.max_minutes:
+            if out_of_time():
                 break
             idx = perm[b * cfg.batch : (b + 1) * cfg.batch]
             loss, parts = composite_loss(model, tr.x[idx], tr.a[idx], tr.f[idx], tr.x_next[idx],
@@ -252,7 +256,7 @@ def train(
         if bad >= cfg.patience:
             stopped = "early_stopping"
             break
-        if done < n_batches or (time.monotonic() - t0) / 60.0 > cfg.max_minutes:
+        if done < n_batches or out_of_time():
             stopped = "time_budget"
             break
     if bar is not None:

@@ -28,7 +28,7 @@ BENCH_PLANNERS = (*PLANNERS, NO_GUARD)
 MPC = ("grad_mpc", NO_GUARD)
 # grad_mpc starts from exactly the gradient planner's plan (phases 1-3, then replans while it
 # executes), so a bench plans it once for all three rows.
-PLAN_OF = {"grad_mpc": "gradient", NO_GUARD: "gradient"}
+PLAN_OF = dict.fromkeys(MPC, "gradient")
 
 
 def _stderr(msg: str) -> None:

@@ -27,7 +27,7 @@ CORNER_MARGIN_M = 1.0  # corners sit this far outside each box (sigmoid field ~1
 # flown without feedback: with one mid-leg pair, ASV straight_line flew its last 23 s open loop
 # and ended 0.9-1.85 m out (bench, seeds 0-2). The AUV keeps one pair per leg (it reaches every
 # goal with it, and each of its pairs is four more steps to optimize).
-SEGMENT_M = {"asv": 10.0, "auv": 1e9}
+SEGMENT_M = {"asv": 10.0, "auv": math.inf}
 MIN_TURN_RAD = math.radians(2.0)
 MAX_CANDIDATES = 4
 
