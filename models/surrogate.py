@@ -202,6 +202,64 @@ class HybridSurrogate(nn.Module):
             out.append(x)
         return torch.stack(out, 1)
 
+    def rollout_shared(self, x0: Tensor, actions: Tensor, forcing: Tensor, base: Tensor,
+                       use_residual: bool = True, compiled: bool = False) -> Tensor:  # fmt: skip
+        """:meth:`rollout` of candidates that share command prefixes, each tick's prefix
+        simulated once: candidate ``b`` takes the states of candidate ``base[b]`` up to the first
+        tick where their commands differ, and is simulated from there on.
+
+        A planner's perturbations change one step's duration, so a candidate's commands equal
+        its parent's until that step ends: on average half of every rollout is shared. The
+        result equals :meth:`rollout` (a test checks it); only the work differs. For scoring:
+        the gradient of a shared tick flows to the parent, not to the candidate.
+
+        Args:
+            x0: ``(B, S)``; actions: ``(B, T, A)``; forcing: ``(FORCING_DIM,)`` or
+                ``(B, FORCING_DIM)``. base: ``(B,)`` long, ``base[b]`` a root (``base[r] == r``)
+                with the same ``x0`` and forcing as ``b``; roots are simulated from tick 0.
+        Returns:
+            ``(B, T + 1, S)`` including ``x0``.
+        """
+        B, T, _ = actions.shape
+        rows = torch.arange(B)
+        if not bool((base[base] == base).all()):
+            raise ValueError("rollout_shared: every base must be a root (base[base] == base)")
+        differs = (actions != actions[base]).any(-1)  # (B, T)
+        start = torch.where(differs.any(1), differs.to(torch.int8).argmax(1), T)
+        start = torch.where(base == rows, 0, start)  # (B,) first tick simulated
+        order = torch.argsort(start, stable=True)  # roots first, then by first own tick
+        pos = torch.empty_like(order)
+        pos[order] = rows  # position of each candidate in the sorted batch
+        s_start, s_base = start[order], pos[base[order]]
+        active = torch.searchsorted(s_start, torch.arange(T + 1), right=True).tolist()  # n_t
+        step = self.compiled_step() if compiled else self.step
+        acts = actions[order].transpose(0, 1).contiguous()  # (T, B, A)
+        per_row = forcing.dim() == 2
+        f_all = forcing[order].contiguous() if per_row else forcing
+        x = x0[order[: active[0]]].contiguous()
+        states = [x]  # states[t]: (n_t, S) at tick t, the first n_t sorted rows
+        for t in range(T):
+            n = active[t]
+            if n > x.shape[0]:  # candidates whose own commands start now: the parent's state
+                x = torch.cat((x, x[s_base[x.shape[0] : n]]))
+                states[t] = x
+            f = f_all[:n] if per_row else f_all
+            a = acts[t, :n].clone()  # clone: a view's storage offset would be specialized
+            if compiled and n == 1:  # dynamo specializes size-1 dims: pad to two rows
+                f2 = f.expand(2, -1).contiguous() if per_row else f
+                x = step(x.expand(2, -1).contiguous(), a.expand(2, -1).contiguous(), f2,
+                         use_residual)[:1]  # fmt: skip
+            else:
+                x = step(x, a, f, use_residual)
+            states.append(x)
+        # Candidate b at tick t: its own row once it has one, else its parent's (same states).
+        sizes = torch.tensor([len(s) for s in states])
+        offset = (sizes.cumsum(0) - sizes)[:, None]  # (T + 1, 1)
+        own = rows[None, :] < sizes[:, None]  # (T + 1, B) over sorted rows
+        idx = offset + torch.where(own, rows[None, :], s_base[None, :])
+        flat = torch.cat(states)  # (sum n_t, S)
+        return flat[idx[:, pos]].transpose(0, 1)  # (B, T + 1, S) in the caller's order
+
 
 def state_difference(vehicle: Vehicle, x_to: Tensor, x_from: Tensor) -> Tensor:
     """``x_to - x_from`` with angle components wrapped to [-pi, pi), ``(..., S)``."""

@@ -81,18 +81,24 @@ class PlanEvaluator:
         total = batch.durations.detach().clamp(min=0.0).sum(-1).max().item()
         return max(1, math.ceil((total + self.settle_s) / self.dt) + 1)
 
-    def rollout(self, batch: Batch) -> tuple[Tensor, int]:
-        """Predicted states ``(B, T + 1, S)`` and ``T``."""
+    def rollout(self, batch: Batch, base: Tensor | None = None) -> tuple[Tensor, int]:
+        """Predicted states ``(B, T + 1, S)`` and ``T``. With ``base`` ``(B,)`` (each candidate's
+        parent, a root with ``base[r] == r``), ticks a candidate shares with its parent are
+        simulated once (``HybridSurrogate.rollout_shared``): same result, less work."""
         T = self.horizon(batch)
         acts = self.actions(batch, T)
         B = acts.shape[0]
         x0 = self.x0.expand(B, -1)
         self.n_rollouts += B
+        if base is not None:
+            traj = self.model.rollout_shared(x0, acts, self.forcing, base, compiled=self.compiled)
+            return traj, T
         return self.model.rollout(x0, acts, self.forcing, compiled=self.compiled), T
 
-    def evaluate(self, batch: Batch) -> CostTerms:
-        """Cost terms ``(B,)`` of every candidate (differentiable in ``batch.durations``)."""
-        traj, T = self.rollout(batch)
+    def evaluate(self, batch: Batch, base: Tensor | None = None) -> CostTerms:
+        """Cost terms ``(B,)`` of every candidate (differentiable in ``batch.durations``);
+        ``base`` as in :meth:`rollout`."""
+        traj, T = self.rollout(batch, base)
         P = self.model.vehicle.position(traj)  # (B, T + 1, D)
         t_eval = (batch.durations.clamp(min=0.0).sum(-1) + self.settle_s) / self.dt  # (B,)
         t_eval = t_eval.clamp(max=T - 1e-6)

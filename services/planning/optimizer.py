@@ -13,6 +13,9 @@ boundaries, so a 2 ms central difference matches autograd (a test checks it), an
 it costs one forward pass instead of a forward with a tape plus a backward (~1.1 s vs ~6-8 s for a
 700-step Blueboat rollout, eager torch 2.13). Best of the phases per skeleton, best skeleton
 overall. Every evaluation of a phase -- all skeletons, all perturbations -- is one batched rollout.
+A phase-2 or phase-3 candidate commands exactly what its incumbent commands until the changed
+step ends, so those ticks are simulated once, for the incumbent (``base`` of
+``PlanEvaluator.evaluate``; ``HybridSurrogate.rollout_shared``): same J, fewer candidate-steps.
 Skeletons far behind the best are dropped between phases and rounds (:func:`prune`): a batch
 rolls out to its longest candidate's horizon, and the stragglers hold the longest durations.
 Phase 3 refines only the phase-2 winner and skeletons within 2 % of it (:data:`REFINE_RATIO`).
@@ -119,20 +122,26 @@ def phase2(ev: PlanEvaluator, macro_idx: Tensor, dur: Tensor, J: Tensor, lengths
         if not act:
             break
         rounds += 1
-        cands, owners, counts = [], [], []
+        # Per skeleton: its current durations (the root every perturbation shares its ticks
+        # with up to the changed step's end), then every step changed by every +-delta.
+        cands, owners, roots, counts = [], [], [], []
         for i in act:
             n = lengths[i]
             pert = (eye[:n, None, :] * sign[None, :, None]).reshape(2 * n, K)  # step-major, +-
+            cands.append(dur[i][None])
             for delta in DELTAS:
                 cands.append((dur[i] + delta * pert).clamp(min=0.0) * mask[i])
-            owners += [i] * (2 * n * len(DELTAS))
-            counts.append(2 * n * len(DELTAS))
+            count = 1 + 2 * n * len(DELTAS)
+            roots += [len(owners)] * count
+            owners += [i] * count
+            counts.append(count)
         cand = torch.cat(cands)  # (M, K)
         with torch.no_grad():
-            Jc = ev.evaluate(Batch(macro_idx[torch.tensor(owners)], cand)).J  # (M,)
+            Jc = ev.evaluate(Batch(macro_idx[torch.tensor(owners)], cand),
+                             base=torch.tensor(roots)).J  # (M,)  # fmt: skip
         start = 0
         for i, count in zip(act, counts, strict=True):
-            best = int(Jc[start : start + count].argmin()) + start
+            best = int(Jc[start + 1 : start + count].argmin()) + start + 1
             if Jc[best] < J[i] - 1e-4:
                 dur[i], J[i] = cand[best], Jc[best]
             else:
@@ -151,8 +160,9 @@ def central_gradient(ev: PlanEvaluator, macro_idx: Tensor, dur: Tensor, mask: Te
     hi = dur[:, None, :] + eps * eye
     cand = torch.cat((dur[:, None, :], hi, lo), 1) * mask[:, None, :]  # (N, 2K + 1, K)
     idx = macro_idx.repeat_interleave(2 * K + 1, 0)
+    roots = torch.arange(N).repeat_interleave(2 * K + 1) * (2 * K + 1)  # each skeleton's dur
     with torch.no_grad():
-        Jc = ev.evaluate(Batch(idx, cand.reshape(-1, K))).J.reshape(N, 2 * K + 1)
+        Jc = ev.evaluate(Batch(idx, cand.reshape(-1, K)), base=roots).J.reshape(N, 2 * K + 1)
     width = (hi - lo).diagonal(dim1=1, dim2=2)  # (N, K): 2 eps, less where clamped at 0
     grad = (Jc[:, 1 : K + 1] - Jc[:, K + 1 :]) / width
     return Jc[:, 0], grad * mask

@@ -11,6 +11,7 @@ The search is built for a synchronous HTTP answer: ``REPLAN_ROUNDS`` (2) rounds,
 rollout of every candidate -- the warm durations, every step changed by each phase-2 delta
 (+-2, 1, 0.5, 0.2, 0.05 s) and the remaining plan rescaled by 0.8, 0.9 and 1.1x -- moving to
 the best; when the warm start stays best, the second round (the same candidates) is skipped.
+The candidates share their ticks up to the changed step's end with the warm start, simulated once.
 That is a warm-started coordinate search with all step sizes tried at once: two sequential
 passes instead of the ~15 of phase 2 + phase 3 (on this CPU ~0.2 s per pass for a 10 s horizon,
 eager).
@@ -88,7 +89,10 @@ def replan(model: HybridSurrogate, mission: Mission, macros: list[str], warm: li
     for _ in range(REPLAN_ROUNDS):
         cand = _candidates(d)  # cand[0] is d itself
         with torch.no_grad():
-            t = ev.evaluate(Batch(torch.tensor([idx]).expand(len(cand), -1), cand))
+            t = ev.evaluate(
+                Batch(torch.tensor([idx]).expand(len(cand), -1), cand),
+                base=torch.zeros(len(cand), dtype=torch.long),
+            )  # all share cand[0]
         best = int(t.J.argmin())
         if warm_terms is None:
             warm_terms = {"J": float(t.J[0]), "d_goal": float(t.d_goal[0])}

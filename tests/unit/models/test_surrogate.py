@@ -112,3 +112,39 @@ def test_deepcopy_double_keeps_weights() -> None:
     m = _model("auv")
     d = copy.deepcopy(m).double()
     assert torch.allclose(d.net.head.weight.float(), m.net.head.weight)
+
+
+def _shared_prefix_batch(veh, T: int, g: torch.Generator) -> tuple[torch.Tensor, torch.Tensor]:
+    """Two roots and children that copy a root's commands up to a tick, then differ (as a
+    planner's perturbations do); the last child never differs. Returns actions, base."""
+    roots = torch.rand(2, T, veh.action_dim, generator=g, dtype=F64) * 2 - 1
+    kids, base = [], []
+    for r, tick in ((0, 0), (1, 3), (0, 7), (1, 7), (0, T - 1), (1, T)):
+        a = roots[r].clone()
+        a[tick:] = torch.rand(T - tick, veh.action_dim, generator=g, dtype=F64) * 2 - 1
+        kids.append(a)
+        base.append(r)
+    acts = torch.cat((roots, torch.stack(kids)))
+    return acts, torch.tensor([0, 1, *base])
+
+
+@pytest.mark.parametrize("platform", PLATFORMS)
+def test_shared_prefix_rollout_equals_rollout(platform: str) -> None:
+    m = _model(platform).double()
+    veh = m.vehicle
+    g = torch.Generator().manual_seed(8)
+    acts, base = _shared_prefix_batch(veh, 12, g)
+    perm = torch.randperm(len(base), generator=g)  # roots need not come first
+    acts, base = acts[perm], torch.argsort(perm)[base[perm]]
+    x0 = veh.rest_state(torch.zeros(len(base), N_POSE[platform], dtype=F64))
+    forcing = torch.tensor([0.1, 0.2, 0.0, 3.0, -1.0], dtype=F64)
+    with torch.no_grad():
+        full = m.rollout(x0, acts, forcing)
+        shared = m.rollout_shared(x0, acts, forcing, base)
+        per_row = m.rollout_shared(x0, acts, forcing.expand(len(base), -1), base)
+    assert shared.shape == full.shape
+    assert torch.allclose(shared, full, atol=1e-12)
+    assert torch.allclose(per_row, full, atol=1e-12)
+    with pytest.raises(ValueError, match="must be a root"):
+        chain = torch.arange(len(base)) - 1  # row i's parent is row i - 1, itself a child
+        m.rollout_shared(x0, acts, forcing, chain.clamp(min=0))
