@@ -105,8 +105,12 @@ def aggregate(mission_rows: list[dict]) -> list[dict]:
     return rows
 
 
+SIM_TITLE = {"analytical": "Analytical-simulator", "hifi": "Hi-fi-simulator (GazeboSim stand-in)"}
+
+
 def table_md(doc: dict) -> str:
-    lines = [f"Analytical-simulator planning results (N = {doc['trials']} trials/mission, "
+    sim = SIM_TITLE.get(doc["sim"], doc["sim"])
+    lines = [f"{sim} planning results (N = {doc['trials']} trials/mission, "
              f"seeds {doc['seeds']})", "",
              "| Platform | Planner | Coll.-Free | Goal Reach | Dist. [m] | Coll. |",
              "|---|---|---|---|---|---|"]  # fmt: skip

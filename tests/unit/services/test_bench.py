@@ -14,9 +14,9 @@ def test_aggregate_counts_like_the_paper() -> None:
     assert r["collision_free"] == 0.5 and r["goal_reach"] == 0.5
     assert abs(r["dist_m"] - 0.8) < 1e-12 and abs(r["dist_std_m"] - 0.6) < 1e-12
     assert r["collisions"] == 1.0
-    assert "| asv | gradient | 0.50 | 0.50 | 0.80 +- 0.60 | 1.0 |" in table_md(
-        {"trials": 2, "seeds": [0, 1], "rows": [r]}
-    )
+    md = table_md({"sim": "hifi", "trials": 2, "seeds": [0, 1], "rows": [r]})
+    assert "| asv | gradient | 0.50 | 0.50 | 0.80 +- 0.60 | 1.0 |" in md
+    assert md.startswith("Hi-fi-simulator")  # the title names the simulator the trials ran in
 
 
 def test_bench_cli_one_mission(tmp_path, capsys, monkeypatch) -> None:
