@@ -105,6 +105,7 @@ def reference_comparison(models: dict[str, HybridSurrogate], missions: tuple[str
                 rows.append({"platform": platform, "mission": m.name, "batched_s": t_batched,
                              "reference_s": t_ref, "J_batched": res.best_J, "J_reference": J_ref,
                              "rollouts_batched": ev.n_rollouts,
+                             "rescored_batched": ev.n_rescored,
                              "rollouts_reference": ev_ref.n_rollouts})  # fmt: skip
                 if log:
                     log(f"{platform} {m.name}: batched {t_batched:.1f} s vs reference "

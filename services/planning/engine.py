@@ -72,6 +72,7 @@ class PlanEvaluator:
         self.halves = torch.tensor([b.half for b in mission.boxes], dtype=self.dtype).reshape(-1, D)
         self.forcing = mission.environment.dynamics().forcing(self.dtype)
         self.n_rollouts = 0  # candidates evaluated (for perf reporting)
+        self.n_rescored = 0  # of those, incumbents re-scored as shared-prefix roots (phase 2)
 
     def actions(self, batch: Batch, T: int) -> Tensor:
         """Command sequence ``(B, T, A)`` for the batch's (differentiable) durations."""

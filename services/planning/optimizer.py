@@ -136,6 +136,7 @@ def phase2(ev: PlanEvaluator, macro_idx: Tensor, dur: Tensor, J: Tensor, lengths
             owners += [i] * count
             counts.append(count)
         cand = torch.cat(cands)  # (M, K)
+        ev.n_rescored += len(act)
         with torch.no_grad():
             Jc = ev.evaluate(Batch(macro_idx[torch.tensor(owners)], cand),
                              base=torch.tensor(roots)).J  # (M,)  # fmt: skip

@@ -21,6 +21,8 @@ def test_latency_and_reference_comparison(monkeypatch) -> None:
     assert len(out["replan_latency_s"]["missions"]) == 1
     cmp = latency.reference_comparison(models, cd_rounds=1)
     row = cmp["reference_missions"][0]
-    assert row["rollouts_reference"] == row["rollouts_batched"]  # same candidates, one at a time
+    # the same candidates, one at a time (the batched rounds also re-score their incumbents)
+    assert row["rescored_batched"] > 0
+    assert row["rollouts_reference"] == row["rollouts_batched"] - row["rescored_batched"]
     assert cmp["j_ratio_vs_reference"] <= 1.001
     assert optimizer.MAX_CD_ROUNDS == 1  # restored

@@ -74,22 +74,14 @@ def test_batched_optimizer_matches_the_reference() -> None:
     skels = [[3, 1], [1, 4, 1]]  # [turn_left, fwd], [fwd, turn_right, fwd]
     nominal = [[0.6, 4.0], [3.0, 0.5, 3.0]]
     ev = PlanEvaluator(model, m, x0, settle_s=1.0)
-    incumbents = []  # rows scored as the root the perturbations share their first ticks with
-    evaluate = ev.evaluate
-
-    def counting(batch, base=None):
-        incumbents.append(0 if base is None else int((base == torch.arange(len(base))).sum()))
-        return evaluate(batch, base)
-
-    ev.evaluate = counting
     res = optimize(ev, pad(skels, nominal, torch.float32), [2, 3], phases=2)
     ev_ref = PlanEvaluator(model, m, x0, settle_s=1.0)
     best, _, J_ref = optimize_reference(ev_ref, skels, nominal, phases=2)
     assert abs(res.best_J - J_ref) <= 1e-3 * max(1.0, J_ref)
     assert res.best == best
-    assert sum(incumbents) > 0
+    assert ev.n_rescored > 0
     # the same candidates, one at a time (plus the incumbents the batched rounds re-score)
-    assert ev_ref.n_rollouts == ev.n_rollouts - sum(incumbents)
+    assert ev_ref.n_rollouts == ev.n_rollouts - ev.n_rescored
 
 
 def _forward_and_backward_into_a_box() -> tuple[PlanEvaluator, Batch]:
