@@ -145,6 +145,6 @@ def test_shared_prefix_rollout_equals_rollout(platform: str) -> None:
     assert shared.shape == full.shape
     assert torch.allclose(shared, full, atol=1e-12)
     assert torch.allclose(per_row, full, atol=1e-12)
+    chain = (torch.arange(len(base)) - 1).clamp(min=0)  # row i's parent is row i - 1, a child
     with pytest.raises(ValueError, match="must be a root"):
-        chain = torch.arange(len(base)) - 1  # row i's parent is row i - 1, itself a child
-        m.rollout_shared(x0, acts, forcing, chain.clamp(min=0))
+        m.rollout_shared(x0, acts, forcing, chain)
