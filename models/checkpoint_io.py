@@ -97,7 +97,9 @@ def load(platform: str, variant: str = "", path: Path | None = None) -> HybridSu
     if missing or unexpected:
         raise CheckpointError(f"surrogate checkpoint {path} does not match the network "
                               f"(missing {missing}, unexpected {unexpected}); {fix}")  # fmt: skip
-    model.residual_enabled = residual_helps(read_card(path))
+    card = read_card(path)
+    model.residual_enabled = residual_helps(card)
+    model.max_step_s = validated_max_step(card)
     if not model.residual_enabled:
         warnings.warn(
             f"{path.with_suffix('.json')}: the residual network does not beat the physics-only "
@@ -114,6 +116,13 @@ def read_card(path: Path) -> dict:
         return json.loads(path.with_suffix(".json").read_text())
     except (OSError, json.JSONDecodeError):
         return {}
+
+
+def validated_max_step(card: dict) -> float | None:
+    """The longest macro step (s) the card's validation trajectories hold (``validation.step_s``,
+    written by the hi-fi validation), or None when the card names no step range."""
+    step = (card.get("validation") or {}).get("step_s")
+    return float(step[1]) if step else None
 
 
 def residual_helps(card: dict) -> bool:

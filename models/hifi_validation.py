@@ -1,9 +1,10 @@
 """Open-loop validation of a surrogate against the hi-fi simulator (``--sim hifi``).
 
-Macro-action trajectories (the planner's commands: random macro sequences, 2-10 s per step,
-60 s), each with its own random mean current, wind and sea state; the hi-fi world adds its
-Gauss-Markov current and waves, which the surrogate does not see (it gets the mean forcing, as
-the planner does). Position and yaw RMSE at 10 / 30 / 60 s (:func:`models.validation.rmse_table`).
+Macro-action trajectories (the planner's commands: random macro sequences, :data:`STEP_S`
+2-10 s per step, 60 s), each with its own random mean current, wind and sea state; the hi-fi
+world adds its Gauss-Markov current and waves, which the surrogate does not see (it gets the
+mean forcing, as the planner does). Position and yaw RMSE at 10 / 30 / 60 s
+(:func:`models.validation.rmse_table`).
 """
 
 from __future__ import annotations
@@ -20,6 +21,9 @@ from models.surrogate import HybridSurrogate
 from models.validation import rmse_table
 
 F64 = torch.float64
+# Duration range (s) of each macro step of the validation trajectories. The card records it
+# (``validation.step_s``) and the planner keeps a ``*-hifi`` model's steps within it.
+STEP_S = (2.0, 10.0)
 
 
 def macro_trajectories(
@@ -36,7 +40,8 @@ def macro_trajectories(
         t = 0
         while t < T:
             k = int(torch.randint(len(ms.names), (1,), generator=g))
-            steps = int(torch.randint(20, 101, (1,), generator=g))
+            steps = int(torch.randint(round(STEP_S[0] / dt), round(STEP_S[1] / dt) + 1, (1,),
+                                      generator=g))  # fmt: skip
             acts[i, t : t + steps] = cmds[k]
             t += steps
         r = torch.rand(6, generator=g, dtype=F64)
@@ -69,6 +74,6 @@ def validate_hifi(model: HybridSurrogate, n: int = 50, seed: int = 2000) -> dict
     with torch.no_grad():
         pred = m.rollout(x0, acts, forcing, use_residual=enabled)
         phys = m.rollout(x0, acts, forcing, use_residual=False)
-    return {"trajectories": n, "seed": seed, "family": "macro",
+    return {"trajectories": n, "seed": seed, "family": "macro", "step_s": list(STEP_S),
             "rmse": rmse_table(veh, pred, truth, m.dt),
             "physics_only_rmse": rmse_table(veh, phys, truth, m.dt)}  # fmt: skip

@@ -107,6 +107,10 @@ class HybridSurrogate(nn.Module):
         # False when the checkpoint's own validation shows the residual does not beat the
         # physics-only step at every horizon (checkpoint_io.load); rollouts then skip the MLP.
         self.residual_enabled = True
+        # Longest macro step (s) the checkpoint's validation covers, when it validates on macro
+        # sequences (the hi-fi cards' ``validation.step_s``); the planner keeps its durations
+        # within it (services.planning.optimizer.ceilings). None: no limit.
+        self.max_step_s: float | None = None
 
     # -- pieces -------------------------------------------------------------------------------
     def features(self, x: Tensor, a: Tensor, forcing: Tensor) -> Tensor:

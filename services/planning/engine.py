@@ -61,6 +61,8 @@ class PlanEvaluator:
         self.dt = model.dt
         self.settle_s = settle_s
         self.compiled = compiled
+        # longest macro step the model is validated for (None: any); see optimizer.ceilings
+        self.max_step_s: float | None = model.max_step_s
         ms = macro_set(mission.platform)
         self.commands = ms.commands(self.dtype)  # (n_macros, A)
         self.hold = self.commands[ms.index("stabilize")]

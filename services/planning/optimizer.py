@@ -19,6 +19,12 @@ step ends, so those ticks are simulated once, for the incumbent (``base`` of
 Skeletons far behind the best are dropped between phases and rounds (:func:`prune`): a batch
 rolls out to its longest candidate's horizon, and the stragglers hold the longest durations.
 Phase 3 refines only the phase-2 winner and skeletons within 2 % of it (:data:`REFINE_RATIO`).
+Every duration stays in ``[0, ceiling]``: no ceiling for a model valid at any step length; for a
+model whose card validates macro steps only up to ``max_step_s`` (the ``*-hifi`` surrogates),
+a step may not grow past ``max(max_step_s, 2 x its nominal duration)`` (:func:`ceilings`): beyond
+the validated range the optimizer finds the model's errors, not better plans (ASV avoid_tower
+on ``asv-hifi``: forward steps stretched to 25-32 s, predicted 0.03 m from the goal, executed
+44.6 m).
 """
 
 from __future__ import annotations
@@ -51,6 +57,12 @@ PRUNE_SLACK = 5.0  # J units (m), so short missions with a small J_best keep the
 # while the phase-2 runner-up was always >= 0.12 behind the winner (measured 2026-12-13); the
 # runners-up cost 30-50 % of phase 3 and set its horizon (AUV obstacle_field: 1600 vs 900 steps).
 REFINE_RATIO = 1.02
+# With a model validated only on macro steps up to ``max_step_s``, a step may not grow past
+# max(max_step_s, TRUST_GROWTH x its nominal duration) (:func:`ceilings`). Plain
+# ``max(max_step_s, nominal)`` was tried: the hi-fi Blueboat runs ~0.6 m/s where the nominal
+# durations assume 0.78, so ASV straight_line (12.8 s nominal legs) could no longer reach the
+# goal (grad_mpc 4.3-5.2 m vs 1.9 m unbounded).
+TRUST_GROWTH = 2.0
 
 Progress = Callable[[str, float], None]  # (phase, best J so far)
 
@@ -79,16 +91,31 @@ class OptimizeResult:
         return float(self.J[self.best])
 
 
+def ceilings(nominal: Tensor, max_step_s: float | None) -> Tensor:
+    """Per-step duration ceilings ``(..., K)`` s for ``nominal`` durations ``(..., K)``:
+    ``inf`` without a validated step range, else ``max(max_step_s, TRUST_GROWTH * nominal)``."""
+    if max_step_s is None:
+        return torch.full_like(nominal, torch.inf)
+    return (TRUST_GROWTH * nominal).clamp(min=max_step_s)
+
+
+def bound(d: Tensor, ceiling: Tensor) -> Tensor:
+    """Durations ``d`` clipped into ``[0, ceiling]`` (broadcast), s."""
+    return torch.minimum(d.clamp(min=0.0), ceiling)
+
+
 def _mask(batch: Batch, lengths: list[int]) -> Tensor:
     K = batch.durations.shape[1]
     return torch.arange(K)[None, :] < torch.tensor(lengths)[:, None]  # (N, K)
 
 
-def phase1(ev: PlanEvaluator, nominal: Batch) -> tuple[Tensor, Tensor]:
-    """Uniform scales: returns best durations ``(N, K)`` and their J ``(N,)``."""
+def phase1(ev: PlanEvaluator, nominal: Batch, ceiling: Tensor) -> tuple[Tensor, Tensor]:
+    """Uniform scales (within ``ceiling`` ``(N, K)``): returns best durations ``(N, K)`` and
+    their J ``(N,)``."""
     N = nominal.durations.shape[0]
     scales = torch.tensor(SCALES, dtype=nominal.durations.dtype)
-    dur = (nominal.durations[:, None, :] * scales[None, :, None]).reshape(N * len(SCALES), -1)
+    dur = bound(nominal.durations[:, None, :] * scales[None, :, None], ceiling[:, None, :])
+    dur = dur.reshape(N * len(SCALES), -1)
     idx = nominal.macro_idx.repeat_interleave(len(SCALES), 0)
     with torch.no_grad():
         J = ev.evaluate(Batch(idx, dur)).J.reshape(N, len(SCALES))
@@ -97,9 +124,11 @@ def phase1(ev: PlanEvaluator, nominal: Batch) -> tuple[Tensor, Tensor]:
 
 
 def phase2(ev: PlanEvaluator, macro_idx: Tensor, dur: Tensor, J: Tensor, lengths: list[int],
-           max_rounds: int | None = None) -> tuple[Tensor, Tensor, int, list[int]]:  # fmt: skip
-    """Adaptive coordinate descent; returns durations, J, the number of batched rounds and the
-    skeletons still kept (:func:`prune` is applied before every round and at the end).
+           ceiling: Tensor, max_rounds: int | None = None,
+           ) -> tuple[Tensor, Tensor, int, list[int]]:  # fmt: skip
+    """Adaptive coordinate descent within ``ceiling`` ``(N, K)``; returns durations, J, the
+    number of batched rounds and the skeletons still kept (:func:`prune` is applied before
+    every round and at the end).
 
     Every round tries, for every skeleton still going, every real step changed by +-delta for
     every delta of :data:`DELTAS` in one batched pass, and takes the best single change, so the
@@ -130,7 +159,7 @@ def phase2(ev: PlanEvaluator, macro_idx: Tensor, dur: Tensor, J: Tensor, lengths
             pert = (eye[:n, None, :] * sign[None, :, None]).reshape(2 * n, K)  # step-major, +-
             cands.append(dur[i][None])
             for delta in DELTAS:
-                cands.append((dur[i] + delta * pert).clamp(min=0.0) * mask[i])
+                cands.append(bound(dur[i] + delta * pert, ceiling[i]) * mask[i])
             count = 1 + 2 * n * len(DELTAS)
             roots += [len(owners)] * count
             owners += [i] * count
@@ -152,27 +181,31 @@ def phase2(ev: PlanEvaluator, macro_idx: Tensor, dur: Tensor, J: Tensor, lengths
 
 
 def central_gradient(ev: PlanEvaluator, macro_idx: Tensor, dur: Tensor, mask: Tensor,
+                     ceiling: Tensor | None = None,
                      eps: float = FD_EPS) -> tuple[Tensor, Tensor]:  # fmt: skip
     """J ``(N,)`` at ``dur`` ``(N, K)`` and its gradient ``(N, K)`` (s^-1 units of J), by central
-    differences of every real step, all in one batched no-grad rollout of ``N (2K + 1)``."""
+    differences of every real step (one-sided at 0 and at ``ceiling`` ``(N, K)``), all in one
+    batched no-grad rollout of ``N (2K + 1)``."""
     N, K = dur.shape
+    ceiling = torch.full_like(dur, torch.inf) if ceiling is None else ceiling
     eye = torch.eye(K, dtype=dur.dtype)
-    lo = (dur[:, None, :] - eps * eye).clamp(min=0.0)  # (N, K, K)
-    hi = dur[:, None, :] + eps * eye
+    lo = bound(dur[:, None, :] - eps * eye, ceiling[:, None, :])  # (N, K, K)
+    hi = bound(dur[:, None, :] + eps * eye, ceiling[:, None, :])
     cand = torch.cat((dur[:, None, :], hi, lo), 1) * mask[:, None, :]  # (N, 2K + 1, K)
     idx = macro_idx.repeat_interleave(2 * K + 1, 0)
     roots = torch.arange(N).repeat_interleave(2 * K + 1) * (2 * K + 1)  # each skeleton's dur
     with torch.no_grad():
         Jc = ev.evaluate(Batch(idx, cand.reshape(-1, K)), base=roots).J.reshape(N, 2 * K + 1)
-    width = (hi - lo).diagonal(dim1=1, dim2=2)  # (N, K): 2 eps, less where clamped at 0
+    width = (hi - lo).diagonal(dim1=1, dim2=2)  # (N, K): 2 eps, less where clipped
     grad = (Jc[:, 1 : K + 1] - Jc[:, K + 1 :]) / width
     return Jc[:, 0], grad * mask
 
 
 def phase3(ev: PlanEvaluator, macro_idx: Tensor, dur: Tensor, J: Tensor, lengths: list[int],
-           iters: int | None = None, lr: float = ADAM_LR,
+           ceiling: Tensor | None = None, iters: int | None = None, lr: float = ADAM_LR,
            grad: str = "central") -> tuple[Tensor, Tensor]:  # fmt: skip
-    """Adam on all durations through the surrogate; keeps each skeleton's best iterate.
+    """Adam on all durations (projected into ``[0, ceiling]``, ``(N, K)``, default unbounded)
+    through the surrogate; keeps each skeleton's best iterate.
 
     ``grad``: ``"central"`` (batched central differences, one no-grad rollout per iteration) or
     ``"autograd"`` (reverse mode through the rollout)."""
@@ -180,6 +213,7 @@ def phase3(ev: PlanEvaluator, macro_idx: Tensor, dur: Tensor, J: Tensor, lengths
         raise ValueError(f"unknown gradient mode {grad!r}")
     iters = ADAM_ITERS if iters is None else iters
     mask = _mask(Batch(macro_idx, dur), lengths).to(dur.dtype)
+    ceiling = torch.full_like(dur, torch.inf) if ceiling is None else ceiling
     p = dur.clone().requires_grad_(True)
     opt = torch.optim.Adam([p], lr=lr)
     best_d, best_J = dur.clone(), J.clone()
@@ -192,9 +226,9 @@ def phase3(ev: PlanEvaluator, macro_idx: Tensor, dur: Tensor, J: Tensor, lengths
 
     for _ in range(iters):
         opt.zero_grad(set_to_none=True)
-        d = p.clamp(min=0.0) * mask
+        d = bound(p, ceiling) * mask
         if grad == "central":
-            cost, g = central_gradient(ev, macro_idx, d.detach(), mask)
+            cost, g = central_gradient(ev, macro_idx, d.detach(), mask, ceiling)
             p.grad = g
         else:
             cost = ev.evaluate(Batch(macro_idx, d)).J
@@ -205,7 +239,7 @@ def phase3(ev: PlanEvaluator, macro_idx: Tensor, dur: Tensor, J: Tensor, lengths
         p.grad.mul_(mask)
         opt.step()
     with torch.no_grad():  # score the last step too
-        d = p.clamp(min=0.0) * mask
+        d = bound(p, ceiling) * mask
         keep(ev.evaluate(Batch(macro_idx, d)).J, d)
     return best_d, best_J
 
@@ -225,7 +259,8 @@ def optimize(ev: PlanEvaluator, nominal: Batch, lengths: list[int], phases: int 
             progress(name, float(J.min()))
 
     t0, r0 = time.perf_counter(), ev.n_rollouts
-    dur, J = phase1(ev, nominal)
+    ceiling = ceilings(nominal.durations, ev.max_step_s)  # (N, K)
+    dur, J = phase1(ev, nominal, ceiling)
     N = len(lengths)
     record("uniform_scale", J, N, 1, t0, r0)
     keep = prune(J)  # skeleton indices still optimized
@@ -233,7 +268,7 @@ def optimize(ev: PlanEvaluator, nominal: Batch, lengths: list[int], phases: int 
         t0, r0 = time.perf_counter(), ev.n_rollouts
         lens = [lengths[i] for i in keep.tolist()]
         d, j, rounds, alive = phase2(ev, nominal.macro_idx[keep], dur[keep], J[keep], lens,
-                                     max_rounds=cd_rounds)  # fmt: skip
+                                     ceiling[keep], max_rounds=cd_rounds)  # fmt: skip
         dur[keep], J[keep] = d, j
         record("coordinate_descent", J, len(keep), rounds, t0, r0)
         keep = keep[alive]
@@ -241,7 +276,9 @@ def optimize(ev: PlanEvaluator, nominal: Batch, lengths: list[int], phases: int 
         t0, r0 = time.perf_counter(), ev.n_rollouts
         keep = torch.tensor(refined(J, keep.tolist()), dtype=torch.long)
         lens = [lengths[i] for i in keep.tolist()]
-        d, j = phase3(ev, nominal.macro_idx[keep], dur[keep], J[keep], lens, iters=adam_iters)
+        d, j = phase3(
+            ev, nominal.macro_idx[keep], dur[keep], J[keep], lens, ceiling[keep], iters=adam_iters
+        )
         dur[keep], J[keep] = d, j
         record("adam", J, len(keep), adam_iters + 1, t0, r0)  # iterations + the final scoring
     return OptimizeResult(dur.detach(), J.detach(), int(J.argmin()), info)

@@ -16,11 +16,18 @@ def _J(ev: PlanEvaluator, idx: list[int], d: list[float]) -> float:
         return float(ev.evaluate(b).J[0])
 
 
+def _ceilings(ev: PlanEvaluator, nominal: list[float]) -> list[float]:
+    """Per-step ceilings (s), as :func:`services.planning.optimizer.ceilings`."""
+    cap = ev.max_step_s
+    return [float("inf") if cap is None else max(cap, opt.TRUST_GROWTH * x) for x in nominal]
+
+
 def uniform_one(ev: PlanEvaluator, idx: list[int], nominal: list[float]) -> tuple[list, float]:
     """Phase 1 for one skeleton: the best uniform scale's durations and J."""
     best_d, best_J = None, float("inf")
+    top = _ceilings(ev, nominal)
     for s in opt.SCALES:
-        d = [s * x for x in nominal]
+        d = [min(s * x, c) for x, c in zip(nominal, top, strict=True)]
         J = _J(ev, idx, d)
         if best_J > J:
             best_d, best_J = d, J
@@ -28,16 +35,16 @@ def uniform_one(ev: PlanEvaluator, idx: list[int], nominal: list[float]) -> tupl
     return best_d, best_J
 
 
-def cd_round(ev: PlanEvaluator, idx: list[int], best_d: list[float],
-             best_J: float) -> tuple[list[float], float, bool]:  # fmt: skip
-    """One phase-2 round for one skeleton: the best single +-delta change over every delta;
-    returns the new durations, J and whether it improved."""
+def cd_round(ev: PlanEvaluator, idx: list[int], best_d: list[float], best_J: float,
+             top: list[float]) -> tuple[list[float], float, bool]:  # fmt: skip
+    """One phase-2 round for one skeleton: the best single +-delta change over every delta,
+    each step within ``[0, top]``; returns the new durations, J and whether it improved."""
     round_d, round_J = None, best_J - 1e-4
     for delta in opt.DELTAS:
         for k in range(len(idx)):
             for sign in (1.0, -1.0):
                 d = list(best_d)
-                d[k] = max(0.0, d[k] + sign * delta)
+                d[k] = min(max(0.0, d[k] + sign * delta), top[k])
                 J = _J(ev, idx, d)
                 if round_J > J:
                     round_d, round_J = d, J
@@ -46,17 +53,20 @@ def cd_round(ev: PlanEvaluator, idx: list[int], best_d: list[float],
     return round_d, round_J, True
 
 
-def adam_one(ev: PlanEvaluator, idx: list[int], best_d: list[float],
-             best_J: float) -> tuple[list[float], float]:  # fmt: skip
-    """Phase 3 for one skeleton: Adam through the surrogate by reverse-mode autograd."""
+def adam_one(ev: PlanEvaluator, idx: list[int], best_d: list[float], best_J: float,
+             top: list[float]) -> tuple[list[float], float]:  # fmt: skip
+    """Phase 3 for one skeleton: Adam through the surrogate by reverse-mode autograd,
+    projected into ``[0, top]``."""
     p = torch.tensor([best_d], dtype=ev.dtype, requires_grad=True)
+    ceiling = torch.tensor([top], dtype=ev.dtype)
     adam = torch.optim.Adam([p], lr=opt.ADAM_LR)
     ti = torch.tensor([idx])
     for it in range(opt.ADAM_ITERS + 1):
         adam.zero_grad(set_to_none=True)
-        cost = ev.evaluate(Batch(ti, p.clamp(min=0.0))).J[0]
+        d = opt.bound(p, ceiling)
+        cost = ev.evaluate(Batch(ti, d)).J[0]
         if cost.item() < best_J:
-            best_J, best_d = cost.item(), p.clamp(min=0.0)[0].tolist()
+            best_J, best_d = cost.item(), d[0].tolist()
         if it == opt.ADAM_ITERS:
             break
         cost.backward()
@@ -71,6 +81,7 @@ def optimize_reference(
     rounds, each kept skeleton's round in turn; phase 3 for the skeletons within
     ``REFINE_RATIO`` of the best. Returns (best index, its durations, its J)."""
     res = [uniform_one(ev, s, n) for s, n in zip(skeletons, nominals, strict=True)]
+    tops = [_ceilings(ev, n) for n in nominals]
     D, J = [r[0] for r in res], [r[1] for r in res]
     alive = opt.kept(torch.tensor(J), list(range(len(J))))
     if phases >= 2:
@@ -81,10 +92,10 @@ def optimize_reference(
             if not active:
                 break
             for i in active:
-                D[i], J[i], going[i] = cd_round(ev, skeletons[i], D[i], J[i])
+                D[i], J[i], going[i] = cd_round(ev, skeletons[i], D[i], J[i], tops[i])
         alive = opt.kept(torch.tensor(J), alive)
         if phases >= 3:
             for i in opt.refined(torch.tensor(J), alive):
-                D[i], J[i] = adam_one(ev, skeletons[i], D[i], J[i])
+                D[i], J[i] = adam_one(ev, skeletons[i], D[i], J[i], tops[i])
     best = min(range(len(J)), key=lambda i: J[i])
     return best, D[best], J[best]

@@ -28,7 +28,7 @@ from models.dynamics.macros import macro_set
 from models.surrogate import HybridSurrogate
 from services.domain import Mission
 from services.planning.engine import Batch, PlanEvaluator
-from services.planning.optimizer import DELTAS
+from services.planning.optimizer import DELTAS, bound, ceilings
 
 GUARD_RATIO = 0.5
 GUARD_RATIO_ROUGH = 0.7
@@ -85,9 +85,10 @@ def replan(model: HybridSurrogate, mission: Mission, macros: list[str], warm: li
     ev = PlanEvaluator(model, mission, measured, compiled=compiled)
     idx = [ms.index(m) for m in macros]
     d = torch.tensor(warm, dtype=ev.dtype)
+    ceiling = ceilings(d, ev.max_step_s)  # a step never grows past max(validated, warm)
     warm_terms = terms = None
     for _ in range(REPLAN_ROUNDS):
-        cand = _candidates(d)  # cand[0] is d itself
+        cand = _candidates(d, ceiling)  # cand[0] is d itself
         with torch.no_grad():
             t = ev.evaluate(
                 Batch(torch.tensor([idx]).expand(len(cand), -1), cand),
@@ -112,12 +113,12 @@ def replan(model: HybridSurrogate, mission: Mission, macros: list[str], warm: li
                           terms["d_goal"], terms["J"])  # fmt: skip
 
 
-def _candidates(d: Tensor) -> Tensor:
+def _candidates(d: Tensor, ceiling: Tensor) -> Tensor:
     """``(1 + 2 K len(DELTAS) + len(REPLAN_SCALES), K)``: ``d`` itself first, then every step
-    moved by every +-delta, then the whole plan rescaled (all clamped at 0)."""
+    moved by every +-delta, then the whole plan rescaled (all clipped into [0, ``ceiling``])."""
     K = d.shape[0]
     deltas = torch.tensor(DELTAS, dtype=d.dtype)
     eye = torch.eye(K, dtype=d.dtype)
     moves = (deltas[:, None, None] * eye[None]).reshape(-1, K)  # (L K, K)
     scales = torch.tensor(REPLAN_SCALES, dtype=d.dtype)[:, None] * d[None]
-    return torch.cat((d[None], d + moves, d - moves, scales)).clamp(min=0.0)
+    return bound(torch.cat((d[None], d + moves, d - moves, scales)), ceiling)

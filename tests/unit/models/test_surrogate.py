@@ -92,6 +92,10 @@ def test_checkpoint_roundtrip_and_errors(tmp_path) -> None:
     a = torch.full((3, 2), 0.3)
     assert torch.equal(loaded.step(x, a, calm()), m.step(x, a, calm()))
     assert (tmp_path / "asv.json").exists()
+    assert loaded.max_step_s is None  # the card names no validated step range
+    val = {"rmse": {}, "physics_only_rmse": {}, "step_s": [2.0, 7.5]}  # as validate_hifi writes
+    save(m, path, {"platform": "asv", "validation": val})
+    assert load("asv", path=path).max_step_s == 7.5
 
     with pytest.raises(CheckpointError, match=r"missing\.pt is missing; run `wmplan train"):
         load("asv", path=tmp_path / "missing.pt")

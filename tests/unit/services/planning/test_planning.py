@@ -10,9 +10,9 @@ from services.domain import Mission, Skeleton, Step
 from services.planning.cost import collision_field
 from services.planning.engine import Batch, PlanEvaluator, pad
 from services.planning.geometric import geometric_candidates
-from services.planning.optimizer import SCALES, _mask, central_gradient, optimize
+from services.planning.optimizer import SCALES, _mask, central_gradient, optimize, phase1
 from services.planning.planner import start_state
-from services.planning.reference import optimize_reference
+from services.planning.reference import optimize_reference, uniform_one
 from services.planning.replan import guard, guard_threshold
 from services.scenarios import all_missions
 
@@ -82,6 +82,32 @@ def test_batched_optimizer_matches_the_reference() -> None:
     assert ev.n_rescored > 0
     # the same candidates, one at a time (plus the incumbents the batched rounds re-score)
     assert ev_ref.n_rollouts == ev.n_rollouts - ev.n_rescored
+
+
+def test_a_validated_step_range_bounds_every_phase_and_the_replan(monkeypatch) -> None:
+    from services.planning import optimizer
+    from services.planning.replan import replan
+
+    m = Mission.model_validate({"platform": "asv", "start": [0, 0, 0], "goal": [40, 0]})
+    model = _physics_model("asv")
+    x0 = model.vehicle.rest_state(torch.zeros(1, 3))[0]
+    batch = pad([[1, 1]], [[3.0, 8.0]], torch.float32)  # forward, forward: the goal is far
+    free = optimize(PlanEvaluator(model, m, x0, settle_s=1.0), batch, [2], adam_iters=2)
+    assert float(free.durations[0].sum()) > 30.0  # unbounded, it stretches to reach the goal
+    model.max_step_s = 5.0
+    ev = PlanEvaluator(model, m, x0, settle_s=1.0)
+    res = optimize(ev, batch, [2], adam_iters=2)
+    # ceilings max(5 s, 2 x nominal): step 1 may grow to 6 s, step 2 to 16 s, and both do
+    assert res.durations[0].tolist() == pytest.approx([6.0, 16.0], abs=1e-6)
+    assert float(res.J[0]) > float(free.J[0])
+    d_ref, J_ref = uniform_one(ev, [1, 1], [3.0, 8.0])  # the reference bounds phase 1 alike
+    d1, J1 = phase1(ev, batch, torch.tensor([[6.0, 16.0]]))
+    assert d1[0].tolist() == pytest.approx(d_ref) and float(J1[0]) == pytest.approx(J_ref)
+    # the replan's ceilings come from the warm start; with no growth allowed they bind
+    monkeypatch.setattr(optimizer, "TRUST_GROWTH", 1.0)
+    dec = replan(model, m, ["move_forward", "move_forward"], [4.0, 8.0], x0)
+    assert dec.durations[0] <= 5.0 + 1e-6 and dec.durations[1] <= 8.0 + 1e-6
+    assert sum(dec.durations) > 12.0  # it did move: up to the ceilings
 
 
 def _forward_and_backward_into_a_box() -> tuple[PlanEvaluator, Batch]:
