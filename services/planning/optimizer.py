@@ -104,6 +104,17 @@ def bound(d: Tensor, ceiling: Tensor) -> Tensor:
     return torch.minimum(d.clamp(min=0.0), ceiling)
 
 
+def single_step_moves(d: Tensor, n: int, ceiling: Tensor) -> Tensor:
+    """``(2 n len(DELTAS), K)``: durations ``d`` ``(K,)`` with one of their first ``n`` steps
+    moved by +-delta, for every delta of :data:`DELTAS` (delta-major, then step, then sign),
+    clipped into ``[0, ceiling]``. Phase 2's and the replan's candidate moves."""
+    K = d.shape[-1]
+    sign = torch.tensor([1.0, -1.0], dtype=d.dtype)
+    pert = (torch.eye(K, dtype=d.dtype)[:n, None, :] * sign[None, :, None]).reshape(2 * n, K)
+    deltas = torch.tensor(DELTAS, dtype=d.dtype)
+    return bound(d + (deltas[:, None, None] * pert[None]).reshape(-1, K), ceiling)
+
+
 def _mask(batch: Batch, lengths: list[int]) -> Tensor:
     K = batch.durations.shape[1]
     return torch.arange(K)[None, :] < torch.tensor(lengths)[:, None]  # (N, K)
@@ -137,10 +148,7 @@ def phase2(ev: PlanEvaluator, macro_idx: Tensor, dur: Tensor, J: Tensor, lengths
     ones, and ASV ``obstacle_field`` ran into the round cap at J 23.5.) The per-step cost on this
     CPU is overhead, nearly flat in batch, so trying all deltas at once costs little."""
     max_rounds = MAX_CD_ROUNDS if max_rounds is None else max_rounds
-    N, K = dur.shape
-    mask = _mask(Batch(macro_idx, dur), lengths).to(dur.dtype)  # (N, K)
-    eye = torch.eye(K, dtype=dur.dtype)
-    sign = torch.tensor([1.0, -1.0], dtype=dur.dtype)
+    N = dur.shape[0]
     going = [True] * N  # False: a round brought no improvement
     alive = list(range(N))
     rounds = 0
@@ -155,11 +163,8 @@ def phase2(ev: PlanEvaluator, macro_idx: Tensor, dur: Tensor, J: Tensor, lengths
         # with up to the changed step's end), then every step changed by every +-delta.
         cands, owners, roots, counts = [], [], [], []
         for i in act:
-            n = lengths[i]
-            pert = (eye[:n, None, :] * sign[None, :, None]).reshape(2 * n, K)  # step-major, +-
-            cands.append(dur[i][None])
-            for delta in DELTAS:
-                cands.append(bound(dur[i] + delta * pert, ceiling[i]) * mask[i])
+            n = lengths[i]  # padded steps stay 0: they are never moved
+            cands += [dur[i][None], single_step_moves(dur[i], n, ceiling[i])]
             count = 1 + 2 * n * len(DELTAS)
             roots += [len(owners)] * count
             owners += [i] * count

@@ -28,7 +28,7 @@ from models.dynamics.macros import macro_set
 from models.surrogate import HybridSurrogate
 from services.domain import Mission
 from services.planning.engine import Batch, PlanEvaluator
-from services.planning.optimizer import DELTAS, bound, ceilings
+from services.planning.optimizer import bound, ceilings, single_step_moves
 
 GUARD_RATIO = 0.5
 GUARD_RATIO_ROUGH = 0.7
@@ -115,10 +115,7 @@ def replan(model: HybridSurrogate, mission: Mission, macros: list[str], warm: li
 
 def _candidates(d: Tensor, ceiling: Tensor) -> Tensor:
     """``(1 + 2 K len(DELTAS) + len(REPLAN_SCALES), K)``: ``d`` itself first, then every step
-    moved by every +-delta, then the whole plan rescaled (all clipped into [0, ``ceiling``])."""
-    K = d.shape[0]
-    deltas = torch.tensor(DELTAS, dtype=d.dtype)
-    eye = torch.eye(K, dtype=d.dtype)
-    moves = (deltas[:, None, None] * eye[None]).reshape(-1, K)  # (L K, K)
+    moved by every +-delta (phase 2's moves), then the whole plan rescaled (all clipped into
+    [0, ``ceiling``])."""
     scales = torch.tensor(REPLAN_SCALES, dtype=d.dtype)[:, None] * d[None]
-    return bound(torch.cat((d[None], d + moves, d - moves, scales)), ceiling)
+    return torch.cat((d[None], single_step_moves(d, d.shape[0], ceiling), bound(scales, ceiling)))
