@@ -22,7 +22,7 @@ MAX_HALF_EXTENT_M = 200.0
 WORKSPACE_HALF_M = 500.0  # |x|, |y| bound for start and goal
 MAX_DEPTH_M = 300.0
 MAX_STEP_S = 120.0
-MAX_STEPS = 24
+MAX_STEPS = 32  # geometric AUV skeletons reach 26 (corrections + the final depth / sway pair)
 MAX_SUMMARY_CHARS = 600  # terrain summaries stay short (services.mapping.summary)
 # Vehicle radius for collision checks: half the larger hull dimension.
 VEHICLE_RADIUS_M = {"auv": 0.575 / 2 + 0.08, "asv": 0.6}  # BlueROV2 Heavy 457x575 mm (+ frame)

@@ -70,6 +70,18 @@ def collided(mission: Mission, p: list[float]) -> bool:
     return any(b.contains(p, margin=r) for b in mission.boxes_true)
 
 
+def pending_from(durs: list[float], ends: list[float], t: float, dt: float) -> int:
+    """Index of the first step not yet finished at ``t`` (s), of steps with durations ``durs``
+    ending at ``ends``. A zero-length step due within the last tick counts as pending: nothing of
+    it has run, and it is a correction step (a heading / sway / depth pair) that the replan from
+    the measured state may lengthen now. Otherwise the replan would skip it and could correct
+    only at the next one (ASV: 10 m later; AUV: never, for the final depth error)."""
+    done = sum(e <= t + 1e-9 for e in ends)
+    while done and durs[done - 1] <= 1e-9 and ends[done - 1] > t - dt + 1e-9:
+        done -= 1
+    return done
+
+
 def execute(
     mission: Mission,
     skeleton: Skeleton,
@@ -134,7 +146,7 @@ def execute(
         run(seq[tick], dt)
         tick += 1
         t = tick * dt
-        done = sum(e <= t + 1e-9 for e in ends)  # steps finished by now
+        done = pending_from(durs, ends, t, dt)
         if not (mpc and model is not None and 0 < done < len(macros)):
             continue
         rest = [ends[done] - t] + durs[done + 1 :]  # step `done` may have begun in this tick

@@ -180,6 +180,14 @@ def _translate(route, psi: float) -> list[Step]:
     return steps
 
 
+def _final_fix() -> list[Step]:
+    """AUV: a zero-length depth and sway pair after the last leg. Nothing else in a skeleton
+    changes depth after the first step, and the replan after the last leg (from the measured
+    state) can lengthen these: in the hi-fi simulator the AUV ended 0.55-1.36 m too shallow on
+    every grad_mpc trial, that being most of its goal error (bench, 3 trials x 5 missions)."""
+    return [Step(macro=f, duration=0.0) for f in ("descend", "ascend", "sway_left", "sway_right")]
+
+
 def _merge(steps: list[Step]) -> list[Step]:
     """Join consecutive steps of the same macro."""
     out: list[Step] = []
@@ -203,9 +211,9 @@ def geometric_candidates(m: Mission) -> list[Skeleton]:
     psi0 = m.start[5]
     depth = _depth_step(m)
     for rt in rts:
-        out.append(Skeleton(steps=depth + _turn_forward("auv", rt, psi0, corrections=True),
-                            source="geometric"))  # fmt: skip
+        steps = depth + _turn_forward("auv", rt, psi0, corrections=True)
+        out.append(Skeleton(steps=steps + _final_fix(), source="geometric"))
         trans = _merge(_translate(rt, psi0))
         if trans:
-            out.append(Skeleton(steps=depth + trans, source="geometric_holonomic"))
+            out.append(Skeleton(steps=depth + trans + _final_fix(), source="geometric_holonomic"))
     return out

@@ -162,6 +162,25 @@ def test_nominal_execution_lands_where_the_plan_predicted(monkeypatch) -> None:
     assert abs(trial.d_goal_m - float(pred.d_goal[0])) < 0.01
 
 
+def test_a_zero_length_correction_due_now_stays_for_the_replan() -> None:
+    from services.planning.evaluate import pending_from
+
+    durs = [2.0, 0.0, 0.0, 3.0]  # forward, a zero-length correction pair, forward
+    ends = [2.0, 2.0, 2.0, 5.0]
+    assert pending_from(durs, ends, 1.9, 0.1) == 0
+    assert pending_from(durs, ends, 2.0, 0.1) == 1  # the pair is offered to the replan now
+    assert pending_from([0.0, 0.0, 3.0], [0.0, 0.0, 3.0], 0.1, 0.1) == 2  # offered last tick
+    assert pending_from([0.4, 0.0, 3.0], [0.4, 0.4, 3.4], 0.4, 0.1) == 1
+    assert pending_from(durs, ends, 5.0, 0.1) == 4
+
+
+def test_auv_skeletons_end_with_a_depth_and_sway_fix() -> None:
+    for m in all_missions("auv"):
+        for sk in geometric_candidates(m):
+            assert sk.macros[-4:] == ["descend", "ascend", "sway_left", "sway_right"], m.name
+            assert sk.durations[-4:] == [0.0] * 4
+
+
 def test_central_gradient_matches_autograd() -> None:
     m = Mission.model_validate(
         {
