@@ -95,7 +95,7 @@ def execute(
     """Run ``skeleton`` in the truth simulator (``sim="analytical"``) or the hi-fi stand-in
     (``"hifi"``: its thrusters, drag, Gauss-Markov current and waves; forcing refreshed every
     0.1 s); one command per control tick; with ``mpc`` replan after every tick in which a step
-    ended."""
+    ended (a zero-length step due then goes to the replan, :func:`pending_from`)."""
     if sim not in ("analytical", "hifi"):
         raise ValueError(f"unknown simulator {sim!r}; known: analytical, hifi")
     ms = macro_set(mission.platform)
