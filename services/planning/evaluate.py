@@ -82,6 +82,14 @@ def pending_from(durs: list[float], ends: list[float], t: float, dt: float) -> i
     return done
 
 
+def remaining(ends: list[float], done: int, t: float) -> list[float]:
+    """What is left at ``t`` (s) of each step from index ``done`` on, for steps ending at
+    ``ends``: step ``done`` may have begun in the last tick; a zero-length step offered late
+    (:func:`pending_from`) has 0 left, and the rest of that tick went to the step after it."""
+    starts = [0.0, *ends[:-1]]
+    return [max(0.0, e - max(s0, t)) for s0, e in zip(starts[done:], ends[done:], strict=True)]
+
+
 def execute(
     mission: Mission,
     skeleton: Skeleton,
@@ -149,7 +157,7 @@ def execute(
         done = pending_from(durs, ends, t, dt)
         if not (mpc and model is not None and 0 < done < len(macros)):
             continue
-        rest = [ends[done] - t] + durs[done + 1 :]  # step `done` may have begun in this tick
+        rest = remaining(ends, done, t)
         measured = sensor.measure(x, generator=g).to(torch.float32)
         t0 = time.perf_counter()
         dec = replan(model, mission, macros[done:], rest, measured, use_guard=use_guard,

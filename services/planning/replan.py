@@ -85,7 +85,7 @@ def replan(model: HybridSurrogate, mission: Mission, macros: list[str], warm: li
     ev = PlanEvaluator(model, mission, measured, compiled=compiled)
     idx = [ms.index(m) for m in macros]
     d = torch.tensor(warm, dtype=ev.dtype)
-    ceiling = ceilings(d, ev.max_step_s)  # a step never grows past max(validated, warm)
+    ceiling = ceilings(d, ev.max_step_s)  # from the warm start: max(validated, 2 x warm)
     warm_terms = terms = None
     for _ in range(REPLAN_ROUNDS):
         cand = _candidates(d, ceiling)  # cand[0] is d itself

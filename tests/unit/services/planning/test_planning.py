@@ -163,7 +163,7 @@ def test_nominal_execution_lands_where_the_plan_predicted(monkeypatch) -> None:
 
 
 def test_a_zero_length_correction_due_now_stays_for_the_replan() -> None:
-    from services.planning.evaluate import pending_from
+    from services.planning.evaluate import pending_from, remaining
 
     durs = [2.0, 0.0, 0.0, 3.0]  # forward, a zero-length correction pair, forward
     ends = [2.0, 2.0, 2.0, 5.0]
@@ -172,6 +172,12 @@ def test_a_zero_length_correction_due_now_stays_for_the_replan() -> None:
     assert pending_from([0.0, 0.0, 3.0], [0.0, 0.0, 3.0], 0.1, 0.1) == 2  # offered last tick
     assert pending_from([0.4, 0.0, 3.0], [0.4, 0.4, 3.4], 0.4, 0.1) == 1
     assert pending_from(durs, ends, 5.0, 0.1) == 4
+    # the forward step ended mid-tick at 1.95 s: the pair has nothing left, and the tick's last
+    # 0.05 s went to the next forward step
+    ends = [1.95, 1.95, 1.95, 4.95]
+    assert pending_from(durs, ends, 2.0, 0.1) == 1
+    assert remaining(ends, 1, 2.0) == pytest.approx([0.0, 0.0, 2.95])
+    assert remaining(ends, 0, 1.0) == pytest.approx([0.95, 0.0, 0.0, 3.0])
 
 
 def test_auv_skeletons_end_with_a_depth_and_sway_fix() -> None:
