@@ -17,9 +17,8 @@ def _J(ev: PlanEvaluator, idx: list[int], d: list[float]) -> float:
 
 
 def _ceilings(ev: PlanEvaluator, nominal: list[float]) -> list[float]:
-    """Per-step ceilings (s), as :func:`services.planning.optimizer.ceilings`."""
-    cap = ev.max_step_s
-    return [float("inf") if cap is None else max(cap, opt.TRUST_GROWTH * x) for x in nominal]
+    """Per-step ceilings (s): the batched optimizer's rule (:func:`optimizer.ceilings`)."""
+    return opt.ceilings(torch.tensor(nominal, dtype=torch.float64), ev.max_step_s).tolist()
 
 
 def uniform_one(ev: PlanEvaluator, idx: list[int], nominal: list[float]) -> tuple[list, float]:
