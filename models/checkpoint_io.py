@@ -48,6 +48,7 @@ def save(model: HybridSurrogate, path: Path, card: dict) -> None:
             "dt": cfg.dt,
             "hidden": list(cfg.hidden),
             "dropout": cfg.dropout,
+            "gated": cfg.gated,
             "in_dim": model.in_dim,
             "state_dim": model.vehicle.state_dim,
         },  # fmt: skip
@@ -76,7 +77,7 @@ def load(platform: str, variant: str = "", path: Path | None = None) -> HybridSu
     c = payload["config"]
     vehicle = make_vehicle(platform)
     cfg = SurrogateConfig(platform=c["platform"], dt=c["dt"], hidden=tuple(c["hidden"]),
-                          dropout=c["dropout"])  # fmt: skip
+                          dropout=c["dropout"], gated=c.get("gated", True))  # fmt: skip
     if c["platform"] != platform or c["state_dim"] != vehicle.state_dim:
         raise CheckpointError(
             f"surrogate checkpoint {path} is for {c['platform']!r} with state_dim "

@@ -14,7 +14,10 @@ The network output is multiplied by a transient gate ``g = tanh(|f_target - f| /
 the coarse step's error comes from the thruster lag (time constant ~ dt), and it vanishes once
 the thrusts have converged. Without the gate a trained network's tiny bias at steady state acts
 as a phantom force, integrated twice over a rollout (measured: 0.14 m instead of 0.007 m
-position error at 60 s for the AUV).
+position error at 60 s for the AUV). A hi-fi fine-tune turns the gate off
+(``SurrogateConfig.gated``): the hi-fi simulator's extra drag, thrust curve and wave drift act
+in steady state, where the gate would close (measured, ASV, 60 s hi-fi RMSE: 3.17 m with the
+gate, 2.13 m without, same data and budget).
 """
 
 from __future__ import annotations
@@ -46,6 +49,10 @@ class SurrogateConfig:
     dt: float = PLAN_DT
     hidden: tuple[int, ...] = HIDDEN
     dropout: float = DROPOUT
+    # Transient gate on the residual (see the module docstring). True for a checkpoint trained
+    # against the analytical truth, whose coarse-step error is transient; False for a hi-fi
+    # fine-tune, whose unmodelled dynamics (drag, thrust curve, wave drift) act in steady state.
+    gated: bool = True
 
 
 class ResidualMLP(nn.Module):
@@ -129,9 +136,11 @@ class HybridSurrogate(nn.Module):
         """Physical residual ``(..., S)`` (state units): gated, de-normalized network output."""
         out = self.net(self.features(x, a, forcing).to(self.feat_mean.dtype))
         out = out.clamp(-RES_CLIP, RES_CLIP).to(x.dtype)
+        res = out * self.res_std.to(x.dtype) + self.res_mean.to(x.dtype)
+        if not self.config.gated:
+            return res
         gap = (self.vehicle.thrust_target(x, a) - x[..., self.thrust_idx]).norm(dim=-1)
-        gate = torch.tanh(gap / GATE_N).unsqueeze(-1)
-        return gate * (out * self.res_std.to(x.dtype) + self.res_mean.to(x.dtype))
+        return torch.tanh(gap / GATE_N).unsqueeze(-1) * res
 
     def project(self, x_next: Tensor, x_prev: Tensor) -> Tensor:
         """Physical invariants: wrap angles, saturate thrusts, SoC in [0, soc_prev]."""

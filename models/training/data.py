@@ -57,6 +57,16 @@ class TransitionData:
             )  # fmt: skip
         return tuple(parts)
 
+    @staticmethod
+    def concat(parts: list[TransitionData]) -> TransitionData:
+        """Trajectories of several data sets with the same horizon and step, in order."""
+        if len({(d.actions.shape[1], d.dt) for d in parts}) != 1:
+            raise ValueError("data sets differ in horizon or step")
+        return TransitionData(torch.cat([d.states for d in parts]),
+                              torch.cat([d.actions for d in parts]),
+                              torch.cat([d.forcing for d in parts]),
+                              torch.cat([d.kind for d in parts]), parts[0].dt)  # fmt: skip
+
 
 def _random_initial(veh: Vehicle, n: int, near_eq: Tensor, g: torch.Generator) -> Tensor:
     S = veh.state_dim
@@ -248,3 +258,43 @@ def _environments(forcing: Tensor, g: torch.Generator) -> list:
         frm = math.degrees(math.atan2(-f[4], -f[3])) % 360.0  # wind comes from opposite "toward"
         out.append(Environment((f[0], f[1], f[2]), speed, frm, h, p))
     return out
+
+
+def generate_macro_runs(
+    platform: str,
+    n_transitions: int,
+    seed: int,
+    dt: float = 0.1,
+    run_s: float = 60.0,
+    horizon_s: float = 10.0,
+) -> TransitionData:
+    """Hi-fi macro runs as the planner executes them, cut into ``horizon_s`` trajectories.
+
+    Each run starts at rest and holds random macros for 2-10 s each over ``run_s`` in its own
+    mean conditions and sea state (:func:`models.hifi_validation.macro_trajectories`, a different
+    seed from the validation's). The short trajectories of :func:`generate` start from random
+    states and never reach the steady states of long runs (a Blueboat weathervaning in the wind
+    after 30 s of ``move_forward``); these do. ``forcing`` is the mean, as in :func:`generate`.
+    """
+    from models.dynamics.hifi import HifiWorld, make_hifi_vehicle, simulate_hifi
+    from models.hifi_validation import macro_trajectories
+
+    steps = round(run_s / dt)
+    chunk = round(horizon_s / dt)
+    per_run = steps // chunk
+    n = max(1, math.ceil(n_transitions / (per_run * chunk)))
+    acts, envs, x0 = macro_trajectories(platform, n, seed, horizon_s=run_s, dt=dt)
+    veh = make_hifi_vehicle(platform).double()
+    world = HifiWorld(envs, veh.hp, generator=torch.Generator().manual_seed(seed + 1))
+    with torch.no_grad():
+        states = simulate_hifi(veh, x0, acts, world, dt=dt)  # (n, steps + 1, S)
+    S, A = states.shape[-1], acts.shape[-1]
+    windows = torch.stack([states[:, i * chunk : (i + 1) * chunk + 1] for i in range(per_run)], 1)
+    forcing = torch.stack([e.forcing(F64) for e in envs])
+    return TransitionData(
+        windows.reshape(n * per_run, chunk + 1, S),
+        acts[:, : per_run * chunk].reshape(n * per_run, chunk, A),
+        forcing.repeat_interleave(per_run, 0),
+        torch.full((n * per_run,), 3, dtype=torch.long),
+        dt,
+    )

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 import time
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from pathlib import Path
 
 import torch
@@ -12,32 +12,41 @@ import torch
 from models.checkpoint_io import checkpoint_path, code_version, save
 from models.dynamics.macros import make_vehicle
 from models.surrogate import HybridSurrogate, SurrogateConfig
-from models.training.data import generate
+from models.training.data import TransitionData, generate, generate_macro_runs
 from models.training.train import TrainConfig, train
 
 DEFAULT_TRANSITIONS = {"auv": 500_000, "asv": 200_000}
+# Share of the fine-tune data from 60 s macro runs (generate_macro_runs): the planner's use.
+MACRO_RUN_FRACTION = 0.4
+RUN_SEED_OFFSET = 7919  # keeps the runs' stream apart from generate()'s and the validation's
 
 
 def _fit(model: HybridSurrogate, n: int, seed: int, cfg: TrainConfig, progress: bool,
-         hifi: bool) -> dict:  # fmt: skip
-    """Generate ``n`` transitions (truth or hi-fi simulator), train ``model``'s residual network
-    on them, and return the model card's common fields."""
+         hifi: bool, run_fraction: float = 0.0) -> dict:  # fmt: skip
+    """Generate ``n`` transitions (truth or hi-fi simulator; of them ``run_fraction`` from
+    long hi-fi macro runs), train ``model``'s residual network on them, and return the model
+    card's common fields."""
     platform = model.vehicle.name
     sim = "hifi" if hifi else "truth"
     t0 = time.monotonic()
     print(f"[wmplan train] {platform}: generating {n} {sim} transitions (seed {seed})",
           file=sys.stderr, flush=True)  # fmt: skip
-    data = generate(make_vehicle(platform), n, seed=seed, progress=progress, hifi=hifi)
+    n_runs = round(n * run_fraction)
+    data = generate(make_vehicle(platform), n - n_runs, seed=seed, progress=progress, hifi=hifi)
+    if n_runs:
+        runs = generate_macro_runs(platform, n_runs, seed=seed + RUN_SEED_OFFSET, dt=model.dt)
+        data = TransitionData.concat([data, runs])
     tr, va = data.split(0.1, torch.Generator().manual_seed(seed + 1))
     gen_s = time.monotonic() - t0
     result = train(model, tr, va, cfg, progress=progress)
     return {
         "platform": platform, "variant": "hifi" if hifi else "analytical", "dt_s": model.dt,
-        "hidden": list(model.config.hidden), "in_dim": model.in_dim,
+        "hidden": list(model.config.hidden), "gated": model.config.gated, "in_dim": model.in_dim,
         "state_dim": model.vehicle.state_dim,
         "data": {"simulator": sim, "transitions": data.n_transitions,
                  "trajectories": data.states.shape[0], "horizon_steps": data.actions.shape[1],
-                 "seed": seed, "val_fraction": 0.1},
+                 "seed": seed, "val_fraction": 0.1,
+                 "macro_run_fraction": run_fraction},
         "train": {"epochs": result.epochs, "best_epoch": result.best_epoch,
                   "stopped": result.stopped, "wall_s": round(result.wall_s, 1),
                   "data_gen_s": round(gen_s, 1), "config": asdict(cfg)},
@@ -83,6 +92,8 @@ def run_finetune(
     cfg: TrainConfig | None = None,
     out: Path | None = None,
     progress: bool = True,
+    run_fraction: float = MACRO_RUN_FRACTION,
+    gated: bool = False,
 ) -> dict:
     """Fine-tune the shipped surrogate's residual network on hi-fi transitions (the analytical
     step is not trainable: only the MLP learns) and write the ``{platform}-hifi`` checkpoint.
@@ -98,7 +109,8 @@ def run_finetune(
     model = load(platform)
     before = validate_hifi(model)
     model.residual_enabled = True
-    card = _fit(model, n, seed, cfg, progress, hifi=True)
+    model.config = replace(model.config, gated=gated)
+    card = _fit(model, n, seed, cfg, progress, hifi=True, run_fraction=run_fraction)
     card.update(base="the shipped analytical checkpoint", before_finetune=before,
                 validation=validate_hifi(model))  # fmt: skip
     path = out or checkpoint_path(platform, "hifi")

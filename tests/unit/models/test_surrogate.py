@@ -112,6 +112,29 @@ def test_checkpoint_roundtrip_and_errors(tmp_path) -> None:
         load("asv", path=tmp_path / "shape.pt")
 
 
+def test_the_transient_gate_closes_at_converged_thrust_unless_turned_off(tmp_path) -> None:
+    gated = _model("asv")
+    veh = gated.vehicle
+    a = torch.full((2, 2), 0.4)
+    x = veh.rest_state(torch.zeros(2, 3))
+    x[:, veh.thrust_idx] = veh.thrust_target(x, a)  # thrusts converged on the command
+    f = calm()
+    assert gated.residual(x, a, f).abs().max() == 0
+    x[:, veh.thrust_idx] -= 2.0  # mid-transient: the gate opens
+    assert gated.residual(x, a, f).abs().max() > 0
+    x[:, veh.thrust_idx] += 2.0
+    free = copy.deepcopy(gated)
+    free.config = SurrogateConfig("asv", gated=False)
+    assert free.residual(x, a, f).abs().max() > 0  # steady-state dynamics a hi-fi model needs
+    save(free, tmp_path / "free.pt", {})
+    assert load("asv", path=tmp_path / "free.pt").config.gated is False
+    save(gated, tmp_path / "gated.pt", {})
+    payload = torch.load(tmp_path / "gated.pt", weights_only=True)
+    del payload["config"]["gated"]  # checkpoints written before the option were all gated
+    torch.save(payload, tmp_path / "old.pt")
+    assert load("asv", path=tmp_path / "old.pt").config.gated is True
+
+
 def test_deepcopy_double_keeps_weights() -> None:
     m = _model("auv")
     d = copy.deepcopy(m).double()

@@ -7,8 +7,9 @@ import torch
 from app.cli import main
 from models.checkpoint_io import load
 from models.dynamics import make_vehicle
+from models.dynamics.macros import macro_set
 from models.surrogate import HybridSurrogate, SurrogateConfig
-from models.training.data import generate
+from models.training.data import TransitionData, generate, generate_macro_runs
 from models.training.train import TrainConfig, prepare, train
 
 
@@ -63,6 +64,21 @@ def test_hifi_data_and_finetune_smoke(tmp_path, capsys) -> None:
     assert set(card["before_finetune"]["rmse"]) == set(card["validation"]["rmse"]) == {
         "10", "30", "60"}  # fmt: skip
     assert load("asv", path=out).in_dim == card["in_dim"]
+    assert card["data"]["macro_run_fraction"] == 0.4 and card["data"]["transitions"] == 3000
+
+
+def test_macro_runs_are_whole_planner_runs_cut_into_windows() -> None:
+    r = generate_macro_runs("asv", 1200, seed=5)  # two 60 s runs, six 10 s windows each
+    assert r.actions.shape == (12, 100, 2) and (r.kind == 3).all()
+    assert torch.equal(r.states, generate_macro_runs("asv", 1200, seed=5).states)
+    runs = r.states.reshape(2, 6, 101, -1)
+    assert torch.equal(runs[:, 1:, 0], runs[:, :-1, -1])  # each window goes on from the last
+    assert (runs[:, 0, 0, 3:6] == 0).all()  # a run starts at rest, as a mission does
+    assert torch.equal(r.forcing[0], r.forcing[5]) and not torch.equal(r.forcing[5], r.forcing[6])
+    cmds = macro_set("asv").commands(torch.float64)
+    assert (r.actions.reshape(-1, 1, 2) == cmds[None]).all(-1).any(-1).all()  # macros only
+    mixed = TransitionData.concat([generate(make_vehicle("asv"), 1000, seed=0, hifi=True), r])
+    assert mixed.states.shape[0] == 22 and mixed.kind[-1] == 3
 
 
 def test_validate_hifi_reports_the_shipped_finetune(capsys) -> None:
