@@ -95,6 +95,17 @@ def _hifi_report(platform: str, model) -> dict:
     }
 
 
+def _fraction(text: str) -> float:
+    """argparse type: a number in [0, 1]."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not 0.0 <= v <= 1.0:
+        raise argparse.ArgumentTypeError(f"{v} is outside [0, 1]")
+    return v
+
+
 def cmd_train(args: argparse.Namespace) -> int:
     from pathlib import Path
 
@@ -112,7 +123,8 @@ def cmd_train(args: argparse.Namespace) -> int:
         from models.training.pipeline import run_finetune
 
         card = run_finetune(args.platform, n_transitions=args.transitions, seed=args.seed,
-                            cfg=cfg, out=out, progress=not args.json)  # fmt: skip
+                            cfg=cfg, out=out, progress=not args.json,
+                            run_fraction=args.macro_run_fraction)  # fmt: skip
         b, a = card["before_finetune"]["rmse"]["60"], card["validation"]["rmse"]["60"]
         print(
             f"[wmplan train] {args.platform} hi-fi 60 s open-loop RMSE: before "
@@ -532,6 +544,12 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="fine-tune the shipped residual on hi-fi transitions (default 250k) "
         "and write models/checkpoints/P-hifi.pt",
+    )
+    p_tr.add_argument(
+        "--macro-run-fraction",
+        type=_fraction,
+        default=None,
+        help="with --hifi: share of the data from 60 s macro runs, 0-1 (default: AUV 0.4, ASV 0)",
     )
     p_tr.add_argument("--max-epochs", type=int, default=200)
     p_tr.add_argument("--threads", type=int, default=0, help="torch threads (0: torch default)")

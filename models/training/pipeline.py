@@ -16,8 +16,11 @@ from models.training.data import TransitionData, generate, generate_macro_runs
 from models.training.train import TrainConfig, train
 
 DEFAULT_TRANSITIONS = {"auv": 500_000, "asv": 200_000}
-# Share of the fine-tune data from 60 s macro runs (generate_macro_runs): the planner's use.
-MACRO_RUN_FRACTION = 0.4
+# Share of the fine-tune data from 60 s macro runs (generate_macro_runs) per platform, chosen by
+# hi-fi planning (README, "Transfer"). ASV: the 60 s RMSE is 2.13 m with or without them, and
+# with them its optimizer gave up on avoid_tower (20 m from the goal instead of 2-3 m). The AUV
+# was fine-tuned with them only (1.11 m at 60 s, 68 % below physics-only).
+MACRO_RUN_FRACTION = {"auv": 0.4, "asv": 0.0}
 RUN_SEED_OFFSET = 7919  # keeps the runs' stream apart from generate()'s and the validation's
 
 
@@ -92,15 +95,17 @@ def run_finetune(
     cfg: TrainConfig | None = None,
     out: Path | None = None,
     progress: bool = True,
-    run_fraction: float = MACRO_RUN_FRACTION,
+    run_fraction: float | None = None,
     gated: bool = False,
 ) -> dict:
     """Fine-tune the shipped surrogate's residual network on hi-fi transitions (the analytical
     step is not trainable: only the MLP learns) and write the ``{platform}-hifi`` checkpoint.
 
-    The card's ``validation`` is the open-loop table against the hi-fi simulator (so the
-    loader's "does the residual help" rule judges it there); ``before_finetune`` is the shipped
-    model on the same trajectories."""
+    ``run_fraction``: share of the data from 60 s macro runs (None: the platform's
+    :data:`MACRO_RUN_FRACTION`). ``gated``: keep the residual's transient gate (False by default:
+    the hi-fi gap acts in steady state, see ``models.surrogate``). The card's ``validation`` is the
+    open-loop table against the hi-fi simulator (so the loader's "does the residual help" rule
+    judges it there); ``before_finetune`` is the shipped model on the same trajectories."""
     from models.checkpoint_io import load
     from models.hifi_validation import validate_hifi
 
@@ -110,6 +115,8 @@ def run_finetune(
     before = validate_hifi(model)
     model.residual_enabled = True
     model.config = replace(model.config, gated=gated)
+    if run_fraction is None:
+        run_fraction = MACRO_RUN_FRACTION[platform]
     card = _fit(model, n, seed, cfg, progress, hifi=True, run_fraction=run_fraction)
     card.update(base="the shipped analytical checkpoint", before_finetune=before,
                 validation=validate_hifi(model))  # fmt: skip
