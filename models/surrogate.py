@@ -133,7 +133,8 @@ class HybridSurrogate(nn.Module):
         return rk4_step(self.vehicle, x, a, forcing, self.dt)
 
     def residual(self, x: Tensor, a: Tensor, forcing: Tensor) -> Tensor:
-        """Physical residual ``(..., S)`` (state units): gated, de-normalized network output."""
+        """Physical residual ``(..., S)`` (state units): the de-normalized network output, times
+        the transient gate when ``config.gated``."""
         out = self.net(self.features(x, a, forcing).to(self.feat_mean.dtype))
         out = out.clamp(-RES_CLIP, RES_CLIP).to(x.dtype)
         res = out * self.res_std.to(x.dtype) + self.res_mean.to(x.dtype)
