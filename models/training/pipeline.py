@@ -18,8 +18,8 @@ from models.training.train import TrainConfig, train
 DEFAULT_TRANSITIONS = {"auv": 500_000, "asv": 200_000}
 # Share of the fine-tune data from 60 s macro runs (generate_macro_runs) per platform, chosen by
 # hi-fi planning (README, "Transfer"). ASV: the 60 s RMSE is 2.13 m with or without them, and
-# with them its optimizer gave up on avoid_tower (20 m from the goal instead of 2-3 m). The AUV
-# was fine-tuned with them only (1.11 m at 60 s, 68 % below physics-only).
+# with them its optimizer gave up on avoid_tower (20 m from the goal instead of 2-3 m). AUV:
+# 1.11 m with them, 1.56 m without (physics-only 3.52 m).
 MACRO_RUN_FRACTION = {"auv": 0.4, "asv": 0.0}
 RUN_SEED_OFFSET = 7919  # keeps the runs' stream apart from generate()'s and the validation's
 
