@@ -60,20 +60,32 @@ def macro_trajectories(
     return acts, envs, veh.rest_state(pose)
 
 
+def simulate_macro_trajectories(
+    platform: str, n: int, seed: int, horizon_s: float = 60.0, dt: float = 0.1
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """:func:`macro_trajectories` run in the hi-fi simulator (its world seeded ``seed + 1``).
+
+    Returns actions ``(n, T, A)``, the mean forcing ``(n, FORCING_DIM)`` (what the surrogate and
+    the planner see) and the hi-fi states ``(n, T + 1, S)``."""
+    acts, envs, x0 = macro_trajectories(platform, n, seed, horizon_s=horizon_s, dt=dt)
+    veh = make_hifi_vehicle(platform).double()
+    world = HifiWorld(envs, veh.hp, torch.Generator().manual_seed(seed + 1))
+    with torch.no_grad():
+        truth = simulate_hifi(veh, x0, acts, world, dt=dt)
+    return acts, torch.stack([e.forcing(F64) for e in envs]), truth
+
+
 def validate_hifi(model: HybridSurrogate, n: int = 50, seed: int = 2000) -> dict:
     """Position (m) and yaw (rad) RMSE of ``model`` vs the hi-fi simulator at 10/30/60 s, and
     of its physics-only step."""
     m = copy.deepcopy(model).double().eval()
     enabled = m.residual_enabled  # as the planner would use it (the loader may have disabled it)
-    platform = m.vehicle.name
-    acts, envs, x0 = macro_trajectories(platform, n, seed, dt=m.dt)
-    veh = make_hifi_vehicle(platform).double()
-    forcing = torch.stack([e.forcing(F64) for e in envs])
-    world = HifiWorld(envs, veh.hp, torch.Generator().manual_seed(seed + 1))
-    truth = simulate_hifi(veh, x0, acts, world, dt=m.dt)
+    acts, forcing, truth = simulate_macro_trajectories(m.vehicle.name, n, seed, dt=m.dt)
+    x0 = truth[:, 0]
     with torch.no_grad():
         pred = m.rollout(x0, acts, forcing, use_residual=enabled)
         phys = m.rollout(x0, acts, forcing, use_residual=False)
+    veh = m.vehicle  # the hi-fi vehicles share its state layout
     return {"trajectories": n, "seed": seed, "family": "macro", "step_s": list(STEP_S),
             "rmse": rmse_table(veh, pred, truth, m.dt),
             "physics_only_rmse": rmse_table(veh, phys, truth, m.dt)}  # fmt: skip

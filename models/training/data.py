@@ -271,26 +271,21 @@ def generate_macro_runs(
     """Hi-fi macro runs as the planner executes them, cut into ``horizon_s`` trajectories.
 
     Each run starts at rest and holds random macros for 2-10 s each over ``run_s`` in its own
-    mean conditions and sea state (:func:`models.hifi_validation.macro_trajectories`, a different
-    seed from the validation's). The short trajectories of :func:`generate` start from random
-    states and never reach the steady states of long runs (a Blueboat weathervaning in the wind
-    after 30 s of ``move_forward``); these do. ``forcing`` is the mean, as in :func:`generate`.
+    mean conditions and sea state (:func:`models.hifi_validation.simulate_macro_trajectories`, a
+    different seed from the validation's). The short trajectories of :func:`generate` start
+    from random states and never reach the steady states of long runs (a Blueboat weathervaning
+    in the wind after 30 s of ``move_forward``); these do. ``forcing`` is the mean, as in
+    :func:`generate`.
     """
-    from models.dynamics.hifi import HifiWorld, make_hifi_vehicle, simulate_hifi
-    from models.hifi_validation import macro_trajectories
+    from models.hifi_validation import simulate_macro_trajectories
 
     steps = round(run_s / dt)
     chunk = round(horizon_s / dt)
     per_run = steps // chunk
     n = max(1, math.ceil(n_transitions / (per_run * chunk)))
-    acts, envs, x0 = macro_trajectories(platform, n, seed, horizon_s=run_s, dt=dt)
-    veh = make_hifi_vehicle(platform).double()
-    world = HifiWorld(envs, veh.hp, generator=torch.Generator().manual_seed(seed + 1))
-    with torch.no_grad():
-        states = simulate_hifi(veh, x0, acts, world, dt=dt)  # (n, steps + 1, S)
+    acts, forcing, states = simulate_macro_trajectories(platform, n, seed, horizon_s=run_s, dt=dt)
     S, A = states.shape[-1], acts.shape[-1]
     windows = torch.stack([states[:, i * chunk : (i + 1) * chunk + 1] for i in range(per_run)], 1)
-    forcing = torch.stack([e.forcing(F64) for e in envs])
     return TransitionData(
         windows.reshape(n * per_run, chunk + 1, S),
         acts[:, : per_run * chunk].reshape(n * per_run, chunk, A),
