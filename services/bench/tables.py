@@ -3,8 +3,9 @@ and planner, from trials executed in the truth simulator.
 
 Each (mission, planner) is planned once from the nominal start (the LLM, if any, is asked once
 per mission and its outcome shared by all planners; ``grad_mpc`` rows reuse the ``gradient``
-plan they start from), then executed for ``trials`` seeds; seeds are ``base_seed + trial`` and
-are printed in the output.
+plan they start from), then executed for ``trials`` seeds, all seeds in one lockstep batch
+(:func:`services.planning.evaluate.execute_trials`); seeds are ``base_seed + trial`` and are
+printed in the output.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from pathlib import Path
 
 from models.surrogate import HybridSurrogate
 from services.domain import Mission
-from services.planning.evaluate import execute
+from services.planning.evaluate import execute_trials
 from services.planning.planner import PLANNERS, LLMOutcome, plan_mission
 
 Log = Callable[[str], None]
@@ -61,18 +62,19 @@ def run_bench(
                 res = plans[base]
                 mpc = planner in MPC
                 guard = mpc and use_guard and planner != NO_GUARD
+                seeds = [base_seed + t for t in range(trials)]
+                results = execute_trials(m, res.skeleton, seeds, model=model, mpc=mpc,
+                                         compiled=compiled, sim=sim, use_guard=guard)  # fmt: skip
                 trials_out = []
-                for t in range(trials):
-                    tr = execute(m, res.skeleton, seed=base_seed + t, model=model, mpc=mpc,
-                                 compiled=compiled, sim=sim, use_guard=guard)  # fmt: skip
-                    trials_out.append({"seed": base_seed + t, "d_goal_m": tr.d_goal_m,
+                for seed, tr in zip(seeds, results, strict=True):
+                    trials_out.append({"seed": seed, "d_goal_m": tr.d_goal_m,
                                        "reached": tr.reached, "collisions": tr.collisions,
                                        "path_m": tr.path_m, "energy_j": tr.energy_j,
                                        "replans": len(tr.replans),
                                        "replans_rejected": sum(not r["accepted"]
                                                                for r in tr.replans),
                                        "executed": tr.executed})  # fmt: skip
-                    log(f"[bench] {platform} {m.name} {planner} seed {base_seed + t}: "
+                    log(f"[bench] {platform} {m.name} {planner} seed {seed}: "
                         f"d_goal {tr.d_goal_m:.3f} m, collisions {tr.collisions}")  # fmt: skip
                 mission_rows.append({
                     "platform": platform, "mission": m.name, "planner": planner,

@@ -28,7 +28,6 @@ from services.planning.engine import SETTLE_S, Batch, tick_commands
 from services.planning.replan import replan
 
 GOAL_RADIUS_M = 1.0
-HIFI_REFRESH = 10  # truth steps between hi-fi forcing updates (0.1 s)
 F64 = torch.float64
 
 
@@ -90,6 +89,24 @@ def remaining(ends: list[float], done: int, t: float) -> list[float]:
     return [max(0.0, e - max(s0, t)) for s0, e in zip(starts[done:], ends[done:], strict=True)]
 
 
+@dataclass
+class _Run:
+    """One trial's bookkeeping while :func:`execute_trials` runs the batch in lockstep."""
+
+    sensor_g: torch.Generator
+    world: object | None  # its HifiWorld (own seeded generator), or None
+    macros: list[str]
+    durs: list[float]
+    seq: torch.Tensor  # (T, A) tick commands of the current plan
+    ends: list[float]  # step end times (s) from the current plan's start
+    tick: int = 0  # ticks run of the current plan
+    base: int = 0  # original index of macros[0]
+    settle: int | None = None  # truth steps of the final hold still to run; None while planned
+    replans: list[dict] = field(default_factory=list)
+    samples: list[list[float]] = field(default_factory=list)
+    since_sample: int = 0  # truth steps since the last 1 Hz sample
+
+
 def execute(
     mission: Mission,
     skeleton: Skeleton,
@@ -100,79 +117,133 @@ def execute(
     compiled: bool = False,
     sim: str = "analytical",
 ) -> TrialResult:
-    """Run ``skeleton`` in the truth simulator (``sim="analytical"``) or the hi-fi stand-in
-    (``"hifi"``: its thrusters, drag, Gauss-Markov current and waves; forcing refreshed every
-    0.1 s); one command per control tick; with ``mpc`` replan after every tick in which a step
-    ended (a zero-length step due then goes to the replan, :func:`pending_from`)."""
+    """One trial of :func:`execute_trials`."""
+    return execute_trials(mission, skeleton, [seed], model, mpc, use_guard, compiled, sim)[0]
+
+
+def execute_trials(
+    mission: Mission,
+    skeleton: Skeleton,
+    seeds: list[int],
+    model: HybridSurrogate | None = None,
+    mpc: bool = False,
+    use_guard: bool = True,
+    compiled: bool = False,
+    sim: str = "analytical",
+) -> list[TrialResult]:
+    """Run ``skeleton`` once per seed in the truth simulator (``sim="analytical"``) or the hi-fi
+    stand-in (``"hifi"``: its thrusters, drag, Gauss-Markov current and waves; forcing refreshed
+    every 0.1 s); one command per control tick; with ``mpc`` replan after every tick in which a
+    step ended (a zero-length step due then goes to the replan, :func:`pending_from`).
+
+    The trials advance in lockstep: each truth step is one batched RK4 step ``(N, S)`` across
+    every trial still running (a finished trial's state is held), so N trials cost about what
+    one does. Each trial keeps its own conditions, sensor and hi-fi generators, so a trial's
+    result does not depend on which others run beside it (a test checks it). Replans are per
+    trial, each one batched optimization."""
     if sim not in ("analytical", "hifi"):
         raise ValueError(f"unknown simulator {sim!r}; known: analytical, hifi")
+    if not seeds:
+        return []
     ms = macro_set(mission.platform)
     cmds = ms.commands(F64)
-    pose, env, g = trial_conditions(mission, seed)
-    forcing = env.forcing(F64)
-    world = None
+    hold = cmds[ms.index("stabilize")]
+    dt, per_tick = CONTROL_DT, round(CONTROL_DT / TRUTH_DT)
     if sim == "hifi":
         from models.dynamics.hifi import HifiWorld, make_hifi_vehicle
 
         veh = make_hifi_vehicle(mission.platform).double()
-        world = HifiWorld([env], veh.hp, generator=torch.Generator().manual_seed(10_000 + seed))
     else:
         veh = make_vehicle(mission.platform).double()
-    x = veh.rest_state(pose[None])[0]
-    soc0 = float(x[veh.soc_idx])
     sensor = sensor_for(mission.platform)
-    macros, durs = skeleton.macros, list(skeleton.durations)
-    positions = [veh.position(x).tolist()]
-    t_since_sample, replans = 0.0, []
-    samples = [veh.position(x).tolist()]
-
-    def run(cmd: torch.Tensor, seconds: float) -> None:
-        nonlocal x, t_since_sample, forcing
-        for i in range(round(seconds / TRUTH_DT)):
-            if world is not None and i % HIFI_REFRESH == 0:
-                depth = x[None, 2] if mission.platform == "auv" else None
-                forcing = world.forcing(depth)[0]
-                world.step(HIFI_REFRESH * TRUTH_DT)
-            x = rk4_step(veh, x, cmd, forcing, TRUTH_DT)
-            t_since_sample += TRUTH_DT
-            positions.append(veh.position(x).tolist())
-            if t_since_sample >= 1.0 - 1e-9:
-                t_since_sample = 0.0
-                samples.append(positions[-1])
-
-    # One command per control tick, as planned (engine.tick_commands); after every tick in which
-    # a step ended, with ``mpc``, the remaining steps are replanned from the measured state.
-    base, dt = 0, CONTROL_DT  # base: original index of macros[0]
-    hold = cmds[ms.index("stabilize")]
 
     def ticks(ms_: list[str], ds: list[float]) -> torch.Tensor:
         b = Batch(torch.tensor([[ms.index(m) for m in ms_]]), torch.tensor([ds], dtype=F64))
         return tick_commands(cmds, hold, b, math.ceil(sum(ds) / dt) + 1, dt)[0]
 
-    seq, tick, ends = ticks(macros, durs), 0, list(itertools.accumulate(durs))
-    while tick * dt < ends[-1] - 1e-9:
-        run(seq[tick], dt)
-        tick += 1
-        t = tick * dt
-        done = pending_from(durs, ends, t, dt)
-        if not (mpc and model is not None and 0 < done < len(macros)):
-            continue
-        rest = remaining(ends, done, t)
-        measured = sensor.measure(x, generator=g).to(torch.float32)
-        t0 = time.perf_counter()
-        dec = replan(model, mission, macros[done:], rest, measured, use_guard=use_guard,
-                     compiled=compiled)  # fmt: skip
-        rec = dec.as_dict()
-        rec["step"], rec["latency_s"] = base + done - 1, time.perf_counter() - t0
-        replans.append(rec)
-        base += done
-        macros, durs = macros[done:], list(dec.durations)
-        seq, tick, ends = ticks(macros, durs), 0, list(itertools.accumulate(durs))
-    # the rest of the last tick and the settle hold, to exactly SETTLE_S after the plan's end
-    run(hold, ends[-1] + SETTLE_S - tick * dt)
-    final = veh.position(x).tolist()
-    d_goal = math.dist(final, mission.goal)
-    path = sum(math.dist(a, b) for a, b in zip(positions[:-1], positions[1:], strict=True))
-    energy = (soc0 - float(x[veh.soc_idx])) * veh.params.battery.capacity_j
-    coll = sum(collided(mission, p) for p in samples)
-    return TrialResult(d_goal, d_goal < GOAL_RADIUS_M, coll, path, energy, replans, samples)
+    runs, poses, forcings = [], [], []
+    seq0, ends0 = ticks(skeleton.macros, list(skeleton.durations)), list(
+        itertools.accumulate(skeleton.durations))  # fmt: skip
+    for seed in seeds:
+        pose, env, g = trial_conditions(mission, seed)
+        world = None
+        if sim == "hifi":
+            world = HifiWorld([env], veh.hp, generator=torch.Generator().manual_seed(10_000 + seed))
+        runs.append(_Run(g, world, list(skeleton.macros), list(skeleton.durations), seq0,
+                         list(ends0)))  # fmt: skip
+        poses.append(pose)
+        forcings.append(env.forcing(F64))
+    x = veh.rest_state(torch.stack(poses))  # (N, S)
+    forcing = torch.stack(forcings)  # (N, FORCING_DIM); hi-fi: (N, HIFI_FORCING_DIM), each tick
+    if sim == "hifi":
+        forcing = torch.cat([r.world.forcing(None) for r in runs])  # overwritten before use
+    soc0 = x[:, veh.soc_idx].clone()
+    pos = veh.position(x)
+    path = torch.zeros(len(runs), dtype=F64)
+    for j, r in enumerate(runs):
+        r.samples.append(pos[j].tolist())
+
+    def after_tick(j: int, r: _Run) -> None:
+        """Replan (``mpc``) if a step ended in the tick just run; start the settle hold once the
+        plan is over: exactly SETTLE_S after the plan's end."""
+        r.tick += 1
+        t = r.tick * dt
+        done = pending_from(r.durs, r.ends, t, dt)
+        if mpc and model is not None and 0 < done < len(r.macros):
+            rest = remaining(r.ends, done, t)
+            measured = sensor.measure(x[j], generator=r.sensor_g).to(torch.float32)
+            t0 = time.perf_counter()
+            dec = replan(model, mission, r.macros[done:], rest, measured, use_guard=use_guard,
+                         compiled=compiled)  # fmt: skip
+            rec = dec.as_dict()
+            rec["step"], rec["latency_s"] = r.base + done - 1, time.perf_counter() - t0
+            r.replans.append(rec)
+            r.base += done
+            r.macros, r.durs = r.macros[done:], list(dec.durations)
+            r.seq, r.tick, r.ends = ticks(r.macros, r.durs), 0, list(itertools.accumulate(r.durs))
+        if r.tick * dt >= r.ends[-1] - 1e-9:
+            r.settle = round((r.ends[-1] + SETTLE_S - r.tick * dt) / TRUTH_DT)
+
+    # Start the settle hold of a plan with no ticks at all (every duration zero).
+    for r in runs:
+        if r.ends[-1] <= 1e-9:
+            r.settle = round((r.ends[-1] + SETTLE_S) / TRUTH_DT)
+    while True:
+        # this tick: each trial's command and truth steps (a settle hold may end mid-tick)
+        n = [per_tick if r.settle is None else min(per_tick, r.settle) for r in runs]
+        if not any(n):
+            break
+        cmd = torch.stack([r.seq[r.tick] if r.settle is None else hold for r in runs])
+        if sim == "hifi":
+            for j, r in enumerate(runs):
+                if n[j]:
+                    depth = x[j : j + 1, 2] if mission.platform == "auv" else None
+                    forcing[j] = r.world.forcing(depth)[0]
+                    r.world.step(per_tick * TRUTH_DT)
+        for i in range(max(n)):
+            live = torch.tensor([k > i for k in n])
+            x_next = rk4_step(veh, x, cmd, forcing, TRUTH_DT)
+            x = x_next if bool(live.all()) else torch.where(live[:, None], x_next, x)
+            p = veh.position(x)
+            path += (p - pos).norm(dim=-1)  # zero for a held trial
+            pos = p
+            for j, r in enumerate(runs):
+                if n[j] > i:
+                    r.since_sample += 1
+                    if r.since_sample == round(1.0 / TRUTH_DT):
+                        r.since_sample = 0
+                        r.samples.append(pos[j].tolist())
+        for j, r in enumerate(runs):
+            if r.settle is not None:
+                r.settle -= n[j]
+            else:
+                after_tick(j, r)
+    out = []
+    energy = (soc0 - x[:, veh.soc_idx]) * veh.params.battery.capacity_j
+    for j, r in enumerate(runs):
+        final = pos[j].tolist()
+        d_goal = math.dist(final, mission.goal)
+        coll = sum(collided(mission, s) for s in r.samples)
+        out.append(TrialResult(d_goal, d_goal < GOAL_RADIUS_M, coll, float(path[j]),
+                               float(energy[j]), r.replans, r.samples))  # fmt: skip
+    return out

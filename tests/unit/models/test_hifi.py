@@ -22,7 +22,7 @@ from models.dynamics.hifi import (
 from models.dynamics.integrate import simulate_truth
 from models.dynamics.macros import macro_set, make_vehicle
 from services.domain import Skeleton, Step
-from services.planning.evaluate import execute
+from services.planning.evaluate import execute, execute_trials
 from services.scenarios import load_mission
 
 F64 = torch.float64
@@ -93,3 +93,28 @@ def test_execute_in_hifi_is_reproducible_and_differs_from_analytical():
     assert abs(a.d_goal_m - c.d_goal_m) > 0.1
     with pytest.raises(ValueError, match="unknown simulator"):
         execute(m, sk, seed=1, sim="gazebo")
+
+
+def test_trials_run_in_lockstep_give_each_trial_its_own_result():
+    """A batch of trials equals each trial run alone, also with replans that make the trials
+    end at different times (a finished trial is held while the others run on)."""
+    from models.checkpoint_io import load
+
+    m = load_mission("asv", "straight_line")
+    m = m.model_copy(update={"goal": [5.0, 0.5]})  # close, so each trial's replans differ
+    sk = Skeleton(steps=[Step(macro="move_forward", duration=3.0),
+                         Step(macro="turn_left", duration=0.4),
+                         Step(macro="move_forward", duration=2.0)])  # fmt: skip
+    model = load("asv")
+    together = execute_trials(m, sk, [0, 1], model=model, mpc=True, sim="hifi")
+    alone = [execute(m, sk, seed=s, model=model, mpc=True, sim="hifi") for s in (0, 1)]
+    for a, b in zip(together, alone, strict=True):
+        assert a.d_goal_m == pytest.approx(b.d_goal_m, abs=1e-9)
+        assert a.path_m == pytest.approx(b.path_m, abs=1e-9)
+        assert a.energy_j == pytest.approx(b.energy_j, abs=1e-6)
+        assert (a.collisions, a.executed) == (b.collisions, b.executed)
+        assert [r["durations"] for r in a.replans] == [r["durations"] for r in b.replans]
+    # replanned apart, so the two plans end at different times
+    assert together[0].replans[-1]["durations"] != together[1].replans[-1]["durations"]
+    assert together[0].d_goal_m != together[1].d_goal_m
+    assert execute_trials(m, sk, []) == []
