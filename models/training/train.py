@@ -46,6 +46,9 @@ class TrainConfig:
     rollout_batch: int = 32
     rollout_every: int = 8  # batches between rollout-loss evaluations (cost: 50 serial steps)
     seed: int = 0
+    # "constant" (the paper's Adam lr 1e-3) or "cosine": lr decays to LR_FLOOR x lr over the
+    # budget (the time budget or max_epochs, whichever runs out first), see :func:`lr_factor`
+    lr_schedule: str = "constant"
     weights: LossWeights = field(default_factory=LossWeights)
 
 
@@ -181,6 +184,23 @@ def rollout_loss(
     return loss / length
 
 
+LR_SCHEDULES = ("constant", "cosine")
+LR_FLOOR = 0.02  # the cosine schedule's final lr, as a share of cfg.lr
+
+
+def lr_factor(schedule: str, progress: float) -> float:
+    """Learning-rate multiplier at ``progress`` (0 at the start, 1 at the end of the budget).
+
+    A time-budgeted fine-tune ends wherever the clock stops it; with a constant rate it stops
+    mid-descent, with the cosine one it has annealed by then."""
+    if schedule == "constant":
+        return 1.0
+    if schedule == "cosine":
+        p = min(max(progress, 0.0), 1.0)
+        return LR_FLOOR + (1.0 - LR_FLOOR) * 0.5 * (1.0 + math.cos(math.pi * p))
+    raise ValueError(f"unknown lr schedule {schedule!r}; known: {', '.join(LR_SCHEDULES)}")
+
+
 def train(
     model: HybridSurrogate,
     train_data: TransitionData,
@@ -197,6 +217,7 @@ def train(
     fit_normalization(model, tr)
     state_scale = tr.x.std(0).clamp(min=1e-3)
     eq = _equilibrium_batch(model, 256, g)
+    lr_factor(cfg.lr_schedule, 0.0)  # an unknown schedule fails before any work
     opt = torch.optim.Adam(model.net.parameters(), lr=cfg.lr)
     M = tr.x.shape[0]
     n_batches = math.ceil(M / cfg.batch)
@@ -207,6 +228,10 @@ def train(
 
     def out_of_time() -> bool:
         return (time.monotonic() - t0) / 60.0 > cfg.max_minutes
+
+    def progress_now(epoch: int, b: int) -> float:  # share of the budget used, 0..1
+        by_time = (time.monotonic() - t0) / 60.0 / cfg.max_minutes
+        return max(by_time, ((epoch - 1) * n_batches + b) / (cfg.max_epochs * n_batches))
 
     bar = None
     if progress:
@@ -230,6 +255,9 @@ def train(
                 parts["rollout"] = lr_.item()
             opt.zero_grad(set_to_none=True)
             loss.backward()
+            if cfg.lr_schedule != "constant":
+                for group in opt.param_groups:
+                    group["lr"] = cfg.lr * lr_factor(cfg.lr_schedule, progress_now(epoch, b))
             opt.step()
             for k, v in parts.items():
                 sums[k] = sums.get(k, 0.0) + v

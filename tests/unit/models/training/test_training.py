@@ -11,7 +11,7 @@ from models.dynamics import make_vehicle
 from models.dynamics.macros import macro_set
 from models.surrogate import HybridSurrogate, SurrogateConfig
 from models.training.data import TransitionData, generate, generate_macro_runs
-from models.training.train import TrainConfig, prepare, train
+from models.training.train import LR_FLOOR, TrainConfig, lr_factor, prepare, train
 
 
 def test_data_is_seeded_and_physical() -> None:
@@ -39,6 +39,18 @@ def test_training_reduces_the_residual_error() -> None:
     prep = prepare(m, va)
     # the coarse step is close to truth: under 1 mm of position per 0.1 s step
     assert prep.target[:, :2].abs().max() < 1e-3
+
+
+def test_the_cosine_schedule_anneals_over_the_budget() -> None:
+    steps = [lr_factor("cosine", p / 10) for p in range(11)]
+    assert steps[0] == 1.0 and steps[-1] == pytest.approx(LR_FLOOR)
+    assert all(a > b for a, b in zip(steps, steps[1:], strict=False))
+    assert lr_factor("cosine", 1.7) == pytest.approx(LR_FLOOR)  # a batch past the budget
+    assert {lr_factor("constant", p) for p in (0.0, 0.5, 1.0)} == {1.0}
+    data = generate(make_vehicle("asv"), 600, seed=0)
+    m = HybridSurrogate(make_vehicle("asv"), SurrogateConfig("asv"))
+    with pytest.raises(ValueError, match="unknown lr schedule 'step'"):
+        train(m, data, data, TrainConfig(max_epochs=1, lr_schedule="step"), progress=False)
 
 
 def test_train_cli_smoke(tmp_path, capsys) -> None:
