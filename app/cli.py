@@ -116,8 +116,14 @@ def cmd_train(args: argparse.Namespace) -> int:
         import torch
 
         torch.set_num_threads(args.threads)
-    minutes = args.max_minutes if args.max_minutes is not None else (15.0 if args.hifi else 40.0)
-    cfg = TrainConfig(seed=args.seed, max_minutes=minutes, max_epochs=args.max_epochs)
+    from models.training.pipeline import FINETUNE_LR_SCHEDULE, FINETUNE_MINUTES
+
+    minutes = args.max_minutes
+    if minutes is None:
+        minutes = FINETUNE_MINUTES if args.hifi else TrainConfig.max_minutes
+    schedule = args.lr_schedule or (FINETUNE_LR_SCHEDULE if args.hifi else "constant")
+    cfg = TrainConfig(seed=args.seed, max_minutes=minutes, max_epochs=args.max_epochs,
+                      lr_schedule=schedule)  # fmt: skip
     out = Path(args.out) if args.out else None
     if args.hifi:
         from models.training.pipeline import run_finetune
@@ -550,6 +556,13 @@ def build_parser() -> argparse.ArgumentParser:
         type=_fraction,
         default=None,
         help="with --hifi: share of the data from 60 s macro runs, 0-1 (default: AUV 0.4, ASV 0)",
+    )
+    p_tr.add_argument(
+        "--lr-schedule",
+        choices=("constant", "cosine"),
+        default=None,
+        help="constant lr 1e-3, or cosine-annealed over the budget "
+        "(default: constant, cosine with --hifi)",
     )
     p_tr.add_argument("--max-epochs", type=int, default=200)
     p_tr.add_argument("--threads", type=int, default=0, help="torch threads (0: torch default)")

@@ -86,6 +86,10 @@ def run_training(
 
 HIFI_TRANSITIONS = 250_000
 FINETUNE_MINUTES = 15.0
+# The fine-tune anneals its lr over the budget: with the paper's constant 1e-3 both platforms
+# were still improving when the clock stopped them. AUV 60 s hi-fi RMSE 1.11 -> 0.74 m with it
+# (15 min; README, "Transfer").
+FINETUNE_LR_SCHEDULE = "cosine"
 
 
 def run_finetune(
@@ -109,7 +113,8 @@ def run_finetune(
     from models.checkpoint_io import load
     from models.hifi_validation import validate_hifi
 
-    cfg = cfg or TrainConfig(seed=seed, max_minutes=FINETUNE_MINUTES)
+    cfg = cfg or TrainConfig(seed=seed, max_minutes=FINETUNE_MINUTES,
+                             lr_schedule=FINETUNE_LR_SCHEDULE)  # fmt: skip
     n = n_transitions or HIFI_TRANSITIONS
     model = load(platform)
     before = validate_hifi(model)

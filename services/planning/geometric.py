@@ -7,7 +7,7 @@ nominal durations from each macro's response from rest (distance over nominal sp
 the start-up transient of thruster lag and inertia included; ``macros.nominal_duration``):
 
 - ASV: turn-forward per leg (no sway: the Blueboat cannot strafe), with a mid-leg heading
-  correction pair of zero nominal length.
+  correction pair of zero nominal length, and a zero-length last approach (turn pair, forward).
 - AUV: (a) change depth first, then turn-forward legs; (b) hold heading and translate with
   forward/backward plus sway per leg, depth change first.
 """
@@ -180,12 +180,18 @@ def _translate(route, psi: float) -> list[Step]:
     return steps
 
 
-def _final_fix() -> list[Step]:
-    """AUV: a zero-length depth and sway pair after the last leg. Nothing else in a skeleton
-    changes depth after the first step, and the replan after the last leg (from the measured
-    state) can lengthen these: in the hi-fi simulator the AUV ended 0.55-1.36 m too shallow on
-    every grad_mpc trial, that being most of its goal error (bench, 3 trials x 5 missions)."""
-    return [Step(macro=f, duration=0.0) for f in ("descend", "ascend", "sway_left", "sway_right")]
+def _final_fix(platform: str) -> list[Step]:
+    """Zero-length steps after the last leg, which the replan after it (from the measured
+    state) can lengthen. AUV: a depth and sway pair. Nothing else in a skeleton changes depth
+    after the first step: in the hi-fi simulator the AUV ended 0.55-1.36 m too shallow on every
+    grad_mpc trial, that being most of its goal error (bench, 3 trials x 5 missions). ASV: a
+    turn pair and a forward step, a last approach leg. Without it nothing follows the last
+    forward leg: in the hi-fi diagonal_survey the boat weathervaned on a 25.6 s last leg and
+    every grad_mpc trial ended 3.6-5.1 m short of the goal (bench, N = 10)."""
+    fix = ("descend", "ascend", "sway_left", "sway_right")
+    if platform == "asv":
+        fix = ("turn_left", "turn_right", "move_forward")
+    return [Step(macro=f, duration=0.0) for f in fix]
 
 
 def _merge(steps: list[Step]) -> list[Step]:
@@ -206,14 +212,15 @@ def geometric_candidates(m: Mission) -> list[Skeleton]:
     if m.platform == "asv":
         for rt in rts:
             steps = _turn_forward("asv", rt, m.start[2], corrections=True)
-            out.append(Skeleton(steps=steps, source="geometric"))
+            out.append(Skeleton(steps=steps + _final_fix("asv"), source="geometric"))
         return out
     psi0 = m.start[5]
     depth = _depth_step(m)
     for rt in rts:
         steps = depth + _turn_forward("auv", rt, psi0, corrections=True)
-        out.append(Skeleton(steps=steps + _final_fix(), source="geometric"))
+        out.append(Skeleton(steps=steps + _final_fix("auv"), source="geometric"))
         trans = _merge(_translate(rt, psi0))
         if trans:
-            out.append(Skeleton(steps=depth + trans + _final_fix(), source="geometric_holonomic"))
+            out.append(Skeleton(steps=depth + trans + _final_fix("auv"),
+                                source="geometric_holonomic"))  # fmt: skip
     return out

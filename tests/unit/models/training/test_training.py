@@ -59,6 +59,7 @@ def test_train_cli_smoke(tmp_path, capsys) -> None:
                "--out", str(out), "--no-validate", "--json"])  # fmt: skip
     card = json.loads(capsys.readouterr().out)
     assert rc == 0 and card["data"]["transitions"] == 3000 and card["train"]["epochs"] == 2
+    assert card["train"]["config"]["lr_schedule"] == "constant"  # the paper's, by default
     assert json.loads(out.with_suffix(".json").read_text())["platform"] == "asv"
     assert load("asv", path=out).in_dim == card["in_dim"]
 
@@ -79,6 +80,7 @@ def test_hifi_data_and_finetune_smoke(tmp_path, capsys) -> None:
     assert load("asv", path=out).in_dim == card["in_dim"]
     assert card["data"]["macro_run_fraction"] == 0.4 and card["data"]["transitions"] == 3000
     assert card["gated"] is False and load("asv", path=out).config.gated is False
+    assert card["train"]["config"]["lr_schedule"] == "cosine"  # the fine-tune's default
     with pytest.raises(SystemExit):
         main(["train", "--platform", "asv", "--hifi", "--macro-run-fraction", "1.5"])
     assert "outside [0, 1]" in capsys.readouterr().err

@@ -180,11 +180,14 @@ def test_a_zero_length_correction_due_now_stays_for_the_replan() -> None:
     assert remaining(ends, 0, 1.0) == pytest.approx([0.95, 0.0, 0.0, 3.0])
 
 
-def test_auv_skeletons_end_with_a_depth_and_sway_fix() -> None:
-    for m in all_missions("auv"):
-        for sk in geometric_candidates(m):
-            assert sk.macros[-4:] == ["descend", "ascend", "sway_left", "sway_right"], m.name
-            assert sk.durations[-4:] == [0.0] * 4
+def test_skeletons_end_with_a_zero_length_final_fix() -> None:
+    fix = {"auv": ["descend", "ascend", "sway_left", "sway_right"],
+           "asv": ["turn_left", "turn_right", "move_forward"]}  # fmt: skip
+    for platform, macros in fix.items():
+        for m in all_missions(platform):
+            for sk in geometric_candidates(m):
+                assert sk.macros[-len(macros) :] == macros, m.name
+                assert sk.durations[-len(macros) :] == [0.0] * len(macros)
 
 
 def test_central_gradient_matches_autograd() -> None:
