@@ -121,7 +121,8 @@ def cmd_train(args: argparse.Namespace) -> int:
     minutes = args.max_minutes
     if minutes is None:
         minutes = FINETUNE_MINUTES if args.hifi else TrainConfig.max_minutes
-    schedule = args.lr_schedule or (FINETUNE_LR_SCHEDULE if args.hifi else "constant")
+    schedule = args.lr_schedule or (
+        FINETUNE_LR_SCHEDULE[args.platform] if args.hifi else "constant")  # fmt: skip
     cfg = TrainConfig(seed=args.seed, max_minutes=minutes, max_epochs=args.max_epochs,
                       lr_schedule=schedule)  # fmt: skip
     out = Path(args.out) if args.out else None
@@ -562,7 +563,7 @@ def build_parser() -> argparse.ArgumentParser:
         choices=("constant", "cosine"),
         default=None,
         help="constant lr 1e-3, or cosine-annealed over the budget "
-        "(default: constant, cosine with --hifi)",
+        "(default: constant; with --hifi, AUV cosine, ASV constant)",
     )
     p_tr.add_argument("--max-epochs", type=int, default=200)
     p_tr.add_argument("--threads", type=int, default=0, help="torch threads (0: torch default)")

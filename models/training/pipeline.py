@@ -86,10 +86,12 @@ def run_training(
 
 HIFI_TRANSITIONS = 250_000
 FINETUNE_MINUTES = 15.0
-# The fine-tune anneals its lr over the budget: with the paper's constant 1e-3 both platforms
-# were still improving when the clock stopped them. AUV 60 s hi-fi RMSE 1.11 -> 0.74 m with it
-# (15 min; README, "Transfer").
-FINETUNE_LR_SCHEDULE = "cosine"
+# The fine-tune's lr schedule per platform, chosen like MACRO_RUN_FRACTION by hi-fi planning
+# (README, "Transfer"). With the paper's constant 1e-3 both were still improving when the clock
+# stopped them. AUV: annealed (cosine over 15 min) the 60 s hi-fi RMSE fell 1.11 -> 0.74 m and
+# the open-loop plans ended closer. ASV: 2.13 -> 1.73 m, but avoid_tower then failed as with the
+# macro runs (grad_mpc 20.4 m from the goal, N = 10), so the ASV keeps the constant rate.
+FINETUNE_LR_SCHEDULE = {"auv": "cosine", "asv": "constant"}
 
 
 def run_finetune(
@@ -114,7 +116,7 @@ def run_finetune(
     from models.hifi_validation import validate_hifi
 
     cfg = cfg or TrainConfig(seed=seed, max_minutes=FINETUNE_MINUTES,
-                             lr_schedule=FINETUNE_LR_SCHEDULE)  # fmt: skip
+                             lr_schedule=FINETUNE_LR_SCHEDULE[platform])  # fmt: skip
     n = n_transitions or HIFI_TRANSITIONS
     model = load(platform)
     before = validate_hifi(model)

@@ -72,7 +72,8 @@ def test_hifi_data_and_finetune_smoke(tmp_path, capsys) -> None:
     assert (hifi.states[:, -1, :2] - plain.states[:, -1, :2]).norm(dim=-1).mean() > 0.01
     out = tmp_path / "asv-hifi.pt"
     rc = main(["train", "--platform", "asv", "--hifi", "--transitions", "3000", "--max-epochs",
-               "2", "--macro-run-fraction", "0.4", "--out", str(out), "--json"])  # fmt: skip
+               "2", "--macro-run-fraction", "0.4", "--lr-schedule", "cosine", "--out", str(out),
+               "--json"])  # fmt: skip
     card = json.loads(capsys.readouterr().out)
     assert rc == 0 and card["variant"] == "hifi" and card["data"]["simulator"] == "hifi"
     assert set(card["before_finetune"]["rmse"]) == set(card["validation"]["rmse"]) == {
@@ -80,7 +81,7 @@ def test_hifi_data_and_finetune_smoke(tmp_path, capsys) -> None:
     assert load("asv", path=out).in_dim == card["in_dim"]
     assert card["data"]["macro_run_fraction"] == 0.4 and card["data"]["transitions"] == 3000
     assert card["gated"] is False and load("asv", path=out).config.gated is False
-    assert card["train"]["config"]["lr_schedule"] == "cosine"  # the fine-tune's default
+    assert card["train"]["config"]["lr_schedule"] == "cosine"
     with pytest.raises(SystemExit):
         main(["train", "--platform", "asv", "--hifi", "--macro-run-fraction", "1.5"])
     assert "outside [0, 1]" in capsys.readouterr().err
