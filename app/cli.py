@@ -116,19 +116,13 @@ def cmd_train(args: argparse.Namespace) -> int:
         import torch
 
         torch.set_num_threads(args.threads)
-    from models.training.pipeline import FINETUNE_LR_SCHEDULE, FINETUNE_MINUTES
-
-    minutes = args.max_minutes
-    if minutes is None:
-        minutes = FINETUNE_MINUTES if args.hifi else TrainConfig.max_minutes
-    schedule = args.lr_schedule or (
-        FINETUNE_LR_SCHEDULE[args.platform] if args.hifi else "constant")  # fmt: skip
-    cfg = TrainConfig(seed=args.seed, max_minutes=minutes, max_epochs=args.max_epochs,
-                      lr_schedule=schedule)  # fmt: skip
+    given = {"max_minutes": args.max_minutes, "lr_schedule": args.lr_schedule}
+    given = {k: v for k, v in given.items() if v is not None}  # the rest: each mode's defaults
     out = Path(args.out) if args.out else None
     if args.hifi:
-        from models.training.pipeline import run_finetune
+        from models.training.pipeline import finetune_config, run_finetune
 
+        cfg = finetune_config(args.platform, args.seed, max_epochs=args.max_epochs, **given)
         card = run_finetune(args.platform, n_transitions=args.transitions, seed=args.seed,
                             cfg=cfg, out=out, progress=not args.json,
                             run_fraction=args.macro_run_fraction)  # fmt: skip
@@ -141,6 +135,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         if args.json:
             print(json.dumps(card, indent=2))
         return 0
+    cfg = TrainConfig(seed=args.seed, max_epochs=args.max_epochs, **given)
     card = run_training(args.platform, n_transitions=args.transitions, seed=args.seed, cfg=cfg,
                         out=out, validate=not args.no_validate, progress=not args.json)  # fmt: skip
     if args.json:
@@ -511,6 +506,8 @@ def cmd_map_eval(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from models.training.train import LR_SCHEDULES
+
     parser = argparse.ArgumentParser(
         prog="wmplan",
         description="World-model-grounded LLM planning for marine robots near offshore wind farms.",
@@ -560,7 +557,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p_tr.add_argument(
         "--lr-schedule",
-        choices=("constant", "cosine"),
+        choices=LR_SCHEDULES,
         default=None,
         help="constant lr 1e-3, or cosine-annealed over the budget "
         "(default: constant; with --hifi, AUV cosine, ASV constant)",

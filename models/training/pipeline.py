@@ -94,6 +94,13 @@ FINETUNE_MINUTES = 15.0
 FINETUNE_LR_SCHEDULE = {"auv": "cosine", "asv": "constant"}
 
 
+def finetune_config(platform: str, seed: int = 0, **overrides) -> TrainConfig:
+    """The fine-tune's :class:`TrainConfig`: :data:`FINETUNE_MINUTES` and the platform's
+    :data:`FINETUNE_LR_SCHEDULE`, unless ``overrides`` (TrainConfig fields) say otherwise."""
+    base = {"max_minutes": FINETUNE_MINUTES, "lr_schedule": FINETUNE_LR_SCHEDULE[platform]}
+    return TrainConfig(seed=seed, **{**base, **overrides})
+
+
 def run_finetune(
     platform: str,
     n_transitions: int | None = None,
@@ -115,8 +122,7 @@ def run_finetune(
     from models.checkpoint_io import load
     from models.hifi_validation import validate_hifi
 
-    cfg = cfg or TrainConfig(seed=seed, max_minutes=FINETUNE_MINUTES,
-                             lr_schedule=FINETUNE_LR_SCHEDULE[platform])  # fmt: skip
+    cfg = cfg or finetune_config(platform, seed)
     n = n_transitions or HIFI_TRANSITIONS
     model = load(platform)
     before = validate_hifi(model)

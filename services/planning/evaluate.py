@@ -106,6 +106,11 @@ class _Run:
     samples: list[list[float]] = field(default_factory=list)
     since_sample: int = 0  # truth steps since the last 1 Hz sample
 
+    def settle_if_over(self) -> None:
+        """Once the plan is over, start the settle hold: exactly SETTLE_S after its end."""
+        if self.settle is None and self.tick * CONTROL_DT >= self.ends[-1] - 1e-9:
+            self.settle = round((self.ends[-1] + SETTLE_S - self.tick * CONTROL_DT) / TRUTH_DT)
+
 
 def execute(
     mission: Mission,
@@ -174,9 +179,9 @@ def execute_trials(
         poses.append(pose)
         forcings.append(env.forcing(F64))
     x = veh.rest_state(torch.stack(poses))  # (N, S)
-    forcing = torch.stack(forcings)  # (N, FORCING_DIM); hi-fi: (N, HIFI_FORCING_DIM), each tick
-    if sim == "hifi":
-        forcing = torch.cat([r.world.forcing(None) for r in runs])  # overwritten before use
+    # (N, FORCING_DIM); hi-fi: (N, HIFI_FORCING_DIM), refreshed at the start of every tick
+    forcing = torch.stack(forcings) if sim != "hifi" else torch.cat(
+        [r.world.forcing(None) for r in runs])  # fmt: skip
     soc0 = x[:, veh.soc_idx].clone()
     pos = veh.position(x)
     path = torch.zeros(len(runs), dtype=F64)
@@ -184,8 +189,7 @@ def execute_trials(
         r.samples.append(pos[j].tolist())
 
     def after_tick(j: int, r: _Run) -> None:
-        """Replan (``mpc``) if a step ended in the tick just run; start the settle hold once the
-        plan is over: exactly SETTLE_S after the plan's end."""
+        """Replan (``mpc``) if a step ended in the tick just run; then settle if it is over."""
         r.tick += 1
         t = r.tick * dt
         done = pending_from(r.durs, r.ends, t, dt)
@@ -201,13 +205,11 @@ def execute_trials(
             r.base += done
             r.macros, r.durs = r.macros[done:], list(dec.durations)
             r.seq, r.tick, r.ends = ticks(r.macros, r.durs), 0, list(itertools.accumulate(r.durs))
-        if r.tick * dt >= r.ends[-1] - 1e-9:
-            r.settle = round((r.ends[-1] + SETTLE_S - r.tick * dt) / TRUTH_DT)
+        r.settle_if_over()
 
-    # Start the settle hold of a plan with no ticks at all (every duration zero).
-    for r in runs:
-        if r.ends[-1] <= 1e-9:
-            r.settle = round((r.ends[-1] + SETTLE_S) / TRUTH_DT)
+    for r in runs:  # a plan with no ticks at all (every duration zero) settles at once
+        r.settle_if_over()
+    sample_every = round(1.0 / TRUTH_DT)
     while True:
         # this tick: each trial's command and truth steps (a settle hold may end mid-tick)
         n = [per_tick if r.settle is None else min(per_tick, r.settle) for r in runs]
@@ -220,17 +222,20 @@ def execute_trials(
                     depth = x[j : j + 1, 2] if mission.platform == "auv" else None
                     forcing[j] = r.world.forcing(depth)[0]
                     r.world.step(per_tick * TRUTH_DT)
+        all_live = min(n)  # steps every trial runs this tick
         for i in range(max(n)):
-            live = torch.tensor([k > i for k in n])
             x_next = rk4_step(veh, x, cmd, forcing, TRUTH_DT)
-            x = x_next if bool(live.all()) else torch.where(live[:, None], x_next, x)
+            if i < all_live:
+                x = x_next
+            else:  # hold the trials whose settle hold has ended
+                x = torch.where(torch.tensor([k > i for k in n])[:, None], x_next, x)
             p = veh.position(x)
             path += (p - pos).norm(dim=-1)  # zero for a held trial
             pos = p
             for j, r in enumerate(runs):
                 if n[j] > i:
                     r.since_sample += 1
-                    if r.since_sample == round(1.0 / TRUTH_DT):
+                    if r.since_sample == sample_every:
                         r.since_sample = 0
                         r.samples.append(pos[j].tolist())
         for j, r in enumerate(runs):
