@@ -40,7 +40,9 @@ class Budget(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
     cd_rounds: int = Field(40, ge=0, le=40, description="phase-2 coordinate-descent rounds")
-    adam_iters: int = Field(15, ge=0, le=15, description="phase-3 Adam iterations")
+    adam_iters: int = Field(
+        15, ge=0, le=15, description="phase-3 Adam iterations, at most (3 without a gain stop it)"
+    )
 
 
 class Options(BaseModel):

@@ -5,7 +5,8 @@ Phase 2: adaptive coordinate descent over the deltas {2.0, 1.0, 0.5, 0.2, 0.05} 
 evaluates, for every skeleton, every step changed by every +-delta, and takes each skeleton's
 best single change (the step size adapts round by round); a round without improvement ends the
 skeleton.
-Phase 3: 15 Adam iterations on all durations, on the gradient of J through the surrogate. The
+Phase 3: up to 15 Adam iterations on all durations, on the gradient of J through the surrogate,
+stopped after :data:`ADAM_PATIENCE` iterates in a row that improve nothing. The
 gradient is taken by central differences of the duration vector in one batched no-grad rollout
 (``grad="central"``, the default) or by reverse-mode autograd (``grad="autograd"``): durations
 enter the rollout through zero-order-hold coverage weights that are linear in each step's
@@ -42,6 +43,13 @@ SCALES = tuple(0.5 + 0.5 * i for i in range(10))  # 0.5 .. 5.0
 DELTAS = (2.0, 1.0, 0.5, 0.2, 0.05)
 ADAM_ITERS = 15
 ADAM_LR = 0.2  # s per step: durations are O(1-30) s
+# Phase 3 stops once ADAM_PATIENCE iterations in a row improved no skeleton's best J by more
+# than 1e-4 (the phase-2 tolerance). Phase 2 ends in a sharp minimum at 0.05 s resolution, and
+# Adam's first steps (~lr per duration) overshoot it: over the ten benchmark missions the full
+# 15 iterations never lowered a J (to 5 decimals) and cost 13-43 % of each plan's time; with the
+# stop phase 3 takes 4 passes, not 16 (measured 2026-12-14, compiled, this 2-core CPU: 1.8-6.6 s
+# -> 0.4-1.6 s per plan, plan p50 9.5 -> 7.1 s).
+ADAM_PATIENCE = 3
 MAX_CD_ROUNDS = 40
 FD_EPS = 0.002  # s, central-difference half-width of the phase-3 gradient (see the test)
 # After phase 1, before every phase-2 round and before phase 3, only skeletons with
@@ -208,28 +216,38 @@ def central_gradient(ev: PlanEvaluator, macro_idx: Tensor, dur: Tensor, mask: Te
 
 def phase3(ev: PlanEvaluator, macro_idx: Tensor, dur: Tensor, J: Tensor, lengths: list[int],
            ceiling: Tensor | None = None, iters: int | None = None, lr: float = ADAM_LR,
-           grad: str = "central") -> tuple[Tensor, Tensor]:  # fmt: skip
+           grad: str = "central", patience: int | None = None,
+           ) -> tuple[Tensor, Tensor, int]:  # fmt: skip
     """Adam on all durations (projected into ``[0, ceiling]``, ``(N, K)``, default unbounded)
-    through the surrogate; keeps each skeleton's best iterate.
+    through the surrogate; keeps each skeleton's best iterate. Returns durations ``(N, K)``, J
+    ``(N,)`` and the number of batched passes run.
 
     ``grad``: ``"central"`` (batched central differences, one no-grad rollout per iteration) or
-    ``"autograd"`` (reverse mode through the rollout)."""
+    ``"autograd"`` (reverse mode through the rollout). ``patience``: stop after that many
+    iterates in a row that improve no skeleton (default :data:`ADAM_PATIENCE`; ``iters`` or more
+    runs every iteration)."""
     if grad not in ("central", "autograd"):
         raise ValueError(f"unknown gradient mode {grad!r}")
     iters = ADAM_ITERS if iters is None else iters
+    patience = ADAM_PATIENCE if patience is None else patience
     mask = _mask(Batch(macro_idx, dur), lengths).to(dur.dtype)
     ceiling = torch.full_like(dur, torch.inf) if ceiling is None else ceiling
     p = dur.clone().requires_grad_(True)
     opt = torch.optim.Adam([p], lr=lr)
     best_d, best_J = dur.clone(), J.clone()
 
-    def keep(cost: Tensor, d: Tensor) -> None:
+    def keep(cost: Tensor, d: Tensor) -> bool:
+        """Keep the better iterates; True when one improved by more than 1e-4."""
         nonlocal best_J
+        gained = bool((cost < best_J - 1e-4).any())
         better = cost < best_J
         best_J = torch.where(better, cost, best_J)
         best_d[better] = d[better]
+        return gained
 
-    for _ in range(iters):
+    stale = 0  # iterates in a row (after the start point) that improved nothing
+    passes = 0
+    for it in range(iters):
         opt.zero_grad(set_to_none=True)
         d = bound(p, ceiling) * mask
         if grad == "central":
@@ -239,21 +257,28 @@ def phase3(ev: PlanEvaluator, macro_idx: Tensor, dur: Tensor, J: Tensor, lengths
             cost = ev.evaluate(Batch(macro_idx, d)).J
             cost.sum().backward()
             cost = cost.detach()
+        passes += 1
         with torch.no_grad():
-            keep(cost, d.detach())
+            gained = keep(cost, d.detach())
+        if it > 0:  # iterate 0 is the phase-2 point itself: it cannot improve
+            stale = 0 if gained else stale + 1
+            if stale >= patience:
+                return best_d, best_J, passes
         p.grad.mul_(mask)
         opt.step()
     with torch.no_grad():  # score the last step too
         d = bound(p, ceiling) * mask
         keep(ev.evaluate(Batch(macro_idx, d)).J, d)
-    return best_d, best_J
+    return best_d, best_J, passes + 1
 
 
 def optimize(ev: PlanEvaluator, nominal: Batch, lengths: list[int], phases: int = 3,
              progress: Progress | None = None, cd_rounds: int | None = None,
-             adam_iters: int | None = None) -> OptimizeResult:  # fmt: skip
+             adam_iters: int | None = None,
+             adam_patience: int | None = None) -> OptimizeResult:  # fmt: skip
     """Run phases 1..``phases`` on every skeleton of ``nominal`` at once. ``cd_rounds`` and
-    ``adam_iters`` cap phases 2 and 3 (defaults :data:`MAX_CD_ROUNDS`, :data:`ADAM_ITERS`)."""
+    ``adam_iters`` cap phases 2 and 3 (defaults :data:`MAX_CD_ROUNDS`, :data:`ADAM_ITERS`);
+    ``adam_patience`` stops phase 3 early (default :data:`ADAM_PATIENCE`)."""
     adam_iters = ADAM_ITERS if adam_iters is None else adam_iters
     info: list[PhaseInfo] = []
 
@@ -281,11 +306,10 @@ def optimize(ev: PlanEvaluator, nominal: Batch, lengths: list[int], phases: int 
         t0, r0 = time.perf_counter(), ev.n_rollouts
         keep = torch.tensor(refined(J, keep.tolist()), dtype=torch.long)
         lens = [lengths[i] for i in keep.tolist()]
-        d, j = phase3(
-            ev, nominal.macro_idx[keep], dur[keep], J[keep], lens, ceiling[keep], iters=adam_iters
-        )
+        d, j, passes = phase3(ev, nominal.macro_idx[keep], dur[keep], J[keep], lens,
+                              ceiling[keep], iters=adam_iters, patience=adam_patience)  # fmt: skip
         dur[keep], J[keep] = d, j
-        record("adam", J, len(keep), adam_iters + 1, t0, r0)  # iterations + the final scoring
+        record("adam", J, len(keep), passes, t0, r0)
     return OptimizeResult(dur.detach(), J.detach(), int(J.argmin()), info)
 
 

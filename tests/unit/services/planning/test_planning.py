@@ -1,5 +1,7 @@
 """Cost field, engine, optimizer (batched vs reference), guard, geometric candidates."""
 
+from types import SimpleNamespace
+
 import pytest
 import torch
 
@@ -10,7 +12,14 @@ from services.domain import Mission, Skeleton, Step
 from services.planning.cost import collision_field
 from services.planning.engine import Batch, PlanEvaluator, pad
 from services.planning.geometric import geometric_candidates
-from services.planning.optimizer import SCALES, _mask, central_gradient, optimize, phase1
+from services.planning.optimizer import (
+    SCALES,
+    _mask,
+    central_gradient,
+    optimize,
+    phase1,
+    phase3,
+)
 from services.planning.planner import start_state
 from services.planning.reference import optimize_reference, uniform_one
 from services.planning.replan import guard, guard_threshold
@@ -140,6 +149,31 @@ def test_phase_3_refines_only_the_skeletons_near_the_best(monkeypatch) -> None:
     assert float(two.J[1]) > optimizer.REFINE_RATIO * float(two.J[0])
     assert torch.equal(three.durations[1], two.durations[1])  # kept its phase-2 result
     assert three.best == 0 and float(three.J[0]) <= float(two.J[0])
+
+
+class _Bowl:
+    """A stand-in evaluator with ``J = sum((d - 3)^2)`` over real steps: phase 3 without a model."""
+
+    def evaluate(self, batch: Batch, base: torch.Tensor | None = None) -> SimpleNamespace:
+        return SimpleNamespace(J=((batch.durations - 3.0) ** 2).sum(-1))
+
+
+@pytest.mark.parametrize(("start", "passes"), [
+    (3.0, 1 + 3),  # at the minimum: the start point, then 3 iterates that improve nothing
+    (6.0, 15 + 1),  # far from it every iterate improves: all 15 and the final scoring
+])  # fmt: skip
+def test_phase_3_stops_after_patience_iterates_without_a_gain(start: float, passes: int) -> None:
+    dur = torch.full((1, 2), start)
+    J0 = _Bowl().evaluate(Batch(torch.zeros(1, 2, dtype=torch.long), dur)).J
+    d, J, n = phase3(_Bowl(), torch.zeros(1, 2, dtype=torch.long), dur, J0, [2], iters=15,
+                     patience=3)  # fmt: skip
+    assert n == passes
+    assert float(J[0]) <= float(J0[0])
+    if start == 6.0:  # Adam at lr 0.2 walked 15 x 0.2 s towards 3
+        assert float(J[0]) < 0.1 * float(J0[0])
+    _, _, n_all = phase3(_Bowl(), torch.zeros(1, 2, dtype=torch.long), dur, J0, [2], iters=15,
+                         patience=15)  # fmt: skip
+    assert n_all == 16
 
 
 def test_nominal_execution_lands_where_the_plan_predicted(monkeypatch) -> None:
