@@ -28,6 +28,12 @@ CORNER_MARGIN_M = 1.0  # corners sit this far outside each box (sigmoid field ~1
 # and ended 0.9-1.85 m out (bench, seeds 0-2). The AUV keeps one pair per leg (it reaches every
 # goal with it, and each of its pairs is four more steps to optimize).
 SEGMENT_M = {"asv": 10.0, "auv": math.inf}
+# The route's last leg ends with a segment of at most this length after its own correction
+# pair: the last replan before the goal then has only a short stretch left to predict. With
+# plain 10 m segments the hi-fi Blueboat flew its last 12 m (16 s) of avoid_tower open loop,
+# weathervaned 2-3 m off it, and the final zero-length turn pair could not take that out at
+# the goal (grad_mpc, seeds 0-2: 3.09 / 2.85 / 2.21 m).
+APPROACH_M = {"asv": 4.0, "auv": math.inf}
 MIN_TURN_RAD = math.radians(2.0)
 MAX_CANDIDATES = 4
 
@@ -130,14 +136,19 @@ def _step(platform: str, macro: str, amount: float) -> Step:
 
 def _turn_forward(platform: str, route, psi0: float, corrections: bool = False) -> list[Step]:
     """Turn-forward per leg. With ``corrections`` each leg over 4 m is split into equal segments
-    (two, or more of at most :data:`SEGMENT_M`) around zero-length turn_left / turn_right pairs
+    (two, or more of at most :data:`SEGMENT_M`; the route's last leg ends with one of
+    :data:`APPROACH_M`) around zero-length turn_left / turn_right pairs
     the optimizer may lengthen: the Blueboat's Munk moment turns it in a beam wind
     (blueboat.py), and only a heading correction can take that out. The AUV also gets a
     zero-length sway_left / sway_right pair there: a cross current pushes it off the leg (2.5 m
     over 20 m in the 0.07 m/s ``straight_line`` current without one)."""
     steps: list[Step] = []
     psi = psi0
-    for p, q in pairwise(route):
+    fix = ["turn_left", "turn_right"]
+    if platform == "auv":
+        fix += ["sway_left", "sway_right"]
+    legs = list(pairwise(route))
+    for k, (p, q) in enumerate(legs):
         heading = math.atan2(q[1] - p[1], q[0] - p[0])
         dpsi = _wrap(heading - psi)
         if abs(dpsi) > MIN_TURN_RAD:
@@ -145,14 +156,16 @@ def _turn_forward(platform: str, route, psi0: float, corrections: bool = False) 
         dist = math.dist(p, q)
         if corrections and dist > 4.0:
             n = max(2, math.ceil(dist / SEGMENT_M[platform]))
-            seg = nominal_duration(platform, "move_forward", dist) / n
-            fix = ["turn_left", "turn_right"]
-            if platform == "auv":
-                fix += ["sway_left", "sway_right"]
-            for i in range(n):
+            segs = [dist / n] * n  # m
+            last = APPROACH_M[platform]
+            if k == len(legs) - 1 and segs[-1] > last:  # the approach: a short last segment
+                n = max(1, math.ceil((dist - last) / SEGMENT_M[platform]))
+                segs = [(dist - last) / n] * n + [last]
+            total = nominal_duration(platform, "move_forward", dist)  # s, from rest once
+            for i, seg in enumerate(segs):
                 if i:
                     steps += [Step(macro=f, duration=0.0) for f in fix]
-                steps.append(Step(macro="move_forward", duration=seg))
+                steps.append(Step(macro="move_forward", duration=total * seg / dist))
         else:
             steps.append(_step(platform, "move_forward", dist))
         psi = heading

@@ -224,6 +224,26 @@ def test_skeletons_end_with_a_zero_length_final_fix() -> None:
                 assert sk.durations[-len(macros) :] == [0.0] * len(macros)
 
 
+def test_the_asv_route_ends_with_a_short_corrected_approach() -> None:
+    import math
+
+    from models.dynamics.macros import nominal_duration
+    from services.planning.geometric import APPROACH_M
+
+    for m in all_missions("asv"):
+        for sk in geometric_candidates(m):
+            body = sk.steps[:-3]  # without the zero-length final fix
+            assert [s.macro for s in body[-3:-1]] == ["turn_left", "turn_right"], m.name
+            assert [s.duration for s in body[-3:-1]] == [0.0, 0.0]
+            assert body[-1].macro == "move_forward"
+    m = next(m for m in all_missions("asv") if m.name == "straight_line")  # one leg
+    dist = math.dist(m.start[:2], m.goal[:2])
+    fwd = [s.duration for s in geometric_candidates(m)[0].steps if s.macro == "move_forward"]
+    total = nominal_duration("asv", "move_forward", dist)
+    assert sum(fwd) == pytest.approx(total)  # the split keeps the leg's nominal time
+    assert fwd[-2] == pytest.approx(total * APPROACH_M["asv"] / dist)  # [-1]: the final fix
+
+
 def test_central_gradient_matches_autograd() -> None:
     m = Mission.model_validate(
         {
