@@ -156,16 +156,17 @@ def _turn_forward(platform: str, route, psi0: float, corrections: bool = False) 
         dist = math.dist(p, q)
         if corrections and dist > 4.0:
             n = max(2, math.ceil(dist / SEGMENT_M[platform]))
-            segs = [dist / n] * n  # m
-            last = APPROACH_M[platform]
-            if k == len(legs) - 1 and segs[-1] > last:  # the approach: a short last segment
-                n = max(1, math.ceil((dist - last) / SEGMENT_M[platform]))
-                segs = [(dist - last) / n] * n + [last]
             total = nominal_duration(platform, "move_forward", dist)  # s, from rest once
+            segs = [total / n] * n  # s
+            last = APPROACH_M[platform]
+            if k == len(legs) - 1 and dist / n > last:  # the approach: a short last segment
+                n = max(1, math.ceil((dist - last) / SEGMENT_M[platform]))
+                approach = total * last / dist  # the leg's time, split by length
+                segs = [(total - approach) / n] * n + [approach]
             for i, seg in enumerate(segs):
                 if i:
                     steps += [Step(macro=f, duration=0.0) for f in fix]
-                steps.append(Step(macro="move_forward", duration=total * seg / dist))
+                steps.append(Step(macro="move_forward", duration=seg))
         else:
             steps.append(_step(platform, "move_forward", dist))
         psi = heading
