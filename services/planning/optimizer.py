@@ -246,7 +246,6 @@ def phase3(ev: PlanEvaluator, macro_idx: Tensor, dur: Tensor, J: Tensor, lengths
         return gained
 
     stale = 0  # iterates in a row (after the start point) that improved nothing
-    passes = 0
     for it in range(iters):
         opt.zero_grad(set_to_none=True)
         d = bound(p, ceiling) * mask
@@ -257,19 +256,18 @@ def phase3(ev: PlanEvaluator, macro_idx: Tensor, dur: Tensor, J: Tensor, lengths
             cost = ev.evaluate(Batch(macro_idx, d)).J
             cost.sum().backward()
             cost = cost.detach()
-        passes += 1
         with torch.no_grad():
             gained = keep(cost, d.detach())
         if it > 0:  # iterate 0 is the phase-2 point itself: it cannot improve
             stale = 0 if gained else stale + 1
             if stale >= patience:
-                return best_d, best_J, passes
+                return best_d, best_J, it + 1
         p.grad.mul_(mask)
         opt.step()
     with torch.no_grad():  # score the last step too
         d = bound(p, ceiling) * mask
         keep(ev.evaluate(Batch(macro_idx, d)).J, d)
-    return best_d, best_J, passes + 1
+    return best_d, best_J, iters + 1
 
 
 def optimize(ev: PlanEvaluator, nominal: Batch, lengths: list[int], phases: int = 3,

@@ -165,7 +165,7 @@ class _Bowl:
 def test_phase_3_stops_after_patience_iterates_without_a_gain(start: float, passes: int) -> None:
     dur = torch.full((1, 2), start)
     J0 = _Bowl().evaluate(Batch(torch.zeros(1, 2, dtype=torch.long), dur)).J
-    d, J, n = phase3(_Bowl(), torch.zeros(1, 2, dtype=torch.long), dur, J0, [2], iters=15,
+    _, J, n = phase3(_Bowl(), torch.zeros(1, 2, dtype=torch.long), dur, J0, [2], iters=15,
                      patience=3)  # fmt: skip
     assert n == passes
     assert float(J[0]) <= float(J0[0])
