@@ -71,9 +71,12 @@ class Runtime:
             return self._models[platform]
 
     def warm_up(self, platforms: tuple[str, ...] = ("asv", "auv")) -> None:
-        """Load the models and, with ``compile`` on, compile their rollout step now (a few
-        seconds to a minute per platform) rather than inside the first plan or replan."""
+        """Load the models and, with ``compile`` on, compile their rollouts and the planner's
+        compiled helpers now (a minute or two per platform on a cold inductor cache, seconds on
+        a warm one) rather than inside the first plan or replan (``warm_up_compiled``)."""
         import torch
+
+        from services.planning.planner import warm_up_compiled
 
         for p in platforms:
             model = self.model(p)
@@ -87,8 +90,9 @@ class Runtime:
                     with torch.no_grad():
                         model.rollout(x0, torch.zeros(B, 2, model.vehicle.action_dim),
                                       torch.zeros(5), compiled=True)  # fmt: skip
+                warm_up_compiled(model, p)
                 self._compiled.add(p)
-                log.info("compiled the %s rollout step in %.1f s", p, time.perf_counter() - t0)
+                log.info("compiled the %s rollouts in %.1f s", p, time.perf_counter() - t0)
 
     def compiled(self, platform: str) -> bool:
         """Use the compiled step? Only once :meth:`warm_up` compiled it: until then rollouts

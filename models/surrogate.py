@@ -22,11 +22,14 @@ gate, 2.13 m without, same data and budget).
 
 from __future__ import annotations
 
+import types
 from dataclasses import dataclass
 
 import torch
 from torch import Tensor, nn
+from torch._higher_order_ops.scan import scan
 
+from models.dynamics import componentwise as cw
 from models.dynamics.environment import FORCING_DIM
 from models.dynamics.frames import wrap_angle
 from models.dynamics.integrate import rk4_step
@@ -39,6 +42,12 @@ PLAN_DT = 0.1  # s, default planning step
 # outside the data the residual cannot run away (training residuals stay within about 5).
 RES_CLIP = 20.0
 GATE_N = 0.5  # N: thrust mismatch at which the residual gate reaches tanh(1)
+# rollout_shared, compiled: a candidate joins the simulated batch at the start of the segment
+# its own commands start in, and segments are at least JOIN_TICKS long: a planner's passes have
+# hundreds of distinct first ticks (every step end, every delta), and one compiled scan call per
+# tick would cost more than the few extra ticks a candidate is simulated for from its parent's
+# state (same commands, same result).
+JOIN_TICKS = 32
 
 
 @dataclass(frozen=True)
@@ -157,6 +166,106 @@ class HybridSurrogate(nn.Module):
             return xp
         return self.project(xp + self.residual(x, a, forcing), x)
 
+    def step_components(self, x: cw.Comps, a: cw.Comps, f: cw.Comps,
+                        use_residual: bool = True) -> cw.Comps:  # fmt: skip
+        """:meth:`step` on components (``models.dynamics.componentwise``): ``x`` S tensors
+        ``(B,)``, ``a`` A commands ``(B,)``, ``f`` FORCING_DIM forcing components ``(B,)``;
+        returns the S next-state components. Needs ``vehicle.components_match_deriv``."""
+        v = self.vehicle
+        xp = cw.rk4(v, x, a, f, self.dt)
+        if not (use_residual and self.residual_enabled):
+            return xp
+        ang = [x[i] for i in self.ang_idx]
+        z = torch.stack([x[i] for i in self.plain_idx] + [torch.sin(t) for t in ang]
+                        + [torch.cos(t) for t in ang] + list(a) + list(f), -1)  # fmt: skip
+        z = (z - self.feat_mean) / self.feat_std
+        out = self.net(z.to(self.feat_mean.dtype)).clamp(-RES_CLIP, RES_CLIP).to(x[0].dtype)
+        res = out * self.res_std.to(out.dtype) + self.res_mean.to(out.dtype)  # (B, S)
+        if self.config.gated:
+            thrusts = x[self.thrust_idx]
+            gap = sum((t - n) ** 2 for t, n in
+                      zip(v.thrust_target_components(x, a), thrusts, strict=True))  # fmt: skip
+            res = torch.tanh(torch.sqrt(gap) / GATE_N).unsqueeze(-1) * res
+        xn = cw.finish(v, [xi + ri for xi, ri in zip(xp, res.unbind(-1), strict=True)], x)
+        lo, hi = v.thrust_limits()
+        th = range(v.state_dim)[self.thrust_idx]
+        return tuple(xi.clamp(lo, hi) if i in th else xi for i, xi in enumerate(xn))
+
+    def scan_rollout_fn(self, use_residual: bool, keep: tuple[int, ...] | None = None,
+                        compiled: bool = True):  # fmt: skip
+        """``run(x (S, B), acts (A, T, B), f (FORCING_DIM, B)) -> (x_T (S, B), ys (K, T, B))``:
+        the last state and the ``keep`` components (default all ``S``) after each of ``T``
+        ticks, one ``scan`` over :meth:`step_components`. Compiled (cached per
+        ``(use_residual, keep)``), ``scan`` becomes one C++ loop around one vectorized kernel
+        per step: no Python between steps. Inference only (no autograd through it)."""
+        idx = tuple(range(self.vehicle.state_dim)) if keep is None else tuple(keep)
+
+        def run(x: Tensor, acts: Tensor, f: Tensor) -> tuple[Tensor, Tensor]:
+            # clones: scan's inputs must not alias each other (rows of one tensor would)
+            fc = tuple(t.clone() for t in f.unbind(0))
+
+            def body(carry: cw.Comps, a: cw.Comps) -> tuple[cw.Comps, cw.Comps]:
+                xn = self.step_components(carry, a, fc, use_residual)
+                return xn, tuple(xn[i].clone() for i in idx)  # ys must not alias the carry
+
+            last, ys = scan(body, tuple(t.clone() for t in x.unbind(0)),
+                            tuple(t.clone() for t in acts.unbind(0)))  # fmt: skip
+            return torch.stack(last), torch.stack(ys)
+
+        def loop(x: Tensor, acts: Tensor, f: Tensor) -> tuple[Tensor, Tensor]:
+            """``run`` as a Python loop over the same step (eager ``scan`` re-traces its body
+            through dynamo on every call: minutes for a test)."""
+            carry, ys, fc = tuple(x.unbind(0)), [], tuple(f.unbind(0))
+            for t in range(acts.shape[1]):
+                carry = self.step_components(carry, tuple(acts[:, t].unbind(0)), fc, use_residual)
+                ys.append(torch.stack([carry[i] for i in idx]))
+            return torch.stack(carry), torch.stack(ys, 1)
+
+        if not compiled:
+            return loop
+        cache = self.__dict__.setdefault("_scan_fns", {})
+        if (use_residual, idx) not in cache:
+            torch._dynamo.config.specialize_float = True  # see compiled_step
+            # inductor lowers scan to a while_loop that reads its loop index as a scalar
+            torch._dynamo.config.capture_scalar_outputs = True
+            # Dynamo keeps its compiled graphs per code object and checks a call against every
+            # graph's guards in turn; ``run`` of another model or variant fails them only after
+            # ~1 ms (measured: an ASV 10-step call 0.51 ms alone, 1.54 ms once two AUV graphs
+            # existed). A renamed copy of the code gives each variant its own cache.
+            code = run.__code__.replace(co_name=f"scan_rollout_{self.vehicle.name}_{len(cache)}")
+            fresh = types.FunctionType(code, run.__globals__, code.co_name, None, run.__closure__)
+            cache[use_residual, idx] = torch.compile(fresh, dynamic=True,
+                                                     options={"cpp_wrapper": True})  # fmt: skip
+        return cache[use_residual, idx]
+
+    def can_scan(self, *inputs: Tensor) -> bool:
+        """The compiled scan serves this call: the vehicle has a component form, and no
+        gradient is asked for through the inputs."""
+        if not self.vehicle.components_match_deriv:
+            return False
+        return not (torch.is_grad_enabled() and any(t.requires_grad for t in inputs))
+
+    def scan_rollout(self, x0: Tensor, actions: Tensor, forcing: Tensor,
+                     use_residual: bool = True, compiled: bool = True,
+                     keep: tuple[int, ...] | None = None) -> tuple[Tensor, Tensor]:  # fmt: skip
+        """:meth:`rollout` through :meth:`scan_rollout_fn` (no gradient): returns the last
+        state ``(B, S)`` and the ``keep`` components ``(B, T + 1, K)`` (default all)."""
+        B, T, _ = actions.shape
+        cols = list(range(x0.shape[-1])) if keep is None else list(keep)
+        if T == 0:
+            return x0, x0[:, None, cols]
+        if B == 1:  # dynamo specializes size-1 dims: pad to two rows
+            f2 = forcing.expand(2, -1) if forcing.dim() == 2 else forcing
+            last, traj = self.scan_rollout(x0.expand(2, -1), actions.expand(2, -1, -1), f2,
+                                           use_residual, compiled, keep)  # fmt: skip
+            return last[:1], traj[:1]
+        x = x0.T.contiguous()
+        f = forcing.expand(B, FORCING_DIM).T.to(x.dtype).contiguous()
+        acts = actions.permute(2, 1, 0).to(x.dtype).contiguous()  # (A, T, B)
+        with torch.no_grad():
+            last, ys = self.scan_rollout_fn(use_residual, keep, compiled)(x, acts, f)
+        return last.T, torch.cat((x[cols, None], ys), 1).permute(2, 1, 0)
+
     def compiled_step(self):
         """``step`` under ``torch.compile`` (dynamic batch), built once per model. The first call
         compiles (tens of seconds on a 2-core CPU; inductor caches it on disk), later calls run
@@ -178,23 +287,31 @@ class HybridSurrogate(nn.Module):
         forcing: Tensor,
         use_residual: bool = True,
         compiled: bool = False,
+        keep: tuple[int, ...] | None = None,
     ) -> Tensor:
         """Batched open-loop rollout.
 
         Args:
             x0: ``(B, S)``; actions: ``(B, T, A)``, each held ``dt`` s; forcing:
-                ``(FORCING_DIM,)`` or ``(B, FORCING_DIM)``.
+                ``(FORCING_DIM,)`` or ``(B, FORCING_DIM)``. keep: the state components to
+                return (default all).
         Returns:
-            ``(B, T + 1, S)`` including ``x0``. ``compiled`` runs :meth:`compiled_step`.
+            ``(B, T + 1, S)`` (or ``K = len(keep)`` components) including ``x0``.
+            ``compiled``: :meth:`scan_rollout` where :meth:`can_scan`, else one
+            :meth:`compiled_step` call per step.
         """
+        if compiled and self.can_scan(x0, actions, forcing):
+            return self.scan_rollout(x0, actions, forcing, use_residual, keep=keep)[1]
         if compiled:
-            return self._compiled_rollout(x0, actions, forcing, use_residual)
-        x = x0
-        out = [x0]
-        for t in range(actions.shape[1]):
-            x = self.step(x, actions[:, t], forcing, use_residual)
-            out.append(x)
-        return torch.stack(out, 1)
+            traj = self._compiled_rollout(x0, actions, forcing, use_residual)
+        else:
+            x = x0
+            out = [x0]
+            for t in range(actions.shape[1]):
+                x = self.step(x, actions[:, t], forcing, use_residual)
+                out.append(x)
+            traj = torch.stack(out, 1)
+        return traj if keep is None else traj[..., list(keep)]
 
     def _compiled_rollout(self, x0: Tensor, actions: Tensor, forcing: Tensor,
                           use_residual: bool) -> Tensor:  # fmt: skip
@@ -217,7 +334,8 @@ class HybridSurrogate(nn.Module):
         return torch.stack(out, 1)
 
     def rollout_shared(self, x0: Tensor, actions: Tensor, forcing: Tensor, base: Tensor,
-                       use_residual: bool = True, compiled: bool = False) -> Tensor:  # fmt: skip
+                       use_residual: bool = True, compiled: bool = False,
+                       keep: tuple[int, ...] | None = None) -> Tensor:  # fmt: skip
         """:meth:`rollout` of candidates that share command prefixes, each tick's prefix
         simulated once: candidate ``b`` takes the states of candidate ``base[b]`` up to the first
         tick where their commands differ, and is simulated from there on.
@@ -232,8 +350,9 @@ class HybridSurrogate(nn.Module):
             x0: ``(B, S)``; actions: ``(B, T, A)``; forcing: ``(FORCING_DIM,)`` or
                 ``(B, FORCING_DIM)``. base: ``(B,)`` long, ``base[b]`` a root (``base[r] == r``)
                 with the same ``x0`` and forcing as ``b``; roots are simulated from tick 0.
+                keep: the state components to return (default all).
         Returns:
-            ``(B, T + 1, S)`` including ``x0``.
+            ``(B, T + 1, S)`` (or ``len(keep)`` components) including ``x0``.
         """
         B, T, _ = actions.shape
         rows = torch.arange(B)
@@ -246,6 +365,9 @@ class HybridSurrogate(nn.Module):
         pos = torch.empty_like(order)
         pos[order] = rows  # position of each candidate in the sorted batch
         s_start, s_base = start[order], pos[base[order]]
+        if compiled and self.can_scan(x0, actions, forcing):
+            return self._scan_shared(x0, actions, forcing, order, pos, s_start, s_base,
+                                     use_residual, keep=keep)  # fmt: skip
         active = torch.searchsorted(s_start, torch.arange(T + 1), right=True).tolist()  # n_t
         step = self.compiled_step() if compiled else self.step
         acts = actions[order].transpose(0, 1).contiguous()  # (T, B, A)
@@ -273,7 +395,44 @@ class HybridSurrogate(nn.Module):
         own = rows[None, :] < sizes[:, None]  # (T + 1, B) over sorted rows
         idx = offset + torch.where(own, rows[None, :], s_base[None, :])
         flat = torch.cat(states)  # (sum n_t, S)
-        return flat[idx[:, pos]].transpose(0, 1)  # (B, T + 1, S) in the caller's order
+        traj = flat[idx[:, pos]].transpose(0, 1)  # (B, T + 1, S) in the caller's order
+        return traj if keep is None else traj[..., list(keep)]
+
+    def _scan_shared(self, x0: Tensor, actions: Tensor, forcing: Tensor, order: Tensor,
+                     pos: Tensor, s_start: Tensor, s_base: Tensor, use_residual: bool,
+                     compiled: bool = True, keep: tuple[int, ...] | None = None,
+                     ) -> Tensor:  # fmt: skip
+        """:meth:`rollout_shared` as a few :meth:`scan_rollout` segments: the sorted batch
+        (``order``, ``pos``; first own tick ``s_start`` and parent row ``s_base`` per sorted
+        row) grows at segment starts only, at least :data:`JOIN_TICKS` apart; a candidate
+        joins at the last segment start at or before its own first tick, from its parent's
+        state there. Same result as the per-tick path (up to float rounding)."""
+        B, T, _ = actions.shape
+        ticks = sorted({int(t) for t in s_start.tolist() if t < T})  # starts 0: the roots
+        seg = [0]
+        for t in ticks[1:]:
+            if t - seg[-1] >= JOIN_TICKS:
+                seg.append(t)
+        acts = actions[order]
+        f_all = forcing[order] if forcing.dim() == 2 else forcing
+        # rows whose own commands start before the next segment: n_at[k] (start < seg[k + 1])
+        n_at = torch.searchsorted(s_start, torch.tensor([*seg[1:], T])).tolist()
+        out = x0.new_empty(B, T + 1, x0.shape[-1] if keep is None else len(keep))
+        x = x0[order[: n_at[0]]]
+        for k, (t, n) in enumerate(zip(seg, n_at, strict=True)):
+            t_end = seg[k + 1] if k + 1 < len(seg) else T
+            if n > x.shape[0]:  # joiners start from their parent's state at tick t
+                x = torch.cat((x, x[s_base[x.shape[0] : n]]))
+            f = f_all[:n] if f_all.dim() == 2 else f_all
+            x_end, traj = self.scan_rollout(x, acts[:n, t:t_end], f, use_residual, compiled,
+                                            keep)  # fmt: skip
+            out[:n, t : t_end + 1] = traj
+            x = x_end
+        # Up to its first own tick a candidate's states are its parent's.
+        tick = torch.arange(T + 1)
+        rows = torch.arange(B)
+        idx = torch.where(tick[None, :] <= s_start[:, None], s_base[:, None], rows[:, None])
+        return out[idx[pos], tick[None, :]]  # (B, T + 1, S) in the caller's order
 
 
 def state_difference(vehicle: Vehicle, x_to: Tensor, x_from: Tensor) -> Tensor:

@@ -38,6 +38,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
+from models.dynamics import componentwise as cw
 from models.dynamics.frames import coriolis_times, matvec
 from models.dynamics.thrusters import (
     BATTERY_PACK_J,
@@ -134,6 +135,11 @@ class Blueboat(Vehicle):
         self.register_buffer("M", M)
         self.register_buffer("Minv", torch.linalg.inv(M))
         self.float()
+        # Python-float copies for deriv_components (the float32 buffer values, so both forms
+        # use the same numbers).
+        Ms = (0.5 * (self.M + self.M.T)).tolist()
+        self._m00, self._m11, self._m12 = Ms[0][0], Ms[1][1], Ms[1][2]
+        self._minv = self.Minv.tolist()
 
     def thrust_command(self, a: Tensor, r: Tensor | None = None) -> Tensor:
         """Saturated thrust target [port, stbd], N ``(..., 2)``: linear in the command, plus the
@@ -153,6 +159,64 @@ class Blueboat(Vehicle):
 
     def thrust_target(self, x: Tensor, a: Tensor) -> Tensor:
         return self.thrust_command(a, x[..., 5])
+
+    components_match_deriv = True
+
+    def thrust_target_components(self, x: cw.Comps, a: cw.Comps) -> cw.Comps:
+        """:meth:`thrust_target` in components: ``(port, stbd)``, N."""
+        p = self.params
+        dn = -p.yaw_rate_gain * x[5] / p.beam
+        lo, hi = self.thrust_limits()
+        tp = (p.t_max * a[0].clamp(-1.0, 1.0) + dn).clamp(lo, hi)
+        ts = (p.t_max * a[1].clamp(-1.0, 1.0) - dn / p.c).clamp(lo, hi)
+        return (tp, ts)
+
+    def deriv_components(self, x: cw.Comps, a: cw.Comps, f: cw.Comps) -> cw.Comps:
+        """:meth:`deriv` written component-wise (``componentwise``): same model, term by term."""
+        p = self.params
+        _, _, psi, u, v, r, n_p, n_s, _ = x
+        cn, ce, _, wn, we = f
+        c, s = torch.cos(psi), torch.sin(psi)
+        uc, vc = c * cn + s * ce, -s * cn + c * ce
+        uw, vw = c * wn + s * we, -s * wn + c * we
+        ur, vr = u - uc, v - vc
+        # thruster wrench [X, 0, N] (wrench)
+        tp, ts = n_p, n_s * p.c
+        # wind on the body velocity (wind_force)
+        urw, vrw = u - uw, v - vw
+        V = torch.sqrt(urw * urw + vrw * vrw + 1e-12)
+        k = 0.5 * p.rho_air
+        wx = -k * p.c_x * p.area_front * V * urw
+        wy = -k * p.c_y * p.area_lat * V * vrw
+        wn_ = -2.0 * k * p.c_n * p.area_lat * p.length * urw * vrw
+        # C(nu_r) nu_r (frames.coriolis_times, 3-DOF)
+        c13 = -self._m11 * vr - self._m12 * r
+        c23 = self._m00 * ur
+        C = (c13 * r, c23 * r, -c13 * ur - c23 * vr)
+        # D(nu_r) nu_r (damping_force, bug fixes 5 and 6)
+        au, av, ar = ur.abs(), vr.abs(), r.abs()
+        U = torch.sqrt(ur * ur + vr * vr + 1e-12)
+        d11 = torch.maximum(-p.X_u_low + 0.0 * au, -p.X_u_high - p.X_uu_high * au)
+        d22 = -p.Y_v_per_absv * av - p.Y_vv * av - p.Y_vr * ar
+        d33 = -p.N_r_per_U * U - p.N_rv * av - p.N_rr * ar
+        d23 = -p.Y_r_per_U * U - p.Y_rv * av - p.Y_rr * ar
+        d32 = -p.N_v_per_U * U - p.N_vv * av - p.N_vr * ar
+        b = 0.95 * torch.sqrt(d22 * d33 + 1e-18)
+        d23 = torch.maximum(torch.minimum(d23, 2 * b - d32), -2 * b - d32)
+        sc = self.damping_scale
+        D = (sc * (d11 * ur), sc * (d22 * vr + d23 * r), sc * (d32 * vr + d33 * r))
+        rhs = (tp + ts + wx - C[0] - D[0], wy - C[1] - D[1],
+               0.5 * p.beam * (tp - ts) + wn_ - C[2] - D[2])  # fmt: skip
+        acc = cw.matvec(self._minv, rhs)
+        tgt = self.thrust_target_components(x, a)
+        rel = sum((n.abs() / p.battery.thruster_ref_thrust_n + 1e-12) ** 1.5 for n in (n_p, n_s))
+        power = p.battery.hotel_w + p.battery.thruster_max_power_w * rel
+        return (
+            c * u - s * v, s * u + c * v, r,
+            acc[0] + r * vc, acc[1] - r * uc, acc[2],
+            (tgt[0] - n_p) / self.tau_a, (tgt[1] - n_s) / self.tau_a,
+            -power / p.battery.capacity_j,
+        )  # fmt: skip
 
     def thrust_limits(self) -> tuple[float, float]:
         return (-self.params.t_max, self.params.t_max)

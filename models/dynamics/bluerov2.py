@@ -19,6 +19,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
+from models.dynamics import componentwise as cw
 from models.dynamics.frames import coriolis_times, matvec, restoring, rzyx, tzyx
 from models.dynamics.thrusters import (
     BATTERY_PACK_J,
@@ -148,6 +149,11 @@ class BlueROV2Heavy(Vehicle):
         self.W = p.weight * restoring_scale
         self.B = p.buoyancy * restoring_scale
         self.float()
+        # Python-float copies for deriv_components (the float32 buffer values, so both forms
+        # use the same numbers).
+        names = ("Bmat", "Minv", "d_lin", "d_quad", "rate_fb", "att_fb", "r_g", "r_b")
+        self._c = {k: getattr(self, k).tolist() for k in names}
+        self._c["Msym"] = (0.5 * (self.M + self.M.T)).tolist()
 
     def thrust_command(
         self, a: Tensor, omega: Tensor | None = None, roll_pitch: Tensor | None = None
@@ -172,6 +178,72 @@ class BlueROV2Heavy(Vehicle):
 
     def thrust_limits(self) -> tuple[float, float]:
         return (-self.params.f_rev, self.params.f_fwd)
+
+    components_match_deriv = True
+
+    def thrust_target_components(self, x: cw.Comps, a: cw.Comps) -> cw.Comps:
+        """:meth:`thrust_target` in components: eight thrusts, N."""
+        p, k = self.params, self._c
+        omega, roll_pitch = x[9:12], x[3:5]
+        out = []
+        for i, ai in enumerate(a):
+            c = ai.clamp(-1.0, 1.0)
+            sq = c * c.abs()
+            f = torch.where(c >= 0, p.f_fwd * sq, p.f_rev * sq)  # thrusters.t200_thrust
+            f = f + cw.lincomb(k["rate_fb"][i], omega) + cw.lincomb(k["att_fb"][i], roll_pitch)
+            out.append(f.clamp(-p.f_rev, p.f_fwd))
+        return tuple(out)
+
+    def deriv_components(self, x: cw.Comps, a: cw.Comps, f: cw.Comps) -> cw.Comps:
+        """:meth:`deriv` written component-wise (``componentwise``): same model, term by term."""
+        k, bat = self._c, self.params.battery
+        phi, theta, psi = x[3], x[4], x[5]
+        nu, thrust = x[6:12], x[12:20]
+        cphi, sphi = torch.cos(phi), torch.sin(phi)
+        cth, sth = torch.cos(theta), torch.sin(theta)
+        cpsi, spsi = torch.cos(psi), torch.sin(psi)
+        R = (  # frames.rzyx
+            (cpsi * cth, -spsi * cphi + cpsi * sth * sphi, spsi * sphi + cpsi * cphi * sth),
+            (spsi * cth, cpsi * cphi + sphi * sth * spsi, -cpsi * sphi + sth * spsi * cphi),
+            (-sth, cth * sphi, cth * cphi),
+        )
+        vc = [R[0][i] * f[0] + R[1][i] * f[1] + R[2][i] * f[2] for i in range(3)]  # R^T v_c
+        omega = nu[3:]
+        nu_r = (nu[0] - vc[0], nu[1] - vc[1], nu[2] - vc[2], *omega)
+        tau = cw.matvec(k["Bmat"], thrust)
+        # g(eta) (frames.restoring)
+        W, B = self.W, self.B
+        (xg, yg, zg), (xb, yb, zb) = k["r_g"], k["r_b"]
+        WmB = W - B
+        g = (
+            WmB * sth, -WmB * cth * sphi, -WmB * cth * cphi,
+            -(yg * W - yb * B) * cth * cphi + (zg * W - zb * B) * cth * sphi,
+            (zg * W - zb * B) * sth + (xg * W - xb * B) * cth * cphi,
+            -(xg * W - xb * B) * cth * sphi - (yg * W - yb * B) * sth,
+        )  # fmt: skip
+        # C(nu_r) nu_r (frames.coriolis_times, 6-DOF)
+        m = cw.matvec(k["Msym"], nu_r)
+        cf = cw.cross(nu_r[3:], m[:3])
+        cm1, cm2 = cw.cross(nu_r[:3], m[:3]), cw.cross(nu_r[3:], m[3:])
+        C = (*cf, cm1[0] + cm2[0], cm1[1] + cm2[1], cm1[2] + cm2[2])
+        D = [(dl + dq * n.abs()) * n
+             for dl, dq, n in zip(k["d_lin"], k["d_quad"], nu_r, strict=True)]  # fmt: skip
+        rhs = [t - c - d - gi for t, c, d, gi in zip(tau, C, D, g, strict=True)]
+        acc = cw.matvec(k["Minv"], rhs)
+        vc_dot = cw.cross(omega, vc)  # d/dt (R^T v_c) = -omega x nu_c
+        p, q, r = omega
+        tth = torch.tan(theta)
+        tgt = self.thrust_target_components(x, a)
+        rel = sum((t.abs() / bat.thruster_ref_thrust_n + 1e-12) ** 1.5 for t in thrust)
+        power = bat.hotel_w + bat.thruster_max_power_w * rel
+        return (
+            *(R[i][0] * nu[0] + R[i][1] * nu[1] + R[i][2] * nu[2] for i in range(3)),
+            p + sphi * tth * q + cphi * tth * r, cphi * q - sphi * r,  # frames.tzyx
+            sphi / cth * q + cphi / cth * r,
+            acc[0] - vc_dot[0], acc[1] - vc_dot[1], acc[2] - vc_dot[2], *acc[3:],
+            *((ti - fi) / self.tau_a for ti, fi in zip(tgt, thrust, strict=True)),
+            -power / bat.capacity_j,
+        )  # fmt: skip
 
     def damping_force(self, nu_r: Tensor) -> Tensor:
         """D(nu_r) nu_r, ``(..., 6)``: diagonal linear + quadratic damping, always dissipative."""

@@ -88,6 +88,8 @@ def _wave_force(forcing: Tensor, x: Tensor) -> Tensor:
 class BlueboatHifi(Blueboat):
     """The Blueboat with the hi-fi thrusters, drag and wave forcing."""
 
+    components_match_deriv = False  # deriv adds terms deriv_components does not have
+
     def __init__(self, hp: HifiParams = ASV_HIFI) -> None:
         super().__init__(damping_scale=hp.damping_scale)
         self.hp = hp
@@ -118,6 +120,8 @@ class BlueboatHifi(Blueboat):
 
 class BlueROV2Hifi(BlueROV2Heavy):
     """The BlueROV2 Heavy with the hi-fi thrusters, drag and (depth-attenuated) wave forcing."""
+
+    components_match_deriv = False  # deriv adds terms deriv_components does not have
 
     def __init__(self, hp: HifiParams = AUV_HIFI) -> None:
         super().__init__(damping_scale=hp.damping_scale)

@@ -55,6 +55,22 @@ class Vehicle(nn.Module):
         """
         raise NotImplementedError
 
+    #: True when :meth:`deriv_components` is the same model as :meth:`deriv` (a subclass that
+    #: changes ``deriv`` must set it False); the compiled rollout needs it.
+    components_match_deriv: bool = False
+
+    def deriv_components(self, x: tuple[Tensor, ...], a: tuple[Tensor, ...],
+                         f: tuple[Tensor, ...]) -> tuple[Tensor, ...]:  # fmt: skip
+        """:meth:`deriv` on components (``models.dynamics.componentwise``): ``x`` S tensors,
+        ``a`` A commands, ``f`` FORCING_DIM forcing components, all of one broadcast shape;
+        returns S derivatives."""
+        raise NotImplementedError
+
+    def thrust_target_components(self, x: tuple[Tensor, ...],
+                                 a: tuple[Tensor, ...]) -> tuple[Tensor, ...]:  # fmt: skip
+        """:meth:`thrust_target` on components: one tensor per thruster, N."""
+        raise NotImplementedError
+
     def thrust_command(self, a: Tensor) -> Tensor:
         """Commanded (saturated) thrust per thruster, N, ``(..., n_thrusters)``."""
         raise NotImplementedError

@@ -24,7 +24,7 @@ from models.surrogate import HybridSurrogate
 from services.planning import optimizer
 from services.planning.engine import PlanEvaluator, pad
 from services.planning.geometric import geometric_candidates
-from services.planning.planner import plan_mission, start_state
+from services.planning.planner import plan_mission, start_state, warm_up_compiled
 from services.planning.reference import optimize_reference
 from services.planning.replan import replan
 from services.scenarios import all_missions
@@ -44,7 +44,7 @@ def plan_and_replan_latency(models: dict[str, HybridSurrogate], compiled: bool, 
     plans, replans = [], []
     for platform, model in models.items():
         if compiled:  # untimed: the first plan of a process compiles (the service does it at start)
-            plan_mission(all_missions(platform)[0], "gradient", model, compiled=True)
+            warm_up_compiled(model, platform)
         for m in all_missions(platform):
             res = plan_mission(m, "gradient", model, compiled=compiled)
             plans.append({"platform": platform, "mission": m.name, "s": res.plan_time_s,

@@ -76,46 +76,84 @@ class PlanEvaluator:
         self.n_rollouts = 0  # candidates evaluated (for perf reporting)
         self.n_rescored = 0  # of those, incumbents re-scored as shared-prefix roots (phase 2)
 
+    def _fast(self, B: int) -> bool:
+        """Use the compiled helpers (:func:`_compiled`): compiled, no gradient wanted, and a
+        batch of two or more (dynamo specializes size-1 dimensions: one more graph)."""
+        return self.compiled and B > 1 and not torch.is_grad_enabled()
+
     def actions(self, batch: Batch, T: int) -> Tensor:
         """Command sequence ``(B, T, A)`` for the batch's (differentiable) durations."""
-        return tick_commands(self.commands, self.hold, batch, T, self.dt)
+        if self._fast(batch.durations.shape[0]):  # fresh tensors: views would be guarded on
+            return _compiled(tick_commands_of)(self.commands, self.hold, batch.macro_idx.clone(),
+                                               batch.durations.clone(), T, self.dt)  # fmt: skip
+        return tick_commands_of(self.commands, self.hold, batch.macro_idx, batch.durations, T,
+                                self.dt)  # fmt: skip
 
     def horizon(self, batch: Batch) -> int:
         total = batch.durations.detach().clamp(min=0.0).sum(-1).max().item()
         return max(1, math.ceil((total + self.settle_s) / self.dt) + 1)
 
-    def rollout(self, batch: Batch, base: Tensor | None = None) -> tuple[Tensor, int]:
-        """Predicted states ``(B, T + 1, S)`` and ``T``. With ``base`` ``(B,)`` (each candidate's
-        parent, a root with ``base[r] == r``), ticks a candidate shares with its parent are
-        simulated once (``HybridSurrogate.rollout_shared``): same result, less work."""
+    def rollout(self, batch: Batch, base: Tensor | None = None,
+                keep: tuple[int, ...] | None = None) -> tuple[Tensor, int]:  # fmt: skip
+        """Predicted states ``(B, T + 1, S)`` (or the ``keep`` components) and ``T``. With
+        ``base`` ``(B,)`` (each candidate's parent, a root with ``base[r] == r``), ticks a
+        candidate shares with its parent are simulated once (``HybridSurrogate.rollout_shared``):
+        same result, less work."""
         T = self.horizon(batch)
         acts = self.actions(batch, T)
         B = acts.shape[0]
         x0 = self.x0.expand(B, -1)
         self.n_rollouts += B
         if base is not None:
-            traj = self.model.rollout_shared(x0, acts, self.forcing, base, compiled=self.compiled)
+            traj = self.model.rollout_shared(x0, acts, self.forcing, base, compiled=self.compiled,
+                                             keep=keep)  # fmt: skip
             return traj, T
-        return self.model.rollout(x0, acts, self.forcing, compiled=self.compiled), T
+        return self.model.rollout(x0, acts, self.forcing, compiled=self.compiled, keep=keep), T
 
     def evaluate(self, batch: Batch, base: Tensor | None = None) -> CostTerms:
         """Cost terms ``(B,)`` of every candidate (differentiable in ``batch.durations``);
         ``base`` as in :meth:`rollout`."""
-        traj, T = self.rollout(batch, base)
-        P = self.model.vehicle.position(traj)  # (B, T + 1, D)
+        P, T = self.rollout(batch, base, keep=tuple(self.model.vehicle.pos_idx))  # (B, T + 1, D)
         t_eval = (batch.durations.clamp(min=0.0).sum(-1) + self.settle_s) / self.dt  # (B,)
-        t_eval = t_eval.clamp(max=T - 1e-6)
-        i = t_eval.floor().long()
-        frac = (t_eval - i.to(self.dtype)).unsqueeze(-1)
-        ar = torch.arange(P.shape[0])
-        final = P[ar, i] * (1 - frac) + P[ar, i + 1] * frac
-        d_goal = (final - self.goal).norm(dim=-1)
-        steps = torch.arange(T, dtype=self.dtype)
-        m = (t_eval.unsqueeze(-1) - steps).clamp(0.0, 1.0)  # (B, T) share of segment t used
-        seg = (P[:, 1:] - P[:, :-1]).norm(dim=-1)
-        path = (seg * m).sum(-1)
-        coll = (collision_field(P[:, 1:], self.centers, self.halves) * m).sum(-1)
-        return plan_cost(d_goal, path, coll, final)
+        if self._fast(P.shape[0]):  # contiguous: the compiled graph is guarded on strides
+            terms = _compiled(score_positions)(P.contiguous(), t_eval, self.goal, self.centers,
+                                               self.halves)  # fmt: skip
+        else:
+            terms = score_positions(P, t_eval, self.goal, self.centers, self.halves)
+        return plan_cost(*terms)
+
+
+def score_positions(P: Tensor, t_eval: Tensor, goal: Tensor, centers: Tensor, halves: Tensor,
+                    ) -> tuple[Tensor, Tensor, Tensor, Tensor]:  # fmt: skip
+    """The cost terms of predicted positions ``P`` ``(B, T + 1, D)`` read at tick ``t_eval``
+    ``(B,)`` (fractional, interpolated; the path and the collision sum stop there): goal
+    distance, path length, collision sum ``(B,)`` and final position ``(B, D)``."""
+    T = P.shape[1] - 1
+    t_eval = t_eval.clamp(max=T - 1e-6)
+    i = t_eval.floor().long()
+    frac = (t_eval - i.to(P.dtype)).unsqueeze(-1)
+    ar = torch.arange(P.shape[0])
+    final = P[ar, i] * (1 - frac) + P[ar, i + 1] * frac
+    d_goal = (final - goal).norm(dim=-1)
+    steps = torch.arange(T, dtype=P.dtype)
+    m = (t_eval.unsqueeze(-1) - steps).clamp(0.0, 1.0)  # (B, T) share of segment t used
+    seg = (P[:, 1:] - P[:, :-1]).norm(dim=-1)
+    path = (seg * m).sum(-1)
+    coll = (collision_field(P[:, 1:], centers, halves) * m).sum(-1)
+    return d_goal, path, coll, final
+
+
+_COMPILED: dict = {}
+
+
+def _compiled(fn):
+    """``fn`` under ``torch.compile`` (dynamic shapes), built once per process: the tick
+    commands and the cost are a few element-wise passes over ``(B, K, T)`` and ``(B, T, O)``
+    tensors, which eager torch runs as one memory-bound op each (ASV obstacle_field, compiled
+    rollouts: 3.2 s of a 13.6 s plan in ``tick_commands``, 2.1 s in ``collision_field``)."""
+    if fn not in _COMPILED:
+        _COMPILED[fn] = torch.compile(fn, dynamic=True)
+    return _COMPILED[fn]
 
 
 def tick_commands(commands: Tensor, hold: Tensor, batch: Batch, T: int, dt: float) -> Tensor:
@@ -123,14 +161,20 @@ def tick_commands(commands: Tensor, hold: Tensor, batch: Batch, T: int, dt: floa
     coverage-weighted mix of the macros active in it (``commands`` ``(n_macros, A)``), and
     ``hold`` ``(A,)`` for the share after the plan. The planner rolls these out and the executor
     (``evaluate.execute``) sends exactly these, one per tick: a plan means one thing to both."""
-    d = batch.durations.clamp(min=0.0)
+    return tick_commands_of(commands, hold, batch.macro_idx, batch.durations, T, dt)
+
+
+def tick_commands_of(commands: Tensor, hold: Tensor, macro_idx: Tensor, durations: Tensor,
+                     T: int, dt: float) -> Tensor:  # fmt: skip
+    """:func:`tick_commands` on the batch's tensors (``macro_idx``, ``durations`` ``(B, K)``)."""
+    d = durations.clamp(min=0.0)
     ends = d.cumsum(-1)
     starts = ends - d
     t0 = torch.arange(T, dtype=d.dtype) * dt  # (T,)
     lo = torch.maximum(starts.unsqueeze(-1), t0)  # (B, K, T)
     hi = torch.minimum(ends.unsqueeze(-1), t0 + dt)
     w = (hi - lo).clamp(min=0.0) / dt
-    cmds = commands.to(d.dtype)[batch.macro_idx]  # (B, K, A)
+    cmds = commands.to(d.dtype)[macro_idx]  # (B, K, A)
     a = torch.einsum("bkt,bka->bta", w, cmds)
     rest = (1.0 - w.sum(1)).clamp(min=0.0).unsqueeze(-1)  # (B, T, 1)
     return a + rest * hold.to(d.dtype)

@@ -140,3 +140,14 @@ def plan_mission(
     return PlanResult(planner, final, float(terms.J[0]), float(terms.d_goal[0]),
                       float(terms.path[0]), float(terms.coll[0]), path, cands, phases, llm_info,
                       src, time.perf_counter() - t0)  # fmt: skip
+
+
+def warm_up_compiled(model: HybridSurrogate, platform: str) -> None:
+    """Compile what a compiled plan runs (the scan rollouts, the tick commands, the cost) with
+    one draft-budget plan of the platform's first benchmark mission with two or more obstacles:
+    a mission without any would compile graphs specialized to zero boxes, and the first real
+    mission would compile again. Minutes on a cold inductor cache, seconds on a warm one."""
+    from services.scenarios import all_missions
+
+    mission = next(m for m in all_missions(platform) if len(m.boxes) >= 2)
+    plan_mission(mission, "gradient", model, compiled=True, cd_rounds=2, adam_iters=1)

@@ -175,3 +175,70 @@ def test_shared_prefix_rollout_equals_rollout(platform: str) -> None:
     chain = (torch.arange(len(base)) - 1).clamp(min=0)  # row i's parent is row i - 1, a child
     with pytest.raises(ValueError, match="must be a root"):
         m.rollout_shared(x0, acts, forcing, chain)
+
+
+@pytest.mark.parametrize(("platform", "gated"), [("asv", True), ("auv", False)])
+def test_scan_rollout_equals_rollout(platform: str, gated: bool) -> None:
+    """The compiled path's component-wise scan (run eagerly here) is the same model as the
+    step-by-step rollout, residual included; ``keep`` returns just those components."""
+    m = _model(platform).double()
+    m.config = SurrogateConfig(platform, gated=gated)
+    veh = m.vehicle
+    g = torch.Generator().manual_seed(12)
+    acts = torch.rand(3, 25, veh.action_dim, generator=g, dtype=F64) * 2.4 - 1.2
+    x0 = veh.rest_state(torch.randn(3, N_POSE[platform], generator=g, dtype=F64))
+    forcing = torch.tensor([0.1, 0.2, 0.0, 3.0, -1.0], dtype=F64)
+    with torch.no_grad():
+        ref = m.rollout(x0, acts, forcing)
+        last, traj = m.scan_rollout(x0, acts, forcing, compiled=False)
+        _, pos = m.scan_rollout(x0[:1], acts[:1], forcing, compiled=False, keep=veh.pos_idx)
+    assert ref[:, 1:].abs().max() > 0 and (ref[:, -1] - ref[:, 0]).abs().max() > 1e-3
+    assert torch.allclose(traj, ref, atol=1e-9)
+    assert torch.equal(last, traj[:, -1])
+    assert torch.allclose(pos[0], ref[0][:, list(veh.pos_idx)], atol=1e-9)
+
+
+@pytest.mark.parametrize("platform", PLATFORMS)
+def test_segmented_shared_rollout_equals_rollout(platform: str, monkeypatch) -> None:
+    """The compiled ``rollout_shared`` path: candidates join the batch at segment starts at
+    least JOIN_TICKS apart, some before their own first tick (run eagerly here)."""
+    from models import surrogate
+
+    monkeypatch.setattr(surrogate, "JOIN_TICKS", 4)  # joins at ticks 0, 7, 11 of 12
+    m = _model(platform).double()
+    veh = m.vehicle
+    g = torch.Generator().manual_seed(13)
+    T = 12
+    acts, base = _shared_prefix_batch(veh, T, g)
+    x0 = veh.rest_state(torch.zeros(len(base), N_POSE[platform], dtype=F64))
+    forcing = torch.tensor([0.1, 0.2, 0.0, 3.0, -1.0], dtype=F64)
+    with torch.no_grad():
+        full = m.rollout(x0, acts, forcing)
+        rows = torch.arange(len(base))
+        differs = (acts != acts[base]).any(-1)
+        start = torch.where(differs.any(1), differs.to(torch.int8).argmax(1), T)
+        start = torch.where(base == rows, 0, start)
+        order = torch.argsort(start, stable=True)
+        pos = torch.empty_like(order)
+        pos[order] = rows
+        for keep in (None, veh.pos_idx):
+            out = m._scan_shared(x0, acts, forcing, order, pos, start[order], pos[base[order]],
+                                 True, compiled=False, keep=keep)  # fmt: skip
+            ref = full if keep is None else full[..., list(keep)]
+            assert torch.allclose(out, ref, atol=1e-9)
+
+
+def test_compiled_scan_rollout_matches_eager() -> None:
+    """The production path: inductor lowers the scan (one compile, ~30-60 s cold; physics
+    only, as the shipped analytical checkpoints plan)."""
+    m = _model("asv")
+    m.residual_enabled = False
+    veh = m.vehicle
+    g = torch.Generator().manual_seed(14)
+    acts = torch.rand(5, 30, veh.action_dim, generator=g) * 2 - 1
+    x0 = veh.rest_state(torch.zeros(5, N_POSE["asv"]))
+    forcing = torch.tensor([0.1, 0.2, 0.0, 3.0, -1.0])
+    with torch.no_grad():
+        ref = m.rollout(x0, acts, forcing)
+        out = m.rollout(x0, acts, forcing, compiled=True)
+    assert torch.allclose(out, ref, atol=1e-4)

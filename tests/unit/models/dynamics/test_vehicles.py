@@ -147,3 +147,30 @@ def test_sensor_is_seeded(platform: str) -> None:
     a = s.measure(x, torch.Generator().manual_seed(11))
     b = s.measure(x, torch.Generator().manual_seed(11))
     assert torch.equal(a, b) and not torch.equal(a, x)
+
+
+@pytest.mark.parametrize("platform", PLATFORMS)
+def test_component_form_is_the_same_model(platform: str) -> None:
+    """``deriv_components`` (the compiled rollout's form) equals ``deriv`` term by term, on
+    random states with saturating commands and per-row forcing."""
+    veh = make_vehicle(platform).double()
+    g = torch.Generator().manual_seed(11)
+    B = 64
+    x = torch.randn(B, veh.state_dim, generator=g, dtype=F64) * 0.5
+    x[:, veh.thrust_idx] *= 40.0
+    x[:, veh.soc_idx] = 0.8
+    a = torch.rand(B, veh.action_dim, generator=g, dtype=F64) * 2.4 - 1.2
+    f = torch.randn(B, 5, generator=g, dtype=F64) * 0.5
+    ref = veh.deriv(x, a, f)
+    comp = torch.stack(veh.deriv_components(x.unbind(-1), a.unbind(-1), f.unbind(-1)), -1)
+    assert torch.allclose(comp, ref, rtol=1e-12, atol=1e-12)
+    tgt = torch.stack(veh.thrust_target_components(x.unbind(-1), a.unbind(-1)), -1)
+    assert torch.allclose(tgt, veh.thrust_target(x, a), atol=1e-12)
+    assert veh.components_match_deriv
+
+
+def test_hifi_vehicles_have_no_component_form() -> None:
+    from models.dynamics.hifi import make_hifi_vehicle
+
+    for platform in PLATFORMS:  # their deriv adds terms: the compiled scan must not use them
+        assert not make_hifi_vehicle(platform).components_match_deriv
