@@ -583,7 +583,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="also execute it in a simulator (hifi: the stand-in for GazeboSim)",
     )
     p_plan.add_argument("--seed", type=int, default=0, help="trial seed for --sim")
-    p_plan.add_argument("--compile", action="store_true", help="torch.compile the rollout step")
+    p_plan.add_argument("--compile", action="store_true", help="torch.compile the rollouts")
     p_plan.add_argument("--no-llm", action="store_true",
                         help="do not ask the LLM (geometric candidates only)")  # fmt: skip
     p_plan.add_argument("--json", action="store_true")
@@ -631,7 +631,7 @@ def build_parser() -> argparse.ArgumentParser:
                  "latency, speed-up vs the sequential reference")  # fmt: skip
     p_perf = sub.add_parser("perf", help=perf_help)
     p_perf.add_argument("--platform", choices=(*PLATFORMS, "all"), default="all")
-    p_perf.add_argument("--compile", action="store_true", help="torch.compile the step")
+    p_perf.add_argument("--compile", action="store_true", help="torch.compile the rollouts")
     p_perf.add_argument("--threads", type=int, default=0)
     p_perf.add_argument(
         "--rollouts-only",

@@ -37,8 +37,9 @@ class Settings(BaseSettings):
     llm_timeout_s: float = Field(120.0, gt=0)
     compile: bool = Field(
         True,
-        description="torch.compile rollouts: ~4x faster passes after a "
-        "one-off 10-40 s compile per platform, done at process start",
+        description="torch.compile rollouts (one scan per pass) and the plan cost: 3-8x "
+        "faster passes after a one-off compile per platform (about a minute cold), "
+        "done at process start",
     )
     worker_concurrency: int = Field(1, ge=1, le=16)
     heartbeat_s: float = Field(10.0, gt=0, description="worker heartbeat interval")

@@ -18,6 +18,11 @@ position error at 60 s for the AUV). A hi-fi fine-tune turns the gate off
 (``SurrogateConfig.gated``): the hi-fi simulator's extra drag, thrust curve and wave drift act
 in steady state, where the gate would close (measured, ASV, 60 s hi-fi RMSE: 3.17 m with the
 gate, 2.13 m without, same data and budget).
+
+Compiled rollouts (:meth:`HybridSurrogate.scan_rollout`) run :meth:`step_components`, the same
+step on a tuple of ``(B,)`` components (``models.dynamics.componentwise``), under one ``scan``:
+inductor makes it one C++ loop around one vectorized kernel per step. A rollout that needs a
+gradient through its inputs runs :meth:`compiled_step` once per step instead.
 """
 
 from __future__ import annotations

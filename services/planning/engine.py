@@ -49,7 +49,9 @@ class PlanEvaluator:
         mission: goal, planner boxes, environment.
         x0: ``(S,)`` start state.
         settle_s: hold time after the plan before the goal distance is read.
-        compiled: use the surrogate's ``torch.compile``d step (see ``compiled_step``).
+        compiled: compiled rollouts (``HybridSurrogate.scan_rollout``; the per-step
+            ``compiled_step`` where a gradient is asked for) and compiled tick commands and
+            cost (:func:`_compiled`).
     """
 
     def __init__(self, model: HybridSurrogate, mission: Mission, x0: Tensor,
