@@ -182,29 +182,12 @@ class Blueboat(Vehicle):
         ur, vr = u - uc, v - vc
         # thruster wrench [X, 0, N] (wrench)
         tp, ts = n_p, n_s * p.c
-        # wind on the body velocity (wind_force)
-        urw, vrw = u - uw, v - vw
-        V = torch.sqrt(urw * urw + vrw * vrw + 1e-12)
-        k = 0.5 * p.rho_air
-        wx = -k * p.c_x * p.area_front * V * urw
-        wy = -k * p.c_y * p.area_lat * V * vrw
-        wn_ = -2.0 * k * p.c_n * p.area_lat * p.length * urw * vrw
+        wx, wy, wn_ = self.wind_components(u - uw, v - vw)  # on the body velocity
         # C(nu_r) nu_r (frames.coriolis_times, 3-DOF)
         c13 = -self._m11 * vr - self._m12 * r
         c23 = self._m00 * ur
         C = (c13 * r, c23 * r, -c13 * ur - c23 * vr)
-        # D(nu_r) nu_r (damping_force, bug fixes 5 and 6)
-        au, av, ar = ur.abs(), vr.abs(), r.abs()
-        U = torch.sqrt(ur * ur + vr * vr + 1e-12)
-        d11 = torch.maximum(-p.X_u_low + 0.0 * au, -p.X_u_high - p.X_uu_high * au)
-        d22 = -p.Y_v_per_absv * av - p.Y_vv * av - p.Y_vr * ar
-        d33 = -p.N_r_per_U * U - p.N_rv * av - p.N_rr * ar
-        d23 = -p.Y_r_per_U * U - p.Y_rv * av - p.Y_rr * ar
-        d32 = -p.N_v_per_U * U - p.N_vv * av - p.N_vr * ar
-        b = 0.95 * torch.sqrt(d22 * d33 + 1e-18)
-        d23 = torch.maximum(torch.minimum(d23, 2 * b - d32), -2 * b - d32)
-        sc = self.damping_scale
-        D = (sc * (d11 * ur), sc * (d22 * vr + d23 * r), sc * (d32 * vr + d33 * r))
+        D = self.damping_components(ur, vr, r)
         rhs = (tp + ts + wx - C[0] - D[0], wy - C[1] - D[1],
                0.5 * p.beam * (tp - ts) + wn_ - C[2] - D[2])  # fmt: skip
         acc = cw.matvec(self._minv, rhs)
@@ -229,8 +212,11 @@ class Blueboat(Vehicle):
 
     def damping_force(self, nu_r: Tensor) -> Tensor:
         """D(nu_r) nu_r, ``(..., 3)``, with bug fixes 5 and 6 (module docstring)."""
+        return torch.stack(self.damping_components(*nu_r.unbind(-1)), -1)
+
+    def damping_components(self, u: Tensor, v: Tensor, r: Tensor) -> cw.Comps:
+        """:meth:`damping_force` of the relative velocity components ``(...)``."""
         p = self.params
-        u, v, r = nu_r.unbind(-1)
         au, av, ar = u.abs(), v.abs(), r.abs()
         U = torch.sqrt(u * u + v * v + 1e-12)
         d11 = torch.maximum(-p.X_u_low + 0.0 * au, -p.X_u_high - p.X_uu_high * au)
@@ -243,7 +229,7 @@ class Blueboat(Vehicle):
         b = 0.95 * torch.sqrt(d22 * d33 + 1e-18)
         d23 = torch.maximum(torch.minimum(d23, 2 * b - d32), -2 * b - d32)
         s = self.damping_scale
-        return s * torch.stack((d11 * u, d22 * v + d23 * r, d32 * v + d33 * r), -1)
+        return (s * (d11 * u), s * (d22 * v + d23 * r), s * (d32 * v + d33 * r))
 
     def wind_force(self, nu: Tensor, wind_body: Tensor) -> Tensor:
         """Wind wrench [X, Y, N], ``(..., 3)``, from body velocity and body-frame wind (m/s).
@@ -251,15 +237,18 @@ class Blueboat(Vehicle):
         Fossen's C_X = -c_x cos(g), C_Y = c_y sin(g), C_N = c_n sin(2g) with the angle of attack g
         written without atan2, so the force is smooth at zero relative wind.
         """
+        return torch.stack(self.wind_components(nu[..., 0] - wind_body[..., 0],
+                                                nu[..., 1] - wind_body[..., 1]), -1)  # fmt: skip
+
+    def wind_components(self, urw: Tensor, vrw: Tensor) -> cw.Comps:
+        """:meth:`wind_force` of the body-frame velocity relative to the air ``(...)``."""
         p = self.params
-        urw = nu[..., 0] - wind_body[..., 0]
-        vrw = nu[..., 1] - wind_body[..., 1]
         V = torch.sqrt(urw * urw + vrw * vrw + 1e-12)
         k = 0.5 * p.rho_air
         X = -k * p.c_x * p.area_front * V * urw
         Y = -k * p.c_y * p.area_lat * V * vrw
         N = -2.0 * k * p.c_n * p.area_lat * p.length * urw * vrw
-        return torch.stack((X, Y, N), -1)
+        return (X, Y, N)
 
     def deriv(self, x: Tensor, a: Tensor, forcing: Tensor) -> Tensor:
         psi = x[..., 2]
