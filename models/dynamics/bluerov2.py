@@ -20,7 +20,15 @@ import torch
 from torch import Tensor
 
 from models.dynamics import componentwise as cw
-from models.dynamics.frames import coriolis_times, matvec, restoring, rzyx, tzyx
+from models.dynamics.frames import (
+    coriolis_times,
+    matvec,
+    restoring,
+    restoring_components,
+    rzyx,
+    rzyx_entries,
+    tzyx,
+)
 from models.dynamics.thrusters import (
     BATTERY_PACK_J,
     T200_MAX_FORWARD_N,
@@ -187,10 +195,8 @@ class BlueROV2Heavy(Vehicle):
         omega, roll_pitch = x[9:12], x[3:5]
         out = []
         for i, ai in enumerate(a):
-            c = ai.clamp(-1.0, 1.0)
-            sq = c * c.abs()
-            f = torch.where(c >= 0, p.f_fwd * sq, p.f_rev * sq)  # thrusters.t200_thrust
-            f = f + cw.lincomb(k["rate_fb"][i], omega) + cw.lincomb(k["att_fb"][i], roll_pitch)
+            f = t200_thrust(ai, p.f_fwd, p.f_rev) + cw.lincomb(k["rate_fb"][i], omega)
+            f = f + cw.lincomb(k["att_fb"][i], roll_pitch)
             out.append(f.clamp(-p.f_rev, p.f_fwd))
         return tuple(out)
 
@@ -200,27 +206,13 @@ class BlueROV2Heavy(Vehicle):
         phi, theta, psi = x[3], x[4], x[5]
         nu, thrust = x[6:12], x[12:20]
         cphi, sphi = torch.cos(phi), torch.sin(phi)
-        cth, sth = torch.cos(theta), torch.sin(theta)
-        cpsi, spsi = torch.cos(psi), torch.sin(psi)
-        R = (  # frames.rzyx
-            (cpsi * cth, -spsi * cphi + cpsi * sth * sphi, spsi * sphi + cpsi * cphi * sth),
-            (spsi * cth, cpsi * cphi + sphi * sth * spsi, -cpsi * sphi + sth * spsi * cphi),
-            (-sth, cth * sphi, cth * cphi),
-        )
+        cth = torch.cos(theta)
+        R = rzyx_entries(phi, theta, psi)
         vc = [R[0][i] * f[0] + R[1][i] * f[1] + R[2][i] * f[2] for i in range(3)]  # R^T v_c
         omega = nu[3:]
         nu_r = (nu[0] - vc[0], nu[1] - vc[1], nu[2] - vc[2], *omega)
         tau = cw.matvec(k["Bmat"], thrust)
-        # g(eta) (frames.restoring)
-        W, B = self.W, self.B
-        (xg, yg, zg), (xb, yb, zb) = k["r_g"], k["r_b"]
-        WmB = W - B
-        g = (
-            WmB * sth, -WmB * cth * sphi, -WmB * cth * cphi,
-            -(yg * W - yb * B) * cth * cphi + (zg * W - zb * B) * cth * sphi,
-            (zg * W - zb * B) * sth + (xg * W - xb * B) * cth * cphi,
-            -(xg * W - xb * B) * cth * sphi - (yg * W - yb * B) * sth,
-        )  # fmt: skip
+        g = restoring_components(self.W, self.B, phi, theta, k["r_g"], k["r_b"])
         # C(nu_r) nu_r (frames.coriolis_times, 6-DOF)
         m = cw.matvec(k["Msym"], nu_r)
         cf = cw.cross(nu_r[3:], m[:3])

@@ -15,11 +15,11 @@ training use.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 
-import torch
 from torch import Tensor
+
+from models.dynamics.frames import wrap_angle
 
 Comps = tuple[Tensor, ...]  # S tensors of shape (B,) (or any common broadcast shape)
 
@@ -45,11 +45,6 @@ def cross(a: Sequence[Tensor], b: Sequence[Tensor]) -> tuple[Tensor, Tensor, Ten
     return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
 
 
-def wrap(x: Tensor) -> Tensor:
-    """Angle wrapped to [-pi, pi) (``frames.wrap_angle``)."""
-    return torch.remainder(x + math.pi, 2.0 * math.pi) - math.pi
-
-
 def rk4(vehicle, x: Comps, a: Comps, f: Comps, dt: float) -> Comps:
     """One classical RK4 step of ``vehicle.deriv_components`` with the command held, then the
     invariants of ``Vehicle.finish_step`` (angles wrapped, SoC in ``[0, soc_prev]``)."""
@@ -72,7 +67,7 @@ def finish(vehicle, x_next: Sequence[Tensor], x_prev: Comps) -> Comps:
     """``Vehicle.finish_step`` in components: wrap the angles, SoC in ``[0, soc_prev]``."""
     out = list(x_next)
     for i in vehicle.angle_idx:
-        out[i] = wrap(out[i])
+        out[i] = wrap_angle(out[i])
     s = vehicle.soc_idx
     out[s] = out[s].minimum(x_prev[s]).clamp(min=0.0)
     return tuple(out)

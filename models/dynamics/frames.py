@@ -64,20 +64,19 @@ def rzyx(phi: Tensor, theta: Tensor, psi: Tensor) -> Tensor:
         shape ``(..., 3, 3)``; ``p_dot_ned = R @ v_body``.
     """
     phi, theta, psi = torch.broadcast_tensors(phi, theta, psi)
+    return torch.stack([torch.stack(row, -1) for row in rzyx_entries(phi, theta, psi)], -2)
+
+
+def rzyx_entries(phi: Tensor, theta: Tensor, psi: Tensor) -> tuple[tuple[Tensor, ...], ...]:
+    """The nine entries of :func:`rzyx`, row by row, each of the angles' broadcast shape (the
+    component-wise dynamics use them as they are)."""
     cphi, sphi = torch.cos(phi), torch.sin(phi)
     cth, sth = torch.cos(theta), torch.sin(theta)
     cpsi, spsi = torch.cos(psi), torch.sin(psi)
-    return torch.stack(
-        (
-            torch.stack(
-                (cpsi * cth, -spsi * cphi + cpsi * sth * sphi, spsi * sphi + cpsi * cphi * sth), -1
-            ),
-            torch.stack(
-                (spsi * cth, cpsi * cphi + sphi * sth * spsi, -cpsi * sphi + sth * spsi * cphi), -1
-            ),
-            torch.stack((-sth, cth * sphi, cth * cphi), -1),
-        ),
-        -2,
+    return (
+        (cpsi * cth, -spsi * cphi + cpsi * sth * sphi, spsi * sphi + cpsi * cphi * sth),
+        (spsi * cth, cpsi * cphi + sphi * sth * spsi, -cpsi * sphi + sth * spsi * cphi),
+        (-sth, cth * sphi, cth * cphi),
     )
 
 
@@ -210,12 +209,19 @@ def restoring(
     B = torch.as_tensor(B, dtype=phi.dtype, device=phi.device)
     r_g = torch.as_tensor(r_g, dtype=phi.dtype, device=phi.device)
     r_b = torch.as_tensor(r_b, dtype=phi.dtype, device=phi.device)
+    out = restoring_components(W, B, phi, theta, r_g.unbind(-1), r_b.unbind(-1))
+    return torch.stack(torch.broadcast_tensors(*out), -1)
+
+
+def restoring_components(W, B, phi: Tensor, theta: Tensor, r_g, r_b) -> tuple[Tensor, ...]:
+    """The six entries of :func:`restoring`; ``W``, ``B`` and the components of ``r_g``, ``r_b``
+    may be floats or tensors (the component-wise dynamics pass floats)."""
     sth, cth = torch.sin(theta), torch.cos(theta)
     sphi, cphi = torch.sin(phi), torch.cos(phi)
-    xg, yg, zg = r_g.unbind(-1)
-    xb, yb, zb = r_b.unbind(-1)
+    xg, yg, zg = r_g
+    xb, yb, zb = r_b
     WmB = W - B
-    out = (
+    return (
         WmB * sth,
         -WmB * cth * sphi,
         -WmB * cth * cphi,
@@ -223,4 +229,3 @@ def restoring(
         (zg * W - zb * B) * sth + (xg * W - xb * B) * cth * cphi,
         -(xg * W - xb * B) * cth * sphi - (yg * W - yb * B) * sth,
     )
-    return torch.stack(torch.broadcast_tensors(*out), -1)
