@@ -252,24 +252,28 @@ class HybridSurrogate(nn.Module):
 
     def scan_rollout(self, x0: Tensor, actions: Tensor, forcing: Tensor,
                      use_residual: bool = True, compiled: bool = True,
-                     keep: tuple[int, ...] | None = None) -> tuple[Tensor, Tensor]:  # fmt: skip
+                     keep: tuple[int, ...] | None = None,
+                     components: bool = False) -> tuple[Tensor, Tensor]:  # fmt: skip
         """:meth:`rollout` through :meth:`scan_rollout_fn` (no gradient): returns the last
-        state ``(B, S)`` and the ``keep`` components ``(B, T + 1, K)`` (default all)."""
+        state ``(B, S)`` and the ``keep`` components ``(B, T + 1, K)`` (default all), or
+        ``(K, T + 1, B)`` with ``components`` (the scan's own layout: no copy)."""
         B, T, _ = actions.shape
         cols = list(range(x0.shape[-1])) if keep is None else list(keep)
         if T == 0:
-            return x0, x0[:, None, cols]
+            traj = x0[:, None, cols]
+            return x0, traj.permute(2, 1, 0) if components else traj
         if B == 1:  # dynamo specializes size-1 dims: pad to two rows
             f2 = forcing.expand(2, -1) if forcing.dim() == 2 else forcing
             last, traj = self.scan_rollout(x0.expand(2, -1), actions.expand(2, -1, -1), f2,
-                                           use_residual, compiled, keep)  # fmt: skip
-            return last[:1], traj[:1]
+                                           use_residual, compiled, keep, components)  # fmt: skip
+            return last[:1], traj[..., :1] if components else traj[:1]
         x = x0.T.contiguous()
         f = forcing.expand(B, FORCING_DIM).T.to(x.dtype).contiguous()
         acts = actions.permute(2, 1, 0).to(x.dtype).contiguous()  # (A, T, B)
         with torch.no_grad():
             last, ys = self.scan_rollout_fn(use_residual, keep, compiled)(x, acts, f)
-        return last.T, torch.cat((x[cols, None], ys), 1).permute(2, 1, 0)
+        traj = torch.cat((x[cols, None], ys), 1)  # (K, T + 1, B)
+        return last.T, traj if components else traj.permute(2, 1, 0)
 
     def compiled_step(self):
         """``step`` under ``torch.compile`` (dynamic batch), built once per model. The first call
@@ -293,20 +297,23 @@ class HybridSurrogate(nn.Module):
         use_residual: bool = True,
         compiled: bool = False,
         keep: tuple[int, ...] | None = None,
+        components: bool = False,
     ) -> Tensor:
         """Batched open-loop rollout.
 
         Args:
             x0: ``(B, S)``; actions: ``(B, T, A)``, each held ``dt`` s; forcing:
                 ``(FORCING_DIM,)`` or ``(B, FORCING_DIM)``. keep: the state components to
-                return (default all).
+                return (default all). components: component-major output (below).
         Returns:
-            ``(B, T + 1, S)`` (or ``K = len(keep)`` components) including ``x0``.
-            ``compiled``: :meth:`scan_rollout` where :meth:`can_scan`, else one
+            ``(B, T + 1, S)`` (or ``K = len(keep)`` components) including ``x0``; with
+            ``components``, ``(K, T + 1, B)`` (for reductions over time, vectorized across the
+            batch). ``compiled``: :meth:`scan_rollout` where :meth:`can_scan`, else one
             :meth:`compiled_step` call per step.
         """
         if compiled and self.can_scan(x0, actions, forcing):
-            return self.scan_rollout(x0, actions, forcing, use_residual, keep=keep)[1]
+            return self.scan_rollout(x0, actions, forcing, use_residual, keep=keep,
+                                     components=components)[1]  # fmt: skip
         if compiled:
             traj = self._compiled_rollout(x0, actions, forcing, use_residual)
         else:
@@ -316,7 +323,7 @@ class HybridSurrogate(nn.Module):
                 x = self.step(x, actions[:, t], forcing, use_residual)
                 out.append(x)
             traj = torch.stack(out, 1)
-        return traj if keep is None else traj[..., list(keep)]
+        return _select(traj, keep, components)
 
     def _compiled_rollout(self, x0: Tensor, actions: Tensor, forcing: Tensor,
                           use_residual: bool) -> Tensor:  # fmt: skip
@@ -340,7 +347,8 @@ class HybridSurrogate(nn.Module):
 
     def rollout_shared(self, x0: Tensor, actions: Tensor, forcing: Tensor, base: Tensor,
                        use_residual: bool = True, compiled: bool = False,
-                       keep: tuple[int, ...] | None = None) -> Tensor:  # fmt: skip
+                       keep: tuple[int, ...] | None = None,
+                       components: bool = False) -> Tensor:  # fmt: skip
         """:meth:`rollout` of candidates that share command prefixes, each tick's prefix
         simulated once: candidate ``b`` takes the states of candidate ``base[b]`` up to the first
         tick where their commands differ, and is simulated from there on.
@@ -355,9 +363,11 @@ class HybridSurrogate(nn.Module):
             x0: ``(B, S)``; actions: ``(B, T, A)``; forcing: ``(FORCING_DIM,)`` or
                 ``(B, FORCING_DIM)``. base: ``(B,)`` long, ``base[b]`` a root (``base[r] == r``)
                 with the same ``x0`` and forcing as ``b``; roots are simulated from tick 0.
-                keep: the state components to return (default all).
+                keep: the state components to return (default all). components: as in
+                :meth:`rollout`.
         Returns:
-            ``(B, T + 1, S)`` (or ``len(keep)`` components) including ``x0``.
+            ``(B, T + 1, S)`` (or ``len(keep)`` components) including ``x0``; ``(K, T + 1, B)``
+            with ``components``.
         """
         B, T, _ = actions.shape
         rows = torch.arange(B)
@@ -372,7 +382,7 @@ class HybridSurrogate(nn.Module):
         s_start, s_base = start[order], pos[base[order]]
         if compiled and self.can_scan(x0, actions, forcing):
             return self._scan_shared(x0, actions, forcing, order, pos, s_start, s_base,
-                                     use_residual, keep=keep)  # fmt: skip
+                                     use_residual, keep=keep, components=components)  # fmt: skip
         active = torch.searchsorted(s_start, torch.arange(T + 1), right=True).tolist()  # n_t
         step = self.compiled_step() if compiled else self.step
         acts = actions[order].transpose(0, 1).contiguous()  # (T, B, A)
@@ -401,17 +411,18 @@ class HybridSurrogate(nn.Module):
         idx = offset + torch.where(own, rows[None, :], s_base[None, :])
         flat = torch.cat(states)  # (sum n_t, S)
         traj = flat[idx[:, pos]].transpose(0, 1)  # (B, T + 1, S) in the caller's order
-        return traj if keep is None else traj[..., list(keep)]
+        return _select(traj, keep, components)
 
     def _scan_shared(self, x0: Tensor, actions: Tensor, forcing: Tensor, order: Tensor,
                      pos: Tensor, s_start: Tensor, s_base: Tensor, use_residual: bool,
                      compiled: bool = True, keep: tuple[int, ...] | None = None,
-                     ) -> Tensor:  # fmt: skip
+                     components: bool = False) -> Tensor:  # fmt: skip
         """:meth:`rollout_shared` as a few :meth:`scan_rollout` segments: the sorted batch
         (``order``, ``pos``; first own tick ``s_start`` and parent row ``s_base`` per sorted
         row) grows at segment starts only, at least :data:`JOIN_TICKS` apart; a candidate
         joins at the last segment start at or before its own first tick, from its parent's
-        state there. Same result as the per-tick path (up to float rounding)."""
+        state there. Same result as the per-tick path (up to float rounding). Works in the
+        scan's component-major layout ``(K, T + 1, B)`` throughout."""
         B, T, _ = actions.shape
         ticks = sorted({int(t) for t in s_start.tolist() if t < T})  # starts 0: the roots
         seg = [0]
@@ -422,7 +433,7 @@ class HybridSurrogate(nn.Module):
         f_all = forcing[order] if forcing.dim() == 2 else forcing
         # rows whose own commands start before the next segment: n_at[k] (start < seg[k + 1])
         n_at = torch.searchsorted(s_start, torch.tensor([*seg[1:], T])).tolist()
-        out = x0.new_empty(B, T + 1, x0.shape[-1] if keep is None else len(keep))
+        out = x0.new_empty(x0.shape[-1] if keep is None else len(keep), T + 1, B)
         x = x0[order[: n_at[0]]]
         for k, (t, n) in enumerate(zip(seg, n_at, strict=True)):
             t_end = seg[k + 1] if k + 1 < len(seg) else T
@@ -430,14 +441,22 @@ class HybridSurrogate(nn.Module):
                 x = torch.cat((x, x[s_base[x.shape[0] : n]]))
             f = f_all[:n] if f_all.dim() == 2 else f_all
             x_end, traj = self.scan_rollout(x, acts[:n, t:t_end], f, use_residual, compiled,
-                                            keep)  # fmt: skip
-            out[:n, t : t_end + 1] = traj
+                                            keep, components=True)  # fmt: skip
+            out[:, t : t_end + 1, :n] = traj
             x = x_end
         # Up to its first own tick a candidate's states are its parent's.
         tick = torch.arange(T + 1)
         rows = torch.arange(B)
-        idx = torch.where(tick[None, :] <= s_start[:, None], s_base[:, None], rows[:, None])
-        return out[idx[pos], tick[None, :]]  # (B, T + 1, S) in the caller's order
+        idx = torch.where(tick[:, None] <= s_start, s_base, rows)[:, pos]  # (T + 1, B)
+        traj = out.gather(2, idx.expand(out.shape[0], -1, -1))  # (K, T + 1, B), caller's order
+        return traj if components else traj.permute(2, 1, 0)
+
+
+def _select(traj: Tensor, keep: tuple[int, ...] | None, components: bool) -> Tensor:
+    """The ``keep`` components of ``traj`` ``(B, T + 1, S)``: ``(B, T + 1, K)``, or the
+    component-major view ``(K, T + 1, B)`` with ``components``."""
+    traj = traj if keep is None else traj[..., list(keep)]
+    return traj.permute(2, 1, 0) if components else traj
 
 
 def state_difference(vehicle: Vehicle, x_to: Tensor, x_from: Tensor) -> Tensor:

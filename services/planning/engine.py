@@ -27,7 +27,7 @@ from torch import Tensor
 from models.dynamics.macros import macro_set
 from models.surrogate import HybridSurrogate
 from services.domain import Mission
-from services.planning.cost import CostTerms, collision_field, plan_cost
+from services.planning.cost import CostTerms, collision_field_components, plan_cost
 
 SETTLE_S = 3.0  # s after the last step at which the goal distance is measured
 
@@ -96,11 +96,12 @@ class PlanEvaluator:
         return max(1, math.ceil((total + self.settle_s) / self.dt) + 1)
 
     def rollout(self, batch: Batch, base: Tensor | None = None,
-                keep: tuple[int, ...] | None = None) -> tuple[Tensor, int]:  # fmt: skip
-        """Predicted states ``(B, T + 1, S)`` (or the ``keep`` components) and ``T``. With
-        ``base`` ``(B,)`` (each candidate's parent, a root with ``base[r] == r``), ticks a
-        candidate shares with its parent are simulated once (``HybridSurrogate.rollout_shared``):
-        same result, less work."""
+                keep: tuple[int, ...] | None = None,
+                components: bool = False) -> tuple[Tensor, int]:  # fmt: skip
+        """Predicted states ``(B, T + 1, S)`` (or the ``keep`` components; ``(K, T + 1, B)``
+        with ``components``) and ``T``. With ``base`` ``(B,)`` (each candidate's parent, a root
+        with ``base[r] == r``), ticks a candidate shares with its parent are simulated once
+        (``HybridSurrogate.rollout_shared``): same result, less work."""
         T = self.horizon(batch)
         acts = self.actions(batch, T)
         B = acts.shape[0]
@@ -108,14 +109,17 @@ class PlanEvaluator:
         self.n_rollouts += B
         if base is not None:
             traj = self.model.rollout_shared(x0, acts, self.forcing, base, compiled=self.compiled,
-                                             keep=keep)  # fmt: skip
+                                             keep=keep, components=components)  # fmt: skip
             return traj, T
-        return self.model.rollout(x0, acts, self.forcing, compiled=self.compiled, keep=keep), T
+        traj = self.model.rollout(x0, acts, self.forcing, compiled=self.compiled, keep=keep,
+                                  components=components)  # fmt: skip
+        return traj, T
 
     def evaluate(self, batch: Batch, base: Tensor | None = None) -> CostTerms:
         """Cost terms ``(B,)`` of every candidate (differentiable in ``batch.durations``);
         ``base`` as in :meth:`rollout`."""
-        P, T = self.rollout(batch, base, keep=tuple(self.model.vehicle.pos_idx))  # (B, T + 1, D)
+        pos = tuple(self.model.vehicle.pos_idx)
+        P, T = self.rollout(batch, base, keep=pos, components=True)  # (D, T + 1, B)
         t_eval = (batch.durations.clamp(min=0.0).sum(-1) + self.settle_s) / self.dt  # (B,)
         if self._fast(P.shape[0]):  # contiguous: the compiled graph is guarded on strides
             terms = _compiled(score_positions)(P.contiguous(), t_eval, self.goal, self.centers,
@@ -127,22 +131,23 @@ class PlanEvaluator:
 
 def score_positions(P: Tensor, t_eval: Tensor, goal: Tensor, centers: Tensor, halves: Tensor,
                     ) -> tuple[Tensor, Tensor, Tensor, Tensor]:  # fmt: skip
-    """The cost terms of predicted positions ``P`` ``(B, T + 1, D)`` read at tick ``t_eval``
+    """The cost terms of predicted positions ``P`` ``(D, T + 1, B)`` (component-major, as
+    ``HybridSurrogate.rollout(..., components=True)`` gives them) read at tick ``t_eval``
     ``(B,)`` (fractional, interpolated; the path and the collision sum stop there): goal
     distance, path length, collision sum ``(B,)`` and final position ``(B, D)``."""
     T = P.shape[1] - 1
     t_eval = t_eval.clamp(max=T - 1e-6)
     i = t_eval.floor().long()
-    frac = (t_eval - i.to(P.dtype)).unsqueeze(-1)
-    ar = torch.arange(P.shape[0])
-    final = P[ar, i] * (1 - frac) + P[ar, i + 1] * frac
-    d_goal = (final - goal).norm(dim=-1)
+    frac = t_eval - i.to(P.dtype)  # (B,)
+    ar = torch.arange(P.shape[2])
+    final = P[:, i, ar] * (1 - frac) + P[:, i + 1, ar] * frac  # (D, B)
+    d_goal = (final - goal[:, None]).norm(dim=0)
     steps = torch.arange(T, dtype=P.dtype)
-    m = (t_eval.unsqueeze(-1) - steps).clamp(0.0, 1.0)  # (B, T) share of segment t used
-    seg = (P[:, 1:] - P[:, :-1]).norm(dim=-1)
-    path = (seg * m).sum(-1)
-    coll = (collision_field(P[:, 1:], centers, halves) * m).sum(-1)
-    return d_goal, path, coll, final
+    m = (t_eval - steps[:, None]).clamp(0.0, 1.0)  # (T, B) share of segment t used
+    seg = (P[:, 1:] - P[:, :-1]).norm(dim=0)  # (T, B)
+    path = (seg * m).sum(0)
+    coll = (collision_field_components(P[:, 1:], centers, halves) * m).sum(0)
+    return d_goal, path, coll, final.T
 
 
 _COMPILED: dict = {}

@@ -196,6 +196,9 @@ def test_scan_rollout_equals_rollout(platform: str, gated: bool) -> None:
     assert torch.allclose(traj, ref, atol=1e-9)
     assert torch.equal(last, traj[:, -1])
     assert torch.allclose(pos[0], ref[0][:, list(veh.pos_idx)], atol=1e-9)
+    with torch.no_grad():  # component-major layout: the same numbers, (K, T + 1, B)
+        _, comp = m.scan_rollout(x0, acts, forcing, compiled=False, components=True)
+    assert torch.equal(comp, traj.permute(2, 1, 0))
 
 
 @pytest.mark.parametrize("platform", PLATFORMS)
@@ -226,6 +229,10 @@ def test_segmented_shared_rollout_equals_rollout(platform: str, monkeypatch) -> 
                                  True, compiled=False, keep=keep)  # fmt: skip
             ref = full if keep is None else full[..., list(keep)]
             assert torch.allclose(out, ref, atol=1e-9)
+            comp = m._scan_shared(x0, acts, forcing, order, pos, start[order], pos[base[order]],
+                                  True, compiled=False, keep=keep, components=True)  # fmt: skip
+            assert comp.shape == (ref.shape[2], T + 1, len(base))
+            assert torch.equal(comp, out.permute(2, 1, 0))
 
 
 def test_compiled_scan_rollout_matches_eager() -> None:
