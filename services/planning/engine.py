@@ -121,7 +121,7 @@ class PlanEvaluator:
         pos = tuple(self.model.vehicle.pos_idx)
         P, T = self.rollout(batch, base, keep=pos, components=True)  # (D, T + 1, B)
         t_eval = (batch.durations.clamp(min=0.0).sum(-1) + self.settle_s) / self.dt  # (B,)
-        if self._fast(P.shape[0]):  # contiguous: the compiled graph is guarded on strides
+        if self._fast(P.shape[2]):  # contiguous: the compiled graph is guarded on strides
             terms = _compiled(score_positions)(P.contiguous(), t_eval, self.goal, self.centers,
                                                self.halves)  # fmt: skip
         else:
