@@ -10,7 +10,7 @@ from models.dynamics.macros import macro_set
 from models.surrogate import HybridSurrogate, SurrogateConfig
 from services.domain import Mission, Skeleton, Step
 from services.planning.cost import collision_field
-from services.planning.engine import Batch, PlanEvaluator, pad
+from services.planning.engine import Batch, PlanEvaluator, pad, score_positions
 from services.planning.geometric import geometric_candidates
 from services.planning.optimizer import (
     SCALES,
@@ -36,6 +36,33 @@ def test_collision_field_inside_face_outside() -> None:
     p = torch.tensor([[0.0, 0.0], [1.0, 0.0], [3.0, 0.0], [0.0, 2.0]])
     phi = collision_field(p, c, h)
     assert phi[0] > 0.99 and abs(phi[1] - 0.5) < 0.01 and phi[2] < 1e-8 and abs(phi[3] - 0.5) < 0.01
+
+
+def test_score_positions_component_major_matches_per_candidate_sums() -> None:
+    """``score_positions`` reads ``(D, T + 1, B)``; each candidate's terms equal a direct sum
+    over its own ``(T + 1, D)`` path (interpolated end, partial last segment)."""
+    g = torch.Generator().manual_seed(3)
+    B, T, D = 4, 30, 3
+    P = (torch.randn(B, T + 1, D, generator=g, dtype=torch.float64) * 0.3).cumsum(1)
+    t_eval = torch.tensor([5.5, 12.0, 29.25, 40.0], dtype=torch.float64)  # last: past the end
+    goal = torch.tensor([1.0, -0.5, 0.2], dtype=torch.float64)
+    centers = torch.tensor([[0.5, 0.0, 0.0], [-1.0, 1.0, 0.5]], dtype=torch.float64)
+    halves = torch.tensor([[0.6, 0.6, 0.6], [0.4, 0.8, 0.3]], dtype=torch.float64)
+    d_goal, path, coll, final = score_positions(P.permute(2, 1, 0), t_eval, goal, centers, halves)
+    for b in range(B):
+        te = min(float(t_eval[b]), T - 1e-6)
+        i, frac = int(te), te - int(te)
+        end = P[b, i] * (1 - frac) + P[b, i + 1] * frac
+        share = [min(max(te - t, 0.0), 1.0) for t in range(T)]
+        seg = [float((P[b, t + 1] - P[b, t]).norm()) for t in range(T)]
+        phi = collision_field(P[b, 1:], centers, halves)
+        assert torch.allclose(final[b], end)
+        assert abs(float(d_goal[b]) - float((end - goal).norm())) < 1e-12
+        assert abs(float(path[b]) - sum(w * s for w, s in zip(share, seg, strict=True))) < 1e-12
+        assert (
+            abs(float(coll[b]) - sum(w * float(f) for w, f in zip(share, phi, strict=True))) < 1e-12
+        )
+    assert float(coll.max()) > 1e-3  # some path enters a box: the field is exercised
 
 
 @pytest.mark.parametrize(("warm", "new", "hs", "ok"), [
