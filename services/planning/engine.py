@@ -151,6 +151,30 @@ def score_positions(P: Tensor, t_eval: Tensor, goal: Tensor, centers: Tensor, ha
 
 
 _COMPILED: dict = {}
+# Inductor sums more than this many float32 terms with a different (chunked) kernel, and guards
+# a graph on which side of it the reduction size lies (``need_use_acc_helper`` in its C++
+# backend): a plan longer than 4096 ticks would compile the cost once more.
+_ACC_CHUNK = 4096
+
+
+def warm_up_cost(dim: int, dtype: torch.dtype) -> None:
+    """Compile every graph of the compiled cost (:func:`score_positions`) a plan may need, for
+    positions of ``dim`` components, so that none compiles inside a timed plan: a symbolic box
+    count, zero boxes and one box (dynamo specializes sizes 0 and 1), each for horizons up to
+    :data:`_ACC_CHUNK` ticks and beyond.
+
+    The first call traces with a box count that equals no other size (``dim + 2`` boxes, 37
+    candidates): dynamo gives equal sizes one symbol, so a first mission with ``dim`` boxes
+    would specialize the graph to that count (measured: ASV 2 boxes, then 4, recompiled in the
+    first plan of obstacle_field, 7.8 s instead of 0.1 s of its phase 1)."""
+    f = _compiled(score_positions)
+    B = 37
+    with torch.no_grad():
+        for boxes in (dim + 2, 0, 1):
+            for T in (300, _ACC_CHUNK + 100):
+                f(torch.zeros(dim, T + 1, B, dtype=dtype), torch.full((B,), T / 2, dtype=dtype),
+                  torch.zeros(dim, dtype=dtype), torch.zeros(boxes, dim, dtype=dtype),
+                  torch.ones(boxes, dim, dtype=dtype))  # fmt: skip
 
 
 def _compiled(fn):

@@ -16,7 +16,7 @@ from torch import Tensor
 from models.dynamics.macros import macro_set
 from models.surrogate import HybridSurrogate
 from services.domain import Mission, Skeleton, Step
-from services.planning.engine import Batch, PlanEvaluator, pad
+from services.planning.engine import Batch, PlanEvaluator, pad, warm_up_cost
 from services.planning.geometric import geometric_candidates
 from services.planning.optimizer import Progress, optimize
 
@@ -143,11 +143,12 @@ def plan_mission(
 
 
 def warm_up_compiled(model: HybridSurrogate, platform: str) -> None:
-    """Compile what a compiled plan runs (the scan rollouts, the tick commands, the cost) with
-    one draft-budget plan of the platform's first benchmark mission with two or more obstacles:
-    a mission without any would compile graphs specialized to zero boxes, and the first real
-    mission would compile again. Minutes on a cold inductor cache, seconds on a warm one."""
+    """Compile what a compiled plan runs: the cost's graphs (:func:`engine.warm_up_cost`), then
+    the scan rollouts and the tick commands with one draft-budget plan of the platform's first
+    benchmark mission with two or more obstacles. Minutes on a cold inductor cache, seconds on
+    a warm one."""
     from services.scenarios import all_missions
 
+    warm_up_cost(len(model.vehicle.pos_idx), model.feat_mean.dtype)
     mission = next(m for m in all_missions(platform) if len(m.boxes) >= 2)
     plan_mission(mission, "gradient", model, compiled=True, cd_rounds=2, adam_iters=1)

@@ -65,6 +65,27 @@ def test_score_positions_component_major_matches_per_candidate_sums() -> None:
     assert float(coll.max()) > 1e-3  # some path enters a box: the field is exercised
 
 
+def test_after_warm_up_the_compiled_cost_never_recompiles_in_a_plan() -> None:
+    """``warm_up_cost`` compiles every graph of the compiled cost a plan can meet: after it, a
+    box count equal to D, zero boxes, and horizons either side of inductor's 4096-term sum
+    threshold run without a recompile (dynamo raises on one), and agree with eager."""
+    from services.planning.engine import _compiled, warm_up_cost
+
+    torch._dynamo.reset()
+    warm_up_cost(2, torch.float32)
+    f = _compiled(score_positions)
+    g = torch.Generator().manual_seed(5)
+    with torch.no_grad(), torch._dynamo.config.patch(error_on_recompile=True):
+        for boxes, T, B in ((2, 200, 5), (0, 50, 2), (3, 5000, 9), (0, 4500, 3), (1, 700, 64)):
+            P = (torch.randn(2, T + 1, B, generator=g) * 0.3).cumsum(1)
+            t_eval = torch.rand(B, generator=g) * T
+            centers = torch.randn(boxes, 2, generator=g)
+            halves = torch.rand(boxes, 2, generator=g) + 0.5
+            args = (P, t_eval, torch.tensor([1.0, -1.0]), centers, halves)
+            for got, want in zip(f(*args), score_positions(*args), strict=True):
+                assert torch.allclose(got, want, rtol=1e-5, atol=1e-4)
+
+
 @pytest.mark.parametrize(("warm", "new", "hs", "ok"), [
     (10.0, 5.0, 0.5, True), (10.0, 4.99, 0.5, False),
     (10.0, 7.0, 1.2, True), (10.0, 6.99, 1.2, False), (10.0, 6.0, 1.0, True),
