@@ -166,7 +166,7 @@ def warm_up_cost(dim: int, dtype: torch.dtype) -> None:
     The first call traces with a box count that equals no other size (``dim + 2`` boxes, 37
     candidates): dynamo gives equal sizes one symbol, so a first mission with ``dim`` boxes
     would specialize the graph to that count (measured: ASV 2 boxes, then 4, recompiled in the
-    first plan of obstacle_field, 7.8 s instead of 0.1 s of its phase 1)."""
+    first plan of obstacle_field: its phase 1 took 7.8 s instead of 0.17 s)."""
     f = _compiled(score_positions)
     B = 37
     with torch.no_grad():
