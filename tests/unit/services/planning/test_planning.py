@@ -10,7 +10,14 @@ from models.dynamics.macros import macro_set
 from models.surrogate import HybridSurrogate, SurrogateConfig
 from services.domain import Mission, Skeleton, Step
 from services.planning.cost import collision_field
-from services.planning.engine import Batch, PlanEvaluator, pad, score_positions
+from services.planning.engine import (
+    Batch,
+    PlanEvaluator,
+    _compiled,
+    pad,
+    score_positions,
+    warm_up_cost,
+)
 from services.planning.geometric import geometric_candidates
 from services.planning.optimizer import (
     SCALES,
@@ -69,8 +76,6 @@ def test_after_warm_up_the_compiled_cost_never_recompiles_in_a_plan() -> None:
     """``warm_up_cost`` compiles every graph of the compiled cost a plan can meet: after it, a
     box count equal to D, zero boxes, and horizons either side of inductor's 4096-term sum
     threshold run without a recompile (dynamo raises on one), and agree with eager."""
-    from services.planning.engine import _compiled, warm_up_cost
-
     torch._dynamo.reset()
     warm_up_cost(2, torch.float32)
     f = _compiled(score_positions)
