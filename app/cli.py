@@ -109,8 +109,7 @@ def _fraction(text: str) -> float:
 def cmd_train(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from models.training.pipeline import run_training
-    from models.training.train import TrainConfig
+    from models.training.pipeline import run_training, train_config
 
     if args.threads:
         import torch
@@ -135,7 +134,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         if args.json:
             print(json.dumps(card, indent=2))
         return 0
-    cfg = TrainConfig(seed=args.seed, max_epochs=args.max_epochs, **given)
+    cfg = train_config(args.platform, args.seed, max_epochs=args.max_epochs, **given)
     card = run_training(args.platform, n_transitions=args.transitions, seed=args.seed, cfg=cfg,
                         out=out, validate=not args.no_validate, progress=not args.json)  # fmt: skip
     if args.json:
@@ -541,7 +540,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--max-minutes",
         type=float,
         default=None,
-        help="wall-clock budget (default 40, 15 with --hifi)",
+        help="wall-clock budget (default: AUV 40, ASV 24; 15 with --hifi)",
     )
     p_tr.add_argument(
         "--hifi",
@@ -560,7 +559,7 @@ def build_parser() -> argparse.ArgumentParser:
         choices=LR_SCHEDULES,
         default=None,
         help="constant lr 1e-3, or cosine-annealed over the budget "
-        "(default: constant; with --hifi, AUV cosine, ASV constant)",
+        "(default: cosine; with --hifi, AUV cosine, ASV constant)",
     )
     p_tr.add_argument("--max-epochs", type=int, default=200)
     p_tr.add_argument("--threads", type=int, default=0, help="torch threads (0: torch default)")

@@ -49,6 +49,7 @@ def save(model: HybridSurrogate, path: Path, card: dict) -> None:
             "hidden": list(cfg.hidden),
             "dropout": cfg.dropout,
             "gated": cfg.gated,
+            "stage_inputs": cfg.stage_inputs,
             "in_dim": model.in_dim,
             "state_dim": model.vehicle.state_dim,
         },  # fmt: skip
@@ -77,7 +78,8 @@ def load(platform: str, variant: str = "", path: Path | None = None) -> HybridSu
     c = payload["config"]
     vehicle = make_vehicle(platform)
     cfg = SurrogateConfig(platform=c["platform"], dt=c["dt"], hidden=tuple(c["hidden"]),
-                          dropout=c["dropout"], gated=c.get("gated", True))  # fmt: skip
+                          dropout=c["dropout"], gated=c.get("gated", True),
+                          stage_inputs=c.get("stage_inputs", False))  # fmt: skip
     if c["platform"] != platform or c["state_dim"] != vehicle.state_dim:
         raise CheckpointError(
             f"surrogate checkpoint {path} is for {c['platform']!r} with state_dim "
@@ -99,12 +101,19 @@ def load(platform: str, variant: str = "", path: Path | None = None) -> HybridSu
         raise CheckpointError(f"surrogate checkpoint {path} does not match the network "
                               f"(missing {missing}, unexpected {unexpected}); {fix}")  # fmt: skip
     card = read_card(path)
-    model.residual_enabled = residual_helps(card)
     model.max_step_s = validated_max_step(card)
-    if not model.residual_enabled:
+    model.residual_enabled = residual_helps(card) and residual_gain_m(card) >= PLAN_MIN_GAIN_M
+    if not residual_helps(card):
         warnings.warn(
             f"{path.with_suffix('.json')}: the residual network does not beat the physics-only "
             "step at every validation horizon; planning with the physics-only step",
+            stacklevel=2,
+        )
+    elif not model.residual_enabled:
+        warnings.warn(
+            f"{path.with_suffix('.json')}: the residual network beats the physics-only step by "
+            f"{1000 * residual_gain_m(card):.1f} mm at 60 s, less than {1000 * PLAN_MIN_GAIN_M:.0f}"
+            " mm; planning with the physics-only step, which costs far less per step",
             stacklevel=2,
         )
     model.eval()
@@ -124,6 +133,22 @@ def validated_max_step(card: dict) -> float | None:
     written by the hi-fi validation), or None when the card names no step range."""
     step = (card.get("validation") or {}).get("step_s")
     return float(step[1]) if step else None
+
+
+# Planning pays for the residual MLP only where it changes what the planner sees: a compiled
+# ASV step with it costs ~2.8 ms at batch 512, the physics-only scan step 0.07 ms (README,
+# "Surrogate validation"), and the planner aims at 0.1 m goal distance. Below this gain in 60 s
+# position RMSE the loader plans with the physics-only step.
+PLAN_MIN_GAIN_M = 0.01
+
+
+def residual_gain_m(card: dict) -> float:
+    """Physics-only minus residual 60 s validation position RMSE, m (inf when the card has no
+    validation to judge by)."""
+    val = card.get("validation")
+    if not val or "60" not in val["rmse"]:
+        return float("inf")
+    return val["physics_only_rmse"]["60"]["position_m"] - val["rmse"]["60"]["position_m"]
 
 
 def residual_helps(card: dict) -> bool:

@@ -7,8 +7,13 @@ says, the result is projected back onto the physical invariants: angles wrapped 
 thrusts inside the T200 limits, state of charge non-increasing.
 
 Residual inputs are translation invariant: the state without its world position, angles as
-sin/cos, the command, and the forcing vector (current and wind, NED). The planning step is fixed
-per checkpoint (recorded in the model card), so ``dt`` is not an input.
+sin/cos, the command, the forcing vector (current and wind, NED) and, with
+``SurrogateConfig.stage_inputs``, the differences of the coarse RK4 step's stage derivatives,
+``dt (k2 - k1), dt (k3 - k2), dt (k4 - k3)``. Those say how far the dynamics bend within one
+step, which is what the coarse step gets wrong; the physics step computes them anyway (measured,
+ASV, same data: validation one-step loss 0.194 -> 0.093, 60 s RMSE 0.0067 -> 0.0031 m, README
+"Surrogate validation"). The planning step is fixed per checkpoint (recorded in the model card),
+so ``dt`` is not an input.
 
 The network output is multiplied by a transient gate ``g = tanh(|f_target - f| / GATE_N)``:
 the coarse step's error comes from the thruster lag (time constant ~ dt), and it vanishes once
@@ -37,7 +42,7 @@ from torch._higher_order_ops.scan import scan
 from models.dynamics import componentwise as cw
 from models.dynamics.environment import FORCING_DIM
 from models.dynamics.frames import wrap_angle
-from models.dynamics.integrate import rk4_step
+from models.dynamics.integrate import rk4_stages, rk4_step
 from models.dynamics.vehicle import Vehicle
 
 HIDDEN = (512, 512, 256, 128)
@@ -67,6 +72,9 @@ class SurrogateConfig:
     # against the analytical truth, whose coarse-step error is transient; False for a hi-fi
     # fine-tune, whose unmodelled dynamics (drag, thrust curve, wave drift) act in steady state.
     gated: bool = True
+    # RK4 stage differences as residual inputs (module docstring). False for the checkpoints
+    # trained before them (their config has no such key).
+    stage_inputs: bool = True
 
 
 class ResidualMLP(nn.Module):
@@ -112,6 +120,8 @@ class HybridSurrogate(nn.Module):
         self.ang_idx = list(vehicle.angle_idx)
         self.thrust_idx = vehicle.thrust_idx
         self.in_dim = len(self.plain_idx) + 2 * len(self.ang_idx) + vehicle.action_dim + FORCING_DIM
+        if config.stage_inputs:
+            self.in_dim += 3 * S
         self.net = ResidualMLP(self.in_dim, S, config.hidden, config.dropout)
         # Normalization, set from training data (identity until then).
         self.register_buffer("feat_mean", torch.zeros(self.in_dim))
@@ -134,22 +144,37 @@ class HybridSurrogate(nn.Module):
         self.max_step_s: float | None = None
 
     # -- pieces -------------------------------------------------------------------------------
-    def features(self, x: Tensor, a: Tensor, forcing: Tensor) -> Tensor:
+    def features(self, x: Tensor, a: Tensor, forcing: Tensor,
+                 stages: tuple[Tensor, ...] | None = None) -> Tensor:  # fmt: skip
         """Normalized residual inputs ``(..., in_dim)`` for state ``(..., S)``, command
-        ``(..., A)`` and forcing ``(..., FORCING_DIM)`` (broadcast to the batch)."""
+        ``(..., A)`` and forcing ``(..., FORCING_DIM)`` (broadcast to the batch). ``stages``:
+        the physics step's ``k1..k4`` (``integrate.rk4_stages``), computed here when not given
+        and ``config.stage_inputs``."""
         ang = x[..., self.ang_idx]
         forcing = forcing.expand(*x.shape[:-1], FORCING_DIM)
-        z = torch.cat((x[..., self.plain_idx], torch.sin(ang), torch.cos(ang), a, forcing), -1)
-        return (z - self.feat_mean) / self.feat_std
+        parts = [x[..., self.plain_idx], torch.sin(ang), torch.cos(ang), a, forcing]
+        if self.config.stage_inputs:
+            if stages is None:
+                stages = rk4_stages(self.vehicle, x, a, forcing, self.dt)[1]
+            parts += self._stage_differences(stages)
+        return (torch.cat(parts, -1) - self.feat_mean) / self.feat_std
+
+    def _stage_differences(self, k: tuple) -> list:
+        """``dt (k2 - k1), dt (k3 - k2), dt (k4 - k3)``: tensors or component tuples alike."""
+        dt = self.dt
+        if isinstance(k[0], Tensor):
+            return [dt * (k[i + 1] - k[i]) for i in range(3)]
+        return [dt * (q - p) for i in range(3) for p, q in zip(k[i], k[i + 1], strict=True)]
 
     def physics_step(self, x: Tensor, a: Tensor, forcing: Tensor) -> Tensor:
         """One RK4 step of the analytical model at ``dt``: ``(..., S)``."""
         return rk4_step(self.vehicle, x, a, forcing, self.dt)
 
-    def residual(self, x: Tensor, a: Tensor, forcing: Tensor) -> Tensor:
+    def residual(self, x: Tensor, a: Tensor, forcing: Tensor,
+                 stages: tuple[Tensor, ...] | None = None) -> Tensor:  # fmt: skip
         """Physical residual ``(..., S)`` (state units): the de-normalized network output, times
-        the transient gate when ``config.gated``."""
-        out = self.net(self.features(x, a, forcing).to(self.feat_mean.dtype))
+        the transient gate when ``config.gated``. ``stages``: as in :meth:`features`."""
+        out = self.net(self.features(x, a, forcing, stages).to(self.feat_mean.dtype))
         out = out.clamp(-RES_CLIP, RES_CLIP).to(x.dtype)
         res = out * self.res_std.to(x.dtype) + self.res_mean.to(x.dtype)
         if not self.config.gated:
@@ -166,10 +191,10 @@ class HybridSurrogate(nn.Module):
     # -- model --------------------------------------------------------------------------------
     def step(self, x: Tensor, a: Tensor, forcing: Tensor, use_residual: bool = True) -> Tensor:
         """Next state ``(..., S)`` after ``dt`` seconds under command ``a``."""
-        xp = self.physics_step(x, a, forcing)
         if not (use_residual and self.residual_enabled):
-            return xp
-        return self.project(xp + self.residual(x, a, forcing), x)
+            return self.physics_step(x, a, forcing)
+        xp, stages = rk4_stages(self.vehicle, x, a, forcing, self.dt)
+        return self.project(xp + self.residual(x, a, forcing, stages), x)
 
     def step_components(self, x: cw.Comps, a: cw.Comps, f: cw.Comps,
                         use_residual: bool = True) -> cw.Comps:  # fmt: skip
@@ -177,12 +202,15 @@ class HybridSurrogate(nn.Module):
         ``(B,)``, ``a`` A commands ``(B,)``, ``f`` FORCING_DIM forcing components ``(B,)``;
         returns the S next-state components. Needs ``vehicle.components_match_deriv``."""
         v = self.vehicle
-        xp = cw.rk4(v, x, a, f, self.dt)
         if not (use_residual and self.residual_enabled):
-            return xp
+            return cw.rk4(v, x, a, f, self.dt)
+        xp, stages = cw.rk4_stages(v, x, a, f, self.dt)
         ang = [x[i] for i in self.ang_idx]
-        z = torch.stack([x[i] for i in self.plain_idx] + [torch.sin(t) for t in ang]
-                        + [torch.cos(t) for t in ang] + list(a) + list(f), -1)  # fmt: skip
+        parts = [x[i] for i in self.plain_idx] + [torch.sin(t) for t in ang] \
+            + [torch.cos(t) for t in ang] + list(a) + list(f)  # fmt: skip
+        if self.config.stage_inputs:
+            parts += self._stage_differences(stages)
+        z = torch.stack(parts, -1)
         z = (z - self.feat_mean) / self.feat_std
         out = self.net(z.to(self.feat_mean.dtype)).clamp(-RES_CLIP, RES_CLIP).to(x[0].dtype)
         res = out * self.res_std.to(out.dtype) + self.res_mean.to(out.dtype)  # (B, S)

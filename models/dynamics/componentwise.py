@@ -48,6 +48,12 @@ def cross(a: Sequence[Tensor], b: Sequence[Tensor]) -> tuple[Tensor, Tensor, Ten
 def rk4(vehicle, x: Comps, a: Comps, f: Comps, dt: float) -> Comps:
     """One classical RK4 step of ``vehicle.deriv_components`` with the command held, then the
     invariants of ``Vehicle.finish_step`` (angles wrapped, SoC in ``[0, soc_prev]``)."""
+    return rk4_stages(vehicle, x, a, f, dt)[0]
+
+
+def rk4_stages(vehicle, x: Comps, a: Comps, f: Comps,
+               dt: float) -> tuple[Comps, tuple[Comps, Comps, Comps, Comps]]:  # fmt: skip
+    """:func:`rk4` and its four stage derivatives ``k1..k4`` (S components each)."""
     d = vehicle.deriv_components
 
     def shifted(k: Comps, h: float) -> Comps:
@@ -60,7 +66,7 @@ def rk4(vehicle, x: Comps, a: Comps, f: Comps, dt: float) -> Comps:
     h = dt / 6.0
     out = [xi + h * (p + 2.0 * q + 2.0 * r + s)
            for xi, p, q, r, s in zip(x, k1, k2, k3, k4, strict=True)]  # fmt: skip
-    return finish(vehicle, out, x)
+    return finish(vehicle, out, x), (k1, k2, k3, k4)
 
 
 def finish(vehicle, x_next: Sequence[Tensor], x_prev: Comps) -> Comps:

@@ -25,13 +25,20 @@ def rk4_step(vehicle: Vehicle, x: Tensor, a: Tensor, forcing: Tensor, dt: float)
     Returns:
         ``(..., S)`` next state, angles wrapped and state of charge non-increasing.
     """
+    return rk4_stages(vehicle, x, a, forcing, dt)[0]
+
+
+def rk4_stages(vehicle: Vehicle, x: Tensor, a: Tensor, forcing: Tensor,
+               dt: float) -> tuple[Tensor, tuple[Tensor, Tensor, Tensor, Tensor]]:  # fmt: skip
+    """:func:`rk4_step` and its four stage derivatives ``k1..k4`` (each ``(..., S)``, state
+    units per second), which the surrogate's residual reads (``models.surrogate``)."""
     f = vehicle.deriv
     k1 = f(x, a, forcing)
     k2 = f(x + (0.5 * dt) * k1, a, forcing)
     k3 = f(x + (0.5 * dt) * k2, a, forcing)
     k4 = f(x + dt * k3, a, forcing)
     x_next = x + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-    return vehicle.finish_step(x_next, x)
+    return vehicle.finish_step(x_next, x), (k1, k2, k3, k4)
 
 
 def simulate(

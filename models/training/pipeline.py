@@ -16,6 +16,11 @@ from models.training.data import TransitionData, generate, generate_macro_runs
 from models.training.train import TrainConfig, train
 
 DEFAULT_TRANSITIONS = {"auv": 500_000, "asv": 200_000}
+# Wall-clock budget of the analytical training per platform, min (the issue allows ~45): the
+# shipped cards were trained with these. Both anneal the lr (cosine from the paper's 1e-3): in a
+# time-budgeted run the constant rate stops mid-descent (README, "Surrogate validation").
+TRAIN_MINUTES = {"auv": 40.0, "asv": 24.0}
+TRAIN_LR_SCHEDULE = "cosine"
 # Share of the fine-tune data from 60 s macro runs (generate_macro_runs) per platform, chosen by
 # hi-fi planning (README, "Transfer"). ASV: the 60 s RMSE is 2.13 m with or without them, and
 # with them its optimizer gave up on avoid_tower (20 m from the goal instead of 2-3 m). AUV:
@@ -44,7 +49,8 @@ def _fit(model: HybridSurrogate, n: int, seed: int, cfg: TrainConfig, progress: 
     result = train(model, tr, va, cfg, progress=progress)
     return {
         "platform": platform, "variant": "hifi" if hifi else "analytical", "dt_s": model.dt,
-        "hidden": list(model.config.hidden), "gated": model.config.gated, "in_dim": model.in_dim,
+        "hidden": list(model.config.hidden), "gated": model.config.gated,
+        "stage_inputs": model.config.stage_inputs, "in_dim": model.in_dim,
         "state_dim": model.vehicle.state_dim,
         "data": {"simulator": sim, "transitions": data.n_transitions,
                  "trajectories": data.states.shape[0], "horizon_steps": data.actions.shape[1],
@@ -55,6 +61,13 @@ def _fit(model: HybridSurrogate, n: int, seed: int, cfg: TrainConfig, progress: 
                   "data_gen_s": round(gen_s, 1), "config": asdict(cfg)},
         "final_losses": result.final_losses, "code_version": code_version(),
     }  # fmt: skip
+
+
+def train_config(platform: str, seed: int = 0, **overrides) -> TrainConfig:
+    """The analytical training's :class:`TrainConfig`: :data:`TRAIN_MINUTES` and
+    :data:`TRAIN_LR_SCHEDULE`, unless ``overrides`` (TrainConfig fields) say otherwise."""
+    base = {"max_minutes": TRAIN_MINUTES[platform], "lr_schedule": TRAIN_LR_SCHEDULE}
+    return TrainConfig(seed=seed, **{**base, **overrides})
 
 
 def run_training(
@@ -70,7 +83,7 @@ def run_training(
 
     Returns the model card (also written next to the checkpoint).
     """
-    cfg = cfg or TrainConfig(seed=seed)
+    cfg = cfg or train_config(platform, seed)
     n = n_transitions or DEFAULT_TRANSITIONS[platform]
     model = HybridSurrogate(make_vehicle(platform), SurrogateConfig(platform))
     card = _fit(model, n, seed, cfg, progress, hifi=False)

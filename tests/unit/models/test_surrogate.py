@@ -135,6 +135,60 @@ def test_the_transient_gate_closes_at_converged_thrust_unless_turned_off(tmp_pat
     assert load("asv", path=tmp_path / "old.pt").config.gated is True
 
 
+def test_stage_inputs_are_the_rk4_stage_differences_and_older_checkpoints_load(tmp_path) -> None:
+    m = _model("asv").double()
+    veh = m.vehicle
+    g = torch.Generator().manual_seed(8)
+    x = veh.rest_state(torch.randn(4, 3, generator=g, dtype=F64))
+    x[:, veh.thrust_idx] = torch.tensor([5.0, -3.0], dtype=F64)
+    a = torch.rand(4, 2, generator=g, dtype=F64) * 2 - 1
+    f = torch.tensor([0.1, 0.2, 0.0, 3.0, -1.0], dtype=F64)
+    S, dt = veh.state_dim, m.dt
+    k1 = veh.deriv(x, a, f.expand(4, -1))
+    k2 = veh.deriv(x + 0.5 * dt * k1, a, f.expand(4, -1))
+    k3 = veh.deriv(x + 0.5 * dt * k2, a, f.expand(4, -1))
+    k4 = veh.deriv(x + dt * k3, a, f.expand(4, -1))
+    z = m.features(x, a, f)  # normalization is the identity until training sets it
+    assert z.shape == (4, m.in_dim)
+    want = torch.cat((dt * (k2 - k1), dt * (k3 - k2), dt * (k4 - k3)), -1)
+    assert torch.allclose(z[:, -3 * S :], want, atol=1e-12) and want.abs().max() > 1e-3
+
+    plain = HybridSurrogate(make_vehicle("asv"), SurrogateConfig("asv", stage_inputs=False))
+    assert plain.in_dim == m.in_dim - 3 * S
+    save(plain, tmp_path / "plain.pt", {})
+    payload = torch.load(tmp_path / "plain.pt", weights_only=True)
+    del payload["config"]["stage_inputs"]  # checkpoints written before the option had none
+    torch.save(payload, tmp_path / "old.pt")
+    old = load("asv", path=tmp_path / "old.pt")
+    assert old.config.stage_inputs is False and old.in_dim == plain.in_dim
+    save(m.float(), tmp_path / "staged.pt", {})
+    assert load("asv", path=tmp_path / "staged.pt").config.stage_inputs is True
+
+
+def _card(residual_60: float, physics_60: float) -> dict:
+    rows = {h: {"position_m": physics_60 * h / 60, "yaw_rad": 0.0} for h in (10, 30)}
+    ours = {h: {"position_m": residual_60 * h / 60, "yaw_rad": 0.0} for h in (10, 30)}
+    return {"validation": {
+        "rmse": {**{str(h): v for h, v in ours.items()}, "60": {"position_m": residual_60}},
+        "physics_only_rmse": {**{str(h): v for h, v in rows.items()},
+                              "60": {"position_m": physics_60}}}}  # fmt: skip
+
+
+def test_the_loader_plans_with_the_residual_only_where_it_wins_by_a_centimetre(tmp_path) -> None:
+    from models.checkpoint_io import PLAN_MIN_GAIN_M
+
+    m = _model("asv")
+    path = tmp_path / "asv.pt"
+    save(m, path, _card(residual_60=0.30, physics_60=0.30 + 5 * PLAN_MIN_GAIN_M))
+    assert load("asv", path=path).residual_enabled is True
+    save(m, path, _card(residual_60=0.0031, physics_60=0.0045))  # wins by 1.4 mm
+    with pytest.warns(UserWarning, match=r"beats the physics-only step by 1\.4 mm"):
+        assert load("asv", path=path).residual_enabled is False
+    save(m, path, _card(residual_60=0.0090, physics_60=0.0067))  # loses
+    with pytest.warns(UserWarning, match="does not beat the physics-only step"):
+        assert load("asv", path=path).residual_enabled is False
+
+
 def test_deepcopy_double_keeps_weights() -> None:
     m = _model("auv")
     d = copy.deepcopy(m).double()

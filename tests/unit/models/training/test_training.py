@@ -59,7 +59,9 @@ def test_train_cli_smoke(tmp_path, capsys) -> None:
                "--out", str(out), "--no-validate", "--json"])  # fmt: skip
     card = json.loads(capsys.readouterr().out)
     assert rc == 0 and card["data"]["transitions"] == 3000 and card["train"]["epochs"] == 2
-    assert card["train"]["config"]["lr_schedule"] == "constant"  # the paper's, by default
+    cfg = card["train"]["config"]
+    assert (cfg["lr_schedule"], cfg["max_minutes"]) == ("cosine", 24.0)  # the shipped card's
+    assert card["stage_inputs"] is True
     assert json.loads(out.with_suffix(".json").read_text())["platform"] == "asv"
     assert load("asv", path=out).in_dim == card["in_dim"]
 
