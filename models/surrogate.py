@@ -10,10 +10,10 @@ Residual inputs are translation invariant: the state without its world position,
 sin/cos, the command, the forcing vector (current and wind, NED) and, with
 ``SurrogateConfig.stage_inputs``, the differences of the coarse RK4 step's stage derivatives,
 ``dt (k2 - k1), dt (k3 - k2), dt (k4 - k3)``. Those say how far the dynamics bend within one
-step, which is what the coarse step gets wrong; the physics step computes them anyway (measured,
-ASV, same data: validation one-step loss 0.194 -> 0.093, 60 s RMSE 0.0067 -> 0.0031 m, README
-"Surrogate validation"). The planning step is fixed per checkpoint (recorded in the model card),
-so ``dt`` is not an input.
+step, which is what the coarse step gets wrong; the physics step computes them anyway (ASV
+model cards, same data, without -> with them: validation one-step loss 0.194 -> 0.082, 60 s
+RMSE 0.0067 -> 0.0037 m; README "Surrogate validation"). The planning step is fixed per
+checkpoint (recorded in the model card), so ``dt`` is not an input.
 
 The network output is multiplied by a transient gate ``g = tanh(|f_target - f| / GATE_N)``:
 the coarse step's error comes from the thruster lag (time constant ~ dt), and it vanishes once
