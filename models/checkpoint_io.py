@@ -102,8 +102,9 @@ def load(platform: str, variant: str = "", path: Path | None = None) -> HybridSu
                               f"(missing {missing}, unexpected {unexpected}); {fix}")  # fmt: skip
     card = read_card(path)
     model.max_step_s = validated_max_step(card)
-    model.residual_enabled = residual_helps(card) and residual_gain_m(card) >= PLAN_MIN_GAIN_M
-    if not residual_helps(card):
+    helps, gain = residual_helps(card), residual_gain_m(card)
+    model.residual_enabled = helps and gain >= PLAN_MIN_GAIN_M
+    if not helps:
         warnings.warn(
             f"{path.with_suffix('.json')}: the residual network does not beat the physics-only "
             "step at every validation horizon; planning with the physics-only step",
@@ -112,7 +113,7 @@ def load(platform: str, variant: str = "", path: Path | None = None) -> HybridSu
     elif not model.residual_enabled:
         warnings.warn(
             f"{path.with_suffix('.json')}: the residual network beats the physics-only step by "
-            f"{1000 * residual_gain_m(card):.1f} mm at 60 s, less than {1000 * PLAN_MIN_GAIN_M:.0f}"
+            f"{1000 * gain:.1f} mm at 60 s, less than {1000 * PLAN_MIN_GAIN_M:.0f}"
             " mm; planning with the physics-only step, which costs far less per step",
             stacklevel=2,
         )

@@ -166,12 +166,12 @@ def test_stage_inputs_are_the_rk4_stage_differences_and_older_checkpoints_load(t
 
 
 def _card(residual_60: float, physics_60: float) -> dict:
-    rows = {h: {"position_m": physics_60 * h / 60, "yaw_rad": 0.0} for h in (10, 30)}
-    ours = {h: {"position_m": residual_60 * h / 60, "yaw_rad": 0.0} for h in (10, 30)}
-    return {"validation": {
-        "rmse": {**{str(h): v for h, v in ours.items()}, "60": {"position_m": residual_60}},
-        "physics_only_rmse": {**{str(h): v for h, v in rows.items()},
-                              "60": {"position_m": physics_60}}}}  # fmt: skip
+    """A model card whose position RMSE grows linearly to the given 60 s values."""
+
+    def table(at_60: float) -> dict:
+        return {h: {"position_m": at_60 * int(h) / 60} for h in ("10", "30", "60")}
+
+    return {"validation": {"rmse": table(residual_60), "physics_only_rmse": table(physics_60)}}
 
 
 def test_the_loader_plans_with_the_residual_only_where_it_wins_by_a_centimetre(tmp_path) -> None:
