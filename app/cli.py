@@ -58,6 +58,10 @@ def cmd_validate(args: argparse.Namespace) -> int:
                         f"    {h:>5} s  {v['position_m']:17.5f}  {v['yaw_rad']:9.5f}  |"
                         f" {b['position_m']:20.5f}  {b['yaw_rad']:9.5f}"
                     )
+                if "correction_only_rmse" in rep:
+                    text = ", ".join(f"{h} s {v['position_m']:.5f} m"
+                                     for h, v in rep["correction_only_rmse"].items())  # fmt: skip
+                    print(f"    physics + Richardson correction, no network: {text}")
             if "hifi" in rep:
                 for which in ("before_finetune", "after_finetune"):
                     t = (rep["hifi"][which] or {}).get("rmse")
@@ -148,9 +152,11 @@ def cmd_train(args: argparse.Namespace) -> int:
         if "validation" in card:
             for h, v in card["validation"]["rmse"].items():
                 b = card["validation"]["physics_only_rmse"][h]
+                c = card["validation"].get("correction_only_rmse", {}).get(h)
+                extra = f", without the network {c['position_m']:.5f} m" if c else ""
                 print(
                     f"  {h:>3} s position RMSE {v['position_m']:.5f} m "
-                    f"(physics-only {b['position_m']:.5f} m)"
+                    f"(physics-only {b['position_m']:.5f} m{extra})"
                 )
     return 0
 

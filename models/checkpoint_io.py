@@ -50,6 +50,7 @@ def save(model: HybridSurrogate, path: Path, card: dict) -> None:
             "dropout": cfg.dropout,
             "gated": cfg.gated,
             "stage_inputs": cfg.stage_inputs,
+            "richardson": cfg.richardson,
             "in_dim": model.in_dim,
             "state_dim": model.vehicle.state_dim,
         },  # fmt: skip
@@ -79,7 +80,8 @@ def load(platform: str, variant: str = "", path: Path | None = None) -> HybridSu
     vehicle = make_vehicle(platform)
     cfg = SurrogateConfig(platform=c["platform"], dt=c["dt"], hidden=tuple(c["hidden"]),
                           dropout=c["dropout"], gated=c.get("gated", True),
-                          stage_inputs=c.get("stage_inputs", False))  # fmt: skip
+                          stage_inputs=c.get("stage_inputs", False),
+                          richardson=c.get("richardson", False))  # fmt: skip
     if c["platform"] != platform or c["state_dim"] != vehicle.state_dim:
         raise CheckpointError(
             f"surrogate checkpoint {path} is for {c['platform']!r} with state_dim "

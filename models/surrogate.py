@@ -2,7 +2,8 @@
 
 ``delta_physics`` is one RK4 step of the analytical simulator at the planning step ``dt``;
 ``delta_residual`` is an MLP ([512, 512, 256, 128], GELU, LayerNorm, dropout 0.05) that predicts
-the *normalized* gap between that coarse step and the fine truth simulator. Whatever the network
+the *normalized* gap between that coarse step and the fine truth simulator, on top of an
+analytical correction of the coarse step (below). Whatever the network
 says, the result is projected back onto the physical invariants: angles wrapped to [-pi, pi),
 thrusts inside the T200 limits, state of charge non-increasing.
 
@@ -14,6 +15,17 @@ step, which is what the coarse step gets wrong; the physics step computes them a
 model cards, same data, without -> with them: validation one-step loss 0.194 -> 0.082, 60 s
 RMSE 0.0067 -> 0.0037 m; README "Surrogate validation"). The planning step is fixed per
 checkpoint (recorded in the model card), so ``dt`` is not an input.
+
+With ``SurrogateConfig.richardson`` the residual has two parts: an analytical Richardson
+correction, ``16/15 (two RK4 half steps - the coarse step)`` (:meth:`HybridSurrogate.correction`),
+and the network, which learns what is left (its training target is truth minus
+:meth:`HybridSurrogate.base_step`). Against the analytical truth (RK4 at 0.01 s) the coarse step's
+error is RK4 truncation error, which the extrapolation predicts almost exactly (AUV, 60k
+transitions: one-step normalized error 0.0007, against 0.029 for the best network trained on the
+whole gap; that network's errors, integrated over 60 s, lost to the physics step). Against the
+hi-fi simulator the network carries the unmodelled dynamics. The correction costs two more RK4
+steps per step. It is part of the residual: the physics-only baseline stays the one coarse step,
+and validation reports the correction without the network as its own row.
 
 The network output is multiplied by a transient gate ``g = tanh(|f_target - f| / GATE_N)``:
 the coarse step's error comes from the thruster lag (time constant ~ dt), and it vanishes once
@@ -52,6 +64,10 @@ PLAN_DT = 0.1  # s, default planning step
 # outside the data the residual cannot run away (training residuals stay within about 5).
 RES_CLIP = 20.0
 GATE_N = 0.5  # N: thrust mismatch at which the residual gate reaches tanh(1)
+# RK4 is 4th order: one step of h errs by ~C h^5, two steps of h/2 by ~C h^5 / 16, so
+# truth - coarse ~ 16/15 (two half steps - coarse) (Richardson extrapolation; Hairer, Norsett and
+# Wanner, "Solving Ordinary Differential Equations I", 2nd ed., Sec. II.4).
+RICHARDSON = 16.0 / 15.0
 # rollout_shared, compiled: a candidate joins the simulated batch at the start of the segment
 # its own commands start in, and segments are at least JOIN_TICKS long: a planner's passes have
 # hundreds of distinct first ticks (every step end, every delta), and one compiled scan call per
@@ -75,12 +91,16 @@ class SurrogateConfig:
     # RK4 stage differences as residual inputs (module docstring). False for the checkpoints
     # trained before them (their config has no such key).
     stage_inputs: bool = True
+    # Richardson correction of the coarse step inside the residual (module docstring). False
+    # for the checkpoints trained before it (their config has no such key).
+    richardson: bool = True
 
 
 class ResidualMLP(nn.Module):
     """MLP ``(..., in_dim) -> (..., out_dim)``: Linear-LayerNorm-GELU-Dropout blocks, zero head.
 
-    The zero-initialized head makes an untrained surrogate equal to the physics-only model.
+    The zero-initialized head makes an untrained surrogate equal to the physics-only model (plus
+    the Richardson correction, with ``SurrogateConfig.richardson``).
     """
 
     def __init__(self, in_dim: int, out_dim: int, hidden: tuple[int, ...], dropout: float) -> None:
@@ -170,10 +190,26 @@ class HybridSurrogate(nn.Module):
         """One RK4 step of the analytical model at ``dt``: ``(..., S)``."""
         return rk4_step(self.vehicle, x, a, forcing, self.dt)
 
+    def correction(self, x: Tensor, a: Tensor, forcing: Tensor, x_coarse: Tensor) -> Tensor:
+        """Richardson estimate ``(..., S)`` (state units) of the coarse step's error from ``x``
+        to ``x_coarse`` (``physics_step(x, a, forcing)``): :data:`RICHARDSON` times two RK4
+        half steps minus the coarse step, angles wrapped."""
+        h = 0.5 * self.dt
+        v = self.vehicle
+        fine = rk4_step(v, rk4_step(v, x, a, forcing, h), a, forcing, h)
+        return RICHARDSON * state_difference(v, fine, x_coarse)
+
+    def base_step(self, x: Tensor, a: Tensor, forcing: Tensor) -> Tensor:
+        """What the network corrects: the coarse step, plus :meth:`correction` with
+        ``config.richardson`` (unprojected), ``(..., S)``."""
+        xp = self.physics_step(x, a, forcing)
+        return xp + self.correction(x, a, forcing, xp) if self.config.richardson else xp
+
     def residual(self, x: Tensor, a: Tensor, forcing: Tensor,
                  stages: tuple[Tensor, ...] | None = None) -> Tensor:  # fmt: skip
-        """Physical residual ``(..., S)`` (state units): the de-normalized network output, times
-        the transient gate when ``config.gated``. ``stages``: as in :meth:`features`."""
+        """The network's physical residual ``(..., S)`` (state units): the de-normalized network
+        output, times the transient gate when ``config.gated``; :meth:`step` adds it to
+        :meth:`base_step`. ``stages``: as in :meth:`features`."""
         out = self.net(self.features(x, a, forcing, stages).to(self.feat_mean.dtype))
         out = out.clamp(-RES_CLIP, RES_CLIP).to(x.dtype)
         res = out * self.res_std.to(x.dtype) + self.res_mean.to(x.dtype)
@@ -194,6 +230,8 @@ class HybridSurrogate(nn.Module):
         if not (use_residual and self.residual_enabled):
             return self.physics_step(x, a, forcing)
         xp, stages = rk4_stages(self.vehicle, x, a, forcing, self.dt)
+        if self.config.richardson:
+            xp = xp + self.correction(x, a, forcing, xp)
         return self.project(xp + self.residual(x, a, forcing, stages), x)
 
     def step_components(self, x: cw.Comps, a: cw.Comps, f: cw.Comps,
@@ -205,6 +243,12 @@ class HybridSurrogate(nn.Module):
         if not (use_residual and self.residual_enabled):
             return cw.rk4(v, x, a, f, self.dt)
         xp, stages = cw.rk4_stages(v, x, a, f, self.dt)
+        if self.config.richardson:
+            h = 0.5 * self.dt
+            fine = cw.rk4(v, cw.rk4(v, x, a, f, h), a, f, h)
+            d = [q - p for p, q in zip(xp, fine, strict=True)]
+            d = [wrap_angle(di) if i in v.angle_idx else di for i, di in enumerate(d)]
+            xp = tuple(p + RICHARDSON * di for p, di in zip(xp, d, strict=True))
         ang = [x[i] for i in self.ang_idx]
         parts = [x[i] for i in self.plain_idx] + [torch.sin(t) for t in ang] \
             + [torch.cos(t) for t in ang] + list(a) + list(f)  # fmt: skip

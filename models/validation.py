@@ -1,7 +1,9 @@
 """Open-loop validation of a surrogate against the fine truth simulator.
 
 50 random trajectories (the training data's command families, 60 s, a fresh seed), rolled out
-by the surrogate and, in the same run, by the physics-only model at the same coarse step.
+by the surrogate and, in the same run, by the physics-only model at the same coarse step (and,
+for a surrogate with the Richardson correction, by physics plus correction without the network:
+what the network itself adds).
 Position / yaw RMSE at 10, 30 and 60 s; for the AUV also a scripted 120 s maneuver (final
 position error, energy-use R^2).
 """
@@ -38,6 +40,17 @@ def rmse_table(veh, pred: Tensor, truth: Tensor, dt: float) -> dict[str, dict[st
 AUV_MANEUVER = (("move_forward", 20), ("turn_right", 8), ("sway_left", 15), ("descend", 10),
                 ("move_forward", 20), ("ascend", 10), ("turn_left", 8), ("move_backward", 15),
                 ("stabilize", 14))  # fmt: skip
+
+
+def without_network(model: HybridSurrogate) -> HybridSurrogate:
+    """A copy of ``model`` whose network outputs zero: the physics step plus, with
+    ``config.richardson``, its correction (an untrained surrogate)."""
+    m = copy.deepcopy(model)
+    with torch.no_grad():
+        m.net.head.weight.zero_()
+        m.net.head.bias.zero_()
+        m.res_mean.zero_()
+    return m
 
 
 def _auv_maneuver(model: HybridSurrogate, dt: float) -> dict[str, float]:
@@ -78,6 +91,10 @@ def validate_surrogate(model: HybridSurrogate, seed: int = 1000, n: int = 50) ->
         "rmse": rmse_table(veh, pred, truth, dt),
         "physics_only_rmse": rmse_table(veh, phys, truth, dt),
     }
+    if m.config.richardson:
+        with torch.no_grad():
+            corr = without_network(m).rollout(x0, data.actions, data.forcing)
+        report["correction_only_rmse"] = rmse_table(veh, corr, truth, dt)
     if veh.name == "auv":
         report["maneuver_120s"] = _auv_maneuver(m, dt)
     return report

@@ -50,7 +50,8 @@ def _fit(model: HybridSurrogate, n: int, seed: int, cfg: TrainConfig, progress: 
     return {
         "platform": platform, "variant": "hifi" if hifi else "analytical", "dt_s": model.dt,
         "hidden": list(model.config.hidden), "gated": model.config.gated,
-        "stage_inputs": model.config.stage_inputs, "in_dim": model.in_dim,
+        "stage_inputs": model.config.stage_inputs,
+        "richardson": model.config.richardson, "in_dim": model.in_dim,
         "state_dim": model.vehicle.state_dim,
         "data": {"simulator": sim, "transitions": data.n_transitions,
                  "trajectories": data.states.shape[0], "horizon_steps": data.actions.shape[1],

@@ -70,11 +70,13 @@ class Prepared:
     a: Tensor  # (M, A)
     f: Tensor  # (M, F)
     x_next: Tensor  # (M, S)
-    target: Tensor  # (M, S) physical residual truth - physics
+    target: Tensor  # (M, S) the network's target: truth - model.base_step
 
 
 def prepare(model: HybridSurrogate, data: TransitionData) -> Prepared:
-    """Compute physics steps and residual targets for every transition (float64, no grad).
+    """Compute the steps the network corrects (``model.base_step``: the coarse physics step,
+    plus its Richardson correction) and the network's targets for every transition (float64,
+    no grad).
 
     Leaves ``model.vehicle`` in float64 (the caller decides when to go back to float32)."""
     veh = model.vehicle.double()
@@ -86,7 +88,7 @@ def prepare(model: HybridSurrogate, data: TransitionData) -> Prepared:
     with torch.no_grad():
         xp = torch.cat(
             [
-                model.physics_step(x[i : i + 65536], a[i : i + 65536], f[i : i + 65536])
+                model.base_step(x[i : i + 65536], a[i : i + 65536], f[i : i + 65536])
                 for i in range(0, x.shape[0], 65536)
             ]
         )

@@ -6,7 +6,15 @@ import pytest
 import torch
 
 from models.checkpoint_io import CheckpointError, load, save
-from models.dynamics import PLATFORMS, calm, macro_set, make_vehicle, simulate
+from models.dynamics import (
+    PLATFORMS,
+    calm,
+    macro_set,
+    make_vehicle,
+    rk4_step,
+    simulate,
+    simulate_truth,
+)
 from models.surrogate import HybridSurrogate, SurrogateConfig
 
 F64 = torch.float64
@@ -24,7 +32,8 @@ def _model(platform: str, seed: int = 0, scale: float = 0.3) -> HybridSurrogate:
 
 @pytest.mark.parametrize("platform", PLATFORMS)
 def test_untrained_surrogate_is_the_physics_model(platform: str) -> None:
-    m = HybridSurrogate(make_vehicle(platform), SurrogateConfig(platform)).double().eval()
+    cfg = SurrogateConfig(platform, richardson=False)
+    m = HybridSurrogate(make_vehicle(platform), cfg).double().eval()
     veh = make_vehicle(platform).double()
     ms = macro_set(platform)
     acts = ms.commands(F64)[ms.index("move_forward")].expand(2, 30, -1)
@@ -33,6 +42,34 @@ def test_untrained_surrogate_is_the_physics_model(platform: str) -> None:
         a = m.rollout(x0, acts, calm(F64))
     b = simulate(veh, x0, acts, calm(F64), dt=m.dt)
     assert torch.allclose(a, b, atol=1e-12)
+
+
+@pytest.mark.parametrize("platform", PLATFORMS)
+def test_the_richardson_correction_extrapolates_two_half_steps(platform: str) -> None:
+    """Untrained, the surrogate steps to (16 fine - coarse) / 15 (fine: two RK4 half steps),
+    and over a manoeuvre it lands far closer to the truth simulator than the coarse step."""
+    m = HybridSurrogate(make_vehicle(platform), SurrogateConfig(platform)).double().eval()
+    veh = m.vehicle
+    ms = macro_set(platform)
+    g = torch.Generator().manual_seed(11)
+    x = veh.rest_state(torch.zeros(4, N_POSE[platform], dtype=F64))
+    n = N_POSE[platform]
+    x[:, n:] += torch.randn(4, veh.state_dim - n, generator=g, dtype=F64) * 0.2
+    x[:, veh.soc_idx] = 0.9
+    a = torch.rand(4, veh.action_dim, generator=g, dtype=F64) * 2 - 1
+    coarse = rk4_step(veh, x, a, calm(F64), m.dt)
+    fine = rk4_step(veh, rk4_step(veh, x, a, calm(F64), m.dt / 2), a, calm(F64), m.dt / 2)
+    with torch.no_grad():
+        got = m.step(x, a, calm(F64))
+    assert torch.allclose(got, m.project((16 * fine - coarse) / 15, x), atol=1e-12)
+    acts = torch.cat([ms.commands(F64)[ms.index(k)].expand(1, 40, -1)
+                      for k in ("move_forward", "turn_left", "move_forward")], 1)  # fmt: skip
+    x0 = veh.rest_state(torch.zeros(1, N_POSE[platform], dtype=F64))
+    truth = simulate_truth(veh, x0, acts, calm(F64), dt=m.dt)[0, -1, :2]
+    with torch.no_grad():
+        hybrid = m.rollout(x0, acts, calm(F64))[0, -1, :2]
+    physics = simulate(veh, x0, acts, calm(F64), dt=m.dt)[0, -1, :2]
+    assert (hybrid - truth).norm() < 0.1 * (physics - truth).norm()
 
 
 @pytest.mark.parametrize("platform", PLATFORMS)

@@ -31,7 +31,9 @@ def test_auv_data_stays_upright() -> None:
 def test_training_reduces_the_residual_error() -> None:
     data = generate(make_vehicle("asv"), 6000, seed=0)
     tr, va = data.split(0.2, torch.Generator().manual_seed(0))
-    m = HybridSurrogate(make_vehicle("asv"), SurrogateConfig("asv"))
+    # without the Richardson correction the target is the whole coarse-step gap, whose
+    # structure 4 epochs on 4800 transitions can learn (what the correction leaves they cannot)
+    m = HybridSurrogate(make_vehicle("asv"), SurrogateConfig("asv", richardson=False))
     res = train(m, tr, va, TrainConfig(max_epochs=4, rollout_every=4), progress=False)
     assert res.epochs == 4
     first = res.history[0]["one_step"]
@@ -39,6 +41,9 @@ def test_training_reduces_the_residual_error() -> None:
     prep = prepare(m, va)
     # the coarse step is close to truth: under 1 mm of position per 0.1 s step
     assert prep.target[:, :2].abs().max() < 1e-3
+    # and the correction leaves the network a small part of that gap
+    left = prepare(HybridSurrogate(make_vehicle("asv"), SurrogateConfig("asv")), va).target
+    assert left.pow(2).sum() < 0.05 * prep.target.pow(2).sum()
 
 
 def test_the_cosine_schedule_anneals_over_the_budget() -> None:
@@ -61,7 +66,7 @@ def test_train_cli_smoke(tmp_path, capsys) -> None:
     assert rc == 0 and card["data"]["transitions"] == 3000 and card["train"]["epochs"] == 2
     cfg = card["train"]["config"]
     assert (cfg["lr_schedule"], cfg["max_minutes"]) == ("cosine", 24.0)  # the shipped card's
-    assert card["stage_inputs"] is True
+    assert card["stage_inputs"] is True and card["richardson"] is True
     assert json.loads(out.with_suffix(".json").read_text())["platform"] == "asv"
     assert load("asv", path=out).in_dim == card["in_dim"]
 
