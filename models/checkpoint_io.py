@@ -106,15 +106,16 @@ def load(platform: str, variant: str = "", path: Path | None = None) -> HybridSu
     model.max_step_s = validated_max_step(card)
     helps, gain = residual_helps(card), residual_gain_m(card)
     model.residual_enabled = helps and gain >= PLAN_MIN_GAIN_M
+    what = "residual (correction and network)" if cfg.richardson else "residual network"
     if not helps:
         warnings.warn(
-            f"{path.with_suffix('.json')}: the residual network does not beat the physics-only "
+            f"{path.with_suffix('.json')}: the {what} does not beat the physics-only "
             "step at every validation horizon; planning with the physics-only step",
             stacklevel=2,
         )
     elif not model.residual_enabled:
         warnings.warn(
-            f"{path.with_suffix('.json')}: the residual network beats the physics-only step by "
+            f"{path.with_suffix('.json')}: the {what} beats the physics-only step by "
             f"{1000 * gain:.1f} mm at 60 s, less than {1000 * PLAN_MIN_GAIN_M:.0f}"
             " mm; planning with the physics-only step, which costs far less per step",
             stacklevel=2,
