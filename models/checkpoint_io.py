@@ -22,6 +22,14 @@ class CheckpointError(RuntimeError):
     """A checkpoint is missing, unreadable or does not match this code."""
 
 
+def physics_only_model(platform: str) -> HybridSurrogate:
+    """An untrained surrogate that plans with the one coarse RK4 step alone: what :func:`load`
+    gives for a card whose residual does not pay, without reading a checkpoint."""
+    model = HybridSurrogate(make_vehicle(platform), SurrogateConfig(platform)).eval()
+    model.residual_enabled = False
+    return model
+
+
 def checkpoint_path(platform: str, variant: str = "", directory: Path | None = None) -> Path:
     stem = platform + (f"-{variant}" if variant else "")
     return (directory or CHECKPOINT_DIR) / f"{stem}.pt"

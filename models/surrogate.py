@@ -199,10 +199,11 @@ class HybridSurrogate(nn.Module):
         fine = rk4_step(v, rk4_step(v, x, a, forcing, h), a, forcing, h)
         return RICHARDSON * state_difference(v, fine, x_coarse)
 
-    def base_step(self, x: Tensor, a: Tensor, forcing: Tensor) -> Tensor:
-        """What the network corrects: the coarse step, plus :meth:`correction` with
-        ``config.richardson`` (unprojected), ``(..., S)``."""
-        xp = self.physics_step(x, a, forcing)
+    def base_step(self, x: Tensor, a: Tensor, forcing: Tensor,
+                  x_coarse: Tensor | None = None) -> Tensor:  # fmt: skip
+        """What the network corrects: the coarse step (``x_coarse`` when already computed), plus
+        :meth:`correction` with ``config.richardson`` (unprojected), ``(..., S)``."""
+        xp = self.physics_step(x, a, forcing) if x_coarse is None else x_coarse
         return xp + self.correction(x, a, forcing, xp) if self.config.richardson else xp
 
     def residual(self, x: Tensor, a: Tensor, forcing: Tensor,
@@ -230,8 +231,7 @@ class HybridSurrogate(nn.Module):
         if not (use_residual and self.residual_enabled):
             return self.physics_step(x, a, forcing)
         xp, stages = rk4_stages(self.vehicle, x, a, forcing, self.dt)
-        if self.config.richardson:
-            xp = xp + self.correction(x, a, forcing, xp)
+        xp = self.base_step(x, a, forcing, xp)
         return self.project(xp + self.residual(x, a, forcing, stages), x)
 
     def step_components(self, x: cw.Comps, a: cw.Comps, f: cw.Comps,

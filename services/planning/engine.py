@@ -119,7 +119,12 @@ class PlanEvaluator:
         """Cost terms ``(B,)`` of every candidate (differentiable in ``batch.durations``);
         ``base`` as in :meth:`rollout`."""
         pos = tuple(self.model.vehicle.pos_idx)
-        P, T = self.rollout(batch, base, keep=pos, components=True)  # (D, T + 1, B)
+        P, _ = self.rollout(batch, base, keep=pos, components=True)  # (D, T + 1, B)
+        return self.score(P, batch)
+
+    def score(self, P: Tensor, batch: Batch) -> CostTerms:
+        """Cost terms ``(B,)`` of the batch's predicted positions ``P`` ``(D, T + 1, B)``
+        (component-major, as :meth:`rollout` gives them with ``components``)."""
         t_eval = (batch.durations.clamp(min=0.0).sum(-1) + self.settle_s) / self.dt  # (B,)
         if self._fast(P.shape[2]):  # contiguous: the compiled graph is guarded on strides
             terms = _compiled(score_positions)(P.contiguous(), t_eval, self.goal, self.centers,

@@ -131,8 +131,8 @@ def plan_mission(
     final = Skeleton(steps=steps, source=chosen.source)
     with torch.no_grad():
         b = Batch(nominal.macro_idx[best : best + 1], durations[None])
-        terms = ev.evaluate(b)
-        traj, _ = ev.rollout(b)
+        traj, _ = ev.rollout(b)  # (1, T + 1, S): one rollout for the cost and the path
+        terms = ev.score(traj[..., list(model.vehicle.pos_idx)].permute(2, 1, 0), b)
     path = model.vehicle.position(traj[0])[::10].tolist()  # 1 Hz predicted path
     cands = [{"source": sk.source, "macros": sk.macros, "J": j}
              for sk, j in zip(skeletons, all_J, strict=True)]  # fmt: skip

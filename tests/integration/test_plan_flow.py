@@ -4,8 +4,7 @@ import json
 
 import torch
 
-from models.dynamics import make_vehicle
-from models.surrogate import HybridSurrogate, SurrogateConfig
+from models.checkpoint_io import physics_only_model
 from services.domain import Mission
 from services.llm import LLMClient
 from services.planning.evaluate import execute
@@ -24,7 +23,7 @@ def test_one_llm_call_per_mission_and_none_on_replan(monkeypatch) -> None:
     torch.manual_seed(0)
     m = Mission.model_validate({"name": "short", "platform": "asv", "start": [0, 0, 0],
                                 "goal": [6, 1]})  # fmt: skip
-    model = HybridSurrogate(make_vehicle("asv"), SurrogateConfig("asv")).eval()
+    model = physics_only_model("asv")
     answer = json.dumps({"steps": [{"macro": "turn_right", "duration": 0.5},
                                    {"macro": "move_forward", "duration": 7}]})  # fmt: skip
     with FakeOllama() as srv:

@@ -52,8 +52,8 @@ def test_the_richardson_correction_extrapolates_two_half_steps(platform: str) ->
     veh = m.vehicle
     ms = macro_set(platform)
     g = torch.Generator().manual_seed(11)
-    x = veh.rest_state(torch.zeros(4, N_POSE[platform], dtype=F64))
     n = N_POSE[platform]
+    x = veh.rest_state(torch.zeros(4, n, dtype=F64))
     x[:, n:] += torch.randn(4, veh.state_dim - n, generator=g, dtype=F64) * 0.2
     x[:, veh.soc_idx] = 0.9
     a = torch.rand(4, veh.action_dim, generator=g, dtype=F64) * 2 - 1

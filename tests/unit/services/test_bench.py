@@ -63,8 +63,7 @@ def test_auv_plot_has_a_3d_view(tmp_path) -> None:
 
 
 def test_guard_ablation_rows_side_by_side(monkeypatch) -> None:
-    from models.dynamics import make_vehicle
-    from models.surrogate import HybridSurrogate, SurrogateConfig
+    from models.checkpoint_io import physics_only_model
     from services.bench.tables import run_bench
     from services.domain import Mission
     from services.planning import optimizer, replan
@@ -80,7 +79,7 @@ def test_guard_ablation_rows_side_by_side(monkeypatch) -> None:
     real_plan = tables.plan_mission
     monkeypatch.setattr(tables, "plan_mission",
                         lambda *a, **k: planned.append(a[1]) or real_plan(*a, **k))  # fmt: skip
-    model = HybridSurrogate(make_vehicle("asv"), SurrogateConfig("asv")).eval()
+    model = physics_only_model("asv")
     doc = run_bench({"asv": model}, {"asv": [m]}, ["grad_mpc", "grad_mpc_noguard", "gradient"],
                     trials=1, log=lambda _: None)  # fmt: skip
     on, off, grad = doc["missions"]

@@ -1,8 +1,7 @@
 """The perf latency pieces on one short mission (smoke: shapes and the oracle agreement; the
 numbers themselves come from ``wmplan perf``, never from a test)."""
 
-from models.dynamics import make_vehicle
-from models.surrogate import HybridSurrogate, SurrogateConfig
+from models.checkpoint_io import physics_only_model
 from services.bench import latency
 from services.domain import Mission
 from services.planning import optimizer
@@ -15,7 +14,7 @@ def test_latency_and_reference_comparison(monkeypatch) -> None:
     monkeypatch.setattr(latency, "all_missions", lambda platform: [SHORT])
     monkeypatch.setattr(optimizer, "MAX_CD_ROUNDS", 1)
     monkeypatch.setattr(optimizer, "ADAM_ITERS", 1)
-    models = {"asv": HybridSurrogate(make_vehicle("asv"), SurrogateConfig("asv")).eval()}
+    models = {"asv": physics_only_model("asv")}
     out = latency.plan_and_replan_latency(models, compiled=False)
     assert out["plan_latency_s"]["p50"] > 0 and len(out["plan_latency_s"]["missions"]) == 1
     assert len(out["replan_latency_s"]["missions"]) == 1

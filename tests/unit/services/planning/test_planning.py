@@ -5,9 +5,8 @@ from types import SimpleNamespace
 import pytest
 import torch
 
-from models.dynamics import make_vehicle
+from models.checkpoint_io import physics_only_model
 from models.dynamics.macros import macro_set
-from models.surrogate import HybridSurrogate, SurrogateConfig
 from services.domain import Mission, Skeleton, Step
 from services.planning.cost import collision_field
 from services.planning.engine import (
@@ -31,10 +30,6 @@ from services.planning.planner import start_state
 from services.planning.reference import optimize_reference, uniform_one
 from services.planning.replan import guard, guard_threshold
 from services.scenarios import all_missions
-
-
-def _physics_model(platform: str) -> HybridSurrogate:
-    return HybridSurrogate(make_vehicle(platform), SurrogateConfig(platform)).eval()
 
 
 def test_collision_field_inside_face_outside() -> None:
@@ -111,7 +106,7 @@ def test_asv_candidates_never_sway() -> None:
 
 def test_engine_commands_integrate_to_the_durations() -> None:
     m = Mission.model_validate({"platform": "asv", "start": [0, 0, 0], "goal": [6, 0]})
-    model = _physics_model("asv")
+    model = physics_only_model("asv")
     ev = PlanEvaluator(model, m, model.vehicle.rest_state(torch.zeros(1, 3))[0])
     for d in (1.23, 0.05, 2.0):
         a = ev.actions(Batch(torch.tensor([[1]]), torch.tensor([[d]])), 40)[0]  # (T, A)
@@ -122,25 +117,32 @@ def test_engine_commands_integrate_to_the_durations() -> None:
 
 def test_cost_gradient_reaches_the_durations() -> None:
     m = Mission.model_validate({"platform": "asv", "start": [0, 0, 0], "goal": [6, 0]})
-    model = _physics_model("asv")
+    model = physics_only_model("asv")
     ev = PlanEvaluator(model, m, model.vehicle.rest_state(torch.zeros(1, 3))[0], settle_s=1.0)
     d = torch.tensor([[3.0]], requires_grad=True)
     ev.evaluate(Batch(torch.tensor([[1]]), d)).J.sum().backward()
     assert d.grad is not None and d.grad.item() < 0  # driving longer gets closer to the goal
 
 
-def test_batched_optimizer_matches_the_reference() -> None:
-    m = Mission.model_validate({"platform": "asv", "start": [0, 0, 0], "goal": [5, 1.5]})
-    model = _physics_model("asv")
+def test_batched_optimizer_matches_the_reference(monkeypatch) -> None:
+    from services.planning import optimizer
+
+    # three phase-2 rounds are enough for both to move every skeleton (checked below); the
+    # sequential oracle is one eager rollout per candidate, so 40 rounds cost minutes
+    monkeypatch.setattr(optimizer, "MAX_CD_ROUNDS", 3)
+    m = Mission.model_validate({"platform": "asv", "start": [0, 0, 0], "goal": [3, 1]})
+    model = physics_only_model("asv")
     x0 = model.vehicle.rest_state(torch.zeros(1, 3))[0]
     skels = [[3, 1], [1, 4, 1]]  # [turn_left, fwd], [fwd, turn_right, fwd]
-    nominal = [[0.6, 4.0], [3.0, 0.5, 3.0]]
+    nominal = [[0.6, 2.5], [1.8, 0.5, 1.8]]
     ev = PlanEvaluator(model, m, x0, settle_s=1.0)
     res = optimize(ev, pad(skels, nominal, torch.float32), [2, 3], phases=2)
     ev_ref = PlanEvaluator(model, m, x0, settle_s=1.0)
     best, _, J_ref = optimize_reference(ev_ref, skels, nominal, phases=2)
     assert abs(res.best_J - J_ref) <= 1e-3 * max(1.0, J_ref)
     assert res.best == best
+    assert res.phases[1].evaluations == 3  # every round moved a skeleton: the cap ended it
+    assert res.J[res.best] < res.phases[0].best_J - 1e-3  # phase 2 improved on phase 1
     assert ev.n_rescored > 0
     # the same candidates, one at a time (plus the incumbents the batched rounds re-score)
     assert ev_ref.n_rollouts == ev.n_rollouts - ev.n_rescored
@@ -151,7 +153,7 @@ def test_a_validated_step_range_bounds_every_phase_and_the_replan(monkeypatch) -
     from services.planning.replan import replan
 
     m = Mission.model_validate({"platform": "asv", "start": [0, 0, 0], "goal": [40, 0]})
-    model = _physics_model("asv")
+    model = physics_only_model("asv")
     x0 = model.vehicle.rest_state(torch.zeros(1, 3))[0]
     batch = pad([[1, 1]], [[3.0, 8.0]], torch.float32)  # forward, forward: the goal is far
     free = optimize(PlanEvaluator(model, m, x0, settle_s=1.0), batch, [2], adam_iters=2)
@@ -177,7 +179,7 @@ def _forward_and_backward_into_a_box() -> tuple[PlanEvaluator, Batch]:
     box = {"center": [-4.0, 0.0], "half": [3.0, 1.5]}
     m = Mission.model_validate({"platform": "asv", "start": [0, 0, 0], "goal": [5, 0],
                                 "boxes": [box]})  # fmt: skip
-    model = _physics_model("asv")
+    model = physics_only_model("asv")
     ev = PlanEvaluator(model, m, model.vehicle.rest_state(torch.zeros(1, 3))[0], settle_s=1.0)
     return ev, pad([[1], [2]], [[4.0], [8.0]], torch.float32)
 
@@ -233,7 +235,7 @@ def test_nominal_execution_lands_where_the_plan_predicted(monkeypatch) -> None:
     from services.planning import evaluate
 
     m = Mission.model_validate({"platform": "auv", "start": [0, 0, 5, 0, 0, 0], "goal": [6, 1, 5]})
-    model = _physics_model("auv")
+    model = physics_only_model("auv")
     steps = [("move_forward", 3.37), ("sway_right", 0.05), ("turn_right", 0.43),
              ("sway_right", 0.12), ("move_forward", 2.21)]  # fmt: skip
     sk = Skeleton(steps=[Step(macro=a, duration=d) for a, d in steps], source="test")
@@ -306,7 +308,7 @@ def test_central_gradient_matches_autograd() -> None:
             "boxes": [{"center": [2.5, 0.4], "half": [0.6, 0.6]}],
         }
     )
-    model = _physics_model("asv")
+    model = physics_only_model("asv")
     ev = PlanEvaluator(model, m, model.vehicle.rest_state(torch.zeros(1, 3))[0], settle_s=1.0)
     idx = torch.tensor([[1, 4, 1], [3, 1, 0]])  # fwd, turn_right, fwd | turn_left, fwd, (pad)
     d = torch.tensor([[2.03, 0.55, 2.46], [0.81, 4.12, 0.0]])  # no boundary on a 0.1 s tick
@@ -324,7 +326,7 @@ def test_replan_never_worse_than_the_warm_start_and_guard_keeps_warm() -> None:
     from services.planning.replan import replan
 
     m = Mission.model_validate({"platform": "asv", "start": [0, 0, 0], "goal": [6, 0]})
-    model = _physics_model("asv")
+    model = physics_only_model("asv")
     measured = model.vehicle.rest_state(torch.tensor([[2.0, 0.3, 0.0]]))[0]  # drifted ahead
     warm = [6.0]
     with torch.no_grad():
