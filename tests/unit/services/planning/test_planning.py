@@ -127,7 +127,7 @@ def test_cost_gradient_reaches_the_durations() -> None:
 def test_batched_optimizer_matches_the_reference(monkeypatch) -> None:
     from services.planning import optimizer
 
-    # three phase-2 rounds are enough for both to move every skeleton (checked below); the
+    # three phase-2 rounds, each moving a skeleton (the cap ends phase 2, checked below): the
     # sequential oracle is one eager rollout per candidate, so 40 rounds cost minutes
     monkeypatch.setattr(optimizer, "MAX_CD_ROUNDS", 3)
     m = Mission.model_validate({"platform": "asv", "start": [0, 0, 0], "goal": [3, 1]})
