@@ -132,8 +132,9 @@ def plan_mission(
     with torch.no_grad():
         b = Batch(nominal.macro_idx[best : best + 1], durations[None])
         traj, _ = ev.rollout(b)  # (1, T + 1, S): one rollout for the cost and the path
-        terms = ev.score(traj[..., list(model.vehicle.pos_idx)].permute(2, 1, 0), b)
-    path = model.vehicle.position(traj[0])[::10].tolist()  # 1 Hz predicted path
+        pos = model.vehicle.position(traj[0])  # (T + 1, D)
+        terms = ev.score(pos.T[:, :, None], b)  # component-major (D, T + 1, 1)
+    path = pos[::10].tolist()  # 1 Hz predicted path
     cands = [{"source": sk.source, "macros": sk.macros, "J": j}
              for sk, j in zip(skeletons, all_J, strict=True)]  # fmt: skip
     llm_info = {"status": llm.status, **llm.detail}
