@@ -10,6 +10,7 @@ mean forcing, as the planner does). Position and yaw RMSE at 10 / 30 / 60 s
 from __future__ import annotations
 
 import copy
+import functools
 import math
 
 import torch
@@ -75,12 +76,23 @@ def simulate_macro_trajectories(
     return acts, torch.stack([e.forcing(F64) for e in envs]), truth
 
 
+@functools.lru_cache(maxsize=4)
+def _reference_trajectories(
+    platform: str, n: int, seed: int, dt: float
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """:func:`simulate_macro_trajectories`, kept per process: a fine-tune validates before and
+    after on the same trajectories, and ``validate --sim hifi`` the shipped and the hi-fi model.
+    The 0.01 s hi-fi step is op-bound (60 s of 50 ASV trajectories: ~26 s on 2 cores), and the
+    result is deterministic. Callers only read the tensors."""
+    return simulate_macro_trajectories(platform, n, seed, dt=dt)
+
+
 def validate_hifi(model: HybridSurrogate, n: int = 50, seed: int = 2000) -> dict:
     """Position (m) and yaw (rad) RMSE of ``model`` vs the hi-fi simulator at 10/30/60 s, and
     of its physics-only step."""
     m = copy.deepcopy(model).double().eval()
     enabled = m.residual_enabled  # as the planner would use it (the loader may have disabled it)
-    acts, forcing, truth = simulate_macro_trajectories(m.vehicle.name, n, seed, dt=m.dt)
+    acts, forcing, truth = _reference_trajectories(m.vehicle.name, n, seed, m.dt)
     x0 = truth[:, 0]
     with torch.no_grad():
         pred = m.rollout(x0, acts, forcing, use_residual=enabled)

@@ -139,26 +139,21 @@ def make_vehicle(platform: str) -> BlueROV2Heavy | Blueboat:
     raise KeyError(f"unknown platform {platform!r}; known: {', '.join(PLATFORMS)}")
 
 
-@cache
-def response_table(platform: str, horizon_s: float = 60.0) -> dict[str, tuple[float, ...]]:
-    """Displacement each macro produces from rest in calm water (truth simulator, sampled every
-    ``CONTROL_DT``): ``{macro: (0, d1, d2, ...)}``, where d is the body-frame surge (forward /
-    backward), sway (sway_*), depth change (ascend / descend) or heading change (turn_*) in m or
-    rad, as a positive number. Used to turn a distance or angle into a nominal duration with the
-    start-up transient (thruster lag, inertia) included."""
-    from models.dynamics.integrate import CONTROL_DT, simulate_truth
+# A calm-water response from rest counts as steady once extrapolating the last chunk's start
+# rate over the chunk misses its end by less than this (m or rad). Both platforms settle in
+# 20-35 s (the slowest mode: the BlueROV2's sway); 60 s used to be simulated, for nothing.
+STEADY_TOL = 1e-8
+STEADY_CHUNK_S = 5.0
+STEADY_MAX_S = 60.0
 
-    veh = make_vehicle(platform).double()
-    ms = macro_set(platform)
-    cmds = ms.commands(torch.float64)
-    n = len(ms.macros)
+
+def _displacements(platform: str, traj: Tensor) -> Tensor:
+    """Per macro, the displacement :func:`response_table` tabulates: ``traj (n_macros, T + 1, S)``
+    -> ``(n_macros, T)``, positive along the macro's own axis (m or rad, unwrapped)."""
     auv = platform == "auv"
-    x0 = veh.rest_state(torch.zeros(n, 6 if auv else 3, dtype=torch.float64))
-    steps = round(horizon_s / CONTROL_DT)
-    traj = simulate_truth(veh, x0, cmds[:, None, :].expand(n, steps, -1), calm(torch.float64))
     psi = traj[..., 5 if auv else 2]
-    out = {}
-    for i, m in enumerate(ms.macros):
+    rows = []
+    for i, m in enumerate(macro_set(platform).macros):
         p = traj[i]
         if m.name.startswith("turn"):
             d = torch.cumsum(torch.remainder(psi[i].diff() + torch.pi, 2 * torch.pi) - torch.pi, 0)
@@ -168,8 +163,46 @@ def response_table(platform: str, horizon_s: float = 60.0) -> dict[str, tuple[fl
             d = p[1:, 1] - p[0, 1]
         else:
             d = p[1:, 0] - p[0, 0]
-        out[m.name] = (0.0, *d.abs().tolist())
-    return out
+        rows.append(d.abs())
+    return torch.stack(rows)
+
+
+@cache
+def calm_response(platform: str) -> Tensor:
+    """Each macro held from rest in calm water (truth simulator, float64, sampled every
+    ``CONTROL_DT``) until it is steady (:data:`STEADY_TOL`; at most :data:`STEADY_MAX_S`):
+    ``(n_macros, T + 1, S)``, in :func:`macro_set` order. Simulated in :data:`STEADY_CHUNK_S`
+    chunks, each from the last one's final state (the same RK4 steps as one long run)."""
+    from models.dynamics.integrate import CONTROL_DT, simulate_truth
+
+    veh = make_vehicle(platform).double()
+    cmds = macro_set(platform).commands(torch.float64)
+    n = cmds.shape[0]
+    x = veh.rest_state(torch.zeros(n, 6 if platform == "auv" else 3, dtype=torch.float64))
+    k = round(STEADY_CHUNK_S / CONTROL_DT)
+    parts = [x[:, None]]
+    for _ in range(round(STEADY_MAX_S / STEADY_CHUNK_S)):
+        chunk = simulate_truth(veh, x, cmds[:, None, :].expand(n, k, -1), calm(torch.float64))
+        parts.append(chunk[:, 1:])
+        x = chunk[:, -1]
+        d = _displacements(platform, torch.cat(parts, 1))
+        if d.shape[1] > k + 1:
+            start, rate = d[:, -1 - k], d[:, -1 - k] - d[:, -2 - k]
+            if (start + k * rate - d[:, -1]).abs().max() < STEADY_TOL:
+                break
+    return torch.cat(parts, 1)
+
+
+@cache
+def response_table(platform: str) -> dict[str, tuple[float, ...]]:
+    """Displacement each macro produces from rest in calm water (truth simulator, sampled every
+    ``CONTROL_DT`` until steady, :func:`calm_response`): ``{macro: (0, d1, d2, ...)}``, where d is
+    the body-frame surge (forward / backward), sway (sway_*), depth change (ascend / descend) or
+    heading change (turn_*) in m or rad, as a positive number. Used to turn a distance or angle
+    into a nominal duration with the start-up transient (thruster lag, inertia) included; past
+    the table the rate is steady."""
+    d = _displacements(platform, calm_response(platform))
+    return {m.name: (0.0, *d[i].tolist()) for i, m in enumerate(macro_set(platform).macros)}
 
 
 def nominal_duration(platform: str, macro: str, amount: float) -> float:
@@ -186,23 +219,11 @@ def nominal_duration(platform: str, macro: str, amount: float) -> float:
     return (len(tab) - 1) * CONTROL_DT + (amount - tab[-1]) / max(rate, 1e-9)
 
 
-@cache
-def steady_rates(platform: str, settle_s: float = 40.0) -> dict[str, tuple[float, ...]]:
-    """Steady body velocities each macro reaches from rest in calm water (truth simulator).
-
-    The macros' nominal speeds (checked by the tests; the planner's nominal durations use
-    :func:`response_table`, which includes the start-up transient).
-    Returns ``{macro: body velocity at the end of settle_s}`` (``nu``, m/s and rad/s).
+def steady_rates(platform: str) -> dict[str, tuple[float, ...]]:
+    """Steady body velocities each macro reaches from rest in calm water (truth simulator,
+    :func:`calm_response`): the macros' nominal speeds (checked by the tests; the planner's
+    nominal durations use :func:`response_table`, which includes the start-up transient).
+    Returns ``{macro: body velocity once steady}`` (``nu``, m/s and rad/s).
     """
-    from models.dynamics.integrate import CONTROL_DT, simulate_truth
-
-    veh = make_vehicle(platform).double()
-    ms = macro_set(platform)
-    cmds = ms.commands(torch.float64)
-    n = len(ms.macros)
-    x0 = veh.rest_state(torch.zeros(n, 3 if platform == "asv" else 6, dtype=torch.float64))
-    steps = round(settle_s / CONTROL_DT)
-    traj = simulate_truth(veh, x0, cmds[:, None, :].expand(n, steps, -1), calm(torch.float64))
-    nu_slice = slice(3, 6) if platform == "asv" else slice(6, 12)
-    final = traj[:, -1, nu_slice]
-    return {m.name: tuple(final[i].tolist()) for i, m in enumerate(ms.macros)}
+    final = calm_response(platform)[:, -1, slice(3, 6) if platform == "asv" else slice(6, 12)]
+    return {m.name: tuple(final[i].tolist()) for i, m in enumerate(macro_set(platform).macros)}

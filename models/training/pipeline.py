@@ -26,6 +26,9 @@ TRAIN_LR_SCHEDULE = "cosine"
 # with them its optimizer gave up on avoid_tower (20 m from the goal instead of 2-3 m). AUV:
 # 1.11 m with them, 1.56 m without (physics-only 3.52 m).
 MACRO_RUN_FRACTION = {"auv": 0.4, "asv": 0.0}
+# Length of one fine-tune macro run (s): a mission's length, long enough for the steady states
+# (weathervaning, wave drift) the short trajectories never reach; cut into 10 s windows.
+MACRO_RUN_S = 60.0
 RUN_SEED_OFFSET = 7919  # keeps the runs' stream apart from generate()'s and the validation's
 
 
@@ -42,7 +45,9 @@ def _fit(model: HybridSurrogate, n: int, seed: int, cfg: TrainConfig, progress: 
     n_runs = round(n * run_fraction)
     data = generate(make_vehicle(platform), n - n_runs, seed=seed, progress=progress, hifi=hifi)
     if n_runs:
-        runs = generate_macro_runs(platform, n_runs, seed=seed + RUN_SEED_OFFSET, dt=model.dt)
+        runs = generate_macro_runs(
+            platform, n_runs, seed=seed + RUN_SEED_OFFSET, dt=model.dt, run_s=MACRO_RUN_S
+        )
         data = TransitionData.concat([data, runs])
     tr, va = data.split(0.1, torch.Generator().manual_seed(seed + 1))
     gen_s = time.monotonic() - t0

@@ -14,7 +14,13 @@ from models.dynamics import (
     simulate_truth,
 )
 from models.dynamics.checks import CHECKS, run_checks
-from models.dynamics.macros import steady_rates
+from models.dynamics.integrate import CONTROL_DT
+from models.dynamics.macros import (
+    STEADY_MAX_S,
+    nominal_duration,
+    response_table,
+    steady_rates,
+)
 from models.dynamics.sensors import sensor_for
 
 F64 = torch.float64
@@ -113,6 +119,23 @@ def test_macros_move_the_way_their_names_say(platform: str) -> None:
         assert rates["sway_right"][1] > 0.3 and rates["sway_left"][1] < -0.3
         assert rates["descend"][2] > 0.2 and rates["ascend"][2] < -0.2  # NED: +z is down
         assert max(abs(v) for v in rates["stabilize"]) < 1e-6
+
+
+@pytest.mark.parametrize("platform", PLATFORMS)
+def test_the_response_table_ends_steady_and_extrapolates_at_its_rate(platform: str) -> None:
+    table = response_table(platform)
+    n = len(table["move_forward"])
+    assert n - 1 < round(STEADY_MAX_S / CONTROL_DT)  # settled before the cap
+    for macro, d in table.items():
+        assert len(d) == n
+        last, before = d[-1] - d[-11], d[-11] - d[-21]  # the last two seconds' displacement
+        assert abs(last - before) < 1e-7, macro  # no acceleration left to tabulate
+    d = table["move_forward"]
+    speed = (d[-1] - d[-2]) / CONTROL_DT
+    assert speed == pytest.approx(steady_rates(platform)["move_forward"][0], rel=1e-6)
+    t_end = (n - 1) * CONTROL_DT  # 10 s past the table's end is 10 s at the steady speed
+    assert nominal_duration(platform, "move_forward", d[-1] + 10 * speed) == pytest.approx(
+        t_end + 10.0, abs=1e-9)  # fmt: skip
 
 
 def test_asv_wind_pushes_downwind() -> None:

@@ -71,7 +71,10 @@ def test_train_cli_smoke(tmp_path, capsys) -> None:
     assert load("asv", path=out).in_dim == card["in_dim"]
 
 
-def test_hifi_data_and_finetune_smoke(tmp_path, capsys) -> None:
+def test_hifi_data_and_finetune_smoke(tmp_path, capsys, monkeypatch) -> None:
+    from models.training import pipeline
+
+    monkeypatch.setattr(pipeline, "MACRO_RUN_S", 20.0)  # 3x fewer 0.01 s hi-fi steps
     hifi = generate(make_vehicle("asv"), 2000, seed=0, hifi=True)
     plain = generate(make_vehicle("asv"), 2000, seed=0)
     assert hifi.states.shape == plain.states.shape
@@ -95,13 +98,14 @@ def test_hifi_data_and_finetune_smoke(tmp_path, capsys) -> None:
 
 
 def test_macro_runs_are_whole_planner_runs_cut_into_windows() -> None:
-    r = generate_macro_runs("asv", 1200, seed=5)  # two 60 s runs, six 10 s windows each
+    # 20 s runs (the fine-tune's are 60 s): the 0.01 s hi-fi steps are the test's cost
+    r = generate_macro_runs("asv", 1200, seed=5, run_s=20.0)  # six runs, two 10 s windows each
     assert r.actions.shape == (12, 100, 2) and (r.kind == 3).all()
-    assert torch.equal(r.states, generate_macro_runs("asv", 1200, seed=5).states)
-    runs = r.states.reshape(2, 6, 101, -1)
+    assert torch.equal(r.states, generate_macro_runs("asv", 1200, seed=5, run_s=20.0).states)
+    runs = r.states.reshape(6, 2, 101, -1)
     assert torch.equal(runs[:, 1:, 0], runs[:, :-1, -1])  # each window goes on from the last
     assert (runs[:, 0, 0, 3:6] == 0).all()  # a run starts at rest, as a mission does
-    assert torch.equal(r.forcing[0], r.forcing[5]) and not torch.equal(r.forcing[5], r.forcing[6])
+    assert torch.equal(r.forcing[0], r.forcing[1]) and not torch.equal(r.forcing[1], r.forcing[2])
     cmds = macro_set("asv").commands(torch.float64)
     assert (r.actions.reshape(-1, 1, 2) == cmds[None]).all(-1).any(-1).all()  # macros only
     mixed = TransitionData.concat([generate(make_vehicle("asv"), 1000, seed=0, hifi=True), r])
