@@ -16,9 +16,12 @@ def test_validate_json_shape(capsys: pytest.CaptureFixture[str]) -> None:
     assert doc["platform"] == "asv" and len(doc["checks"]) == 12
     assert all(set(c) == {"name", "passed", "detail"} for c in doc["checks"])
     assert all(c["passed"] is True for c in doc["checks"])
+    assert "rmse" not in doc  # --checks: the component checks only
 
 
 def test_validate_exits_nonzero_when_a_check_fails(monkeypatch, capsys) -> None:
+    """The full ``validate``: a failed check sets the exit code, and the surrogate's RMSE
+    tables (the one test of that path) are still reported."""
     from models.dynamics import checks
 
     def broken(platform: str):
@@ -33,6 +36,11 @@ def test_validate_exits_nonzero_when_a_check_fails(monkeypatch, capsys) -> None:
         "passed": False,
         "detail": "error: RuntimeError('boom')",
     }
+    assert doc["trajectories"] == 50
+    for table in ("rmse", "physics_only_rmse", "correction_only_rmse"):
+        assert set(doc[table]) == {"10", "30", "60"}
+    # the shipped hybrid is closer to the analytical truth than physics-only at 60 s
+    assert doc["rmse"]["60"]["position_m"] < doc["physics_only_rmse"]["60"]["position_m"]
 
 
 def test_unknown_platform_is_a_usage_error() -> None:

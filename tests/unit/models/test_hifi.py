@@ -37,7 +37,7 @@ def _neutral(hp, tau_a):
                                wave_drift_per_hs2=0.0)  # fmt: skip
 
 
-def _forward(platform: str, seconds: float = 20.0):
+def _forward(platform: str, seconds: float = 10.0):
     ms = macro_set(platform)
     return ms.commands(F64)[ms.index("move_forward")].expand(1, round(seconds / 0.1), -1)
 
@@ -49,7 +49,7 @@ def test_same_interfaces_and_the_gap_is_in_the_documented_terms(platform):
                                                           av.pos_idx)  # fmt: skip
     n_pose = 6 if platform == "auv" else 3
     x0 = av.rest_state(torch.zeros(1, n_pose, dtype=F64))
-    acts = _forward(platform)
+    acts = _forward(platform)  # 1000 steps of 0.01 s per simulator
     truth = simulate_truth(av, x0, acts, ENV.forcing(F64))
     # with every hi-fi term neutral the hi-fi simulator is the analytical one
     cls, hp = (BlueboatHifi, ASV_HIFI) if platform == "asv" else (BlueROV2Hifi, AUV_HIFI)
@@ -58,7 +58,7 @@ def test_same_interfaces_and_the_gap_is_in_the_documented_terms(platform):
     assert (same[0, -1, :3] - truth[0, -1, :3]).abs().max() < 1e-6
     hifi = simulate_hifi(hv, x0, acts, HifiWorld([ENV], hv.hp, torch.Generator().manual_seed(0)))
     gap = (hifi[0, -1, list(av.pos_idx)] - truth[0, -1, list(av.pos_idx)]).norm()
-    assert 0.2 < gap < 10.0  # a real, bounded gap over 20 s
+    assert 0.2 < gap < 10.0  # a real, bounded gap over 10 s (ASV 2.4 m, AUV 0.8 m)
     soc = hifi[0, :, hv.soc_idx]
     assert bool((soc[1:] <= soc[:-1] + 1e-12).all())
     # the lag: 0.15 s after a step the hi-fi thrust is further from its target

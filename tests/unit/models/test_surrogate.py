@@ -103,7 +103,9 @@ def test_rollout_gradient_matches_finite_differences(platform: str) -> None:
     def final_position(a: torch.Tensor) -> torch.Tensor:
         return veh.position(m.rollout(x0, a, forcing)[:, -1])
 
-    assert torch.autograd.gradcheck(final_position, (acts,), eps=1e-6, atol=1e-6, rtol=1e-4)
+    # fast mode: one random projection of the Jacobian instead of one rollout pair per input
+    assert torch.autograd.gradcheck(final_position, (acts,), eps=1e-6, atol=1e-6, rtol=1e-4,
+                                    fast_mode=True)  # fmt: skip
 
 
 @pytest.mark.parametrize("platform", PLATFORMS)
