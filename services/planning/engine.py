@@ -188,8 +188,25 @@ def _compiled(fn):
     tensors, which eager torch runs as one memory-bound op each (ASV obstacle_field, compiled
     rollouts: 3.2 s of a 13.6 s plan in ``tick_commands``, 2.1 s in ``collision_field``)."""
     if fn not in _COMPILED:
+        _allow_recompiles(_COST_GRAPHS)
         _COMPILED[fn] = torch.compile(fn, dynamic=True)
     return _COMPILED[fn]
+
+
+# Graphs of the compiled cost a process may hold: per position dimension (2 for the ASV, 3 for
+# the AUV: dynamo specializes it), a symbolic box count, zero and one box, each either side of
+# _ACC_CHUNK (:func:`warm_up_cost`). Past dynamo's default limit of 8 graphs per function it
+# runs new shapes eager, silently: warming up the ASV and then the AUV left the AUV's zero-box
+# missions (straight_line, diagonal_descent) on the eager cost.
+_COST_GRAPHS = 2 * 3 * 2
+
+
+def _allow_recompiles(n: int) -> None:
+    """Raise dynamo's per-function graph limit to at least ``n`` (``recompile_limit``, named
+    ``cache_size_limit`` before torch 2.7)."""
+    cfg = torch._dynamo.config
+    name = "recompile_limit" if hasattr(cfg, "recompile_limit") else "cache_size_limit"
+    setattr(cfg, name, max(getattr(cfg, name), n))
 
 
 def tick_commands(commands: Tensor, hold: Tensor, batch: Batch, T: int, dt: float) -> Tensor:

@@ -68,22 +68,28 @@ def test_score_positions_component_major_matches_per_candidate_sums() -> None:
 
 
 def test_after_warm_up_the_compiled_cost_never_recompiles_in_a_plan() -> None:
-    """``warm_up_cost`` compiles every graph of the compiled cost a plan can meet: after it, a
-    box count equal to D, zero boxes, and horizons either side of inductor's 4096-term sum
-    threshold run without a recompile (dynamo raises on one), and agree with eager."""
+    """``warm_up_cost`` compiles every graph of the compiled cost a plan can meet: after it, for
+    both platforms' position dimensions in one process (dynamo's default limit of 8 graphs per
+    function would run the second platform's zero-box graphs eager), a box count equal to D,
+    zero boxes, and horizons either side of inductor's 4096-term sum threshold run without a
+    recompile (dynamo raises on one), and agree with eager."""
     torch._dynamo.reset()
-    warm_up_cost(2, torch.float32)
     f = _compiled(score_positions)
+    with torch._dynamo.config.patch(fail_on_recompile_limit_hit=True):  # else: eager, silently
+        for dim in (2, 3):
+            warm_up_cost(dim, torch.float32)
     g = torch.Generator().manual_seed(5)
     with torch.no_grad(), torch._dynamo.config.patch(error_on_recompile=True):
-        for boxes, T, B in ((2, 200, 5), (0, 50, 2), (3, 5000, 9), (0, 4500, 3), (1, 700, 64)):
-            P = (torch.randn(2, T + 1, B, generator=g) * 0.3).cumsum(1)
-            t_eval = torch.rand(B, generator=g) * T
-            centers = torch.randn(boxes, 2, generator=g)
-            halves = torch.rand(boxes, 2, generator=g) + 0.5
-            args = (P, t_eval, torch.tensor([1.0, -1.0]), centers, halves)
-            for got, want in zip(f(*args), score_positions(*args), strict=True):
-                assert torch.allclose(got, want, rtol=1e-5, atol=1e-4)
+        for dim in (2, 3):
+            for boxes, T, B in ((dim, 200, 5), (0, 50, 2), (3, 5000, 9), (0, 4500, 3),
+                                (1, 700, 64)):  # fmt: skip
+                P = (torch.randn(dim, T + 1, B, generator=g) * 0.3).cumsum(1)
+                t_eval = torch.rand(B, generator=g) * T
+                centers = torch.randn(boxes, dim, generator=g)
+                halves = torch.rand(boxes, dim, generator=g) + 0.5
+                args = (P, t_eval, torch.randn(dim, generator=g), centers, halves)
+                for got, want in zip(f(*args), score_positions(*args), strict=True):
+                    assert torch.allclose(got, want, rtol=1e-5, atol=1e-4)
 
 
 @pytest.mark.parametrize(("warm", "new", "hs", "ok"), [
