@@ -182,17 +182,6 @@ def warm_up_cost(dim: int, dtype: torch.dtype) -> None:
                   torch.ones(boxes, dim, dtype=dtype))  # fmt: skip
 
 
-def _compiled(fn):
-    """``fn`` under ``torch.compile`` (dynamic shapes), built once per process: the tick
-    commands and the cost are a few element-wise passes over ``(B, K, T)`` and ``(B, T, O)``
-    tensors, which eager torch runs as one memory-bound op each (ASV obstacle_field, compiled
-    rollouts: 3.2 s of a 13.6 s plan in ``tick_commands``, 2.1 s in ``collision_field``)."""
-    if fn not in _COMPILED:
-        _allow_recompiles(_COST_GRAPHS)
-        _COMPILED[fn] = torch.compile(fn, dynamic=True)
-    return _COMPILED[fn]
-
-
 # Graphs of the compiled cost a process may hold: per position dimension (2 for the ASV, 3 for
 # the AUV: dynamo specializes it), a symbolic box count, zero and one box, each either side of
 # _ACC_CHUNK (:func:`warm_up_cost`). Past dynamo's default limit of 8 graphs per function it
@@ -207,6 +196,17 @@ def _allow_recompiles(n: int) -> None:
     cfg = torch._dynamo.config
     name = "recompile_limit" if hasattr(cfg, "recompile_limit") else "cache_size_limit"
     setattr(cfg, name, max(getattr(cfg, name), n))
+
+
+def _compiled(fn):
+    """``fn`` under ``torch.compile`` (dynamic shapes), built once per process: the tick
+    commands and the cost are a few element-wise passes over ``(B, K, T)`` and ``(B, T, O)``
+    tensors, which eager torch runs as one memory-bound op each (ASV obstacle_field, compiled
+    rollouts: 3.2 s of a 13.6 s plan in ``tick_commands``, 2.1 s in ``collision_field``)."""
+    if fn not in _COMPILED:
+        _allow_recompiles(_COST_GRAPHS)
+        _COMPILED[fn] = torch.compile(fn, dynamic=True)
+    return _COMPILED[fn]
 
 
 def tick_commands(commands: Tensor, hold: Tensor, batch: Batch, T: int, dt: float) -> Tensor:
