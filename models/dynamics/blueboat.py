@@ -45,6 +45,7 @@ from models.dynamics.thrusters import (
     T200_MAX_FORWARD_N,
     BatteryParams,
     electrical_power,
+    relative_power,
 )
 from models.dynamics.vehicle import Vehicle
 
@@ -192,7 +193,7 @@ class Blueboat(Vehicle):
                0.5 * p.beam * (tp - ts) + wn_ - C[2] - D[2])  # fmt: skip
         acc = cw.matvec(self._minv, rhs)
         tgt = self.thrust_target_components(x, a)
-        rel = sum((n.abs() / p.battery.thruster_ref_thrust_n + 1e-12) ** 1.5 for n in (n_p, n_s))
+        rel = relative_power(n_p, p.battery) + relative_power(n_s, p.battery)
         power = p.battery.hotel_w + p.battery.thruster_max_power_w * rel
         return (
             c * u - s * v, s * u + c * v, r,

@@ -35,6 +35,7 @@ from models.dynamics.thrusters import (
     T200_MAX_REVERSE_N,
     BatteryParams,
     electrical_power,
+    relative_power,
     t200_thrust,
 )
 from models.dynamics.vehicle import Vehicle
@@ -226,7 +227,7 @@ class BlueROV2Heavy(Vehicle):
         p, q, r = omega
         tth = torch.tan(theta)
         tgt = self.thrust_target_components(x, a)
-        rel = sum((t.abs() / bat.thruster_ref_thrust_n + 1e-12) ** 1.5 for t in thrust)
+        rel = sum(relative_power(t, bat) for t in thrust)
         power = bat.hotel_w + bat.thruster_max_power_w * rel
         return (
             *(R[i][0] * nu[0] + R[i][1] * nu[1] + R[i][2] * nu[2] for i in range(3)),

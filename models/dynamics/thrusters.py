@@ -55,7 +55,15 @@ def t200_command(thrust: Tensor, f_fwd: float, f_rev: float) -> Tensor:
     return torch.sign(thrust) * torch.sqrt((thrust.abs() / lim).clamp(max=1.0))
 
 
+def relative_power(thrust: Tensor, p: BatteryParams) -> Tensor:
+    """Momentum-theory power of one thruster as a share of its power at the reference thrust,
+    ``(|thrust| / ref)^1.5``, same shape as ``thrust`` (N). Written ``u sqrt(u)``, not
+    ``u ** 1.5``: the compiled rollout vectorizes ``pow`` as a library call, and the planner's
+    AUV step took 32 of them per tick (8 thrusters x 4 RK4 stages) for a state it never reads."""
+    u = thrust.abs() / p.thruster_ref_thrust_n + 1e-12
+    return u * torch.sqrt(u)
+
+
 def electrical_power(thrust: Tensor, p: BatteryParams) -> Tensor:
     """Total electrical power, W, shape ``(...)`` for thrusts ``(..., n)`` in N."""
-    rel = (thrust.abs() / p.thruster_ref_thrust_n + 1e-12) ** 1.5
-    return p.hotel_w + p.thruster_max_power_w * rel.sum(-1)
+    return p.hotel_w + p.thruster_max_power_w * relative_power(thrust, p).sum(-1)

@@ -22,6 +22,7 @@ from models.dynamics.macros import (
     steady_rates,
 )
 from models.dynamics.sensors import sensor_for
+from models.dynamics.thrusters import BatteryParams, relative_power
 
 F64 = torch.float64
 N_POSE = {"auv": 6, "asv": 3}
@@ -96,6 +97,18 @@ def test_finish_step_clamps_a_rising_soc() -> None:
     x_up = x.clone()
     x_up[0, veh.soc_idx] = 0.6
     assert veh.finish_step(x_up, x)[0, veh.soc_idx].item() == 0.5
+
+
+def test_thruster_power_follows_momentum_theory() -> None:
+    """``relative_power`` is ``(|T| / T_ref)^1.5`` (written ``u sqrt(u)`` for the compiled
+    step): same values as ``pow`` over both thrust signs, and 1 at the reference thrust."""
+    bat = BatteryParams(capacity_j=1.0e6, hotel_w=20.0)
+    thrust = torch.linspace(-60.0, 60.0, 241, dtype=F64)
+    expected = (thrust.abs() / bat.thruster_ref_thrust_n + 1e-12) ** 1.5
+    torch.testing.assert_close(relative_power(thrust, bat), expected, rtol=1e-12, atol=0.0)
+    ref = torch.tensor([bat.thruster_ref_thrust_n], dtype=F64)
+    assert relative_power(ref, bat).item() == pytest.approx(1.0, abs=1e-9)
+    assert relative_power(-ref, bat).item() == pytest.approx(1.0, abs=1e-9)
 
 
 def test_asv_has_no_sway_macro_and_auv_has_nine() -> None:
