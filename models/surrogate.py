@@ -74,6 +74,11 @@ RICHARDSON = 16.0 / 15.0
 # tick would cost more than the few extra ticks a candidate is simulated for from its parent's
 # state (same commands, same result).
 JOIN_TICKS = 32
+# Inductor options of the compiled scan. ``max_fusion_size``: inductor fuses at most 64 nodes
+# into one kernel by default, which cut the AUV step (~2000 element-wise ops) into 13 loops over
+# the batch, each recomputing what it needs (31 sines and 31 cosines per tick, 12 of each
+# distinct); one loop instead: 0.158 -> 0.125 ms per step at batch 512 (ASV unchanged, 0.045).
+SCAN_OPTIONS = {"cpp_wrapper": True, "max_fusion_size": 4096}
 
 
 @dataclass(frozen=True)
@@ -311,8 +316,7 @@ class HybridSurrogate(nn.Module):
             # existed). A renamed copy of the code gives each variant its own cache.
             code = run.__code__.replace(co_name=f"scan_rollout_{self.vehicle.name}_{len(cache)}")
             fresh = types.FunctionType(code, run.__globals__, code.co_name, None, run.__closure__)
-            cache[use_residual, idx] = torch.compile(fresh, dynamic=True,
-                                                     options={"cpp_wrapper": True})  # fmt: skip
+            cache[use_residual, idx] = torch.compile(fresh, dynamic=True, options=SCAN_OPTIONS)
         return cache[use_residual, idx]
 
     def can_scan(self, *inputs: Tensor) -> bool:
