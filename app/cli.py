@@ -718,6 +718,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    from services.planning.allocator import keep_freed_memory
+
+    keep_freed_memory()  # planning rounds reuse heap memory instead of page-faulting it in
     return int(args.func(args))
 
 
