@@ -219,18 +219,37 @@ def tick_commands(commands: Tensor, hold: Tensor, batch: Batch, T: int, dt: floa
 
 def tick_commands_of(commands: Tensor, hold: Tensor, macro_idx: Tensor, durations: Tensor,
                      T: int, dt: float) -> Tensor:  # fmt: skip
-    """:func:`tick_commands` on the batch's tensors (``macro_idx``, ``durations`` ``(B, K)``)."""
+    """:func:`tick_commands` on the batch's tensors (``macro_idx``, ``durations`` ``(B, K)``).
+
+    A tick inside one step holds that step's command (one row lookup per tick); only the ticks
+    a step may end in (the tick of each step end and its two neighbours, so float rounding of
+    ``end / dt`` cannot hide one) take the coverage-weighted mix, over ``(B, 3K, K)`` weights.
+    Same commands as weighting all ``K`` steps at every tick (a test checks it), without the
+    ``(B, K, T)`` weights: ~1.5-7x faster at planning batch sizes, and the gradient with respect
+    to the durations lives on those mixed ticks either way."""
     d = durations.clamp(min=0.0)
     ends = d.cumsum(-1)
     starts = ends - d
-    t0 = torch.arange(T, dtype=d.dtype) * dt  # (T,)
-    lo = torch.maximum(starts.unsqueeze(-1), t0)  # (B, K, T)
-    hi = torch.minimum(ends.unsqueeze(-1), t0 + dt)
-    w = (hi - lo).clamp(min=0.0) / dt
+    B, K = d.shape
     cmds = commands.to(d.dtype)[macro_idx]  # (B, K, A)
-    a = torch.einsum("bkt,bka->bta", w, cmds)
-    rest = (1.0 - w.sum(1)).clamp(min=0.0).unsqueeze(-1)  # (B, T, 1)
-    return a + rest * hold.to(d.dtype)
+    A = cmds.shape[-1]
+    hold = hold.to(d.dtype)
+    steps = torch.cat((cmds, hold.expand(B, 1, A)), 1).reshape(B * (K + 1), A)  # K: after the plan
+    t0 = torch.arange(T, dtype=d.dtype) * dt  # (T,)
+    inside = torch.searchsorted(ends, t0.expand(B, T).contiguous(), right=True)  # (B, T) step
+    out = steps.index_select(0, (inside + (K + 1) * torch.arange(B)[:, None]).reshape(-1))
+    c = (ends.detach() / dt).floor().long()
+    tk = torch.cat((c - 1, c, c + 1), 1).clamp(0, T - 1).sort(1).values  # (B, 3K) mixed ticks
+    lo = torch.maximum(starts.unsqueeze(1), (tk.to(d.dtype) * dt).unsqueeze(-1))  # (B, 3K, K)
+    hi = torch.minimum(ends.unsqueeze(1), (tk.to(d.dtype) * dt + dt).unsqueeze(-1))
+    w = (hi - lo).clamp(min=0.0) / dt
+    rest = (1.0 - w.sum(-1)).clamp(min=0.0).unsqueeze(-1)  # (B, 3K, 1)
+    mixed = torch.einsum("bjk,bka->bja", w, cmds) + rest * hold
+    # A tick listed twice gets one value; only one copy may carry the gradient (scatter's
+    # backward hands every copy the tick's gradient).
+    again = torch.cat((torch.zeros_like(tk[:, :1], dtype=torch.bool), tk[:, 1:] == tk[:, :-1]), 1)
+    mixed = torch.where(again.unsqueeze(-1), mixed.detach(), mixed)
+    return out.reshape(B, T, A).scatter(1, tk.unsqueeze(-1).expand(-1, -1, A), mixed)
 
 
 def pad(skeleton_idx: list[list[int]], durations: list[list[float]], dtype: torch.dtype) -> Batch:

@@ -15,6 +15,7 @@ from services.planning.engine import (
     _compiled,
     pad,
     score_positions,
+    tick_commands_of,
     warm_up_cost,
 )
 from services.planning.geometric import geometric_candidates
@@ -119,6 +120,43 @@ def test_engine_commands_integrate_to_the_durations() -> None:
         e = ev.commands[1] - ev.hold
         on_time = ((a - ev.hold) @ e / (e @ e)).sum() * ev.dt
         assert torch.isclose(on_time, torch.tensor(d), atol=1e-5)
+
+
+def _dense_tick_commands(commands, hold, idx, d, T, dt):
+    """Every step weighted at every tick: the definition ``tick_commands`` computes sparsely."""
+    d = d.clamp(min=0.0)
+    ends = d.cumsum(-1)
+    t0 = torch.arange(T, dtype=d.dtype) * dt
+    w = torch.minimum(ends[..., None], t0 + dt) - torch.maximum((ends - d)[..., None], t0)
+    w = w.clamp(min=0.0) / dt  # (B, K, T)
+    a = torch.einsum("bkt,bka->bta", w, commands[idx])
+    return a + (1.0 - w.sum(1)).clamp(min=0.0)[..., None] * hold
+
+
+def test_tick_commands_equal_every_step_weighted_at_every_tick() -> None:
+    """Zero-length, sub-tick and tick-aligned steps, a plan that ends before the horizon and
+    one that runs past it: same commands and the same gradient as the dense definition."""
+    g = torch.Generator().manual_seed(21)
+    commands = torch.rand(9, 8, generator=g, dtype=torch.float64) * 2 - 1
+    hold = commands[0]
+    idx = torch.randint(9, (6, 7), generator=g)
+    d = torch.rand(6, 7, generator=g, dtype=torch.float64) * 6
+    d[:, 2], d[:, 4] = 0.0, 0.04  # zero-length, inside one tick
+    d[:, 5] = torch.tensor([0.1, 0.3, 1.0, 2.5, 0.7, 0.2], dtype=torch.float64)  # tick-aligned
+    d[0] = 0.0
+    d[1, :3] = 0.1  # three steps ending exactly on consecutive ticks
+    d[5] *= 8  # runs past the horizon
+    T, dt = 300, 0.1
+    p = d.clone().requires_grad_(True)
+    q = d.clone().requires_grad_(True)
+    sparse = tick_commands_of(commands, hold, idx, p, T, dt)
+    dense = _dense_tick_commands(commands, hold, idx, q, T, dt)
+    assert torch.allclose(sparse, dense, atol=1e-12, rtol=0.0)
+    probe = torch.rand(sparse.shape, generator=g, dtype=torch.float64)
+    (sparse * probe).sum().backward()
+    (dense * probe).sum().backward()
+    assert q.grad.abs().sum() > 0
+    assert torch.allclose(p.grad, q.grad, atol=1e-10, rtol=0.0)
 
 
 def test_cost_gradient_reaches_the_durations() -> None:
