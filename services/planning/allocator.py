@@ -1,7 +1,7 @@
 """Process-wide glibc ``malloc`` settings for the planner's large, short-lived tensors.
 
 A planning pass allocates and frees tensors of 10-100 MB every round (tick commands
-``(B, T, A)``, coverage weights ``(B, K, T)``, trajectories ``(K, T + 1, B)``). By default glibc
+``(B, T, A)``, trajectories ``(K, T + 1, B)``, the cost's ``(T, B)`` terms). By default glibc
 serves allocations above its mmap threshold with a fresh ``mmap`` and gives them back on free,
 so such a tensor is page-faulted in again, 4 KiB at a time. Raised mmap and trim thresholds keep
 freed memory in the heap for the next round. Measured on this 2-core CPU (2026-12-18): a loop

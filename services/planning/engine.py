@@ -200,9 +200,11 @@ def _allow_recompiles(n: int) -> None:
 
 def _compiled(fn):
     """``fn`` under ``torch.compile`` (dynamic shapes), built once per process: the tick
-    commands and the cost are a few element-wise passes over ``(B, K, T)`` and ``(B, T, O)``
+    commands and the cost are a few element-wise passes over ``(B, T, A)`` and ``(B, T, O)``
     tensors, which eager torch runs as one memory-bound op each (ASV obstacle_field, compiled
-    rollouts: 3.2 s of a 13.6 s plan in ``tick_commands``, 2.1 s in ``collision_field``)."""
+    rollouts: 3.2 s of a 13.6 s plan in ``tick_commands``, 2.1 s in ``collision_field``, when
+    the tick commands still weighted every step at every tick; the sparse ones compiled: 12.7
+    vs 27.6 ms eager at 540 x 20 steps x 2400 ticks)."""
     if fn not in _COMPILED:
         _allow_recompiles(_COST_GRAPHS)
         _COMPILED[fn] = torch.compile(fn, dynamic=True)
@@ -225,8 +227,9 @@ def tick_commands_of(commands: Tensor, hold: Tensor, macro_idx: Tensor, duration
     a step may end in (the tick of each step end and its two neighbours, so float rounding of
     ``end / dt`` cannot hide one) take the coverage-weighted mix, over ``(B, 3K, K)`` weights.
     Same commands as weighting all ``K`` steps at every tick (a test checks it), without the
-    ``(B, K, T)`` weights: ~1.5-7x faster at planning batch sizes, and the gradient with respect
-    to the durations lives on those mixed ticks either way."""
+    ``(B, K, T)`` weights: compiled, 3-6x faster at planning batch sizes (540 candidates x 20
+    steps x 2400 ticks x 2 commands: 73 -> 13 ms; 500 x 12 x 3400 x 8: 99 -> 33 ms), and the
+    gradient with respect to the durations lives on those mixed ticks either way."""
     d = durations.clamp(min=0.0)
     ends = d.cumsum(-1)
     starts = ends - d
