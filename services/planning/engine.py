@@ -243,8 +243,9 @@ def tick_commands_of(commands: Tensor, hold: Tensor, macro_idx: Tensor, duration
     out = steps.index_select(0, (inside + (K + 1) * torch.arange(B)[:, None]).reshape(-1))
     c = (ends.detach() / dt).floor().long()
     tk = torch.cat((c - 1, c, c + 1), 1).clamp(0, T - 1).sort(1).values  # (B, 3K) mixed ticks
-    lo = torch.maximum(starts.unsqueeze(1), (tk.to(d.dtype) * dt).unsqueeze(-1))  # (B, 3K, K)
-    hi = torch.minimum(ends.unsqueeze(1), (tk.to(d.dtype) * dt + dt).unsqueeze(-1))
+    tk0 = (tk.to(d.dtype) * dt).unsqueeze(-1)  # (B, 3K, 1) their start times
+    lo = torch.maximum(starts.unsqueeze(1), tk0)  # (B, 3K, K)
+    hi = torch.minimum(ends.unsqueeze(1), tk0 + dt)
     w = (hi - lo).clamp(min=0.0) / dt
     rest = (1.0 - w.sum(-1)).clamp(min=0.0).unsqueeze(-1)  # (B, 3K, 1)
     mixed = torch.einsum("bjk,bka->bja", w, cmds) + rest * hold
