@@ -110,6 +110,23 @@ def _fraction(text: str) -> float:
     return v
 
 
+# ``bench --disturbances`` default: every ``services.planning.evaluate.DISTURBANCES`` (a test
+# checks it; the services load lazily, per subcommand, so the parser names them itself)
+ALL_DISTURBANCES = "start,current"
+
+
+def _disturbances(text: str) -> tuple[str, ...]:
+    """``--disturbances``: 'none' or a comma list of known trial perturbations."""
+    from services.planning.evaluate import DISTURBANCES
+
+    names = () if text.strip() == "none" else tuple(t.strip() for t in text.split(",") if t.strip())
+    bad = [n for n in names if n not in DISTURBANCES]
+    if bad:
+        raise SystemExit(f"wmplan: unknown disturbance(s) {bad}; known: "
+                         f"{', '.join(DISTURBANCES)}, or none")  # fmt: skip
+    return names
+
+
 def cmd_train(args: argparse.Namespace) -> int:
     from pathlib import Path
 
@@ -302,6 +319,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
     bad = [p for p in planners if p not in BENCH_PLANNERS]
     if bad:
         raise SystemExit(f"wmplan: unknown planner(s) {bad}; known: {', '.join(BENCH_PLANNERS)}")
+    disturbances = _disturbances(args.disturbances)
     try:
         models = {p: _planning_model(p, args.sim) for p in platforms}
     except CheckpointError as exc:
@@ -341,9 +359,11 @@ def cmd_bench(args: argparse.Namespace) -> int:
         def llm(m):
             return llm_skeleton(m, client)
 
-    print(f"[wmplan bench] seeds {args.seed}..{args.seed + args.trials - 1}", file=sys.stderr)
+    print(f"[wmplan bench] seeds {args.seed}..{args.seed + args.trials - 1}, disturbances: "
+          f"{', '.join(disturbances) or 'none'}", file=sys.stderr)  # fmt: skip
     doc = run_bench(models, missions, planners, args.trials, llm=llm, base_seed=args.seed,
-                    compiled=args.compile, sim=args.sim, use_guard=not args.no_guard)  # fmt: skip
+                    compiled=args.compile, sim=args.sim, use_guard=not args.no_guard,
+                    disturbances=disturbances)  # fmt: skip
     if args.out:
         from services.bench.plots import write_plots
 
@@ -613,6 +633,13 @@ def build_parser() -> argparse.ArgumentParser:
         "--no-guard",
         action="store_true",
         help="grad_mpc replans without the trust-region guard (ablation)",
+    )
+    p_bench.add_argument(
+        "--disturbances",
+        default=ALL_DISTURBANCES,
+        help="comma list of the trial perturbations that apply, or 'none': start (pose error "
+        "0.1 m / 0.02 rad) and current (speed +-20 %%, direction +-10 deg); "
+        "default %(default)s",
     )
     p_bench.add_argument("--missions", nargs="*", help="restrict to these mission names")
     p_bench.add_argument("--seed", type=int, default=0, help="first trial seed")

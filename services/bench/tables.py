@@ -18,7 +18,7 @@ from pathlib import Path
 
 from models.surrogate import HybridSurrogate
 from services.domain import Mission
-from services.planning.evaluate import execute_trials
+from services.planning.evaluate import DISTURBANCES, execute_trials
 from services.planning.planner import PLANNERS, LLMOutcome, plan_mission
 
 Log = Callable[[str], None]
@@ -47,9 +47,11 @@ def run_bench(
     log: Log = _stderr,
     sim: str = "analytical",
     use_guard: bool = True,
+    disturbances: tuple[str, ...] = DISTURBANCES,
 ) -> dict:
     """Plan and execute every (platform, mission, planner); returns the ``--json`` document.
-    ``planners`` are :data:`BENCH_PLANNERS`; ``use_guard=False`` turns the guard off for all."""
+    ``planners`` are :data:`BENCH_PLANNERS`; ``use_guard=False`` turns the guard off for all;
+    ``disturbances``: which trial perturbations apply (``evaluate.trial_conditions``)."""
     mission_rows = []
     for platform, model in platform_models.items():
         for m in missions[platform]:
@@ -64,7 +66,8 @@ def run_bench(
                 guard = mpc and use_guard and planner != NO_GUARD
                 seeds = [base_seed + t for t in range(trials)]
                 results = execute_trials(m, res.skeleton, seeds, model=model, mpc=mpc,
-                                         compiled=compiled, sim=sim, use_guard=guard)  # fmt: skip
+                                         compiled=compiled, sim=sim, use_guard=guard,
+                                         disturbances=disturbances)  # fmt: skip
                 trials_out = []
                 for seed, tr in zip(seeds, results, strict=True):
                     trials_out.append({"seed": seed, "d_goal_m": tr.d_goal_m,
@@ -84,7 +87,7 @@ def run_bench(
                     "steps": [s.model_dump() for s in res.skeleton.steps],
                     "predicted_path": res.predicted_path, "trials": trials_out,
                 })  # fmt: skip
-    return {"sim": sim, "guard": use_guard, "trials": trials,
+    return {"sim": sim, "guard": use_guard, "disturbances": list(disturbances), "trials": trials,
             "seeds": [base_seed + t for t in range(trials)],
             "rows": aggregate(mission_rows), "missions": mission_rows}  # fmt: skip
 
@@ -112,8 +115,9 @@ SIM_TITLE = {"analytical": "Analytical-simulator", "hifi": "Hi-fi-simulator (Gaz
 
 def table_md(doc: dict) -> str:
     sim = SIM_TITLE.get(doc["sim"], doc["sim"])
+    dist = ", ".join(doc.get("disturbances", DISTURBANCES)) or "none"
     lines = [f"{sim} planning results (N = {doc['trials']} trials/mission, "
-             f"seeds {doc['seeds']})", "",
+             f"seeds {doc['seeds']}, disturbances: {dist})", "",
              "| Platform | Planner | Coll.-Free | Goal Reach | Dist. [m] | Coll. |",
              "|---|---|---|---|---|---|"]  # fmt: skip
     for r in doc["rows"]:

@@ -45,21 +45,45 @@ class TrialResult:
         return asdict(self)
 
 
-def trial_conditions(mission: Mission, seed: int) -> tuple[torch.Tensor, DynEnv, torch.Generator]:
-    """Perturbed start pose, perturbed environment and the sensor generator of trial ``seed``."""
+# What a trial perturbs (``trial_conditions``); the bench's ``--disturbances`` picks a subset,
+# to measure what each costs a plan (README, "Benchmark").
+DISTURBANCES = ("start", "current")
+# Start pose error: 0.1 m per position axis, 0.02 rad (1.1 deg) of heading, the order of a
+# vessel's position and compass error when it sets off (assumed, like the sensor values).
+START_POS_SIGMA_M, START_YAW_SIGMA_RAD = 0.1, 0.02
+# Current forecast error: speed within +-20 %, direction within +-10 deg (uniform; assumed).
+CURRENT_SCALE, CURRENT_ROT_DEG = 0.2, 10.0
+
+
+def trial_conditions(
+    mission: Mission, seed: int, disturbances: tuple[str, ...] = DISTURBANCES
+) -> tuple[torch.Tensor, DynEnv, torch.Generator]:
+    """Perturbed start pose, perturbed environment and the sensor generator of trial ``seed``.
+
+    ``disturbances`` (a subset of :data:`DISTURBANCES`) says which perturbations apply; the
+    others stay nominal. Every draw is made either way, so the sensor noise that follows from
+    the generator is the same whatever the subset."""
+    unknown = set(disturbances) - set(DISTURBANCES)
+    if unknown:
+        raise ValueError(f"unknown disturbance(s) {sorted(unknown)}; known: "
+                         f"{', '.join(DISTURBANCES)}")  # fmt: skip
     g = torch.Generator().manual_seed(seed)
     pose = torch.tensor(mission.start, dtype=F64)
     pos_n = 3 if mission.platform == "auv" else 2
-    pose[:pos_n] += torch.randn(pos_n, generator=g, dtype=F64) * 0.1
-    yaw = 5 if mission.platform == "auv" else 2
-    pose[yaw] += torch.randn((), generator=g, dtype=F64).item() * 0.02
+    d_pos = torch.randn(pos_n, generator=g, dtype=F64) * START_POS_SIGMA_M
+    d_yaw = torch.randn((), generator=g, dtype=F64).item() * START_YAW_SIGMA_RAD
+    if "start" in disturbances:
+        pose[:pos_n] += d_pos
+        pose[5 if mission.platform == "auv" else 2] += d_yaw
     env = mission.environment
     cn, ce, cd = env.current_ned
-    scale = 1.0 + 0.2 * (torch.rand((), generator=g).item() * 2 - 1)
-    rot = math.radians(10.0) * (torch.rand((), generator=g).item() * 2 - 1)
+    scale = 1.0 + CURRENT_SCALE * (torch.rand((), generator=g).item() * 2 - 1)
+    rot = math.radians(CURRENT_ROT_DEG) * (torch.rand((), generator=g).item() * 2 - 1)
+    if "current" not in disturbances:
+        scale, rot = 1.0, 0.0
     c, s = math.cos(rot), math.sin(rot)
     cur = (scale * (c * cn - s * ce), scale * (s * cn + c * ce), cd)
-    return pose, DynEnv(cur, env.wind_speed, env.wind_from_deg, env.wave_hs, env.wave_tp), g
+    return pose, DynEnv(cur, env.wind_speed, env.wind_from_deg, env.wave_hs, env.wave_tp), g, g
 
 
 def collided(mission: Mission, p: list[float]) -> bool:
@@ -121,9 +145,11 @@ def execute(
     use_guard: bool = True,
     compiled: bool = False,
     sim: str = "analytical",
+    disturbances: tuple[str, ...] = DISTURBANCES,
 ) -> TrialResult:
     """One trial of :func:`execute_trials`."""
-    return execute_trials(mission, skeleton, [seed], model, mpc, use_guard, compiled, sim)[0]
+    return execute_trials(mission, skeleton, [seed], model, mpc, use_guard, compiled, sim,
+                          disturbances)[0]  # fmt: skip
 
 
 def execute_trials(
@@ -135,11 +161,13 @@ def execute_trials(
     use_guard: bool = True,
     compiled: bool = False,
     sim: str = "analytical",
+    disturbances: tuple[str, ...] = DISTURBANCES,
 ) -> list[TrialResult]:
     """Run ``skeleton`` once per seed in the truth simulator (``sim="analytical"``) or the hi-fi
     stand-in (``"hifi"``: its thrusters, drag, Gauss-Markov current and waves; forcing refreshed
     every 0.1 s); one command per control tick; with ``mpc`` replan after every tick in which a
     step ended (a zero-length step due then goes to the replan, :func:`pending_from`).
+    ``disturbances``: which of the trial's perturbations apply (:func:`trial_conditions`).
 
     The trials advance in lockstep: each truth step is one batched RK4 step ``(N, S)`` across
     every trial still running (a finished trial's state is held), so N trials cost about what
@@ -170,7 +198,7 @@ def execute_trials(
     seq0, ends0 = ticks(skeleton.macros, list(skeleton.durations)), list(
         itertools.accumulate(skeleton.durations))  # fmt: skip
     for seed in seeds:
-        pose, env, g = trial_conditions(mission, seed)
+        pose, env, g = trial_conditions(mission, seed, disturbances)
         world = None
         if sim == "hifi":
             world = HifiWorld([env], veh.hp, generator=torch.Generator().manual_seed(10_000 + seed))

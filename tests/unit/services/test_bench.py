@@ -42,6 +42,7 @@ def test_bench_cli_one_mission(tmp_path, capsys, monkeypatch) -> None:
     rc = main(args)
     doc = json.loads(capsys.readouterr().out)
     assert rc == 0 and doc["trials"] == 1 and doc["seeds"] == [0]
+    assert doc["disturbances"] == ["start", "current"]  # by default a trial perturbs both
     assert {r["planner"] for r in doc["rows"]} == {"uniform", "no_wm"}
     assert set(doc["rows"][0]) == {"platform", "planner", "collision_free", "goal_reach",
                                    "dist_m", "dist_std_m", "collisions"}  # fmt: skip
@@ -90,3 +91,18 @@ def test_guard_ablation_rows_side_by_side(monkeypatch) -> None:
     assert on["trials"][0]["replans"] >= 1 and off["trials"][0]["replans_rejected"] == 0
     assert grad["trials"][0]["replans"] == 0  # open loop
     assert [r["planner"] for r in doc["rows"]] == ["grad_mpc", "grad_mpc_noguard", "gradient"]
+
+
+def test_disturbances_option_names_every_trial_perturbation() -> None:
+    import pytest
+
+    from app.cli import ALL_DISTURBANCES, _disturbances
+    from services.planning.evaluate import DISTURBANCES
+
+    assert _disturbances(ALL_DISTURBANCES) == DISTURBANCES  # the default is all of them
+    assert _disturbances("none") == () and _disturbances("current") == ("current",)
+    with pytest.raises(SystemExit, match="unknown disturbance.*'wind'"):
+        _disturbances("start,wind")
+    md = table_md({"sim": "analytical", "trials": 1, "seeds": [0], "rows": [],
+                   "disturbances": []})  # fmt: skip
+    assert "disturbances: none" in md.splitlines()[0]

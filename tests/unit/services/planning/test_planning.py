@@ -275,7 +275,29 @@ def test_phase_3_stops_after_patience_iterates_without_a_gain(start: float, pass
     assert n_all == 16
 
 
-def test_nominal_execution_lands_where_the_plan_predicted(monkeypatch) -> None:
+def test_trial_disturbances_apply_one_at_a_time() -> None:
+    from services.planning.evaluate import trial_conditions
+    from services.scenarios import load_mission
+
+    m = load_mission("asv", "avoid_tower")
+    nominal_current = m.environment.dynamics().current_ned
+    both = trial_conditions(m, 3)
+    start_only = trial_conditions(m, 3, ("start",))
+    current_only = trial_conditions(m, 3, ("current",))
+    neither = trial_conditions(m, 3, ())
+    assert neither[0].tolist() == m.start and tuple(neither[1].current_ned) == nominal_current
+    assert start_only[0].tolist() == both[0].tolist() != m.start
+    assert tuple(start_only[1].current_ned) == nominal_current
+    assert current_only[0].tolist() == m.start
+    assert current_only[1].current_ned == both[1].current_ned != nominal_current
+    # the same draws whatever applies: the sensor noise that follows is the trial's own
+    follow = {float(torch.randn((), generator=c[2])) for c in (both, start_only, neither)}
+    assert len(follow) == 1
+    with pytest.raises(ValueError, match="unknown disturbance"):
+        trial_conditions(m, 3, ("wind",))
+
+
+def test_nominal_execution_lands_where_the_plan_predicted() -> None:
     from services.planning import evaluate
 
     m = Mission.model_validate({"platform": "auv", "start": [0, 0, 5, 0, 0, 0], "goal": [6, 1, 5]})
@@ -287,10 +309,7 @@ def test_nominal_execution_lands_where_the_plan_predicted(monkeypatch) -> None:
     ev = PlanEvaluator(model.double(), m, start_state(model, m).double())
     with torch.no_grad():
         pred = ev.evaluate(pad([[ms.index(a) for a, _ in steps]], [sk.durations], ev.dtype))
-    nominal = lambda mission, seed: (torch.tensor(mission.start, dtype=torch.float64),  # noqa: E731
-                                     mission.environment.dynamics(), torch.Generator())  # fmt: skip
-    monkeypatch.setattr(evaluate, "trial_conditions", nominal)
-    trial = evaluate.execute(m, sk, seed=0)
+    trial = evaluate.execute(m, sk, seed=0, disturbances=())  # nominal start and current
     # the same tick commands, integrated at 0.01 s instead of one RK4 step per 0.1 s tick
     assert abs(trial.d_goal_m - float(pred.d_goal[0])) < 0.01
 
