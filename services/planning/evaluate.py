@@ -83,7 +83,7 @@ def trial_conditions(
         scale, rot = 1.0, 0.0
     c, s = math.cos(rot), math.sin(rot)
     cur = (scale * (c * cn - s * ce), scale * (s * cn + c * ce), cd)
-    return pose, DynEnv(cur, env.wind_speed, env.wind_from_deg, env.wave_hs, env.wave_tp), g, g
+    return pose, DynEnv(cur, env.wind_speed, env.wind_from_deg, env.wave_hs, env.wave_tp), g
 
 
 def collided(mission: Mission, p: list[float]) -> bool:

@@ -281,10 +281,11 @@ def test_trial_disturbances_apply_one_at_a_time() -> None:
 
     m = load_mission("asv", "avoid_tower")
     nominal_current = m.environment.dynamics().current_ned
-    both = trial_conditions(m, 3)
-    start_only = trial_conditions(m, 3, ("start",))
-    current_only = trial_conditions(m, 3, ("current",))
-    neither = trial_conditions(m, 3, ())
+    both, start_only, current_only, neither = (
+        (pose, env, g)  # (start pose, environment, sensor generator)
+        for pose, env, g in (trial_conditions(m, 3, d) for d in
+                             (("start", "current"), ("start",), ("current",), ()))
+    )  # fmt: skip
     assert neither[0].tolist() == m.start and tuple(neither[1].current_ned) == nominal_current
     assert start_only[0].tolist() == both[0].tolist() != m.start
     assert tuple(start_only[1].current_ned) == nominal_current
