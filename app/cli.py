@@ -585,7 +585,7 @@ def build_parser() -> argparse.ArgumentParser:
         choices=LR_SCHEDULES,
         default=None,
         help="constant lr 1e-3, or cosine-annealed over the budget "
-        "(default: cosine; with --hifi, AUV cosine, ASV constant)",
+        "(default: cosine, for the analytical training and the --hifi fine-tune)",
     )
     p_tr.add_argument("--max-epochs", type=int, default=200)
     p_tr.add_argument("--threads", type=int, default=0, help="torch threads (0: torch default)")

@@ -13,7 +13,7 @@ from models.checkpoint_io import checkpoint_path, code_version, save
 from models.dynamics.macros import make_vehicle
 from models.surrogate import HybridSurrogate, SurrogateConfig
 from models.training.data import TransitionData, generate, generate_macro_runs
-from models.training.train import TrainConfig, train
+from models.training.train import LossWeights, TrainConfig, train
 
 DEFAULT_TRANSITIONS = {"auv": 500_000, "asv": 200_000}
 # Wall-clock budget of the analytical training per platform, min (the issue allows ~45): the
@@ -108,15 +108,27 @@ FINETUNE_MINUTES = 15.0
 # The fine-tune's lr schedule per platform, chosen like MACRO_RUN_FRACTION by hi-fi planning
 # (README, "Transfer"). With the paper's constant 1e-3 both were still improving when the clock
 # stopped them. AUV: annealed (cosine over 15 min) the 60 s hi-fi RMSE fell 1.11 -> 0.74 m and
-# the open-loop plans ended closer. ASV: 2.13 -> 1.73 m, but avoid_tower then failed as with the
-# macro runs (grad_mpc 20.4 m from the goal, N = 10), so the ASV keeps the constant rate.
-FINETUNE_LR_SCHEDULE = {"auv": "cosine", "asv": "constant"}
+# the open-loop plans ended closer. ASV: annealed with the batched rollout term below (22 epochs
+# in the 15 min) 2.13 -> 1.86 m, and avoid_tower plans better (an earlier annealed model, 1.73 m,
+# failed it: grad_mpc 20.4 m from the goal).
+FINETUNE_LR_SCHEDULE = {"auv": "cosine", "asv": "cosine"}
+
+
+# The fine-tune's rollout term: 256 windows every 32nd batch instead of the analytical
+# training's 32 every 8th. The 50 serial steps cost about the same at either batch (per-op
+# overhead: ASV 1.65 vs 1.94 s forward and backward with the correction), and at 32 / 8 they were
+# ~85 % of a fine-tune batch; the weight 2.0 keeps the paper's w4 = 0.5 per batch on average.
+FINETUNE_ROLLOUT = {"rollout_batch": 256, "rollout_every": 32}
+FINETUNE_ROLLOUT_WEIGHT = 2.0
 
 
 def finetune_config(platform: str, seed: int = 0, **overrides) -> TrainConfig:
-    """The fine-tune's :class:`TrainConfig`: :data:`FINETUNE_MINUTES` and the platform's
-    :data:`FINETUNE_LR_SCHEDULE`, unless ``overrides`` (TrainConfig fields) say otherwise."""
-    base = {"max_minutes": FINETUNE_MINUTES, "lr_schedule": FINETUNE_LR_SCHEDULE[platform]}
+    """The fine-tune's :class:`TrainConfig`: :data:`FINETUNE_MINUTES`, the platform's
+    :data:`FINETUNE_LR_SCHEDULE` and :data:`FINETUNE_ROLLOUT`, unless ``overrides``
+    (TrainConfig fields) say otherwise."""
+    base = {"max_minutes": FINETUNE_MINUTES, "lr_schedule": FINETUNE_LR_SCHEDULE[platform],
+            "weights": LossWeights(rollout=FINETUNE_ROLLOUT_WEIGHT),
+            **FINETUNE_ROLLOUT}  # fmt: skip
     return TrainConfig(seed=seed, **{**base, **overrides})
 
 
@@ -146,7 +158,10 @@ def run_finetune(
     model = load(platform)
     before = validate_hifi(model)
     model.residual_enabled = True
-    model.config = replace(model.config, gated=gated)
+    # Without the Richardson correction: against the hi-fi simulator its millimetres are noise
+    # beside a metre-scale gap, and it triples the physics per step of the rollout term (so of
+    # the fine-tune: 15 epochs in 15 min with it, 22 without; 60 s RMSE 1.95 vs 1.86 m, ASV).
+    model.config = replace(model.config, gated=gated, richardson=False)
     if run_fraction is None:
         run_fraction = MACRO_RUN_FRACTION[platform]
     card = _fit(model, n, seed, cfg, progress, hifi=True, run_fraction=run_fraction)

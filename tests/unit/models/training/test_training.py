@@ -91,7 +91,11 @@ def test_hifi_data_and_finetune_smoke(tmp_path, capsys, monkeypatch) -> None:
     assert load("asv", path=out).in_dim == card["in_dim"]
     assert card["data"]["macro_run_fraction"] == 0.4 and card["data"]["transitions"] == 3000
     assert card["gated"] is False and load("asv", path=out).config.gated is False
+    assert card["richardson"] is False  # the fine-tune drops the correction (pipeline)
     assert card["train"]["config"]["lr_schedule"] == "cosine"
+    cfg = card["train"]["config"]  # the fine-tune's batched rollout term, as documented
+    assert {k: cfg[k] for k in pipeline.FINETUNE_ROLLOUT} == pipeline.FINETUNE_ROLLOUT
+    assert cfg["weights"]["rollout"] == pipeline.FINETUNE_ROLLOUT_WEIGHT
     with pytest.raises(SystemExit):
         main(["train", "--platform", "asv", "--hifi", "--macro-run-fraction", "1.5"])
     assert "outside [0, 1]" in capsys.readouterr().err
