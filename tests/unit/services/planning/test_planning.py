@@ -281,11 +281,11 @@ def test_trial_disturbances_apply_one_at_a_time() -> None:
 
     m = load_mission("asv", "avoid_tower")
     nominal_current = m.environment.dynamics().current_ned
-    both, start_only, current_only, neither = (
-        (pose, env, g)  # (start pose, environment, sensor generator)
-        for pose, env, g in (trial_conditions(m, 3, d) for d in
-                             (("start", "current"), ("start",), ("current",), ()))
-    )  # fmt: skip
+    conds = []
+    for subset in (("start", "current"), ("start",), ("current",), ()):
+        pose, env, sensor_g = trial_conditions(m, 3, subset)
+        conds.append((pose, env, sensor_g))
+    both, start_only, current_only, neither = conds
     assert neither[0].tolist() == m.start and tuple(neither[1].current_ned) == nominal_current
     assert start_only[0].tolist() == both[0].tolist() != m.start
     assert tuple(start_only[1].current_ned) == nominal_current
