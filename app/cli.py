@@ -117,14 +117,13 @@ ALL_DISTURBANCES = "start,current"
 
 def _disturbances(text: str) -> tuple[str, ...]:
     """``--disturbances``: 'none' or a comma list of known trial perturbations."""
-    from services.planning.evaluate import DISTURBANCES
+    from services.planning.evaluate import check_disturbances
 
     names = () if text.strip() == "none" else tuple(t.strip() for t in text.split(",") if t.strip())
-    bad = [n for n in names if n not in DISTURBANCES]
-    if bad:
-        raise SystemExit(f"wmplan: unknown disturbance(s) {bad}; known: "
-                         f"{', '.join(DISTURBANCES)}, or none")  # fmt: skip
-    return names
+    try:
+        return check_disturbances(names)
+    except ValueError as exc:
+        raise SystemExit(f"wmplan: {exc}, or none") from None
 
 
 def cmd_train(args: argparse.Namespace) -> int:

@@ -55,6 +55,14 @@ START_POS_SIGMA_M, START_YAW_SIGMA_RAD = 0.1, 0.02
 CURRENT_SCALE, CURRENT_ROT_DEG = 0.2, 10.0
 
 
+def check_disturbances(names: tuple[str, ...]) -> tuple[str, ...]:
+    """``names`` if each is one of :data:`DISTURBANCES`; otherwise ``ValueError`` naming them."""
+    unknown = sorted(set(names) - set(DISTURBANCES))
+    if unknown:
+        raise ValueError(f"unknown disturbance(s) {unknown}; known: {', '.join(DISTURBANCES)}")
+    return names
+
+
 def trial_conditions(
     mission: Mission, seed: int, disturbances: tuple[str, ...] = DISTURBANCES
 ) -> tuple[torch.Tensor, DynEnv, torch.Generator]:
@@ -63,10 +71,7 @@ def trial_conditions(
     ``disturbances`` (a subset of :data:`DISTURBANCES`) says which perturbations apply; the
     others stay nominal. Every draw is made either way, so the sensor noise that follows from
     the generator is the same whatever the subset."""
-    unknown = set(disturbances) - set(DISTURBANCES)
-    if unknown:
-        raise ValueError(f"unknown disturbance(s) {sorted(unknown)}; known: "
-                         f"{', '.join(DISTURBANCES)}")  # fmt: skip
+    check_disturbances(disturbances)
     g = torch.Generator().manual_seed(seed)
     pose = torch.tensor(mission.start, dtype=F64)
     pos_n = 3 if mission.platform == "auv" else 2
