@@ -216,7 +216,13 @@ class HybridSurrogate(nn.Module):
         """The network's physical residual ``(..., S)`` (state units): the de-normalized network
         output, times the transient gate when ``config.gated``; :meth:`step` adds it to
         :meth:`base_step`. ``stages``: as in :meth:`features`."""
-        out = self.net(self.features(x, a, forcing, stages).to(self.feat_mean.dtype))
+        return self.residual_from_features(self.features(x, a, forcing, stages), x, a)
+
+    def residual_from_features(self, z: Tensor, x: Tensor, a: Tensor) -> Tensor:
+        """:meth:`residual` from its normalized inputs ``z`` ``(..., in_dim)``
+        (:meth:`features` of ``x`` ``(..., S)`` and ``a`` ``(..., A)``, which the gate reads):
+        training computes ``z`` once per transition instead of once per batch."""
+        out = self.net(z.to(self.feat_mean.dtype))
         out = out.clamp(-RES_CLIP, RES_CLIP).to(x.dtype)
         res = out * self.res_std.to(x.dtype) + self.res_mean.to(x.dtype)
         if not self.config.gated:

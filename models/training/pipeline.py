@@ -120,15 +120,19 @@ FINETUNE_LR_SCHEDULE = {"auv": "cosine", "asv": "cosine"}
 # ~85 % of a fine-tune batch; the weight 2.0 keeps the paper's w4 = 0.5 per batch on average.
 FINETUNE_ROLLOUT = {"rollout_batch": 256, "rollout_every": 32}
 FINETUNE_ROLLOUT_WEIGHT = 2.0
+# Equilibrium states in the fine-tune's w_eq term (the analytical training keeps 256): the term
+# only pins the residual at rest, and a network pass over 256 rows was ~20 ms of a ~60 ms batch
+# (ASV, this CPU; 64 rows: ~49 ms).
+FINETUNE_EQ_BATCH = 64
 
 
 def finetune_config(platform: str, seed: int = 0, **overrides) -> TrainConfig:
     """The fine-tune's :class:`TrainConfig`: :data:`FINETUNE_MINUTES`, the platform's
-    :data:`FINETUNE_LR_SCHEDULE` and :data:`FINETUNE_ROLLOUT`, unless ``overrides``
-    (TrainConfig fields) say otherwise."""
+    :data:`FINETUNE_LR_SCHEDULE`, :data:`FINETUNE_ROLLOUT` and :data:`FINETUNE_EQ_BATCH`,
+    unless ``overrides`` (TrainConfig fields) say otherwise."""
     base = {"max_minutes": FINETUNE_MINUTES, "lr_schedule": FINETUNE_LR_SCHEDULE[platform],
             "weights": LossWeights(rollout=FINETUNE_ROLLOUT_WEIGHT),
-            **FINETUNE_ROLLOUT}  # fmt: skip
+            "eq_batch": FINETUNE_EQ_BATCH, **FINETUNE_ROLLOUT}  # fmt: skip
     return TrainConfig(seed=seed, **{**base, **overrides})
 
 

@@ -45,6 +45,7 @@ class TrainConfig:
     rollout_len: int = 50
     rollout_batch: int = 32
     rollout_every: int = 8  # batches between rollout-loss evaluations (cost: 50 serial steps)
+    eq_batch: int = 256  # equilibrium states in every batch's w_eq term
     seed: int = 0
     # "constant" (the paper's Adam lr 1e-3) or "cosine": lr decays to LR_FLOOR x lr over the
     # budget (the time budget or max_epochs, whichever runs out first), see :func:`lr_factor`
@@ -71,6 +72,9 @@ class Prepared:
     f: Tensor  # (M, F)
     x_next: Tensor  # (M, S)
     target: Tensor  # (M, S) the network's target: truth - model.base_step
+    # (M, in_dim) the network's normalized inputs (model.features), float32: fixed per
+    # transition once the normalization is fitted, so computed once (set_features)
+    z: Tensor | None = None
 
 
 def prepare(model: HybridSurrogate, data: TransitionData) -> Prepared:
@@ -107,6 +111,16 @@ def fit_normalization(model: HybridSurrogate, prep: Prepared) -> None:
         model.res_std.copy_(prep.target.std(0).clamp(min=1e-12).float())
 
 
+def set_features(model: HybridSurrogate, prep: Prepared) -> None:
+    """Fill ``prep.z`` with ``model.features`` of every transition (after
+    :func:`fit_normalization`): a batch then runs the network only (per batch this was ~7 ms of
+    the ASV fine-tune's ~90 ms on this 2-core CPU)."""
+    with torch.no_grad():
+        prep.z = torch.cat([model.features(prep.x[i : i + 65536], prep.a[i : i + 65536],
+                                           prep.f[i : i + 65536]).to(model.feat_mean.dtype)
+                            for i in range(0, prep.x.shape[0], 65536)])  # fmt: skip
+
+
 def _equilibrium_batch(model: HybridSurrogate, n: int, g: torch.Generator) -> tuple[Tensor, ...]:
     """Level, at rest, thrusters at the stabilize trim, calm water; truth residual is ~0."""
     from models.dynamics.macros import macro_set
@@ -132,7 +146,7 @@ def composite_loss(
     model: HybridSurrogate,
     x: Tensor,
     a: Tensor,
-    f: Tensor,
+    z: Tensor,
     x_next: Tensor,
     target: Tensor,
     w: LossWeights,
@@ -141,11 +155,13 @@ def composite_loss(
 ) -> tuple[Tensor, dict[str, float]]:
     """Per-batch composite loss (without the rollout term; see :func:`rollout_loss`).
 
-    Shapes: ``x, x_next, target`` ``(B, S)`` float64; ``a`` ``(B, A)``; ``f`` ``(B, F)``.
+    Shapes: ``x, x_next, target`` ``(B, S)`` float64; ``a`` ``(B, A)``; ``z`` ``(B, in_dim)``
+    the network's inputs (:func:`set_features`). ``eq``: equilibrium states, commands and
+    their network inputs.
     """
     veh = model.vehicle
     res_std = model.res_std.to(F64)
-    r_hat = model.residual(x, a, f)  # (B, S) physical, float64
+    r_hat = model.residual_from_features(z, x, a)  # (B, S) physical, float64
     l1 = (((r_hat - target) / res_std) ** 2).mean()
     xp = x_next - target  # physics step (target = x_next - xp, angles wrapped)
     x_hat = model.project(xp + r_hat, x)
@@ -155,8 +171,8 @@ def composite_loss(
     sa = ((torch.sin(x_hat[:, ang]) - torch.sin(x_next[:, ang])) ** 2
           + (torch.cos(x_hat[:, ang]) - torch.cos(x_next[:, ang])) ** 2)  # fmt: skip
     l3 = (sa / res_std[ang] ** 2).mean()
-    xe, ae, fe = eq
-    l_eq = (((model.residual(xe, ae, fe)) / res_std) ** 2).mean()
+    xe, ae, ze = eq
+    l_eq = ((model.residual_from_features(ze, xe, ae) / res_std) ** 2).mean()
     l_res = ((r_hat / state_scale) ** 2).mean()
     total = w.one_step * l1 + w.absolute * l2 + w.angle * l3 + w.equilibrium * l_eq
     total = total + w.residual * l_res
@@ -217,8 +233,12 @@ def train(
     tr = prepare(model, train_data)
     va = prepare(model, val_data)
     fit_normalization(model, tr)
+    set_features(model, tr)
+    set_features(model, va)
     state_scale = tr.x.std(0).clamp(min=1e-3)
-    eq = _equilibrium_batch(model, 256, g)
+    xe, ae, fe = _equilibrium_batch(model, cfg.eq_batch, g)
+    with torch.no_grad():
+        eq = (xe, ae, model.features(xe, ae, fe).to(model.feat_mean.dtype))
     lr_factor(cfg.lr_schedule, 0.0)  # an unknown schedule fails before any work
     opt = torch.optim.Adam(model.net.parameters(), lr=cfg.lr)
     M = tr.x.shape[0]
@@ -249,7 +269,7 @@ def train(
             if out_of_time():
                 break
             idx = perm[b * cfg.batch : (b + 1) * cfg.batch]
-            loss, parts = composite_loss(model, tr.x[idx], tr.a[idx], tr.f[idx], tr.x_next[idx],
+            loss, parts = composite_loss(model, tr.x[idx], tr.a[idx], tr.z[idx], tr.x_next[idx],
                                          tr.target[idx], cfg.weights, eq, state_scale)  # fmt: skip
             if cfg.weights.rollout > 0 and b % cfg.rollout_every == 0:
                 lr_ = rollout_loss(model, train_data, cfg.rollout_batch, cfg.rollout_len, g)
@@ -305,7 +325,7 @@ def _validation_one_step(model: HybridSurrogate, va: Prepared) -> float:
     tot, n = 0.0, 0
     for i in range(0, va.x.shape[0], 16384):
         sl = slice(i, i + 16384)
-        r = model.residual(va.x[sl], va.a[sl], va.f[sl])
+        r = model.residual_from_features(va.z[sl], va.x[sl], va.a[sl])
         tot += (((r - va.target[sl]) / res_std) ** 2).sum().item()
         n += r.numel()
     return tot / n
