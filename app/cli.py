@@ -577,7 +577,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--macro-run-fraction",
         type=_fraction,
         default=None,
-        help="with --hifi: share of the data from 60 s macro runs, 0-1 (default: AUV 0.4, ASV 0)",
+        help="with --hifi: share of the data from 60 s macro runs, 0-1 (default 0.4)",
     )
     p_tr.add_argument(
         "--lr-schedule",

@@ -22,10 +22,11 @@ DEFAULT_TRANSITIONS = {"auv": 500_000, "asv": 200_000}
 TRAIN_MINUTES = {"auv": 40.0, "asv": 24.0}
 TRAIN_LR_SCHEDULE = "cosine"
 # Share of the fine-tune data from 60 s macro runs (generate_macro_runs) per platform, chosen by
-# hi-fi planning (README, "Transfer"). ASV: the 60 s RMSE is 2.13 m with or without them, and
-# with them its optimizer gave up on avoid_tower (20 m from the goal instead of 2-3 m). AUV:
-# 1.11 m with them, 1.56 m without (physics-only 3.52 m).
-MACRO_RUN_FRACTION = {"auv": 0.4, "asv": 0.0}
+# hi-fi planning (README, "Transfer"). AUV: 1.11 m with them, 1.56 m without (physics-only
+# 3.52 m). ASV, on the current recipe (cosine lr, batched rollout term, no correction): 60 s RMSE
+# 1.86 m without them, 1.77 m with them, and hi-fi grad_mpc 0.49 -> 0.37 m (N = 10). (On the
+# first, gated recipe they did not help the RMSE and its optimizer gave up on avoid_tower.)
+MACRO_RUN_FRACTION = {"auv": 0.4, "asv": 0.4}
 # Length of one fine-tune macro run (s): a mission's length, long enough for the steady states
 # (weathervaning, wave drift) the short trajectories never reach; cut into 10 s windows.
 MACRO_RUN_S = 60.0
@@ -109,8 +110,8 @@ FINETUNE_MINUTES = 15.0
 # (README, "Transfer"). With the paper's constant 1e-3 both were still improving when the clock
 # stopped them. AUV: annealed (cosine over 15 min) the 60 s hi-fi RMSE fell 1.11 -> 0.74 m and
 # the open-loop plans ended closer. ASV: annealed with the batched rollout term below (22 epochs
-# in the 15 min) 2.13 -> 1.86 m, and avoid_tower plans better (an earlier annealed model, 1.73 m,
-# failed it: grad_mpc 20.4 m from the goal).
+# in the 15 min, short trajectories only) 2.13 -> 1.86 m, and avoid_tower plans better (an
+# earlier annealed model, 1.73 m, failed it: grad_mpc 20.4 m from the goal).
 FINETUNE_LR_SCHEDULE = {"auv": "cosine", "asv": "cosine"}
 
 

@@ -39,6 +39,11 @@ def test_training_reduces_the_residual_error() -> None:
     first = res.history[0]["one_step"]
     assert res.history[-1]["one_step"] < first
     prep = prepare(m, va)
+    # the validation loss training scored on its once-computed inputs (set_features) is the one
+    # the restored best network gives on inputs computed now
+    r = m.residual(prep.x, prep.a, prep.f)
+    val = (((r - prep.target) / m.res_std.double()) ** 2).mean().item()
+    assert val == pytest.approx(res.history[res.best_epoch - 1]["val_one_step"], rel=1e-4)
     # the coarse step is close to truth: under 1 mm of position per 0.1 s step
     assert prep.target[:, :2].abs().max() < 1e-3
     # and the correction leaves the network a small part of that gap
