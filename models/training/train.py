@@ -77,6 +77,10 @@ class Prepared:
     z: Tensor | None = None
 
 
+# rows per physics/feature pass over a whole data set: bounds the float64 intermediates
+PASS_ROWS = 65536
+
+
 def prepare(model: HybridSurrogate, data: TransitionData) -> Prepared:
     """Compute the steps the network corrects (``model.base_step``: the coarse physics step,
     plus its Richardson correction) and the network's targets for every transition (float64,
@@ -92,15 +96,16 @@ def prepare(model: HybridSurrogate, data: TransitionData) -> Prepared:
     with torch.no_grad():
         xp = torch.cat(
             [
-                model.base_step(x[i : i + 65536], a[i : i + 65536], f[i : i + 65536])
-                for i in range(0, x.shape[0], 65536)
+                model.base_step(x[i : i + PASS_ROWS], a[i : i + PASS_ROWS], f[i : i + PASS_ROWS])
+                for i in range(0, x.shape[0], PASS_ROWS)
             ]
         )
     return Prepared(x, a, f, x_next, state_difference(veh, x_next, xp))
 
 
 def fit_normalization(model: HybridSurrogate, prep: Prepared) -> None:
-    """Set feature and residual normalization buffers from the training set."""
+    """Set feature and residual normalization buffers from the training set, and fill
+    ``prep.z`` with its normalized inputs from the same feature pass."""
     with torch.no_grad():
         model.feat_mean.zero_()
         model.feat_std.fill_(1.0)
@@ -109,16 +114,18 @@ def fit_normalization(model: HybridSurrogate, prep: Prepared) -> None:
         model.feat_std.copy_(z.std(0).clamp(min=1e-6).float())
         model.res_mean.copy_(prep.target.mean(0).float())
         model.res_std.copy_(prep.target.std(0).clamp(min=1e-12).float())
+        # what model.features now gives: the same float64 arithmetic on the same raw inputs
+        prep.z = ((z - model.feat_mean) / model.feat_std).to(model.feat_mean.dtype)
 
 
 def set_features(model: HybridSurrogate, prep: Prepared) -> None:
     """Fill ``prep.z`` with ``model.features`` of every transition (after
-    :func:`fit_normalization`): a batch then runs the network only (per batch this was ~7 ms of
-    the ASV fine-tune's ~90 ms on this 2-core CPU)."""
+    :func:`fit_normalization`, for a set it did not see): a batch then runs the network only
+    (per batch this was ~7 ms of the ASV fine-tune's ~90 ms on this 2-core CPU)."""
     with torch.no_grad():
-        prep.z = torch.cat([model.features(prep.x[i : i + 65536], prep.a[i : i + 65536],
-                                           prep.f[i : i + 65536]).to(model.feat_mean.dtype)
-                            for i in range(0, prep.x.shape[0], 65536)])  # fmt: skip
+        prep.z = torch.cat([model.features(prep.x[i : i + PASS_ROWS], prep.a[i : i + PASS_ROWS],
+                                           prep.f[i : i + PASS_ROWS]).to(model.feat_mean.dtype)
+                            for i in range(0, prep.x.shape[0], PASS_ROWS)])  # fmt: skip
 
 
 def _equilibrium_batch(model: HybridSurrogate, n: int, g: torch.Generator) -> tuple[Tensor, ...]:
@@ -232,8 +239,7 @@ def train(
     # physics in float64 throughout training (the residual is ~1e-6 m; float32 would hide it)
     tr = prepare(model, train_data)
     va = prepare(model, val_data)
-    fit_normalization(model, tr)
-    set_features(model, tr)
+    fit_normalization(model, tr)  # also tr.z
     set_features(model, va)
     state_scale = tr.x.std(0).clamp(min=1e-3)
     xe, ae, fe = _equilibrium_batch(model, cfg.eq_batch, g)

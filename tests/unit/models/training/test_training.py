@@ -11,7 +11,15 @@ from models.dynamics import make_vehicle
 from models.dynamics.macros import macro_set
 from models.surrogate import HybridSurrogate, SurrogateConfig
 from models.training.data import TransitionData, generate, generate_macro_runs
-from models.training.train import LR_FLOOR, TrainConfig, lr_factor, prepare, train
+from models.training.train import (
+    LR_FLOOR,
+    TrainConfig,
+    fit_normalization,
+    lr_factor,
+    prepare,
+    set_features,
+    train,
+)
 
 
 def test_data_is_seeded_and_physical() -> None:
@@ -49,6 +57,18 @@ def test_training_reduces_the_residual_error() -> None:
     # and the correction leaves the network a small part of that gap
     left = prepare(HybridSurrogate(make_vehicle("asv"), SurrogateConfig("asv")), va).target
     assert left.pow(2).sum() < 0.05 * prep.target.pow(2).sum()
+
+
+def test_the_fitted_inputs_are_the_ones_the_network_then_sees() -> None:
+    m = HybridSurrogate(make_vehicle("asv"), SurrogateConfig("asv"))
+    prep = prepare(m, generate(make_vehicle("asv"), 600, seed=2))
+    fit_normalization(m, prep)  # fills prep.z from its own statistics pass
+    fitted = prep.z
+    set_features(m, prep)  # model.features afresh, with the fitted buffers
+    assert fitted.dtype == prep.z.dtype == torch.float32
+    assert fitted.shape == (600, m.in_dim)
+    torch.testing.assert_close(fitted, prep.z, rtol=1e-6, atol=1e-6)
+    assert fitted.mean(0).abs().max() < 1e-3  # normalized: the fit's own set is centred
 
 
 def test_the_cosine_schedule_anneals_over_the_budget() -> None:
