@@ -14,6 +14,7 @@ def test_validate_json_shape(capsys: pytest.CaptureFixture[str]) -> None:
     doc = json.loads(capsys.readouterr().out)
     assert rc == 0
     assert doc["platform"] == "asv" and len(doc["checks"]) == 12
+    assert len({c["name"] for c in doc["checks"]}) == 12  # twelve different checks
     assert all(set(c) == {"name", "passed", "detail"} for c in doc["checks"])
     assert all(c["passed"] is True for c in doc["checks"])
     assert "rmse" not in doc  # --checks: the component checks only
@@ -21,16 +22,18 @@ def test_validate_json_shape(capsys: pytest.CaptureFixture[str]) -> None:
 
 def test_validate_exits_nonzero_when_a_check_fails(monkeypatch, capsys) -> None:
     """The full ``validate``: a failed check sets the exit code, and the surrogate's RMSE
-    tables (the one test of that path) are still reported."""
+    tables (the one test of that path) are still reported. One real check beside the broken
+    one: the twelve run in ``test_validate_json_shape`` and one by one in test_vehicles."""
     from models.dynamics import checks
 
     def broken(platform: str):
         raise RuntimeError("boom")
 
-    monkeypatch.setattr(checks, "CHECKS", (*checks.CHECKS[:-1], broken))
+    monkeypatch.setattr(checks, "CHECKS", (checks.CHECKS[0], broken))
     rc = main(["validate", "--platform", "asv", "--json"])
     doc = json.loads(capsys.readouterr().out)
     assert rc == 1
+    assert len(doc["checks"]) == 2 and doc["checks"][0]["passed"] is True
     assert doc["checks"][-1] == {
         "name": "broken",
         "passed": False,

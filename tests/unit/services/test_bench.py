@@ -20,8 +20,13 @@ def test_aggregate_counts_like_the_paper() -> None:
 
 
 def test_bench_cli_one_mission(tmp_path, capsys, monkeypatch) -> None:
+    from services import scenarios
     from services.planning import optimizer
 
+    real = scenarios.all_missions  # straight_line shortened 30 -> 8 m: the executions' cost
+    monkeypatch.setattr(scenarios, "all_missions", lambda p: [
+        m.model_copy(update={"goal": [8.0, 0.0]}) if m.name == "straight_line" else m
+        for m in real(p)])  # fmt: skip
     monkeypatch.setattr(optimizer, "MAX_CD_ROUNDS", 2)
     monkeypatch.setattr(optimizer, "ADAM_ITERS", 1)
     args = [
@@ -44,6 +49,8 @@ def test_bench_cli_one_mission(tmp_path, capsys, monkeypatch) -> None:
     assert rc == 0 and doc["trials"] == 1 and doc["seeds"] == [0]
     assert doc["disturbances"] == ["start", "current"]  # by default a trial perturbs both
     assert {r["planner"] for r in doc["rows"]} == {"uniform", "no_wm"}
+    ends = [t["executed"][-1][0] for m in doc["missions"] for t in m["trials"]]
+    assert len(ends) == 2 and max(ends) < 15.0  # the shortened mission ran (8 m, not 30)
     assert set(doc["rows"][0]) == {"platform", "planner", "collision_free", "goal_reach",
                                    "dist_m", "dist_std_m", "collisions"}  # fmt: skip
     no_wm = next(m for m in doc["missions"] if m["planner"] == "no_wm")

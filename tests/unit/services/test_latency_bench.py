@@ -18,10 +18,11 @@ def test_latency_and_reference_comparison(monkeypatch) -> None:
     out = latency.plan_and_replan_latency(models, compiled=False)
     assert out["plan_latency_s"]["p50"] > 0 and len(out["plan_latency_s"]["missions"]) == 1
     assert len(out["replan_latency_s"]["missions"]) == 1
-    cmp = latency.reference_comparison(models, cd_rounds=1)
+    # phase 1 only: the phase-2 rounds' agreement (and their re-scored incumbents) is
+    # test_batched_optimizer_matches_the_reference's; each eager oracle round costs ~40 s here
+    cmp = latency.reference_comparison(models, cd_rounds=0)
     row = cmp["reference_missions"][0]
-    # the same candidates, one at a time (the batched rounds also re-score their incumbents)
-    assert row["rescored_batched"] > 0
-    assert row["rollouts_reference"] == row["rollouts_batched"] - row["rescored_batched"]
+    # the same candidates, one at a time
+    assert row["rollouts_reference"] == row["rollouts_batched"] > 0
     assert cmp["j_ratio_vs_reference"] <= 1.001
     assert optimizer.MAX_CD_ROUNDS == 1  # restored

@@ -35,11 +35,6 @@ def test_component_check_passes(platform: str, check) -> None:
     assert result.passed, result.detail
 
 
-def test_twelve_checks_per_platform() -> None:
-    names = [r.name for r in run_checks("asv")]
-    assert len(names) == 12 == len(set(names))
-
-
 def test_unknown_platform_is_a_clear_error() -> None:
     with pytest.raises(KeyError, match="unknown platform 'rov'"):
         run_checks("rov")

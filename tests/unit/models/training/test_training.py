@@ -99,7 +99,9 @@ def test_train_cli_smoke(tmp_path, capsys) -> None:
 def test_hifi_data_and_finetune_smoke(tmp_path, capsys, monkeypatch) -> None:
     from models.training import pipeline
 
-    monkeypatch.setattr(pipeline, "MACRO_RUN_S", 20.0)  # 3x fewer 0.01 s hi-fi steps
+    # 10 s runs, one window each (the windows are test_macro_runs_...'s): 6x fewer serial
+    # 0.01 s hi-fi steps than the fine-tune's 60 s
+    monkeypatch.setattr(pipeline, "MACRO_RUN_S", 10.0)
     hifi = generate(make_vehicle("asv"), 2000, seed=0, hifi=True)
     plain = generate(make_vehicle("asv"), 2000, seed=0)
     assert hifi.states.shape == plain.states.shape
@@ -141,7 +143,11 @@ def test_macro_runs_are_whole_planner_runs_cut_into_windows() -> None:
     assert mixed.states.shape[0] == 22 and mixed.kind[-1] == 3
 
 
-def test_validate_hifi_reports_the_shipped_finetune(capsys) -> None:
+def test_validate_hifi_reports_the_shipped_finetune(capsys, monkeypatch) -> None:
+    from models.dynamics import checks
+
+    # one component check: the twelve are test_cli's and test_vehicles' (~35 s more here)
+    monkeypatch.setattr(checks, "CHECKS", checks.CHECKS[:1])
     rc = main(["validate", "--platform", "asv", "--sim", "hifi", "--json"])
     rep = json.loads(capsys.readouterr().out)["hifi"]
     assert rc == 0 and rep["after_finetune"] is not None, rep.get("note")

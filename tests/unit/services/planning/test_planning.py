@@ -171,9 +171,9 @@ def test_cost_gradient_reaches_the_durations() -> None:
 def test_batched_optimizer_matches_the_reference(monkeypatch) -> None:
     from services.planning import optimizer
 
-    # three phase-2 rounds, each moving a skeleton (the cap ends phase 2, checked below): the
+    # two phase-2 rounds, each moving a skeleton (the cap ends phase 2, checked below): the
     # sequential oracle is one eager rollout per candidate, so 40 rounds cost minutes
-    monkeypatch.setattr(optimizer, "MAX_CD_ROUNDS", 3)
+    monkeypatch.setattr(optimizer, "MAX_CD_ROUNDS", 2)
     m = Mission.model_validate({"platform": "asv", "start": [0, 0, 0], "goal": [3, 1]})
     model = physics_only_model("asv")
     x0 = model.vehicle.rest_state(torch.zeros(1, 3))[0]
@@ -185,7 +185,7 @@ def test_batched_optimizer_matches_the_reference(monkeypatch) -> None:
     best, _, J_ref = optimize_reference(ev_ref, skels, nominal, phases=2)
     assert abs(res.best_J - J_ref) <= 1e-3 * max(1.0, J_ref)
     assert res.best == best
-    assert res.phases[1].evaluations == 3  # every round moved a skeleton: the cap ended it
+    assert res.phases[1].evaluations == 2  # every round moved a skeleton: the cap ended it
     assert res.J[res.best] < res.phases[0].best_J - 1e-3  # phase 2 improved on phase 1
     assert ev.n_rescored > 0
     # the same candidates, one at a time (plus the incumbents the batched rounds re-score)
