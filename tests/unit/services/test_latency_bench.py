@@ -22,7 +22,8 @@ def test_latency_and_reference_comparison(monkeypatch) -> None:
     # test_batched_optimizer_matches_the_reference's; each eager oracle round costs ~40 s here
     cmp = latency.reference_comparison(models, cd_rounds=0)
     row = cmp["reference_missions"][0]
-    # the same candidates, one at a time
-    assert row["rollouts_reference"] == row["rollouts_batched"] > 0
+    # the same candidates, one at a time (phase 1 re-scores no incumbents)
+    assert row["rescored_batched"] == 0 and row["rollouts_batched"] > 0
+    assert row["rollouts_reference"] == row["rollouts_batched"] - row["rescored_batched"]
     assert cmp["j_ratio_vs_reference"] <= 1.001
     assert optimizer.MAX_CD_ROUNDS == 1  # restored
