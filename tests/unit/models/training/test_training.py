@@ -146,7 +146,7 @@ def test_macro_runs_are_whole_planner_runs_cut_into_windows() -> None:
 def test_validate_hifi_reports_the_shipped_finetune(capsys, monkeypatch) -> None:
     from models.dynamics import checks
 
-    # one component check: the twelve are test_cli's and test_vehicles' (~35 s more here)
+    # one component check: the twelve are test_cli's and test_vehicles' (15-25 s more here)
     monkeypatch.setattr(checks, "CHECKS", checks.CHECKS[:1])
     rc = main(["validate", "--platform", "asv", "--sim", "hifi", "--json"])
     rep = json.loads(capsys.readouterr().out)["hifi"]
