@@ -110,6 +110,17 @@ def _fraction(text: str) -> float:
     return v
 
 
+def _positive(text: str) -> float:
+    """argparse type: a finite number above 0."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not 0.0 < v < float("inf"):
+        raise argparse.ArgumentTypeError(f"{v} is not above 0")
+    return v
+
+
 # ``bench --disturbances`` default: every ``services.planning.evaluate.DISTURBANCES`` (a test
 # checks it; the services load lazily, per subcommand, so the parser names them itself)
 ALL_DISTURBANCES = "start,current"
@@ -135,7 +146,8 @@ def cmd_train(args: argparse.Namespace) -> int:
         import torch
 
         torch.set_num_threads(args.threads)
-    given = {"max_minutes": args.max_minutes, "lr_schedule": args.lr_schedule}
+    given = {"max_minutes": args.max_minutes, "lr_schedule": args.lr_schedule,
+             "rollout_norm_steps": args.rollout_norm_steps}  # fmt: skip
     given = {k: v for k, v in given.items() if v is not None}  # the rest: each mode's defaults
     out = Path(args.out) if args.out else None
     if args.hifi:
@@ -585,6 +597,13 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="constant lr 1e-3, or cosine-annealed over the budget "
         "(default: cosine, for the analytical training and the --hifi fine-tune)",
+    )
+    p_tr.add_argument(
+        "--rollout-norm-steps",
+        type=_positive,
+        default=None,
+        help="normalize the rollout term's error at every step by res_std x N instead of "
+        "res_std x (k + 1) at step k, so late steps count in full (default: the latter)",
     )
     p_tr.add_argument("--max-epochs", type=int, default=200)
     p_tr.add_argument("--threads", type=int, default=0, help="torch threads (0: torch default)")

@@ -46,6 +46,11 @@ class TrainConfig:
     rollout_batch: int = 32
     rollout_every: int = 8  # batches between rollout-loss evaluations (cost: 50 serial steps)
     eq_batch: int = 256  # equilibrium states in every batch's w_eq term
+    # The rollout term's normalization: None, step k's error over res_std x (k + 1), each step
+    # against its own horizon (the default of both trainings); a number n (`train
+    # --rollout-norm-steps`), over res_std x n at every step, so the late steps, where a steady
+    # bias has grown, count in full (README, "Transfer")
+    rollout_norm_steps: float | None = None
     seed: int = 0
     # "constant" (the paper's Adam lr 1e-3) or "cosine": lr decays to LR_FLOOR x lr over the
     # budget (the time budget or max_epochs, whichever runs out first), see :func:`lr_factor`
@@ -189,9 +194,12 @@ def composite_loss(
 
 
 def rollout_loss(
-    model: HybridSurrogate, data: TransitionData, n: int, length: int, g: torch.Generator
-) -> Tensor:
-    """Mean normalized state error along ``length``-step rollouts from truth windows."""
+    model: HybridSurrogate, data: TransitionData, n: int, length: int, g: torch.Generator,
+    norm_steps: float | None = None,
+) -> Tensor:  # fmt: skip
+    """Mean normalized squared state error along ``length``-step rollouts from ``n`` truth
+    windows: step ``k``'s error over ``res_std x (k + 1)``, or over ``res_std x norm_steps`` at
+    every step (:attr:`TrainConfig.rollout_norm_steps`)."""
     N, T = data.actions.shape[:2]
     traj = torch.randint(0, N, (n,), generator=g)
     start = torch.randint(0, T - length + 1, (n,), generator=g)
@@ -204,7 +212,8 @@ def rollout_loss(
     loss = x.new_zeros(())
     for k in range(length):
         x = model.step(x, acts[:, k], forcing)
-        err = state_difference(model.vehicle, x, states[:, k + 1]) / (res_std * (k + 1))
+        scale = (k + 1) if norm_steps is None else norm_steps
+        err = state_difference(model.vehicle, x, states[:, k + 1]) / (res_std * scale)
         loss = loss + (err**2).mean()
     return loss / length
 
@@ -278,7 +287,8 @@ def train(
             loss, parts = composite_loss(model, tr.x[idx], tr.a[idx], tr.z[idx], tr.x_next[idx],
                                          tr.target[idx], cfg.weights, eq, state_scale)  # fmt: skip
             if cfg.weights.rollout > 0 and b % cfg.rollout_every == 0:
-                lr_ = rollout_loss(model, train_data, cfg.rollout_batch, cfg.rollout_len, g)
+                lr_ = rollout_loss(model, train_data, cfg.rollout_batch, cfg.rollout_len, g,
+                                   cfg.rollout_norm_steps)  # fmt: skip
                 loss = loss + cfg.weights.rollout * lr_
                 parts["rollout"] = lr_.item()
             opt.zero_grad(set_to_none=True)

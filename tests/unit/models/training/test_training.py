@@ -17,6 +17,7 @@ from models.training.train import (
     fit_normalization,
     lr_factor,
     prepare,
+    rollout_loss,
     set_features,
     train,
 )
@@ -71,6 +72,24 @@ def test_the_fitted_inputs_are_the_ones_the_network_then_sees() -> None:
     assert fitted.mean(0).abs().max() < 1e-3  # normalized: the fit's own set is centred
 
 
+def test_the_rollout_terms_normalization() -> None:
+    """Over ``res_std x (k + 1)`` by default, over ``res_std x n`` at every step with
+    ``norm_steps = n``: one step differs by exactly n^2, and at n = 1 the later steps count
+    more than under the default (the same windows: the generator is reseeded)."""
+    data = generate(make_vehicle("asv"), 2000, seed=2)
+    m = HybridSurrogate(make_vehicle("asv"), SurrogateConfig("asv", richardson=False))
+    fit_normalization(m, prepare(m, data))  # residual std: the errors' scale
+    m.residual_enabled = False  # physics only: the coarse-step gap is the error
+
+    def loss(length: int, norm: float | None) -> float:
+        with torch.no_grad():
+            return rollout_loss(m, data, 16, length, torch.Generator().manual_seed(0), norm).item()
+
+    one = loss(1, None)
+    assert one > 0 and loss(1, 4.0) == pytest.approx(one / 16.0, rel=1e-12)
+    assert loss(20, 1.0) > 2.0 * loss(20, None)
+
+
 def test_the_cosine_schedule_anneals_over_the_budget() -> None:
     steps = [lr_factor("cosine", p / 10) for p in range(11)]
     assert steps[0] == 1.0 and steps[-1] == pytest.approx(LR_FLOOR)
@@ -110,7 +129,7 @@ def test_hifi_data_and_finetune_smoke(tmp_path, capsys, monkeypatch) -> None:
     out = tmp_path / "asv-hifi.pt"
     rc = main(["train", "--platform", "asv", "--hifi", "--transitions", "3000", "--max-epochs",
                "2", "--macro-run-fraction", "0.4", "--lr-schedule", "cosine", "--out", str(out),
-               "--json"])  # fmt: skip
+               "--rollout-norm-steps", "5", "--json"])  # fmt: skip
     card = json.loads(capsys.readouterr().out)
     assert rc == 0 and card["variant"] == "hifi" and card["data"]["simulator"] == "hifi"
     assert set(card["before_finetune"]["rmse"]) == set(card["validation"]["rmse"]) == {
@@ -123,9 +142,13 @@ def test_hifi_data_and_finetune_smoke(tmp_path, capsys, monkeypatch) -> None:
     cfg = card["train"]["config"]  # the fine-tune's batched rollout term, as documented
     assert {k: cfg[k] for k in pipeline.FINETUNE_ROLLOUT} == pipeline.FINETUNE_ROLLOUT
     assert cfg["weights"]["rollout"] == pipeline.FINETUNE_ROLLOUT_WEIGHT
+    assert cfg["rollout_norm_steps"] == 5.0  # --rollout-norm-steps reaches the fine-tune
     with pytest.raises(SystemExit):
         main(["train", "--platform", "asv", "--hifi", "--macro-run-fraction", "1.5"])
     assert "outside [0, 1]" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["train", "--platform", "asv", "--hifi", "--rollout-norm-steps", "0"])
+    assert "not above 0" in capsys.readouterr().err
 
 
 def test_macro_runs_are_whole_planner_runs_cut_into_windows() -> None:
