@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from collections.abc import Sequence
 
@@ -99,12 +100,17 @@ def _hifi_report(platform: str, model) -> dict:
     }
 
 
-def _fraction(text: str) -> float:
-    """argparse type: a number in [0, 1]."""
+def _number(text: str) -> float:
+    """A float from an argparse value, or argparse's error naming the text."""
     try:
-        v = float(text)
+        return float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+
+
+def _fraction(text: str) -> float:
+    """argparse type: a number in [0, 1]."""
+    v = _number(text)
     if not 0.0 <= v <= 1.0:
         raise argparse.ArgumentTypeError(f"{v} is outside [0, 1]")
     return v
@@ -112,11 +118,10 @@ def _fraction(text: str) -> float:
 
 def _positive(text: str) -> float:
     """argparse type: a finite number above 0."""
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not 0.0 < v < float("inf"):
+    v = _number(text)
+    if not math.isfinite(v):
+        raise argparse.ArgumentTypeError(f"{v} is not a finite number")
+    if v <= 0.0:
         raise argparse.ArgumentTypeError(f"{v} is not above 0")
     return v
 
