@@ -161,7 +161,8 @@ def cmd_train(args: argparse.Namespace) -> int:
         cfg = finetune_config(args.platform, args.seed, max_epochs=args.max_epochs, **given)
         card = run_finetune(args.platform, n_transitions=args.transitions, seed=args.seed,
                             cfg=cfg, out=out, progress=not args.json,
-                            run_fraction=args.macro_run_fraction)  # fmt: skip
+                            run_fraction=args.macro_run_fraction,
+                            sea_state=args.sea_state)  # fmt: skip
         b, a = card["before_finetune"]["rmse"]["60"], card["validation"]["rmse"]["60"]
         print(
             f"[wmplan train] {args.platform} hi-fi 60 s open-loop RMSE: before "
@@ -595,6 +596,13 @@ def build_parser() -> argparse.ArgumentParser:
         type=_fraction,
         default=None,
         help="with --hifi: share of the data from 60 s macro runs, 0-1 (default 0.4)",
+    )
+    p_tr.add_argument(
+        "--sea-state",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="with --hifi: the residual network reads the sea state (Hs, Tp) "
+        "(default: on for asv, off for auv)",
     )
     p_tr.add_argument(
         "--lr-schedule",

@@ -59,6 +59,7 @@ def save(model: HybridSurrogate, path: Path, card: dict) -> None:
             "gated": cfg.gated,
             "stage_inputs": cfg.stage_inputs,
             "richardson": cfg.richardson,
+            "sea_state_inputs": cfg.sea_state_inputs,
             "in_dim": model.in_dim,
             "state_dim": model.vehicle.state_dim,
         },  # fmt: skip
@@ -89,7 +90,8 @@ def load(platform: str, variant: str = "", path: Path | None = None) -> HybridSu
     cfg = SurrogateConfig(platform=c["platform"], dt=c["dt"], hidden=tuple(c["hidden"]),
                           dropout=c["dropout"], gated=c.get("gated", True),
                           stage_inputs=c.get("stage_inputs", False),
-                          richardson=c.get("richardson", False))  # fmt: skip
+                          richardson=c.get("richardson", False),
+                          sea_state_inputs=c.get("sea_state_inputs", False))  # fmt: skip
     if c["platform"] != platform or c["state_dim"] != vehicle.state_dim:
         raise CheckpointError(
             f"surrogate checkpoint {path} is for {c['platform']!r} with state_dim "

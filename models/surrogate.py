@@ -8,13 +8,17 @@ says, the result is projected back onto the physical invariants: angles wrapped 
 thrusts inside the T200 limits, state of charge non-increasing.
 
 Residual inputs are translation invariant: the state without its world position, angles as
-sin/cos, the command, the forcing vector (current and wind, NED) and, with
+sin/cos, the command, the forcing's current and wind (NED) and, with
 ``SurrogateConfig.stage_inputs``, the differences of the coarse RK4 step's stage derivatives,
 ``dt (k2 - k1), dt (k3 - k2), dt (k4 - k3)``. Those say how far the dynamics bend within one
 step, which is what the coarse step gets wrong; the physics step computes them anyway (ASV
 model cards, same data, without -> with them: validation one-step loss 0.194 -> 0.082, 60 s
 RMSE 0.0067 -> 0.0037 m; README "Surrogate validation"). The planning step is fixed per
 checkpoint (recorded in the model card), so ``dt`` is not an input.
+With ``SurrogateConfig.sea_state_inputs`` the forcing's sea state (Hs along the waves' heading, Tp)
+follows: the hi-fi waves move the boat in ways their mean conditions predict on average (ASV,
+shipped pre-sea-state model: 60 s hi-fi RMSE 1.77 m with waves, 0.82 m with Hs = 0; README
+"Transfer").
 
 With ``SurrogateConfig.richardson`` the residual has two parts: an analytical Richardson
 correction, ``16/15 (two RK4 half steps - the coarse step)`` (:meth:`HybridSurrogate.correction`),
@@ -44,15 +48,16 @@ gradient through its inputs runs :meth:`compiled_step` once per step instead.
 
 from __future__ import annotations
 
+import copy
 import types
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import torch
 from torch import Tensor, nn
 from torch._higher_order_ops.scan import scan
 
 from models.dynamics import componentwise as cw
-from models.dynamics.environment import FORCING_DIM
+from models.dynamics.environment import FORCING_DIM, PHYSICS_FORCING_DIM, SEA_DIM
 from models.dynamics.frames import wrap_angle
 from models.dynamics.integrate import rk4_stages, rk4_step
 from models.dynamics.vehicle import Vehicle
@@ -99,6 +104,10 @@ class SurrogateConfig:
     # Richardson correction of the coarse step inside the residual (module docstring). False
     # for the checkpoints trained before it (their config has no such key).
     richardson: bool = True
+    # The forcing's sea state (Hs along the waves' heading, Tp) as residual inputs, after the
+    # stage differences. The analytical model has no waves, so only a hi-fi fine-tune has use
+    # for them (README, "Transfer"); False for the checkpoints trained before them.
+    sea_state_inputs: bool = False
 
 
 class ResidualMLP(nn.Module):
@@ -144,9 +153,12 @@ class HybridSurrogate(nn.Module):
         self.plain_idx = [i for i in range(S) if i not in pos and i not in ang]
         self.ang_idx = list(vehicle.angle_idx)
         self.thrust_idx = vehicle.thrust_idx
-        self.in_dim = len(self.plain_idx) + 2 * len(self.ang_idx) + vehicle.action_dim + FORCING_DIM
+        self.in_dim = (len(self.plain_idx) + 2 * len(self.ang_idx) + vehicle.action_dim
+                       + PHYSICS_FORCING_DIM)  # fmt: skip
         if config.stage_inputs:
             self.in_dim += 3 * S
+        if config.sea_state_inputs:
+            self.in_dim += SEA_DIM
         self.net = ResidualMLP(self.in_dim, S, config.hidden, config.dropout)
         # Normalization, set from training data (identity until then).
         self.register_buffer("feat_mean", torch.zeros(self.in_dim))
@@ -176,13 +188,25 @@ class HybridSurrogate(nn.Module):
         the physics step's ``k1..k4`` (``integrate.rk4_stages``), computed here when not given
         and ``config.stage_inputs``."""
         ang = x[..., self.ang_idx]
-        forcing = forcing.expand(*x.shape[:-1], FORCING_DIM)
-        parts = [x[..., self.plain_idx], torch.sin(ang), torch.cos(ang), a, forcing]
+        self.check_forcing(forcing)
+        forcing = forcing.expand(*x.shape[:-1], forcing.shape[-1])
+        parts = [x[..., self.plain_idx], torch.sin(ang), torch.cos(ang), a,
+                 forcing[..., :PHYSICS_FORCING_DIM]]  # fmt: skip
         if self.config.stage_inputs:
             if stages is None:
                 stages = rk4_stages(self.vehicle, x, a, forcing, self.dt)[1]
             parts += self._stage_differences(stages)
+        if self.config.sea_state_inputs:
+            parts.append(forcing[..., PHYSICS_FORCING_DIM:])
         return (torch.cat(parts, -1) - self.feat_mean) / self.feat_std
+
+    def check_forcing(self, forcing: Tensor) -> None:
+        """Raise ``ValueError`` unless ``forcing`` ``(..., F)`` has what this model reads: the
+        first PHYSICS_FORCING_DIM entries, and the sea state with ``config.sea_state_inputs``."""
+        need = FORCING_DIM if self.config.sea_state_inputs else PHYSICS_FORCING_DIM
+        if forcing.shape[-1] < need:
+            raise ValueError(f"forcing has {forcing.shape[-1]} entries, this surrogate reads "
+                             f"{need} (Environment.forcing gives them all)")  # fmt: skip
 
     def _stage_differences(self, k: tuple) -> list:
         """``dt (k2 - k1), dt (k3 - k2), dt (k4 - k3)``: tensors or component tuples alike."""
@@ -262,9 +286,11 @@ class HybridSurrogate(nn.Module):
             xp = tuple(p + RICHARDSON * di for p, di in zip(xp, d, strict=True))
         ang = [x[i] for i in self.ang_idx]
         parts = [x[i] for i in self.plain_idx] + [torch.sin(t) for t in ang] \
-            + [torch.cos(t) for t in ang] + list(a) + list(f)  # fmt: skip
+            + [torch.cos(t) for t in ang] + list(a) + list(f[:PHYSICS_FORCING_DIM])  # fmt: skip
         if self.config.stage_inputs:
             parts += self._stage_differences(stages)
+        if self.config.sea_state_inputs:
+            parts += list(f[PHYSICS_FORCING_DIM:])
         z = torch.stack(parts, -1)
         z = (z - self.feat_mean) / self.feat_std
         out = self.net(z.to(self.feat_mean.dtype)).clamp(-RES_CLIP, RES_CLIP).to(x[0].dtype)
@@ -349,8 +375,9 @@ class HybridSurrogate(nn.Module):
             last, traj = self.scan_rollout(x0.expand(2, -1), actions.expand(2, -1, -1), f2,
                                            use_residual, compiled, keep, components)  # fmt: skip
             return last[:1], traj[..., :1] if components else traj[:1]
+        self.check_forcing(forcing)
         x = x0.T.contiguous()
-        f = forcing.expand(B, FORCING_DIM).T.to(x.dtype).contiguous()
+        f = forcing.expand(B, forcing.shape[-1]).T.to(x.dtype).contiguous()
         acts = actions.permute(2, 1, 0).to(x.dtype).contiguous()  # (A, T, B)
         with torch.no_grad():
             last, ys = self.scan_rollout_fn(use_residual, keep, compiled)(x, acts, f)
@@ -532,6 +559,26 @@ class HybridSurrogate(nn.Module):
         idx = torch.where(tick[:, None] <= s_start, s_base, rows)[:, pos]  # (T + 1, B)
         traj = out.gather(2, idx.expand(out.shape[0], -1, -1))  # (K, T + 1, B), caller's order
         return traj if components else traj.permute(2, 1, 0)
+
+
+def with_sea_state_inputs(model: HybridSurrogate) -> HybridSurrogate:
+    """A copy of ``model`` that also reads the forcing's sea state
+    (``SurrogateConfig.sea_state_inputs``): the first layer gains SEA_DIM input columns with
+    zero weights, so the copy predicts exactly what ``model`` does until it is trained (a
+    fine-tune starts from the shipped network, not from scratch)."""
+    if model.config.sea_state_inputs:
+        return copy.deepcopy(model)
+    out = HybridSurrogate(copy.deepcopy(model.vehicle), replace(model.config,
+                          sea_state_inputs=True))  # fmt: skip
+    out = out.to(model.feat_mean.dtype)  # load_state_dict would cast to float32
+    sd = model.state_dict()
+    w = sd["net.body.0.weight"]  # (hidden, in_dim): the new inputs are the last columns
+    sd["net.body.0.weight"] = torch.cat((w, w.new_zeros(w.shape[0], SEA_DIM)), 1)
+    sd["feat_mean"] = torch.cat((sd["feat_mean"], sd["feat_mean"].new_zeros(SEA_DIM)))
+    sd["feat_std"] = torch.cat((sd["feat_std"], sd["feat_std"].new_ones(SEA_DIM)))
+    out.load_state_dict(sd)
+    out.residual_enabled, out.max_step_s = model.residual_enabled, model.max_step_s
+    return out.train(model.training)
 
 
 def _select(traj: Tensor, keep: tuple[int, ...] | None, components: bool) -> Tensor:

@@ -176,7 +176,7 @@ class Blueboat(Vehicle):
         """:meth:`deriv` written component-wise (``componentwise``): same model, term by term."""
         p = self.params
         _, _, psi, u, v, r, n_p, n_s, _ = x
-        cn, ce, _, wn, we = f
+        cn, ce, wn, we = f[0], f[1], f[3], f[4]
         c, s = torch.cos(psi), torch.sin(psi)
         uc, vc = c * cn + s * ce, -s * cn + c * ce
         uw, vw = c * wn + s * we, -s * wn + c * we

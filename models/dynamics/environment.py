@@ -2,9 +2,13 @@
 
 The dynamics take a ``forcing`` tensor of shape ``(..., FORCING_DIM)`` so candidates in one batch
 can see different currents (trial perturbations) at no extra cost:
-``[current_n, current_e, current_d, wind_n, wind_e]`` -- velocities in m/s, NED, the direction the
-water / air moves *toward*. Sea state (Hs, Tp) does not enter the analytical model (it feeds the
-replan guard and the hi-fi simulator's wave forcing).
+``[current_n, current_e, current_d, wind_n, wind_e, sea_n, sea_e, sea_tp]``. The first
+PHYSICS_FORCING_DIM are velocities in m/s, NED, the direction the water / air moves *toward*: all
+the analytical model reads. The sea state follows: significant wave height Hs (m) times the unit
+vector the waves travel toward (a wind sea, travelling with the wind, as the hi-fi simulator's
+waves do), and the peak period Tp (s; 0 in a calm sea). The analytical model has no waves; the
+sea state feeds the replan guard, the hi-fi simulator's wave forcing and a surrogate trained
+with ``SurrogateConfig.sea_state_inputs``.
 """
 
 from __future__ import annotations
@@ -15,7 +19,9 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
-FORCING_DIM = 5
+PHYSICS_FORCING_DIM = 5  # current (3) and wind (2): what the analytical vehicles read
+SEA_DIM = 3  # Hs along the waves' heading (2) and Tp
+FORCING_DIM = PHYSICS_FORCING_DIM + SEA_DIM
 
 
 @dataclass(frozen=True)
@@ -46,7 +52,16 @@ class Environment:
     ) -> Tensor:
         """Forcing vector, shape ``(FORCING_DIM,)``; broadcasts against any batch."""
         wn, we = self.wind_ned()
-        return torch.tensor([*self.current_ned, wn, we], dtype=dtype, device=device)
+        return torch.tensor([*self.current_ned, wn, we, *self.sea_vector()], dtype=dtype,
+                            device=device)  # fmt: skip
+
+    def sea_vector(self) -> tuple[float, float, float]:
+        """``(Hs cos chi, Hs sin chi, Tp)``: Hs (m) along the waves' heading chi, the direction
+        the wind blows toward, and Tp (s); zeros in a calm sea."""
+        if self.wave_hs <= 0.0:
+            return (0.0, 0.0, 0.0)
+        ang = math.radians(self.wind_from_deg)
+        return (-self.wave_hs * math.cos(ang), -self.wave_hs * math.sin(ang), self.wave_tp)
 
 
 def calm(dtype: torch.dtype = torch.float32, device: torch.device | str | None = None) -> Tensor:

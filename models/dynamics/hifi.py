@@ -16,8 +16,8 @@ physically plausible, none measured):
   attenuated with depth for the AUV.
 
 The time-varying environment enters through the forcing vector, extended to HIFI_FORCING_DIM:
-``[current n, e, d, wind n, e, wave force n, e, d (N)]``; the analytical vehicles read only the
-first FORCING_DIM entries.
+the FORCING_DIM entries of ``environment.py`` (current now, wind, sea state) followed by the wave
+force ``[n, e, d]`` (N); the analytical vehicles read only the first PHYSICS_FORCING_DIM.
 """
 
 from __future__ import annotations
@@ -215,7 +215,7 @@ class HifiWorld:
             slope = slope * torch.exp(-self.kw * z)
             drift = drift * torch.exp(-2 * self.kw[:, 0] * z[:, 0])
         f = self.hp.wave_force_per_slope * slope.sum(-1) + drift  # (B,) along dir_to
-        out[:, 5:8] = f[:, None] * self.dir_to
+        out[:, FORCING_DIM:] = f[:, None] * self.dir_to
         return out
 
 

@@ -204,7 +204,8 @@ def generate(
         dt: planning step, s (multiple of TRUTH_DT).
         hifi: simulate with the hi-fi stand-in instead (its vehicle, and a world per trajectory
             with the Gauss-Markov current and waves of a random sea state around the sampled
-            mean forcing); ``forcing`` stays the mean, which is what the planner knows.
+            mean forcing); ``forcing`` stays the mean, with the sea state: what the planner
+            knows.
     """
     veh = vehicle.double()
     world = None
@@ -222,7 +223,9 @@ def generate(
     forcing = _random_forcing(veh, n, near_eq, g)
     acts = _open_loop_commands(veh, kind, T, g)
     if hifi:
-        world = HifiWorld(_environments(forcing, g), veh.hp, generator=g)
+        envs = _environments(forcing, g)
+        forcing = torch.stack([e.forcing(F64) for e in envs])  # with each one's sea state
+        world = HifiWorld(envs, veh.hp, generator=g)
     ctrl = kind == 2
     sub = round(dt / TRUTH_DT)
     states = [x]

@@ -11,7 +11,7 @@ import torch
 
 from models.checkpoint_io import checkpoint_path, code_version, save
 from models.dynamics.macros import make_vehicle
-from models.surrogate import HybridSurrogate, SurrogateConfig
+from models.surrogate import HybridSurrogate, SurrogateConfig, with_sea_state_inputs
 from models.training.data import TransitionData, generate, generate_macro_runs
 from models.training.train import LossWeights, TrainConfig, train
 
@@ -30,6 +30,9 @@ MACRO_RUN_FRACTION = {"auv": 0.4, "asv": 0.4}
 # Length of one fine-tune macro run (s): a mission's length, long enough for the steady states
 # (weathervaning, wave drift) the short trajectories never reach; cut into 10 s windows.
 MACRO_RUN_S = 60.0
+# Whether the fine-tune's network reads the sea state (Hs along the waves' heading, Tp), per
+# platform: the hi-fi waves are most of the shipped ASV model's 60 s error (README, "Transfer").
+SEA_STATE_INPUTS = {"auv": False, "asv": True}
 RUN_SEED_OFFSET = 7919  # keeps the runs' stream apart from generate()'s and the validation's
 
 
@@ -57,7 +60,8 @@ def _fit(model: HybridSurrogate, n: int, seed: int, cfg: TrainConfig, progress: 
         "platform": platform, "variant": "hifi" if hifi else "analytical", "dt_s": model.dt,
         "hidden": list(model.config.hidden), "gated": model.config.gated,
         "stage_inputs": model.config.stage_inputs,
-        "richardson": model.config.richardson, "in_dim": model.in_dim,
+        "richardson": model.config.richardson,
+        "sea_state_inputs": model.config.sea_state_inputs, "in_dim": model.in_dim,
         "state_dim": model.vehicle.state_dim,
         "data": {"simulator": sim, "transitions": data.n_transitions,
                  "trajectories": data.states.shape[0], "horizon_steps": data.actions.shape[1],
@@ -146,15 +150,18 @@ def run_finetune(
     progress: bool = True,
     run_fraction: float | None = None,
     gated: bool = False,
+    sea_state: bool | None = None,
 ) -> dict:
     """Fine-tune the shipped surrogate's residual network on hi-fi transitions (the analytical
     step is not trainable: only the MLP learns) and write the ``{platform}-hifi`` checkpoint.
 
     ``run_fraction``: share of the data from 60 s macro runs (None: the platform's
     :data:`MACRO_RUN_FRACTION`). ``gated``: keep the residual's transient gate (False by default:
-    the hi-fi gap acts in steady state, see ``models.surrogate``). The card's ``validation`` is the
-    open-loop table against the hi-fi simulator (so the loader's "does the residual help" rule
-    judges it there); ``before_finetune`` is the shipped model on the same trajectories."""
+    the hi-fi gap acts in steady state, see ``models.surrogate``). ``sea_state``: give the network
+    the sea state (``SurrogateConfig.sea_state_inputs``; None: :data:`SEA_STATE_INPUTS`). The
+    card's ``validation`` is the open-loop table against the hi-fi simulator (so the loader's
+    "does the residual help" rule judges it there); ``before_finetune`` is the shipped model on
+    the same trajectories."""
     from models.checkpoint_io import load
     from models.hifi_validation import validate_hifi
 
@@ -167,6 +174,8 @@ def run_finetune(
     # beside a metre-scale gap, and it triples the physics per step of the rollout term (so of
     # the fine-tune: 15 epochs in 15 min with it, 22 without; 60 s RMSE 1.95 vs 1.86 m, ASV).
     model.config = replace(model.config, gated=gated, richardson=False)
+    if SEA_STATE_INPUTS[platform] if sea_state is None else sea_state:
+        model = with_sea_state_inputs(model)
     if run_fraction is None:
         run_fraction = MACRO_RUN_FRACTION[platform]
     card = _fit(model, n, seed, cfg, progress, hifi=True, run_fraction=run_fraction)

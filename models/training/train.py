@@ -97,7 +97,7 @@ def prepare(model: HybridSurrogate, data: TransitionData) -> Prepared:
     x = data.states[:, :-1].reshape(-1, S)
     x_next = data.states[:, 1:].reshape(-1, S)
     a = data.actions.reshape(N * T, -1)
-    f = data.forcing[:, None, :].expand(N, T, FORCING_DIM).reshape(-1, FORCING_DIM)
+    f = data.forcing[:, None, :].expand(N, T, -1).reshape(N * T, -1)
     with torch.no_grad():
         xp = torch.cat(
             [

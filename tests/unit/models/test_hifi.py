@@ -8,7 +8,7 @@ import dataclasses
 import pytest
 import torch
 
-from models.dynamics.environment import Environment
+from models.dynamics.environment import FORCING_DIM, PHYSICS_FORCING_DIM, Environment
 from models.dynamics.hifi import (
     ASV_HIFI,
     AUV_HIFI,
@@ -75,12 +75,34 @@ def test_world_is_seeded_calm_without_waves_and_the_current_stays_near_its_mean(
     for _ in range(600):
         f1, f2 = w1.forcing(), w2.forcing()
         assert torch.equal(f1, f2) and f1.shape == (2, HIFI_FORCING_DIM)
-        assert torch.all(f1[1, 5:] == 0)  # Hs = 0: no wave force
+        assert torch.all(f1[1, FORCING_DIM:] == 0)  # Hs = 0: no wave force
         cur.append(f1[1, 0].item())
         w1.step(0.1)
         w2.step(0.1)
     assert abs(sum(cur) / len(cur) - 0.1) < 4 * ASV_HIFI.current_sigma
     assert max(abs(c - 0.1) for c in cur) > 0  # it does vary
+
+
+def test_the_forcings_sea_state_lies_along_the_hifi_wave_force():
+    """The sea state the surrogate may read (Hs along the waves' heading, Tp) describes the
+    waves the hi-fi world makes: its wave force acts along that heading, and a calm sea has
+    neither."""
+    sea = ENV.forcing(F64)[PHYSICS_FORCING_DIM:]
+    assert torch.isclose(sea[:2].norm(), torch.tensor(0.8, dtype=F64)) and sea[2] == 5.0
+    wn, we = ENV.wind_ned()
+    assert torch.allclose(sea[:2] / 0.8, torch.tensor([wn, we], dtype=F64) / 6.0)  # with the wind
+    w = HifiWorld([ENV], ASV_HIFI, torch.Generator().manual_seed(0))
+    forces = []
+    for _ in range(50):
+        f = w.forcing()[0]
+        assert torch.equal(f[PHYSICS_FORCING_DIM:FORCING_DIM], sea)  # the mean sea state
+        forces.append(f[FORCING_DIM : FORCING_DIM + 2])
+        w.step(0.1)
+    forces = torch.stack(forces)
+    cross = forces[:, 0] * sea[1] - forces[:, 1] * sea[0]
+    assert forces.norm(dim=-1).max() > 1.0 and cross.abs().max() < 1e-9
+    calm_sea = dataclasses.replace(ENV, wave_hs=0.0).forcing(F64)
+    assert torch.all(calm_sea[PHYSICS_FORCING_DIM:] == 0)
 
 
 def test_execute_in_hifi_is_reproducible_and_differs_from_analytical():

@@ -1,6 +1,7 @@
 """Hybrid surrogate: invariants, batching, gradients against finite differences, checkpoints."""
 
 import copy
+import dataclasses
 
 import pytest
 import torch
@@ -15,7 +16,8 @@ from models.dynamics import (
     simulate,
     simulate_truth,
 )
-from models.surrogate import HybridSurrogate, SurrogateConfig
+from models.dynamics.environment import FORCING_DIM, PHYSICS_FORCING_DIM, SEA_DIM, Environment
+from models.surrogate import HybridSurrogate, SurrogateConfig, with_sea_state_inputs
 
 F64 = torch.float64
 N_POSE = {"auv": 6, "asv": 3}
@@ -202,6 +204,40 @@ def test_stage_inputs_are_the_rk4_stage_differences_and_older_checkpoints_load(t
     assert old.config.stage_inputs is False and old.in_dim == plain.in_dim
     save(m.float(), tmp_path / "staged.pt", {})
     assert load("asv", path=tmp_path / "staged.pt").config.stage_inputs is True
+
+
+def test_sea_state_inputs_start_from_the_given_network_and_round_trip(tmp_path) -> None:
+    """``with_sea_state_inputs``: the sea state becomes the last inputs, with zero weights at
+    first (the same predictions as the network it copies); trained, they change the step, and
+    the compiled path's components read them too."""
+    m = _model("asv").double()
+    m.config = SurrogateConfig("asv", gated=False)  # as a fine-tune runs it
+    veh = m.vehicle
+    w = with_sea_state_inputs(m)
+    assert w.config.sea_state_inputs and w.in_dim == m.in_dim + SEA_DIM
+    g = torch.Generator().manual_seed(9)
+    x = veh.rest_state(torch.randn(4, 3, generator=g, dtype=F64))
+    a = torch.rand(4, 2, generator=g, dtype=F64) * 2 - 1
+    env = Environment((0.1, 0.2, 0.0), 6.0, 250.0, wave_hs=0.8, wave_tp=5.0)
+    f, calm_sea = env.forcing(F64), dataclasses.replace(env, wave_hs=0.0).forcing(F64)
+    assert f.shape == (FORCING_DIM,)
+    assert torch.allclose(w.step(x, a, f), m.step(x, a, f), rtol=0, atol=1e-12)  # zero weights
+    assert torch.equal(w.features(x, a, f)[:, -SEA_DIM:], f[PHYSICS_FORCING_DIM:].expand(4, -1))
+    assert torch.equal(m.step(x, a, f[:PHYSICS_FORCING_DIM]), m.step(x, a, f))  # reads 5 only
+    with pytest.raises(ValueError, match="forcing has 5 entries, this surrogate reads 8"):
+        w.step(x, a, f[:PHYSICS_FORCING_DIM])
+    with torch.no_grad():
+        w.net.body[0].weight[:, -SEA_DIM:].normal_(generator=g)
+    assert (w.step(x, a, f) - w.step(x, a, calm_sea)).abs().max() > 1e-6
+    acts = a[:, None].expand(4, 20, 2)
+    with torch.no_grad():
+        ref = w.rollout(x, acts, f)
+        _, traj = w.scan_rollout(x, acts, f, compiled=False)
+    assert torch.allclose(traj, ref, atol=1e-9)
+    save(w.float(), tmp_path / "sea.pt", {})
+    back = load("asv", path=tmp_path / "sea.pt")
+    assert back.config.sea_state_inputs and back.in_dim == w.in_dim
+    assert torch.allclose(back.double().step(x, a, f), w.double().step(x, a, f), atol=1e-5)
 
 
 def _card(residual_60: float, physics_60: float) -> dict:

@@ -8,6 +8,7 @@ import torch
 from app.cli import main
 from models.checkpoint_io import load
 from models.dynamics import make_vehicle
+from models.dynamics.environment import PHYSICS_FORCING_DIM
 from models.dynamics.macros import macro_set
 from models.surrogate import HybridSurrogate, SurrogateConfig
 from models.training.data import TransitionData, generate, generate_macro_runs
@@ -124,7 +125,14 @@ def test_hifi_data_and_finetune_smoke(tmp_path, capsys, monkeypatch) -> None:
     hifi = generate(make_vehicle("asv"), 2000, seed=0, hifi=True)
     plain = generate(make_vehicle("asv"), 2000, seed=0)
     assert hifi.states.shape == plain.states.shape
-    assert torch.equal(hifi.forcing, plain.forcing)  # the surrogate sees the mean forcing
+    # the surrogate sees the mean forcing, with the sea state the analytical data has none of
+    assert torch.allclose(
+        hifi.forcing[:, :PHYSICS_FORCING_DIM], plain.forcing[:, :PHYSICS_FORCING_DIM]
+    )
+    assert torch.all(plain.forcing[:, PHYSICS_FORCING_DIM:] == 0)
+    hs = hifi.forcing[:, PHYSICS_FORCING_DIM : PHYSICS_FORCING_DIM + 2].norm(dim=-1)
+    tp = hifi.forcing[:, PHYSICS_FORCING_DIM + 2]
+    assert 0.9 < hs.max() <= 1.2 and tp.min() >= 4.0 and tp.max() <= 7.0  # _environments'
     assert (hifi.states[:, -1, :2] - plain.states[:, -1, :2]).norm(dim=-1).mean() > 0.01
     out = tmp_path / "asv-hifi.pt"
     rc = main(["train", "--platform", "asv", "--hifi", "--transitions", "3000", "--max-epochs",
@@ -138,6 +146,7 @@ def test_hifi_data_and_finetune_smoke(tmp_path, capsys, monkeypatch) -> None:
     assert card["data"]["macro_run_fraction"] == 0.4 and card["data"]["transitions"] == 3000
     assert card["gated"] is False and load("asv", path=out).config.gated is False
     assert card["richardson"] is False  # the fine-tune drops the correction (pipeline)
+    assert card["sea_state_inputs"] is True and load("asv", path=out).config.sea_state_inputs
     assert card["train"]["config"]["lr_schedule"] == "cosine"
     cfg = card["train"]["config"]  # the fine-tune's batched rollout term, as documented
     assert {k: cfg[k] for k in pipeline.FINETUNE_ROLLOUT} == pipeline.FINETUNE_ROLLOUT
