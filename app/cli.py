@@ -601,8 +601,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--sea-state",
         action=argparse.BooleanOptionalAction,
         default=None,
-        help="with --hifi: the residual network reads the sea state (Hs, Tp) "
-        "(default: on for asv, off for auv)",
+        help="with --hifi: the residual network also reads the sea state (Hs, Tp) (default: off)",
     )
     p_tr.add_argument(
         "--lr-schedule",

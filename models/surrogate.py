@@ -16,9 +16,10 @@ model cards, same data, without -> with them: validation one-step loss 0.194 -> 
 RMSE 0.0067 -> 0.0037 m; README "Surrogate validation"). The planning step is fixed per
 checkpoint (recorded in the model card), so ``dt`` is not an input.
 With ``SurrogateConfig.sea_state_inputs`` the forcing's sea state (Hs along the waves' heading, Tp)
-follows: the hi-fi waves move the boat in ways their mean conditions predict on average (ASV,
-shipped pre-sea-state model: 60 s hi-fi RMSE 1.77 m with waves, 0.82 m with Hs = 0; README
-"Transfer").
+follows: the hi-fi waves move the boat in ways their mean conditions predict on average (ASV
+60 s hi-fi RMSE: the model without these inputs 1.77 m, 0.82 m in the same world with Hs = 0;
+the same fine-tune with them 1.35 m, but it plans worse, so no shipped checkpoint uses them;
+README "Transfer").
 
 With ``SurrogateConfig.richardson`` the residual has two parts: an analytical Richardson
 correction, ``16/15 (two RK4 half steps - the coarse step)`` (:meth:`HybridSurrogate.correction`),

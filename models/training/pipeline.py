@@ -31,8 +31,10 @@ MACRO_RUN_FRACTION = {"auv": 0.4, "asv": 0.4}
 # (weathervaning, wave drift) the short trajectories never reach; cut into 10 s windows.
 MACRO_RUN_S = 60.0
 # Whether the fine-tune's network reads the sea state (Hs along the waves' heading, Tp), per
-# platform: the hi-fi waves are most of the shipped ASV model's 60 s error (README, "Transfer").
-SEA_STATE_INPUTS = {"auv": False, "asv": True}
+# platform. The hi-fi waves are most of the shipped ASV model's 60 s error, and with these inputs
+# the ASV fine-tune meets the RMSE target (1.35 m, 72 %), but it planned worse in the mission
+# environments (README, "Transfer"): off, so the shipped recipe stays the shipped checkpoint's.
+SEA_STATE_INPUTS = {"auv": False, "asv": False}
 RUN_SEED_OFFSET = 7919  # keeps the runs' stream apart from generate()'s and the validation's
 
 

@@ -137,7 +137,7 @@ def test_hifi_data_and_finetune_smoke(tmp_path, capsys, monkeypatch) -> None:
     out = tmp_path / "asv-hifi.pt"
     rc = main(["train", "--platform", "asv", "--hifi", "--transitions", "3000", "--max-epochs",
                "2", "--macro-run-fraction", "0.4", "--lr-schedule", "cosine", "--out", str(out),
-               "--rollout-norm-steps", "5", "--json"])  # fmt: skip
+               "--rollout-norm-steps", "5", "--sea-state", "--json"])  # fmt: skip
     card = json.loads(capsys.readouterr().out)
     assert rc == 0 and card["variant"] == "hifi" and card["data"]["simulator"] == "hifi"
     assert set(card["before_finetune"]["rmse"]) == set(card["validation"]["rmse"]) == {
@@ -146,7 +146,9 @@ def test_hifi_data_and_finetune_smoke(tmp_path, capsys, monkeypatch) -> None:
     assert card["data"]["macro_run_fraction"] == 0.4 and card["data"]["transitions"] == 3000
     assert card["gated"] is False and load("asv", path=out).config.gated is False
     assert card["richardson"] is False  # the fine-tune drops the correction (pipeline)
+    # --sea-state reaches the network (off by default: pipeline.SEA_STATE_INPUTS)
     assert card["sea_state_inputs"] is True and load("asv", path=out).config.sea_state_inputs
+    assert card["in_dim"] == HybridSurrogate(make_vehicle("asv"), SurrogateConfig("asv")).in_dim + 3
     assert card["train"]["config"]["lr_schedule"] == "cosine"
     cfg = card["train"]["config"]  # the fine-tune's batched rollout term, as documented
     assert {k: cfg[k] for k in pipeline.FINETUNE_ROLLOUT} == pipeline.FINETUNE_ROLLOUT
