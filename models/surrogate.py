@@ -15,6 +15,7 @@ step, which is what the coarse step gets wrong; the physics step computes them a
 model cards, same data, without -> with them: validation one-step loss 0.194 -> 0.082, 60 s
 RMSE 0.0067 -> 0.0037 m; README "Surrogate validation"). The planning step is fixed per
 checkpoint (recorded in the model card), so ``dt`` is not an input.
+
 With ``SurrogateConfig.sea_state_inputs`` the forcing's sea state (Hs along the waves' heading, Tp)
 follows: the hi-fi waves move the boat in ways their mean conditions predict on average (ASV
 60 s hi-fi RMSE: the model without these inputs 1.77 m, 0.82 m in the same world with Hs = 0;
