@@ -42,10 +42,15 @@ class Environment:
     wave_hs: float = 0.0
     wave_tp: float = 0.0
 
+    def downwind(self) -> tuple[float, float]:
+        """Unit vector (north, east) of the direction the wind blows toward."""
+        ang = math.radians(self.wind_from_deg)
+        return (-math.cos(ang), -math.sin(ang))
+
     def wind_ned(self) -> tuple[float, float]:
         """Air velocity (toward), NED north/east components, m/s."""
-        ang = math.radians(self.wind_from_deg)
-        return (-self.wind_speed * math.cos(ang), -self.wind_speed * math.sin(ang))
+        n, e = self.downwind()
+        return (self.wind_speed * n, self.wind_speed * e)
 
     def forcing(
         self, dtype: torch.dtype = torch.float32, device: torch.device | str | None = None
@@ -60,8 +65,8 @@ class Environment:
         the wind blows toward, and Tp (s); zeros in a calm sea."""
         if self.wave_hs <= 0.0:
             return (0.0, 0.0, 0.0)
-        ang = math.radians(self.wind_from_deg)
-        return (-self.wave_hs * math.cos(ang), -self.wave_hs * math.sin(ang), self.wave_tp)
+        n, e = self.downwind()
+        return (self.wave_hs * n, self.wave_hs * e, self.wave_tp)
 
 
 def calm(dtype: torch.dtype = torch.float32, device: torch.device | str | None = None) -> Tensor:

@@ -8,7 +8,7 @@ import torch
 from app.cli import main
 from models.checkpoint_io import load
 from models.dynamics import make_vehicle
-from models.dynamics.environment import PHYSICS_FORCING_DIM
+from models.dynamics.environment import PHYSICS_FORCING_DIM, SEA_DIM
 from models.dynamics.macros import macro_set
 from models.surrogate import HybridSurrogate, SurrogateConfig
 from models.training.data import TransitionData, generate, generate_macro_runs
@@ -148,7 +148,10 @@ def test_hifi_data_and_finetune_smoke(tmp_path, capsys, monkeypatch) -> None:
     assert card["richardson"] is False  # the fine-tune drops the correction (pipeline)
     # --sea-state reaches the network (off by default: pipeline.SEA_STATE_INPUTS)
     assert card["sea_state_inputs"] is True and load("asv", path=out).config.sea_state_inputs
-    assert card["in_dim"] == HybridSurrogate(make_vehicle("asv"), SurrogateConfig("asv")).in_dim + 3
+    assert (
+        card["in_dim"]
+        == HybridSurrogate(make_vehicle("asv"), SurrogateConfig("asv")).in_dim + SEA_DIM
+    )
     assert card["train"]["config"]["lr_schedule"] == "cosine"
     cfg = card["train"]["config"]  # the fine-tune's batched rollout term, as documented
     assert {k: cfg[k] for k in pipeline.FINETUNE_ROLLOUT} == pipeline.FINETUNE_ROLLOUT
