@@ -129,6 +129,8 @@ def _positive(text: str) -> float:
 # ``bench --disturbances`` default: every ``services.planning.evaluate.DISTURBANCES`` (a test
 # checks it; the services load lazily, per subcommand, so the parser names them itself)
 ALL_DISTURBANCES = "start,current"
+# replan.REPLAN_SEARCHES, spelled here so that parsing imports no torch (a test checks they agree)
+REPLAN_SEARCHES = ("local", "full")
 
 
 def _disturbances(text: str) -> tuple[str, ...]:
@@ -380,7 +382,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
           f"{', '.join(disturbances) or 'none'}", file=sys.stderr)  # fmt: skip
     doc = run_bench(models, missions, planners, args.trials, llm=llm, base_seed=args.seed,
                     compiled=args.compile, sim=args.sim, use_guard=not args.no_guard,
-                    disturbances=disturbances)  # fmt: skip
+                    disturbances=disturbances, replan_search=args.replan)  # fmt: skip
     if args.out:
         from services.bench.plots import write_plots
 
@@ -663,6 +665,14 @@ def build_parser() -> argparse.ArgumentParser:
         "--no-guard",
         action="store_true",
         help="grad_mpc replans without the trust-region guard (ablation)",
+    )
+    p_bench.add_argument(
+        "--replan",
+        choices=REPLAN_SEARCHES,
+        default="local",
+        help="grad_mpc's replan search: local (the service's bounded warm-started search) or "
+        "full (phases 1-3 from the measured state, the paper's; seconds per replan); "
+        "default %(default)s",
     )
     p_bench.add_argument(
         "--disturbances",

@@ -48,10 +48,12 @@ def run_bench(
     sim: str = "analytical",
     use_guard: bool = True,
     disturbances: tuple[str, ...] = DISTURBANCES,
+    replan_search: str = "local",
 ) -> dict:
     """Plan and execute every (platform, mission, planner); returns the ``--json`` document.
     ``planners`` are :data:`BENCH_PLANNERS`; ``use_guard=False`` turns the guard off for all;
-    ``disturbances``: which trial perturbations apply (``evaluate.trial_conditions``)."""
+    ``disturbances``: which trial perturbations apply (``evaluate.trial_conditions``);
+    ``replan_search``: the MPC rows' replan search (``replan.REPLAN_SEARCHES``)."""
     mission_rows = []
     for platform, model in platform_models.items():
         for m in missions[platform]:
@@ -67,7 +69,8 @@ def run_bench(
                 seeds = [base_seed + t for t in range(trials)]
                 results = execute_trials(m, res.skeleton, seeds, model=model, mpc=mpc,
                                          compiled=compiled, sim=sim, use_guard=guard,
-                                         disturbances=disturbances)  # fmt: skip
+                                         disturbances=disturbances,
+                                         replan_search=replan_search)  # fmt: skip
                 trials_out = []
                 for seed, tr in zip(seeds, results, strict=True):
                     trials_out.append({"seed": seed, "d_goal_m": tr.d_goal_m,
@@ -87,7 +90,8 @@ def run_bench(
                     "steps": [s.model_dump() for s in res.skeleton.steps],
                     "predicted_path": res.predicted_path, "trials": trials_out,
                 })  # fmt: skip
-    return {"sim": sim, "guard": use_guard, "disturbances": list(disturbances), "trials": trials,
+    return {"sim": sim, "guard": use_guard, "replan_search": replan_search,
+            "disturbances": list(disturbances), "trials": trials,
             "seeds": [base_seed + t for t in range(trials)],
             "rows": aggregate(mission_rows), "missions": mission_rows}  # fmt: skip
 
@@ -116,8 +120,9 @@ SIM_TITLE = {"analytical": "Analytical-simulator", "hifi": "Hi-fi-simulator (Gaz
 def table_md(doc: dict) -> str:
     sim = SIM_TITLE.get(doc["sim"], doc["sim"])
     dist = ", ".join(doc.get("disturbances", DISTURBANCES)) or "none"
+    search = doc.get("replan_search", "local")
     lines = [f"{sim} planning results (N = {doc['trials']} trials/mission, "
-             f"seeds {doc['seeds']}, disturbances: {dist})", "",
+             f"seeds {doc['seeds']}, disturbances: {dist}, replan search: {search})", "",
              "| Platform | Planner | Coll.-Free | Goal Reach | Dist. [m] | Coll. |",
              "|---|---|---|---|---|---|"]  # fmt: skip
     for r in doc["rows"]:

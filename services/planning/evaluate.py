@@ -167,12 +167,14 @@ def execute_trials(
     compiled: bool = False,
     sim: str = "analytical",
     disturbances: tuple[str, ...] = DISTURBANCES,
+    replan_search: str = "local",
 ) -> list[TrialResult]:
     """Run ``skeleton`` once per seed in the truth simulator (``sim="analytical"``) or the hi-fi
     stand-in (``"hifi"``: its thrusters, drag, Gauss-Markov current and waves; forcing refreshed
     every 0.1 s); one command per control tick; with ``mpc`` replan after every tick in which a
     step ended (a zero-length step due then goes to the replan, :func:`pending_from`).
-    ``disturbances``: which of the trial's perturbations apply (:func:`trial_conditions`).
+    ``disturbances``: which of the trial's perturbations apply (:func:`trial_conditions`);
+    ``replan_search``: the replan's search (``replan.REPLAN_SEARCHES``).
 
     The trials advance in lockstep: each truth step is one batched RK4 step ``(N, S)`` across
     every trial still running (a finished trial's state is held), so N trials cost about what
@@ -231,7 +233,7 @@ def execute_trials(
             measured = sensor.measure(x[j], generator=r.sensor_g).to(torch.float32)
             t0 = time.perf_counter()
             dec = replan(model, mission, r.macros[done:], rest, measured, use_guard=use_guard,
-                         compiled=compiled)  # fmt: skip
+                         compiled=compiled, search=replan_search)  # fmt: skip
             rec = dec.as_dict()
             rec["step"], rec["latency_s"] = r.base + done - 1, time.perf_counter() - t0
             r.replans.append(rec)

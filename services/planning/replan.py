@@ -15,6 +15,15 @@ The candidates share their ticks up to the changed step's end with the warm star
 That is a warm-started coordinate search with all step sizes tried at once: two sequential
 passes instead of the ~15 of phase 2 + phase 3 (on this CPU ~0.2 s per pass for a 10 s horizon,
 eager).
+
+``search="full"`` instead re-optimizes the remaining steps the way the paper's replanner does:
+phases 1-3 of :func:`services.planning.optimizer.optimize` from the measured state, with the warm
+start as the nominal plan (scales 0.5-5.0x, then coordinate descent and Adam). That is the
+search the guard was designed against: it can take the remaining total anywhere below the step
+ceilings, where the two
+bounded rounds cannot take it below 0.5x unless under 8 s are left. It takes seconds, not tens
+of milliseconds, so only ``wmplan bench --replan full`` uses it (the guard ablation), not the
+synchronous endpoint.
 """
 
 from __future__ import annotations
@@ -28,7 +37,7 @@ from models.dynamics.macros import macro_set
 from models.surrogate import HybridSurrogate
 from services.domain import Mission
 from services.planning.engine import Batch, PlanEvaluator
-from services.planning.optimizer import bound, ceilings, single_step_moves
+from services.planning.optimizer import bound, ceilings, optimize, single_step_moves
 
 GUARD_RATIO = 0.5
 GUARD_RATIO_ROUGH = 0.7
@@ -38,6 +47,7 @@ REPLAN_ROUNDS = 2
 # AUV slalom and ASV straight_line (grad_mpc, seeds 0-1) they never won (1.1 once), and the
 # 1.3x candidate alone set the horizon of every pass (1.3x the remaining plan, not ~1.0x).
 REPLAN_SCALES = (0.8, 0.9, 1.1)
+REPLAN_SEARCHES = ("local", "full")
 
 
 def guard_threshold(wave_hs: float) -> float:
@@ -72,19 +82,46 @@ def guard(warm_total: float, new_total: float, wave_hs: float) -> tuple[bool, st
 
 def replan(model: HybridSurrogate, mission: Mission, macros: list[str], warm: list[float],
            measured: Tensor, wave_hs: float | None = None, use_guard: bool = True,
-           compiled: bool = False) -> ReplanDecision:  # fmt: skip
+           compiled: bool = False, search: str = "local") -> ReplanDecision:  # fmt: skip
     """Re-optimize the remaining ``macros`` from the ``measured`` state ``(S,)``.
 
     Args:
         macros, warm: remaining skeleton and its current durations (s).
         wave_hs: significant wave height (m); default the mission's.
         use_guard: False disables the trust region (ablation only).
+        search: ``"local"``, the bounded warm-started search (the service's), or ``"full"``,
+            phases 1-3 from the warm start (module docstring).
     """
+    if search not in REPLAN_SEARCHES:
+        raise ValueError(f"unknown replan search {search!r}; known: {', '.join(REPLAN_SEARCHES)}")
     hs = mission.environment.wave_hs if wave_hs is None else wave_hs
     ms = macro_set(mission.platform)
     ev = PlanEvaluator(model, mission, measured, compiled=compiled)
     idx = [ms.index(m) for m in macros]
     d = torch.tensor(warm, dtype=ev.dtype)
+    if search == "full":
+        d, terms, warm_terms = _full_search(ev, idx, d)
+    else:
+        d, terms, warm_terms = _local_search(ev, idx, d)
+    proposed = d.tolist()
+    warm_total, new_total = float(sum(warm)), float(sum(proposed))
+    if use_guard:
+        ok, reason, thr = guard(warm_total, new_total, hs)
+    else:
+        ok, reason, thr = True, "guard disabled", 0.0
+    chosen = proposed if ok else list(warm)
+    if not ok:  # report the prediction of the plan actually kept
+        terms = warm_terms
+    return ReplanDecision(ok, reason, thr, warm_total, new_total, chosen, proposed,
+                          terms["d_goal"], terms["J"])  # fmt: skip
+
+
+Terms = dict[str, float]
+
+
+def _local_search(ev: PlanEvaluator, idx: list[int], d: Tensor) -> tuple[Tensor, Terms, Terms]:
+    """The bounded search from the warm durations ``d`` ``(K,)``: (best durations, their J and
+    goal distance, the warm start's)."""
     ceiling = ceilings(d, ev.max_step_s)  # from the warm start: max(validated, 2 x warm)
     warm_terms = terms = None
     for _ in range(REPLAN_ROUNDS):
@@ -100,17 +137,24 @@ def replan(model: HybridSurrogate, mission: Mission, macros: list[str], warm: li
         d, terms = cand[best], {"J": float(t.J[best]), "d_goal": float(t.d_goal[best])}
         if best == 0:  # the warm start stayed best: another round would score the same set
             break
-    proposed = d.tolist()
-    warm_total, new_total = float(sum(warm)), float(sum(proposed))
-    if use_guard:
-        ok, reason, thr = guard(warm_total, new_total, hs)
-    else:
-        ok, reason, thr = True, "guard disabled", 0.0
-    chosen = proposed if ok else list(warm)
-    if not ok:  # report the prediction of the plan actually kept (scored in the first round)
-        terms = warm_terms
-    return ReplanDecision(ok, reason, thr, warm_total, new_total, chosen, proposed,
-                          terms["d_goal"], terms["J"])  # fmt: skip
+    return d, terms, warm_terms
+
+
+def _full_search(ev: PlanEvaluator, idx: list[int], d: Tensor) -> tuple[Tensor, Terms, Terms]:
+    """Phases 1-3 with the warm durations ``d`` ``(K,)`` as the nominal plan; same returns as
+    :func:`_local_search`. Phase 1 does not score the warm start itself, so it is scored here
+    and kept if nothing beats it (a replan is never predicted worse than not replanning)."""
+    batch = Batch(torch.tensor([idx]), d[None])
+    with torch.no_grad():
+        t = ev.evaluate(batch)
+    warm_terms = {"J": float(t.J[0]), "d_goal": float(t.d_goal[0])}
+    res = optimize(ev, batch, [len(idx)])
+    if res.best_J >= warm_terms["J"]:
+        return d, warm_terms, warm_terms
+    best = res.durations[0]
+    with torch.no_grad():
+        t = ev.evaluate(Batch(batch.macro_idx, best[None]))
+    return best, {"J": float(t.J[0]), "d_goal": float(t.d_goal[0])}, warm_terms
 
 
 def _candidates(d: Tensor, ceiling: Tensor) -> Tensor:

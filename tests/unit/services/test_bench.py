@@ -48,6 +48,7 @@ def test_bench_cli_one_mission(tmp_path, capsys, monkeypatch) -> None:
     doc = json.loads(capsys.readouterr().out)
     assert rc == 0 and doc["trials"] == 1 and doc["seeds"] == [0]
     assert doc["disturbances"] == ["start", "current"]  # by default a trial perturbs both
+    assert doc["replan_search"] == "local"  # the service's bounded replan by default
     assert {r["planner"] for r in doc["rows"]} == {"uniform", "no_wm"}
     ends = [t["executed"][-1][0] for m in doc["missions"] for t in m["trials"]]
     assert len(ends) == 2 and max(ends) < 15.0  # the shortened mission ran (8 m, not 30)
@@ -113,3 +114,15 @@ def test_disturbances_option_names_every_trial_perturbation() -> None:
     md = table_md({"sim": "analytical", "trials": 1, "seeds": [0], "rows": [],
                    "disturbances": []})  # fmt: skip
     assert "disturbances: none" in md.splitlines()[0]
+
+
+def test_replan_option_offers_every_replan_search() -> None:
+    from app import cli
+    from services.planning import replan
+
+    assert cli.REPLAN_SEARCHES == replan.REPLAN_SEARCHES
+    assert cli.build_parser().parse_args(["bench", "--replan", "full"]).replan == "full"
+    assert cli.build_parser().parse_args(["bench"]).replan == "local"
+    md = table_md({"sim": "hifi", "trials": 1, "seeds": [0], "rows": [], "disturbances": [],
+                   "replan_search": "full"})  # fmt: skip
+    assert "replan search: full" in md.splitlines()[0]
