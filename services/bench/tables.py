@@ -79,6 +79,8 @@ def run_bench(
                                        "replans": len(tr.replans),
                                        "replans_rejected": sum(not r["accepted"]
                                                                for r in tr.replans),
+                                       "replans_collapsed": sum(r["collapsed"]
+                                                                for r in tr.replans),
                                        "executed": tr.executed})  # fmt: skip
                     log(f"[bench] {platform} {m.name} {planner} seed {seed}: "
                         f"d_goal {tr.d_goal_m:.3f} m, collisions {tr.collisions}")  # fmt: skip

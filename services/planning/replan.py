@@ -60,6 +60,7 @@ class ReplanDecision:
     accepted: bool
     reason: str
     threshold: float
+    collapsed: bool  # the proposal fell below threshold x the warm start (guard on or off)
     warm_total_s: float
     new_total_s: float
     durations: list[float]  # the remaining durations to execute (new if accepted, else warm)
@@ -88,7 +89,8 @@ def replan(model: HybridSurrogate, mission: Mission, macros: list[str], warm: li
     Args:
         macros, warm: remaining skeleton and its current durations (s).
         wave_hs: significant wave height (m); default the mission's.
-        use_guard: False disables the trust region (ablation only).
+        use_guard: False disables the trust region (ablation only): a collapsed proposal is
+            then executed, and ``collapsed`` still says so.
         search: ``"local"``, the bounded warm-started search (the service's), or ``"full"``,
             phases 1-3 from the warm start (module docstring).
     """
@@ -105,14 +107,14 @@ def replan(model: HybridSurrogate, mission: Mission, macros: list[str], warm: li
         d, terms, warm_terms = _local_search(ev, idx, d)
     proposed = d.tolist()
     warm_total, new_total = float(sum(warm)), float(sum(proposed))
-    if use_guard:
-        ok, reason, thr = guard(warm_total, new_total, hs)
-    else:
-        ok, reason, thr = True, "guard disabled", 0.0
+    ok, reason, thr = guard(warm_total, new_total, hs)
+    collapsed = not ok
+    if not use_guard:
+        ok, reason = True, "guard disabled"
     chosen = proposed if ok else list(warm)
     if not ok:  # report the prediction of the plan actually kept
         terms = warm_terms
-    return ReplanDecision(ok, reason, thr, warm_total, new_total, chosen, proposed,
+    return ReplanDecision(ok, reason, thr, collapsed, warm_total, new_total, chosen, proposed,
                           terms["d_goal"], terms["J"])  # fmt: skip
 
 

@@ -97,6 +97,8 @@ def test_guard_ablation_rows_side_by_side(monkeypatch) -> None:
     assert on["steps"] == off["steps"] == grad["steps"]
     assert (on["guard"], off["guard"], grad["guard"]) == (True, False, False)
     assert on["trials"][0]["replans"] >= 1 and off["trials"][0]["replans_rejected"] == 0
+    # a rejected replan is a collapsed one; without the guard a collapse is counted, not kept
+    assert on["trials"][0]["replans_rejected"] == on["trials"][0]["replans_collapsed"]
     assert grad["trials"][0]["replans"] == 0  # open loop
     assert [r["planner"] for r in doc["rows"]] == ["grad_mpc", "grad_mpc_noguard", "gradient"]
 

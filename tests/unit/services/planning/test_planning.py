@@ -402,7 +402,9 @@ def test_replan_never_worse_than_the_warm_start_and_guard_keeps_warm() -> None:
     far = model.vehicle.rest_state(torch.tensor([[5.9, 0.0, 0.0]]))[0]  # almost there: collapse
     dec = replan(model, m, ["move_forward"], [6.0], far)
     assert not dec.accepted and dec.durations == [6.0] and "collapsed" in dec.reason
-    assert replan(model, m, ["move_forward"], [6.0], far, use_guard=False).accepted
+    assert dec.collapsed
+    off = replan(model, m, ["move_forward"], [6.0], far, use_guard=False)
+    assert off.accepted and off.collapsed and off.durations == off.proposed  # executed anyway
 
 
 def test_only_the_full_replan_search_can_collapse_a_long_plan_and_the_guard_stops_it() -> None:
@@ -414,7 +416,7 @@ def test_only_the_full_replan_search_can_collapse_a_long_plan_and_the_guard_stop
     near = model.vehicle.rest_state(torch.tensor([[7.5, 0.0, 0.0]]))[0]  # drifted close
     local = replan(model, m, ["move_forward"], warm, near, use_guard=False)
     # two rounds of 2 s moves or 0.8x rescales: from more than 8 s no collapse is reachable
-    assert 0.5 * 12.0 <= local.new_total_s < 12.0
+    assert 0.5 * 12.0 <= local.new_total_s < 12.0 and not local.collapsed
     full = replan(model, m, ["move_forward"], warm, near, search="full")
     assert full.new_total_s < 0.5 * 12.0  # the free search collapses it ...
     ev = PlanEvaluator(model, m, near)
@@ -422,5 +424,6 @@ def test_only_the_full_replan_search_can_collapse_a_long_plan_and_the_guard_stop
         J_full = ev.evaluate(Batch(torch.tensor([[1]]), torch.tensor([full.proposed]))).J
     assert float(J_full[0]) <= local.J + 1e-6
     assert not full.accepted and full.durations == warm and "collapsed" in full.reason  # guard
+    assert full.collapsed
     with pytest.raises(ValueError, match="unknown replan search 'fast'"):
         replan(model, m, ["move_forward"], warm, near, search="fast")
