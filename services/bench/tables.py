@@ -81,6 +81,7 @@ def run_bench(
                                                                for r in tr.replans),
                                        "replans_collapsed": sum(r["collapsed"]
                                                                 for r in tr.replans),
+                                       "replan_min_ratio": _min_ratio(tr.replans),
                                        "executed": tr.executed})  # fmt: skip
                     log(f"[bench] {platform} {m.name} {planner} seed {seed}: "
                         f"d_goal {tr.d_goal_m:.3f} m, collisions {tr.collisions}")  # fmt: skip
@@ -96,6 +97,13 @@ def run_bench(
             "disturbances": list(disturbances), "trials": trials,
             "seeds": [base_seed + t for t in range(trials)],
             "rows": aggregate(mission_rows), "missions": mission_rows}  # fmt: skip
+
+
+def _min_ratio(replans: list[dict]) -> float | None:
+    """The smallest proposed / warm-start remaining total over a trial's replans (None without
+    any): how close its replans came to the guard's collapse threshold."""
+    ratios = [r["new_total_s"] / r["warm_total_s"] for r in replans if r["warm_total_s"] > 0]
+    return min(ratios, default=None)
 
 
 def aggregate(mission_rows: list[dict]) -> list[dict]:
