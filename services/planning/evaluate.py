@@ -151,10 +151,11 @@ def execute(
     compiled: bool = False,
     sim: str = "analytical",
     disturbances: tuple[str, ...] = DISTURBANCES,
+    replan_search: str = "local",
 ) -> TrialResult:
     """One trial of :func:`execute_trials`."""
     return execute_trials(mission, skeleton, [seed], model, mpc, use_guard, compiled, sim,
-                          disturbances)[0]  # fmt: skip
+                          disturbances, replan_search)[0]  # fmt: skip
 
 
 def execute_trials(
