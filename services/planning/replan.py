@@ -20,10 +20,9 @@ eager).
 phases 1-3 of :func:`services.planning.optimizer.optimize` from the measured state, with the warm
 start as the nominal plan (scales 0.5-5.0x, then coordinate descent and Adam). That is the
 search the guard was designed against: it can take the remaining total anywhere below the step
-ceilings, where the two
-bounded rounds cannot take it below 0.5x unless under 8 s are left. It takes seconds, not tens
-of milliseconds, so only ``wmplan bench --replan full`` uses it (the guard ablation), not the
-synchronous endpoint.
+ceilings, where the two bounded rounds cannot take it below 0.5x unless under 8 s are left. It
+takes seconds, not tens of milliseconds, so only ``wmplan bench --replan full`` uses it (the
+guard ablation), not the synchronous endpoint.
 """
 
 from __future__ import annotations
@@ -48,6 +47,7 @@ REPLAN_ROUNDS = 2
 # 1.3x candidate alone set the horizon of every pass (1.3x the remaining plan, not ~1.0x).
 REPLAN_SCALES = (0.8, 0.9, 1.1)
 REPLAN_SEARCHES = ("local", "full")
+Terms = dict[str, float]  # a plan's predicted "J" and "d_goal" (m)
 
 
 def guard_threshold(wave_hs: float) -> float:
@@ -116,9 +116,6 @@ def replan(model: HybridSurrogate, mission: Mission, macros: list[str], warm: li
         terms = warm_terms
     return ReplanDecision(ok, reason, thr, collapsed, warm_total, new_total, chosen, proposed,
                           terms["d_goal"], terms["J"])  # fmt: skip
-
-
-Terms = dict[str, float]
 
 
 def _local_search(ev: PlanEvaluator, idx: list[int], d: Tensor) -> tuple[Tensor, Terms, Terms]:
