@@ -141,19 +141,17 @@ def _local_search(ev: PlanEvaluator, idx: list[int], d: Tensor) -> tuple[Tensor,
 
 def _full_search(ev: PlanEvaluator, idx: list[int], d: Tensor) -> tuple[Tensor, Terms, Terms]:
     """Phases 1-3 with the warm durations ``d`` ``(K,)`` as the nominal plan; same returns as
-    :func:`_local_search`. Phase 1 does not score the warm start itself, so it is scored here
-    and kept if nothing beats it (a replan is never predicted worse than not replanning)."""
-    batch = Batch(torch.tensor([idx]), d[None])
+    :func:`_local_search`. The optimizer returns J only, and the decision also reports the goal
+    distance of the plan it keeps, so the winner and the warm start are scored together in one
+    pass; the warm start stays unless the winner beats it there."""
+    res = optimize(ev, Batch(torch.tensor([idx]), d[None]), [len(idx)])
+    both = torch.stack((d, res.durations[0].to(d.dtype)))  # (2, K): warm start, winner
     with torch.no_grad():
-        t = ev.evaluate(batch)
-    warm_terms = {"J": float(t.J[0]), "d_goal": float(t.d_goal[0])}
-    res = optimize(ev, batch, [len(idx)])
-    if res.best_J >= warm_terms["J"]:
-        return d, warm_terms, warm_terms
-    best = res.durations[0]
-    with torch.no_grad():
-        t = ev.evaluate(Batch(batch.macro_idx, best[None]))
-    return best, {"J": float(t.J[0]), "d_goal": float(t.d_goal[0])}, warm_terms
+        t = ev.evaluate(Batch(torch.tensor([idx, idx]), both))
+    warm, best = ({"J": float(t.J[k]), "d_goal": float(t.d_goal[k])} for k in (0, 1))
+    if best["J"] >= warm["J"]:
+        return d, warm, warm
+    return both[1], best, warm
 
 
 def _candidates(d: Tensor, ceiling: Tensor) -> Tensor:
