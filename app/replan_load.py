@@ -88,7 +88,8 @@ def main(argv: list[str] | None = None) -> int:
                     x = 0.5 * (i % n_steps) + 0.05 * k
                     body = {"step_index": i % n_steps, "seq": i + 1,
                             "timestamp": "2026-12-13T12:00:00Z",
-                            "state": [x, 0.1, 0.05, 0.5, 0.0, 0.0, 20.0, 20.0, 0.99]}  # fmt: skip
+                            "state": [x, 0.1, 0.05, 0.5, 0.0, 0.0, 20.0, 20.0, 0.99,
+                                      0.0]}  # fmt: skip
                     t0 = time.perf_counter()
                     r = c.post(f"/v1/plans/{pid}/replan", json=body, headers=h)
                     dt = time.perf_counter() - t0

@@ -171,7 +171,8 @@ class ReplanRequest(BaseModel):
 
     model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [{
         "step_index": 0, "seq": 1, "timestamp": "2026-12-13T12:00:05Z",
-        "state": [2.1, 0.3, 0.05, 0.6, 0.0, 0.01, 20.0, 20.0, 0.99], "wave_hs": 0.4}]})  # fmt: skip
+        "state": [2.1, 0.3, 0.05, 0.6, 0.0, 0.01, 20.0, 20.0, 0.99, 0.0],
+        "wave_hs": 0.4}]})  # fmt: skip
     step_index: int = Field(ge=0, le=64)
     seq: int = Field(ge=0, le=2**31 - 1)
     timestamp: datetime

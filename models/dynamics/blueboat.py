@@ -1,8 +1,20 @@
 """Blueboat, 3-DOF (surge, sway, yaw), two differential T200 thrusters, no lateral force.
 
-State ``x`` (9): ``[x, y, psi, u, v, r, n_p, n_s, soc]`` -- NED position (m), yaw (rad), body
-velocities (m/s, rad/s), actual port / starboard thrust after the first-order lag (N), state of
-charge. Action ``a`` (2): normalized port / starboard commands in [-1, 1].
+State ``x`` (10): ``[x, y, psi, u, v, r, n_p, n_s, soc, e_psi]`` -- NED position (m), yaw (rad),
+body velocities (m/s, rad/s), actual port / starboard thrust after the first-order lag (N), state
+of charge, and the autopilot's heading-hold error ``e_psi = psi_ref - psi`` (rad, wrapped; below).
+Action ``a`` (2): normalized port / starboard commands in [-1, 1].
+
+Autopilot (ours, after ArduRover's steering: a rate loop, and a heading hold while the pilot's
+yaw input is zero): the thrust difference gets ``N = -K_r r + K_psi (1 - s) e_psi``, where
+``s = min(1, |N_demand| / heading_release_nm)`` is how much of a turn the command asks for
+(``N_demand`` the command's own yaw moment). The held heading follows the vehicle while it turns
+and stays put otherwise, ``psi_ref_dot = s r``, so ``e_psi_dot = -(1 - s) r``: a turn macro
+turns as before, and a ``move_forward`` holds the heading the turn left instead of drifting with
+wind and current (2026-12-20, 25 s plan-shaped runs in the five missions' environments: the
+heading changed 1.09 rad on average over the forward leg with the rate loop alone, 0.08 rad with
+the hold). The hold error is a state, not the held heading itself, so the surrogate's inputs stay
+invariant to the world frame.
 
 Kinetics: ``M nu_r_dot + C(nu_r) nu_r + D(nu_r) nu_r = tau + tau_wind`` (Fossen 2021 eq. 6.88),
 ``tau = [T_p + c T_s, 0, 0.5 B (T_p - c T_s)]`` (paper eq. asv_wrench; port thrust yaws to
@@ -104,6 +116,14 @@ class BlueboatParams:
     # lets a 7 m/s beam wind (~0.5 N m) weathervane a "move_forward" by ~1 rad in 20 s; with it
     # the drift is ~0.015 rad/s.
     yaw_rate_gain: float = 40.0
+    # Heading hold of the same autopilot (module docstring), N m/rad; gain ours. With the rate
+    # loop it is overdamped (error time constant K_r / K_psi = 2 s) and stays stable with the
+    # hi-fi stand-in's 0.55 s thruster lag (Routh bound ~300 N m/rad); a 0.5 N m wind moment
+    # leaves a 0.025 rad heading offset instead of a drift.
+    heading_hold_gain: float = 20.0
+    # Commanded yaw moment at which the hold lets go completely (N m): the turn macros ask 14 N m,
+    # a move_forward 0; a tick that mixes the two (a step ending mid-tick) releases it in part.
+    heading_release_nm: float = 2.0
     # Two 266.4 Wh packs; 10 W electronics hotel load (assumption).
     battery: BatteryParams = BatteryParams(capacity_j=2 * BATTERY_PACK_J, hotel_w=10.0)
 
@@ -119,9 +139,9 @@ class Blueboat(Vehicle):
     """Analytical 3-DOF Blueboat (see module docstring for state and action)."""
 
     name = "asv"
-    state_names = ("x", "y", "psi", "u", "v", "r", "n_p", "n_s", "soc")
+    state_names = ("x", "y", "psi", "u", "v", "r", "n_p", "n_s", "soc", "e_psi")
     action_dim = 2
-    angle_idx = (2,)
+    angle_idx = (2, 9)
     pos_idx = (0, 1)
     thrust_idx = slice(6, 8)
     soc_idx = 8
@@ -142,31 +162,45 @@ class Blueboat(Vehicle):
         self._m00, self._m11, self._m12 = Ms[0][0], Ms[1][1], Ms[1][2]
         self._minv = self.Minv.tolist()
 
-    def thrust_command(self, a: Tensor, r: Tensor | None = None) -> Tensor:
+    def thrust_command(self, a: Tensor, r: Tensor | None = None,
+                       e_psi: Tensor | None = None) -> Tensor:  # fmt: skip
         """Saturated thrust target [port, stbd], N ``(..., 2)``: linear in the command, plus the
-        yaw-rate loop's differential thrust when the yaw rate ``r`` ``(...)`` is given."""
+        autopilot's differential thrust when the yaw rate ``r`` ``(...)`` is given (and its
+        heading hold on the hold error ``e_psi`` ``(...)``, when given)."""
         p = self.params
         f = self.thruster_curve(a)
         if r is None:
             return f
-        dn = -p.yaw_rate_gain * r / p.beam  # N = 0.5 B (T_p - c T_s) = -K r
+        n = -p.yaw_rate_gain * r
+        if e_psi is not None:
+            n = n + p.heading_hold_gain * (1.0 - self.turn_share(a[..., 0], a[..., 1])) * e_psi
+        dn = n / p.beam  # N = 0.5 B (T_p - c T_s) = B dn
         f = f + torch.stack((dn, -dn / p.c), -1)
         lo, hi = self.thrust_limits()
         return f.clamp(lo, hi)
+
+    def turn_share(self, a_p: Tensor, a_s: Tensor) -> Tensor:
+        """How much of a turn the commands ``a_p``, ``a_s`` ``(...)`` ask for, in [0, 1]: their
+        open-loop yaw moment (the analytical thrust curve: the autopilot reads the pilot's input,
+        not the thrusters) over ``heading_release_nm``."""
+        p = self.params
+        n = 0.5 * p.beam * p.t_max * (a_p.clamp(-1.0, 1.0) - p.c * a_s.clamp(-1.0, 1.0))
+        return (n.abs() / p.heading_release_nm).clamp(max=1.0)
 
     def thruster_curve(self, a: Tensor) -> Tensor:
         """Open-loop thrust of commands ``a`` ``(..., 2)``, N: linear and symmetric."""
         return self.params.t_max * a.clamp(-1.0, 1.0)
 
     def thrust_target(self, x: Tensor, a: Tensor) -> Tensor:
-        return self.thrust_command(a, x[..., 5])
+        return self.thrust_command(a, x[..., 5], x[..., 9])
 
     components_match_deriv = True
 
     def thrust_target_components(self, x: cw.Comps, a: cw.Comps) -> cw.Comps:
         """:meth:`thrust_target` in components: ``(port, stbd)``, N."""
         p = self.params
-        dn = -p.yaw_rate_gain * x[5] / p.beam
+        hold = p.heading_hold_gain * (1.0 - self.turn_share(a[0], a[1])) * x[9]
+        dn = (-p.yaw_rate_gain * x[5] + hold) / p.beam
         lo, hi = self.thrust_limits()
         tp = (p.t_max * a[0].clamp(-1.0, 1.0) + dn).clamp(lo, hi)
         ts = (p.t_max * a[1].clamp(-1.0, 1.0) - dn / p.c).clamp(lo, hi)
@@ -175,7 +209,7 @@ class Blueboat(Vehicle):
     def deriv_components(self, x: cw.Comps, a: cw.Comps, f: cw.Comps) -> cw.Comps:
         """:meth:`deriv` written component-wise (``componentwise``): same model, term by term."""
         p = self.params
-        _, _, psi, u, v, r, n_p, n_s, _ = x
+        _, _, psi, u, v, r, n_p, n_s, _, _ = x
         cn, ce, wn, we = f[0], f[1], f[3], f[4]
         c, s = torch.cos(psi), torch.sin(psi)
         uc, vc = c * cn + s * ce, -s * cn + c * ce
@@ -199,7 +233,7 @@ class Blueboat(Vehicle):
             c * u - s * v, s * u + c * v, r,
             acc[0] + r * vc, acc[1] - r * uc, acc[2],
             (tgt[0] - n_p) / self.tau_a, (tgt[1] - n_s) / self.tau_a,
-            -power / p.battery.capacity_j,
+            -power / p.battery.capacity_j, -(1.0 - self.turn_share(a[0], a[1])) * r,
         )  # fmt: skip
 
     def thrust_limits(self) -> tuple[float, float]:
@@ -271,4 +305,5 @@ class Blueboat(Vehicle):
         pos_dot = torch.stack((c * u - s * v, s * u + c * v, r), -1)
         n_dot = (self.thrust_target(x, a) - n) / self.tau_a
         soc_dot = -electrical_power(n, self.params.battery) / self.params.battery.capacity_j
-        return torch.cat((pos_dot, nu_dot, n_dot, soc_dot.unsqueeze(-1)), -1)
+        e_dot = -(1.0 - self.turn_share(a[..., 0], a[..., 1])) * r  # psi_ref_dot - psi_dot
+        return torch.cat((pos_dot, nu_dot, n_dot, soc_dot.unsqueeze(-1), e_dot.unsqueeze(-1)), -1)

@@ -262,7 +262,8 @@ def check_thrust_saturation(platform: str) -> CheckResult:
 
 
 def check_energy_conservation(platform: str) -> CheckResult:
-    """Without damping, thrust and restoring, kinetic energy is conserved (C does no work)."""
+    """Without damping, thrust, restoring and the autopilot, kinetic energy is conserved (C does
+    no work)."""
     if platform == "auv":
         veh: Vehicle = BlueROV2Heavy(
             BlueROV2Params(rate_gains=(0.0, 0.0, 0.0), attitude_gains=(0.0, 0.0)),
@@ -270,7 +271,9 @@ def check_energy_conservation(platform: str) -> CheckResult:
             restoring_scale=0.0,
         ).double()
     else:
-        no_air = replace(BlueboatParams(), c_x=0.0, c_y=0.0, c_n=0.0, yaw_rate_gain=0.0)
+        no_air = replace(
+            BlueboatParams(), c_x=0.0, c_y=0.0, c_n=0.0, yaw_rate_gain=0.0, heading_hold_gain=0.0
+        )
         veh = Blueboat(no_air, damping_scale=0.0).double()
     nus = _nu_slice(veh)
     x0 = _rest(veh)

@@ -37,10 +37,11 @@ class SensorModel:
 
 # ASV: GNSS position and speed over ground, compass heading, gyro yaw rate. Assumed values for a
 # low-cost SBAS-corrected receiver fused with an IMU (not measured on a Blueboat):
-# 0.25 m position, 0.05 m/s velocity, 0.01 rad heading, 0.005 rad/s rate.
+# 0.25 m position, 0.05 m/s velocity, 0.01 rad heading, 0.005 rad/s rate. The heading-hold error
+# is the autopilot's own state (its held heading minus its heading estimate): no noise of its own.
 GPS_COMPASS = SensorModel(
     name="gps",
-    sigma=(0.25, 0.25, 0.01, 0.05, 0.05, 0.005, 0.0, 0.0, 0.0),
+    sigma=(0.25, 0.25, 0.01, 0.05, 0.05, 0.005, 0.0, 0.0, 0.0, 0.0),
     angle_idx=(2,),
 )
 

@@ -89,10 +89,14 @@ def _random_initial(veh: Vehicle, n: int, near_eq: Tensor, g: torch.Generator) -
     else:
         x[:, veh.thrust_idx] = (torch.rand(n, 2, generator=g, dtype=F64) * 0.6 - 0.3) * hi
     x[:, veh.soc_idx] = 0.3 + 0.7 * torch.rand(n, generator=g, dtype=F64)
+    if veh.name == "asv":  # heading-hold error: what a turn's end or a gust leaves, +-0.3 rad
+        x[:, 9] = (torch.rand(n, generator=g, dtype=F64) * 2 - 1) * 0.3
     # near equilibrium: at rest, level, thrusters idle
     vel = slice(6, 12) if veh.name == "auv" else slice(3, 6)
     x[near_eq, vel] *= 0.02
     x[near_eq, veh.thrust_idx] *= 0.02
+    if veh.name == "asv":
+        x[near_eq, 9] *= 0.02
     if veh.name == "auv":
         x[near_eq, 3:5] *= 0.1
     return x

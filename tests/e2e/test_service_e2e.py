@@ -134,7 +134,7 @@ def test_mission_to_replans_over_http(tmp_path: Path, ollama: FakeOllama) -> Non
         assert ollama.chat_calls == 1
         vessel = svc.cli_key("vessel", "bb1")
         vh = {"Authorization": f"Bearer {vessel}"}
-        state = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]
+        state = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0]
         for i in range(len(plan["steps"])):
             state = [state[0] + 2.0, state[1] + 0.5, *state[2:]]
             rep = {"step_index": i, "seq": i + 1, "timestamp": "2026-12-13T12:00:00Z",

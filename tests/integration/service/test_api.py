@@ -34,7 +34,7 @@ def test_auth_matrix(api: Api) -> None:
     pid = _post(api).json()["id"]
     assert c.post(f"/v1/plans/{pid}/cancel", headers=api.h("viewer")).status_code == 403
     assert c.post(f"/v1/plans/{pid}/cancel", headers=api.h("vessel")).status_code == 403
-    replan = {"step_index": 0, "seq": 1, "timestamp": "2026-12-13T12:00:00Z", "state": [0.0] * 9}
+    replan = {"step_index": 0, "seq": 1, "timestamp": "2026-12-13T12:00:00Z", "state": [0.0] * 10}
     assert c.post(f"/v1/plans/{pid}/replan", json=replan,
                   headers=api.h("operator")).status_code == 403  # fmt: skip
     # a vessel sees only its own vehicle's plans
@@ -142,7 +142,7 @@ def test_replan_guard_duplicates_and_order(api: Api) -> None:
     pid = _planned(api)
     c, h = api.client, api.h("vessel")
     steps = c.get(f"/v1/plans/{pid}", headers=h).json()["steps"]
-    state = [1.0, 0.1, 0.1, 0.5, 0.0, 0.0, 20.0, 20.0, 0.99]
+    state = [1.0, 0.1, 0.1, 0.5, 0.0, 0.0, 20.0, 20.0, 0.99, 0.0]
     rep = {"step_index": 0, "seq": 5, "timestamp": "2026-12-13T12:00:03Z", "state": state}
     r = c.post(f"/v1/plans/{pid}/replan", json=rep, headers=h)
     assert r.status_code == 200, r.text
@@ -170,7 +170,7 @@ def test_platforms_health_ready_metrics(api: Api) -> None:
     c = api.client
     doc = c.get("/v1/platforms", headers=api.h("viewer")).json()
     asv = next(p for p in doc["platforms"] if p["platform"] == "asv")
-    assert asv["no_sway"] and len(asv["state_names"]) == 9
+    assert asv["no_sway"] and len(asv["state_names"]) == 10
     assert c.get("/healthz").json()["status"] == "ok"
     ready = c.get("/readyz").json()
     assert ready["status"] == "ready" and ready["checks"]["llm"]["status"] == "unavailable"

@@ -82,7 +82,7 @@ def test_angles_wrap_and_soc_never_rises(platform: str) -> None:
     assert ang.min() >= -torch.pi and ang.max() < torch.pi
     assert (traj[..., veh.soc_idx].diff(dim=1) <= 0).all()
     # a full turn happened, so the wrap was exercised
-    psi = traj[0, :, veh.angle_idx[-1]]
+    psi = traj[0, :, veh.state_names.index("psi")]
     assert (psi.diff().abs() > 3.0).any()
 
 
