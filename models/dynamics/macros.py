@@ -85,12 +85,14 @@ _AUV_SPEC = (
 )  # fmt: skip
 
 # ASV: 20 N surge gives ~0.8 m/s; turns are pivot turns (no surge demand) against the autopilot's
-# yaw-rate loop (blueboat.py); the published sway-yaw coupling makes them sideslip.
+# yaw-rate loop (blueboat.py); the published sway-yaw coupling makes them sideslip. Every macro
+# without a yaw demand runs under the autopilot's heading hold (blueboat.py).
 _ASV_SPEC = (
-    ("stabilize", "thrusters off: the boat drifts with wind and current", (0, 0, 0)),
-    ("move_forward", "both thrusters ahead, 20 N surge, no yaw moment (about 0.8 m/s)",
+    ("stabilize", "no thrust demand: the boat drifts with wind and current, heading held",
+     (0, 0, 0)),
+    ("move_forward", "both thrusters ahead, 20 N surge, heading held (about 0.8 m/s)",
      (20, 0, 0)),
-    ("move_backward", "both thrusters astern, 12 N, no yaw moment (about 0.48 m/s)", (-12, 0, 0)),
+    ("move_backward", "both thrusters astern, 12 N, heading held (about 0.48 m/s)", (-12, 0, 0)),
     ("turn_left", "pivot turn to port (counter-clockwise from above), 14 N m demand",
      (0, 0, -14.0)),
     ("turn_right", "pivot turn to starboard (clockwise from above), 14 N m demand",
