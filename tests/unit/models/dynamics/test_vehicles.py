@@ -155,6 +155,38 @@ def test_asv_wind_pushes_downwind() -> None:
     assert abs(traj[0, -1, 0].item()) < abs(traj[0, -1, 1].item())
 
 
+def test_asv_heading_hold_keeps_the_heading_a_turn_leaves() -> None:
+    """A beam wind weathervanes a move_forward under the rate loop alone; the heading hold keeps
+    the heading the preceding turn left (its error state decays), and it does not touch the turn
+    itself."""
+    from dataclasses import replace
+
+    from models.dynamics.blueboat import Blueboat, BlueboatParams
+
+    ms = macro_set("asv")
+    cmd = ms.commands(F64)
+    acts = torch.cat((cmd[ms.index("turn_left")].expand(1, 20, -1),
+                      cmd[ms.index("move_forward")].expand(1, 300, -1)), 1)  # fmt: skip
+    env = Environment(wind_speed=8.0, wind_from_deg=0.0)  # from the north: abeam after the turn
+    runs = {}
+    for gain in (0.0, BlueboatParams().heading_hold_gain):
+        veh = Blueboat(replace(BlueboatParams(), heading_hold_gain=gain)).double()
+        x0 = veh.rest_state(torch.tensor([[0.0, 0.0, 0.0]], dtype=F64))
+        runs[gain] = simulate(veh, x0, acts, env.forcing(F64), substeps=5)[0]
+    free, held = runs.values()
+    assert torch.equal(free[:21, :9], held[:21, :9])  # the turn runs with the hold released
+    assert held[20, 9] == 0.0
+    psi_turn = held[20, 2]
+    # the held heading, psi + e_psi, is the heading the turn ended on, whatever the wind does
+    assert torch.allclose(held[20:, 2] + held[20:, 9], psi_turn.expand(301), atol=1e-9)
+    drift_free = (free[-1, 2] - psi_turn).abs().item()
+    drift_held = (held[-1, 2] - psi_turn).abs().item()
+    assert drift_free > 0.5  # rad after 30 s: weathervaning under the rate loop alone (0.67)
+    # the hold leaves a steady offset, the wind moment over K_psi (0.09 rad), not a drift
+    assert drift_held < 0.2 * drift_free
+    assert (held[-50:, 2] - held[-1, 2]).abs().max() < 1e-3
+
+
 def test_truth_simulator_rejects_incompatible_dt() -> None:
     veh = make_vehicle("asv")
     with pytest.raises(ValueError, match="multiple of TRUTH_DT"):
