@@ -156,9 +156,9 @@ def test_asv_wind_pushes_downwind() -> None:
 
 
 def test_asv_heading_hold_keeps_the_heading_a_turn_leaves() -> None:
-    """A beam wind weathervanes a move_forward under the rate loop alone; the heading hold keeps
-    the heading the preceding turn left (its error state decays), and it does not touch the turn
-    itself."""
+    """A beam wind weathervanes a move_forward under the rate loop alone; under the heading hold
+    the held heading stays the one the preceding turn ended on, the heading settles at a steady
+    offset from it, and the turn itself runs as without the hold."""
     from dataclasses import replace
 
     from models.dynamics.blueboat import Blueboat, BlueboatParams
