@@ -375,7 +375,10 @@ def test_central_gradient_matches_autograd() -> None:
     model = physics_only_model("asv")
     ev = PlanEvaluator(model, m, model.vehicle.rest_state(torch.zeros(1, 3))[0], settle_s=1.0)
     idx = torch.tensor([[1, 4, 1], [3, 1, 0]])  # fwd, turn_right, fwd | turn_left, fwd, (pad)
-    d = torch.tensor([[2.03, 0.55, 2.46], [0.81, 4.12, 0.0]])  # no boundary on a 0.1 s tick
+    # no boundary on a 0.1 s tick, and no thrust-saturation kink within +-FD_EPS: with the ASV
+    # heading hold the braking after the turn hits the T200 limit, and a first step of 2.03 s
+    # put the onset of that clamp inside the difference (1.05 % off autograd; 2.07 s: 0.04 %)
+    d = torch.tensor([[2.07, 0.55, 2.46], [0.81, 4.12, 0.0]])
     mask = _mask(Batch(idx, d), [3, 2]).to(d.dtype)
     J, g = central_gradient(ev, idx, d, mask)
     p = d.clone().requires_grad_(True)
