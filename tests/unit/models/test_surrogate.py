@@ -71,8 +71,8 @@ def test_the_richardson_correction_extrapolates_two_half_steps(platform: str) ->
     with torch.no_grad():
         hybrid = m.rollout(x0, acts, calm(F64))[0, -1, :2]
     physics = simulate(veh, x0, acts, calm(F64), dt=m.dt)[0, -1, :2]
-    # ASV: 6.7x closer with the heading hold's pull-back after the turn in the run (2.1e-6 vs
-    # 1.4e-5 m), 22x before the hold existed; the AUV 0.1x or better
+    # ASV: 6.7x closer with the heading hold (2.1e-6 vs 1.4e-5 m), 22x before it (why the hold
+    # costs the extrapolation was not traced); the AUV 0.1x or better
     assert (hybrid - truth).norm() < 0.2 * (physics - truth).norm()
 
 
