@@ -162,22 +162,21 @@ class Blueboat(Vehicle):
         self._m00, self._m11, self._m12 = Ms[0][0], Ms[1][1], Ms[1][2]
         self._minv = self.Minv.tolist()
 
-    def thrust_command(self, a: Tensor, r: Tensor | None = None,
-                       e_psi: Tensor | None = None) -> Tensor:  # fmt: skip
-        """Saturated thrust target [port, stbd], N ``(..., 2)``: linear in the command, plus the
-        autopilot's differential thrust when the yaw rate ``r`` ``(...)`` is given (and its
-        heading hold on the hold error ``e_psi`` ``(...)``, when given)."""
+    def thrust_command(self, a: Tensor) -> Tensor:
+        """Open-loop thrust [port, stbd] of the commands ``a`` ``(..., 2)``, N (inside the
+        limits: the command is clamped to [-1, 1]); :meth:`thrust_target` adds the autopilot."""
+        return self.thruster_curve(a)
+
+    def autopilot(self, r: Tensor, e_psi: Tensor, a_p: Tensor,
+                  a_s: Tensor) -> tuple[Tensor, Tensor]:  # fmt: skip
+        """The autopilot (module docstring) at yaw rate ``r``, hold error ``e_psi`` and commands
+        ``a_p``, ``a_s``, all ``(...)``: its differential thrust ``dn`` (N, added to port and
+        taken from starboard over ``c``) and the hold error's rate ``e_psi_dot`` (rad/s). Tensors
+        or componentwise inputs alike; one turn share serves both."""
         p = self.params
-        f = self.thruster_curve(a)
-        if r is None:
-            return f
-        n = -p.yaw_rate_gain * r
-        if e_psi is not None:
-            n = n + p.heading_hold_gain * (1.0 - self.turn_share(a[..., 0], a[..., 1])) * e_psi
-        dn = n / p.beam  # N = 0.5 B (T_p - c T_s) = B dn
-        f = f + torch.stack((dn, -dn / p.c), -1)
-        lo, hi = self.thrust_limits()
-        return f.clamp(lo, hi)
+        held = 1.0 - self.turn_share(a_p, a_s)
+        n = -p.yaw_rate_gain * r + p.heading_hold_gain * held * e_psi
+        return n / p.beam, -held * r  # N = 0.5 B (T_p - c T_s) = B dn; psi_ref_dot - psi_dot
 
     def turn_share(self, a_p: Tensor, a_s: Tensor) -> Tensor:
         """How much of a turn the commands ``a_p``, ``a_s`` ``(...)`` ask for, in [0, 1]: their
@@ -192,15 +191,24 @@ class Blueboat(Vehicle):
         return self.params.t_max * a.clamp(-1.0, 1.0)
 
     def thrust_target(self, x: Tensor, a: Tensor) -> Tensor:
-        return self.thrust_command(a, x[..., 5], x[..., 9])
+        return self._target(a, self.autopilot(x[..., 5], x[..., 9], a[..., 0], a[..., 1])[0])
+
+    def _target(self, a: Tensor, dn: Tensor) -> Tensor:
+        """Saturated thrust target ``(..., 2)``, N: the open-loop thrust plus the differential
+        ``dn`` ``(...)``."""
+        f = self.thruster_curve(a) + torch.stack((dn, -dn / self.params.c), -1)
+        lo, hi = self.thrust_limits()
+        return f.clamp(lo, hi)
 
     components_match_deriv = True
 
     def thrust_target_components(self, x: cw.Comps, a: cw.Comps) -> cw.Comps:
         """:meth:`thrust_target` in components: ``(port, stbd)``, N."""
+        return self._target_components(a, self.autopilot(x[5], x[9], a[0], a[1])[0])
+
+    def _target_components(self, a: cw.Comps, dn: Tensor) -> cw.Comps:
+        """:meth:`_target` in components."""
         p = self.params
-        hold = p.heading_hold_gain * (1.0 - self.turn_share(a[0], a[1])) * x[9]
-        dn = (-p.yaw_rate_gain * x[5] + hold) / p.beam
         lo, hi = self.thrust_limits()
         tp = (p.t_max * a[0].clamp(-1.0, 1.0) + dn).clamp(lo, hi)
         ts = (p.t_max * a[1].clamp(-1.0, 1.0) - dn / p.c).clamp(lo, hi)
@@ -226,14 +234,15 @@ class Blueboat(Vehicle):
         rhs = (tp + ts + wx - C[0] - D[0], wy - C[1] - D[1],
                0.5 * p.beam * (tp - ts) + wn_ - C[2] - D[2])  # fmt: skip
         acc = cw.matvec(self._minv, rhs)
-        tgt = self.thrust_target_components(x, a)
+        dn, e_dot = self.autopilot(r, x[9], a[0], a[1])
+        tgt = self._target_components(a, dn)
         rel = relative_power(n_p, p.battery) + relative_power(n_s, p.battery)
         power = p.battery.hotel_w + p.battery.thruster_max_power_w * rel
         return (
             c * u - s * v, s * u + c * v, r,
             acc[0] + r * vc, acc[1] - r * uc, acc[2],
             (tgt[0] - n_p) / self.tau_a, (tgt[1] - n_s) / self.tau_a,
-            -power / p.battery.capacity_j, -(1.0 - self.turn_share(a[0], a[1])) * r,
+            -power / p.battery.capacity_j, e_dot,
         )  # fmt: skip
 
     def thrust_limits(self) -> tuple[float, float]:
@@ -303,7 +312,7 @@ class Blueboat(Vehicle):
         nu_dot = nu_r_dot + torch.stack((r * vc, -r * uc, torch.zeros_like(r)), -1)
         u, v = nu[..., 0], nu[..., 1]
         pos_dot = torch.stack((c * u - s * v, s * u + c * v, r), -1)
-        n_dot = (self.thrust_target(x, a) - n) / self.tau_a
+        dn, e_dot = self.autopilot(r, x[..., 9], a[..., 0], a[..., 1])
+        n_dot = (self._target(a, dn) - n) / self.tau_a
         soc_dot = -electrical_power(n, self.params.battery) / self.params.battery.capacity_j
-        e_dot = -(1.0 - self.turn_share(a[..., 0], a[..., 1])) * r  # psi_ref_dot - psi_dot
         return torch.cat((pos_dot, nu_dot, n_dot, soc_dot.unsqueeze(-1), e_dot.unsqueeze(-1)), -1)
