@@ -27,7 +27,7 @@ HORIZONS_S = (10, 30, 60)
 def rmse_table(veh, pred: Tensor, truth: Tensor, dt: float) -> dict[str, dict[str, float]]:
     out = {}
     pi = list(veh.pos_idx)
-    yaw = veh.angle_idx[-1]
+    yaw = veh.yaw_idx
     for h in HORIZONS_S:
         k = round(h / dt)
         pos = (pred[:, k, pi] - truth[:, k, pi]).norm(dim=-1).pow(2).mean().sqrt().item()

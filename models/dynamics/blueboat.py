@@ -143,6 +143,7 @@ class Blueboat(Vehicle):
     action_dim = 2
     angle_idx = (2, 9)
     pos_idx = (0, 1)
+    yaw_idx = 2
     thrust_idx = slice(6, 8)
     soc_idx = 8
 

@@ -125,6 +125,7 @@ class BlueROV2Heavy(Vehicle):
     action_dim = 8
     angle_idx = (3, 4, 5)
     pos_idx = (0, 1, 2)
+    yaw_idx = 5
     thrust_idx = slice(12, 20)
     soc_idx = 20
 

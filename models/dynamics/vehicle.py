@@ -20,6 +20,8 @@ class Vehicle(nn.Module):
         action_dim: number of thruster commands (normalized, [-1, 1]).
         angle_idx: state indices that are angles (wrapped to [-pi, pi) after each step).
         pos_idx: state indices of the world position used by cost functions.
+        yaw_idx: index of the heading psi (not the last angle: the ASV's last is its
+            heading-hold error).
         thrust_idx: slice of the actual (lagged) thrusts, N.
         soc_idx: index of the battery state of charge in [0, 1].
     """
@@ -29,6 +31,7 @@ class Vehicle(nn.Module):
     action_dim: int
     angle_idx: tuple[int, ...]
     pos_idx: tuple[int, ...]
+    yaw_idx: int
     thrust_idx: slice
     soc_idx: int
     tau_a: float

@@ -192,3 +192,20 @@ def test_validate_hifi_reports_the_shipped_finetune(capsys, monkeypatch) -> None
     a = rep["after_finetune"]["rmse"]["60"]["position_m"]
     assert abs(rep["reduction_60s"] - (1 - a / b)) < 1e-12
     assert a < b  # the fine-tuned residual is closer to the hi-fi simulator than physics-only
+
+
+@pytest.mark.parametrize("platform", ["auv", "asv"])
+def test_the_rmse_tables_yaw_is_the_heading(platform) -> None:
+    """The yaw column is psi's error, not the last angle's (the ASV's last angle is its
+    heading-hold error)."""
+    from models.validation import rmse_table
+
+    veh = make_vehicle(platform)
+    assert veh.state_names[veh.yaw_idx] == "psi"
+    truth = torch.zeros(2, 601, veh.state_dim, dtype=torch.float64)
+    off_heading, off_other = truth.clone(), truth.clone()
+    off_heading[..., veh.yaw_idx] = 0.3
+    other_angles = [i for i in veh.angle_idx if i != veh.yaw_idx]
+    off_other[..., other_angles] = 0.3
+    assert rmse_table(veh, off_heading, truth, 0.1)["60"]["yaw_rad"] == pytest.approx(0.3)
+    assert rmse_table(veh, off_other, truth, 0.1)["60"]["yaw_rad"] == 0.0
