@@ -227,8 +227,7 @@ def check_yaw_sign(platform: str) -> CheckResult:
     ms = macro_set(platform)
     cmds = torch.stack([_macro_cmd(platform, "turn_right"), _macro_cmd(platform, "turn_left")])
     traj = simulate(veh, _rest(veh, 2), cmds[:, None].expand(2, 30, -1), calm(F64), substeps=2)
-    psi_i = 5 if platform == "auv" else 2
-    right, left = traj[0, -1, psi_i].item(), traj[1, -1, psi_i].item()
+    right, left = traj[0, -1, veh.yaw_idx].item(), traj[1, -1, veh.yaw_idx].item()
     ok = right > 0.05 and left < -0.05 and "turn_right" in ms
     return CheckResult(
         "yaw_sign_convention", ok,
