@@ -20,7 +20,8 @@ With ``SurrogateConfig.sea_state_inputs`` the forcing's sea state (Hs along the 
 follows: the hi-fi waves move the boat in ways their mean conditions predict on average (ASV
 60 s hi-fi RMSE: the model without these inputs 1.77 m, 0.82 m in the same world with Hs = 0;
 the same fine-tune with them 1.35 m, but it plans worse, so no shipped checkpoint uses them;
-README "Transfer").
+README "Transfer"). A calm sea reads as all zeros, Tp included, which the fine-tune's worlds
+(Tp 4-7 s whatever the Hs) never show: such a model extrapolates there.
 
 With ``SurrogateConfig.richardson`` the residual has two parts: an analytical Richardson
 correction, ``16/15 (two RK4 half steps - the coarse step)`` (:meth:`HybridSurrogate.correction`),
