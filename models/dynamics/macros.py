@@ -152,8 +152,7 @@ STEADY_MAX_S = 60.0
 def _displacements(platform: str, traj: Tensor) -> Tensor:
     """Per macro, the displacement :func:`response_table` tabulates: ``traj (n_macros, T + 1, S)``
     -> ``(n_macros, T)``, positive along the macro's own axis (m or rad, unwrapped)."""
-    auv = platform == "auv"
-    psi = traj[..., (BlueROV2Heavy if auv else Blueboat).yaw_idx]
+    psi = traj[..., make_vehicle(platform).yaw_idx]
     rows = []
     for i, m in enumerate(macro_set(platform).macros):
         p = traj[i]

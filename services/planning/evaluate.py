@@ -73,13 +73,14 @@ def trial_conditions(
     the generator is the same whatever the subset."""
     check_disturbances(disturbances)
     g = torch.Generator().manual_seed(seed)
-    pose = torch.tensor(mission.start, dtype=F64)
-    pos_n = 3 if mission.platform == "auv" else 2
+    pose = torch.tensor(mission.start, dtype=F64)  # the leading entries of the state
+    veh = make_vehicle(mission.platform)
+    pos_n = len(veh.pos_idx)
     d_pos = torch.randn(pos_n, generator=g, dtype=F64) * START_POS_SIGMA_M
     d_yaw = torch.randn((), generator=g, dtype=F64).item() * START_YAW_SIGMA_RAD
     if "start" in disturbances:
         pose[:pos_n] += d_pos
-        pose[5 if mission.platform == "auv" else 2] += d_yaw
+        pose[veh.yaw_idx] += d_yaw
     env = mission.environment
     cn, ce, cd = env.current_ned
     scale = 1.0 + CURRENT_SCALE * (torch.rand((), generator=g).item() * 2 - 1)
