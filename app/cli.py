@@ -126,6 +126,17 @@ def _positive(text: str) -> float:
     return v
 
 
+def _steps(text: str) -> int:
+    """argparse type: a whole number of steps, 0 or more."""
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"{v} is below 0")
+    return v
+
+
 # ``bench --disturbances`` default: every ``services.planning.evaluate.DISTURBANCES`` (a test
 # checks it; the services load lazily, per subcommand, so the parser names them itself)
 ALL_DISTURBANCES = "start,current"
@@ -154,9 +165,13 @@ def cmd_train(args: argparse.Namespace) -> int:
 
         torch.set_num_threads(args.threads)
     given = {"max_minutes": args.max_minutes, "lr_schedule": args.lr_schedule,
-             "rollout_norm_steps": args.rollout_norm_steps}  # fmt: skip
+             "rollout_norm_steps": args.rollout_norm_steps,
+             "long_rollout_len": args.long_rollout}  # fmt: skip
     given = {k: v for k, v in given.items() if v is not None}  # the rest: each mode's defaults
     out = Path(args.out) if args.out else None
+    if args.long_rollout and not args.hifi:
+        raise SystemExit("wmplan: --long-rollout needs --hifi (it reads the fine-tune's 60 s "
+                         "macro runs)")  # fmt: skip
     if args.hifi:
         from models.training.pipeline import finetune_config, run_finetune
 
@@ -618,6 +633,13 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="normalize the rollout term's error at every step by res_std x N instead of "
         "res_std x (k + 1) at step k, so late steps count in full (default: the latter)",
+    )
+    p_tr.add_argument(
+        "--long-rollout",
+        type=_steps,
+        default=None,
+        help="with --hifi: add the long-rollout term, position error along N-step rollouts "
+        "from whole 60 s macro runs (0: off; default: the platform's recipe)",
     )
     p_tr.add_argument("--max-epochs", type=int, default=200)
     p_tr.add_argument("--threads", type=int, default=0, help="torch threads (0: torch default)")

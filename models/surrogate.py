@@ -16,12 +16,12 @@ model cards, same data, without -> with them: validation one-step loss 0.194 -> 
 RMSE 0.0067 -> 0.0037 m; README "Surrogate validation"). The planning step is fixed per
 checkpoint (recorded in the model card), so ``dt`` is not an input.
 
-With ``SurrogateConfig.sea_state_inputs`` the forcing's sea state (Hs along the waves' heading, Tp)
-follows: the hi-fi waves move the boat in ways their mean conditions predict on average (ASV
-60 s hi-fi RMSE: the model without these inputs 1.77 m, 0.82 m in the same world with Hs = 0;
-the same fine-tune with them 1.35 m, but it plans worse, so no shipped checkpoint uses them;
-README "Transfer"). A calm sea reads as all zeros, Tp included, which the fine-tune's worlds
-(Tp 4-7 s whatever the Hs) never show: such a model extrapolates there.
+With ``SurrogateConfig.sea_state_inputs`` the network also reads the forcing's sea state, in the
+hull's frame (:func:`sea_features`): the hi-fi waves move the boat in ways their mean conditions
+predict on average. The fine-tune's one-step targets alone make little of them (ASV 60 s hi-fi
+RMSE 1.93 m, against 2.05 m for the shipped model, which reads no sea state); with the
+long-rollout term (``train.TrainConfig.long_rollout_len``) 1.58 m (README "Transfer"). Until 2026-12-22 these inputs were the raw ``(Hs n, Hs e, Tp)``, where
+a calm sea read Tp = 0, which no fine-tune world has; every feature now vanishes in a calm sea.
 
 With ``SurrogateConfig.richardson`` the residual has two parts: an analytical Richardson
 correction, ``16/15 (two RK4 half steps - the coarse step)`` (:meth:`HybridSurrogate.correction`),
@@ -60,7 +60,7 @@ from torch import Tensor, nn
 from torch._higher_order_ops.scan import scan
 
 from models.dynamics import componentwise as cw
-from models.dynamics.environment import FORCING_DIM, PHYSICS_FORCING_DIM, SEA_DIM
+from models.dynamics.environment import FORCING_DIM, PHYSICS_FORCING_DIM
 from models.dynamics.frames import wrap_angle
 from models.dynamics.integrate import rk4_stages, rk4_step
 from models.dynamics.vehicle import Vehicle
@@ -87,6 +87,28 @@ JOIN_TICKS = 32
 # the batch, each recomputing what it needs (31 sines and 31 cosines per tick, 12 of each
 # distinct); one loop instead: 0.158 -> 0.125 ms per step at batch 512 (ASV unchanged, 0.045).
 SCAN_OPTIONS = {"cpp_wrapper": True, "max_fusion_size": 4096}
+# The sea-state inputs (SurrogateConfig.sea_state_inputs), see :func:`sea_features`.
+SEA_FEATURES = 6
+TP_REF_S = 5.5  # s, the middle of the fine-tune's peak periods (4-7 s)
+
+
+def sea_features(psi: Tensor, hs_n: Tensor, hs_e: Tensor, tp: Tensor) -> list[Tensor]:
+    """The network's SEA_FEATURES sea-state inputs, each shaped like ``psi`` (broadcast), from
+    the heading ``psi`` (rad) and the forcing's sea vector (Hs along the waves' heading, NED, m;
+    Tp, s).
+
+    In the hull's frame, where the waves act: with ``(h_f, h_s)`` the Hs vector forward and to
+    starboard, ``[h_f, h_s, h_f^2 - h_s^2, 2 h_f h_s, Hs^2, Hs (Tp - TP_REF_S)]`` (m, m^2, m s):
+    the first and second harmonics of the encounter angle (the mean wave load of a 60 s run has
+    both, README "Transfer"), its isotropic Hs^2 part and the period. All vanish in a calm sea,
+    whatever Tp reads, so calm water is the limit of the training's small seas, not an input it
+    never saw (the raw ``(Hs n, Hs e, Tp)`` read Tp = 0 there)."""
+    psi, hs_n, hs_e, tp = torch.broadcast_tensors(psi, hs_n, hs_e, tp)
+    c, s = torch.cos(psi), torch.sin(psi)
+    h_f, h_s = hs_n * c + hs_e * s, -hs_n * s + hs_e * c
+    hs2 = hs_n * hs_n + hs_e * hs_e
+    return [h_f, h_s, h_f * h_f - h_s * h_s, 2.0 * h_f * h_s, hs2,
+            torch.sqrt(hs2) * (tp - TP_REF_S)]  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -161,7 +183,7 @@ class HybridSurrogate(nn.Module):
         if config.stage_inputs:
             self.in_dim += 3 * S
         if config.sea_state_inputs:
-            self.in_dim += SEA_DIM
+            self.in_dim += SEA_FEATURES
         self.net = ResidualMLP(self.in_dim, S, config.hidden, config.dropout)
         # Normalization, set from training data (identity until then).
         self.register_buffer("feat_mean", torch.zeros(self.in_dim))
@@ -200,7 +222,8 @@ class HybridSurrogate(nn.Module):
                 stages = rk4_stages(self.vehicle, x, a, forcing, self.dt)[1]
             parts += self._stage_differences(stages)
         if self.config.sea_state_inputs:
-            parts.append(forcing[..., PHYSICS_FORCING_DIM:])
+            sea = forcing[..., PHYSICS_FORCING_DIM:FORCING_DIM].unbind(-1)
+            parts.append(torch.stack(sea_features(x[..., self.vehicle.yaw_idx], *sea), -1))
         return (torch.cat(parts, -1) - self.feat_mean) / self.feat_std
 
     def check_forcing(self, forcing: Tensor) -> None:
@@ -293,7 +316,7 @@ class HybridSurrogate(nn.Module):
         if self.config.stage_inputs:
             parts += self._stage_differences(stages)
         if self.config.sea_state_inputs:
-            parts += list(f[PHYSICS_FORCING_DIM:])
+            parts += sea_features(x[v.yaw_idx], *f[PHYSICS_FORCING_DIM:FORCING_DIM])
         z = torch.stack(parts, -1)
         z = (z - self.feat_mean) / self.feat_std
         out = self.net(z.to(self.feat_mean.dtype)).clamp(-RES_CLIP, RES_CLIP).to(x[0].dtype)
@@ -566,7 +589,7 @@ class HybridSurrogate(nn.Module):
 
 def with_sea_state_inputs(model: HybridSurrogate) -> HybridSurrogate:
     """A copy of ``model`` that also reads the forcing's sea state
-    (``SurrogateConfig.sea_state_inputs``): the first layer gains SEA_DIM input columns with
+    (``SurrogateConfig.sea_state_inputs``): the first layer gains SEA_FEATURES input columns with
     zero weights, so the copy predicts exactly what ``model`` does until it is trained (a
     fine-tune starts from the shipped network, not from scratch)."""
     if model.config.sea_state_inputs:
@@ -576,9 +599,9 @@ def with_sea_state_inputs(model: HybridSurrogate) -> HybridSurrogate:
     out = out.to(model.feat_mean.dtype)  # load_state_dict would cast to float32
     sd = model.state_dict()
     w = sd["net.body.0.weight"]  # (hidden, in_dim): the new inputs are the last columns
-    sd["net.body.0.weight"] = torch.cat((w, w.new_zeros(w.shape[0], SEA_DIM)), 1)
-    sd["feat_mean"] = torch.cat((sd["feat_mean"], sd["feat_mean"].new_zeros(SEA_DIM)))
-    sd["feat_std"] = torch.cat((sd["feat_std"], sd["feat_std"].new_ones(SEA_DIM)))
+    sd["net.body.0.weight"] = torch.cat((w, w.new_zeros(w.shape[0], SEA_FEATURES)), 1)
+    sd["feat_mean"] = torch.cat((sd["feat_mean"], sd["feat_mean"].new_zeros(SEA_FEATURES)))
+    sd["feat_std"] = torch.cat((sd["feat_std"], sd["feat_std"].new_ones(SEA_FEATURES)))
     out.load_state_dict(sd)
     out.residual_enabled, out.max_step_s = model.residual_enabled, model.max_step_s
     return out.train(model.training)

@@ -267,15 +267,9 @@ def _environments(forcing: Tensor, g: torch.Generator) -> list:
     return out
 
 
-def generate_macro_runs(
-    platform: str,
-    n_transitions: int,
-    seed: int,
-    dt: float = 0.1,
-    run_s: float = 60.0,
-    horizon_s: float = 10.0,
-) -> TransitionData:
-    """Hi-fi macro runs as the planner executes them, cut into ``horizon_s`` trajectories.
+def simulate_macro_runs(platform: str, n_transitions: int, seed: int, dt: float = 0.1,
+                        run_s: float = 60.0) -> TransitionData:  # fmt: skip
+    """Whole hi-fi macro runs as the planner executes them, about ``n_transitions`` in all.
 
     Each run starts at rest and holds random macros for 2-10 s each over ``run_s`` in its own
     mean conditions and sea state (:func:`models.hifi_validation.simulate_macro_trajectories`, a
@@ -287,16 +281,36 @@ def generate_macro_runs(
     from models.hifi_validation import simulate_macro_trajectories
 
     steps = round(run_s / dt)
-    chunk = round(horizon_s / dt)
-    per_run = steps // chunk
-    n = max(1, math.ceil(n_transitions / (per_run * chunk)))
+    n = max(1, math.ceil(n_transitions / steps))
     acts, forcing, states = simulate_macro_trajectories(platform, n, seed, horizon_s=run_s, dt=dt)
-    S, A = states.shape[-1], acts.shape[-1]
-    windows = torch.stack([states[:, i * chunk : (i + 1) * chunk + 1] for i in range(per_run)], 1)
+    return TransitionData(states, acts, forcing, torch.full((n,), 3, dtype=torch.long), dt)
+
+
+def cut_runs(runs: TransitionData, horizon_s: float = 10.0) -> TransitionData:
+    """``runs`` cut into consecutive ``horizon_s`` trajectories (a tail shorter than one is
+    dropped), so they sit beside :func:`generate`'s in one :class:`TransitionData`."""
+    n, steps, S = runs.states.shape[0], runs.actions.shape[1], runs.states.shape[-1]
+    chunk = round(horizon_s / runs.dt)
+    per_run = steps // chunk
+    windows = torch.stack([runs.states[:, i * chunk : (i + 1) * chunk + 1]
+                           for i in range(per_run)], 1)  # fmt: skip
     return TransitionData(
         windows.reshape(n * per_run, chunk + 1, S),
-        acts[:, : per_run * chunk].reshape(n * per_run, chunk, A),
-        forcing.repeat_interleave(per_run, 0),
-        torch.full((n * per_run,), 3, dtype=torch.long),
-        dt,
+        runs.actions[:, : per_run * chunk].reshape(n * per_run, chunk, -1),
+        runs.forcing.repeat_interleave(per_run, 0),
+        runs.kind.repeat_interleave(per_run, 0),
+        runs.dt,
     )
+
+
+def generate_macro_runs(
+    platform: str,
+    n_transitions: int,
+    seed: int,
+    dt: float = 0.1,
+    run_s: float = 60.0,
+    horizon_s: float = 10.0,
+) -> TransitionData:
+    """:func:`simulate_macro_runs` cut into ``horizon_s`` trajectories (:func:`cut_runs`)."""
+    runs = simulate_macro_runs(platform, n_transitions, seed, dt=dt, run_s=run_s)
+    return cut_runs(runs, horizon_s)

@@ -12,7 +12,7 @@ import torch
 from models.checkpoint_io import checkpoint_path, code_version, save
 from models.dynamics.macros import make_vehicle
 from models.surrogate import HybridSurrogate, SurrogateConfig, with_sea_state_inputs
-from models.training.data import TransitionData, generate, generate_macro_runs
+from models.training.data import TransitionData, cut_runs, generate, simulate_macro_runs
 from models.training.train import LossWeights, TrainConfig, train
 
 DEFAULT_TRANSITIONS = {"auv": 500_000, "asv": 200_000}
@@ -38,6 +38,26 @@ SEA_STATE_INPUTS = {"auv": False, "asv": False}
 RUN_SEED_OFFSET = 7919  # keeps the runs' stream apart from generate()'s and the validation's
 
 
+def split(data: TransitionData, runs: TransitionData | None, seed: int,
+          by_run: bool = False) -> tuple[TransitionData, TransitionData, TransitionData | None]:
+    """Training and validation trajectories (1 in 10 validates) of ``data`` and the macro
+    ``runs`` (whole, or None), cut into 10 s windows; and the training runs, whole, with
+    ``by_run`` (the long-rollout term reads them), else None.
+
+    With ``by_run`` the runs are split by run, so that no window of a validation run is trained
+    on; without, the windows are split with ``data``'s trajectories, as the shipped recipes
+    were."""
+    if runs is None:
+        return (*data.split(0.1, torch.Generator().manual_seed(seed + 1)), None)
+    if not by_run:
+        both = TransitionData.concat([data, cut_runs(runs)])
+        return (*both.split(0.1, torch.Generator().manual_seed(seed + 1)), None)
+    runs_tr, runs_va = runs.split(0.1, torch.Generator().manual_seed(seed + 2))
+    tr, va = data.split(0.1, torch.Generator().manual_seed(seed + 1))
+    return (TransitionData.concat([tr, cut_runs(runs_tr)]),
+            TransitionData.concat([va, cut_runs(runs_va)]), runs_tr)  # fmt: skip
+
+
 def _fit(model: HybridSurrogate, n: int, seed: int, cfg: TrainConfig, progress: bool,
          hifi: bool, run_fraction: float = 0.0) -> dict:  # fmt: skip
     """Generate ``n`` transitions (truth or hi-fi simulator; of them ``run_fraction`` from
@@ -49,15 +69,19 @@ def _fit(model: HybridSurrogate, n: int, seed: int, cfg: TrainConfig, progress: 
     print(f"[wmplan train] {platform}: generating {n} {sim} transitions (seed {seed})",
           file=sys.stderr, flush=True)  # fmt: skip
     n_runs = round(n * run_fraction)
+    if cfg.long_rollout_len and (not n_runs or cfg.long_rollout_len > MACRO_RUN_S / model.dt):
+        # before any data is generated: the term reads whole runs, at least its length
+        raise ValueError(f"the long-rollout term ({cfg.long_rollout_len} steps) needs macro runs "
+                         f"of at least that length (runs: {n_runs} transitions of "
+                         f"{MACRO_RUN_S:g} s)")  # fmt: skip
     data = generate(make_vehicle(platform), n - n_runs, seed=seed, progress=progress, hifi=hifi)
+    runs = None
     if n_runs:
-        runs = generate_macro_runs(
-            platform, n_runs, seed=seed + RUN_SEED_OFFSET, dt=model.dt, run_s=MACRO_RUN_S
-        )
-        data = TransitionData.concat([data, runs])
-    tr, va = data.split(0.1, torch.Generator().manual_seed(seed + 1))
+        runs = simulate_macro_runs(platform, n_runs, seed=seed + RUN_SEED_OFFSET, dt=model.dt,
+                                   run_s=MACRO_RUN_S)  # fmt: skip
+    tr, va, runs_tr = split(data, runs, seed, by_run=bool(cfg.long_rollout_len))
     gen_s = time.monotonic() - t0
-    result = train(model, tr, va, cfg, progress=progress)
+    result = train(model, tr, va, cfg, progress=progress, runs=runs_tr)
     return {
         "platform": platform, "variant": "hifi" if hifi else "analytical", "dt_s": model.dt,
         "hidden": list(model.config.hidden), "gated": model.config.gated,
@@ -65,8 +89,9 @@ def _fit(model: HybridSurrogate, n: int, seed: int, cfg: TrainConfig, progress: 
         "richardson": model.config.richardson,
         "sea_state_inputs": model.config.sea_state_inputs, "in_dim": model.in_dim,
         "state_dim": model.vehicle.state_dim,
-        "data": {"simulator": sim, "transitions": data.n_transitions,
-                 "trajectories": data.states.shape[0], "horizon_steps": data.actions.shape[1],
+        "data": {"simulator": sim, "transitions": tr.n_transitions + va.n_transitions,
+                 "trajectories": tr.states.shape[0] + va.states.shape[0],
+                 "horizon_steps": tr.actions.shape[1],
                  "seed": seed, "val_fraction": 0.1,
                  "macro_run_fraction": run_fraction},
         "train": {"epochs": result.epochs, "best_epoch": result.best_epoch,

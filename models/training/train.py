@@ -2,7 +2,9 @@
 
 Terms (all on normalized quantities, see :func:`composite_loss`): one-step residual (w1),
 absolute next state after the invariant projection (w2), angle-aware sin/cos (w3), 50-step
-rollout (w4), equilibrium (w_eq), residual magnitude (w_res). Adam, lr 1e-3, batch 512, early
+rollout (w4), equilibrium (w_eq), residual magnitude (w_res); for a hi-fi fine-tune optionally
+a long-rollout term on positions in metres along whole macro runs (not in the paper, see
+:attr:`TrainConfig.long_rollout_len`). Adam, lr 1e-3, batch 512, early
 stopping on the validation one-step loss (patience 15 epochs) or a wall-clock budget, checked
 before every batch (an epoch cut short is still validated and kept if it is the best).
 """
@@ -33,6 +35,8 @@ class LossWeights:
     rollout: float = 0.5  # w4
     equilibrium: float = 1.0  # w_eq
     residual: float = 0.1  # w_res
+    # The long-rollout term's weight (TrainConfig.long_rollout_len); not in the paper
+    long_rollout: float = 1.0
 
 
 @dataclass
@@ -51,6 +55,13 @@ class TrainConfig:
     # --rollout-norm-steps`), over res_std x n at every step, so the late steps, where a steady
     # bias has grown, count in full (README, "Transfer")
     rollout_norm_steps: float | None = None
+    # The long-rollout term (off at 0): positions along ``long_rollout_len``-step rollouts from
+    # whole macro runs (train's ``runs``), in metres, so the network learns the mean effect of
+    # what it cannot see step by step (the hi-fi waves' second-order drift and speed loss, which
+    # a one-step target attributes to the wave-induced motion the surrogate never reproduces).
+    long_rollout_len: int = 0
+    long_rollout_batch: int = 128
+    long_rollout_every: int = 60  # batches between its evaluations (cost: the serial steps)
     seed: int = 0
     # "constant" (the paper's Adam lr 1e-3) or "cosine": lr decays to LR_FLOOR x lr over the
     # budget (the time budget or max_epochs, whichever runs out first), see :func:`lr_factor`
@@ -193,6 +204,18 @@ def composite_loss(
     return total, parts
 
 
+def _windows(data: TransitionData, n: int, length: int,
+             g: torch.Generator) -> tuple[Tensor, Tensor, Tensor]:  # fmt: skip
+    """``n`` random ``length``-step windows of ``data``'s trajectories: truth states
+    ``(n, length + 1, S)``, commands ``(n, length, A)`` and forcing ``(n, F)``."""
+    N, T = data.actions.shape[:2]
+    traj = torch.randint(0, N, (n,), generator=g)
+    start = torch.randint(0, T - length + 1, (n,), generator=g)
+    steps = start[:, None] + torch.arange(length)[None]
+    states = data.states[traj[:, None], torch.cat((steps, steps[:, -1:] + 1), 1)]
+    return states, data.actions[traj[:, None], steps], data.forcing[traj]
+
+
 def rollout_loss(
     model: HybridSurrogate, data: TransitionData, n: int, length: int, g: torch.Generator,
     norm_steps: float | None = None,
@@ -200,13 +223,7 @@ def rollout_loss(
     """Mean normalized squared state error along ``length``-step rollouts from ``n`` truth
     windows: step ``k``'s error over ``res_std x (k + 1)``, or over ``res_std x norm_steps`` at
     every step (:attr:`TrainConfig.rollout_norm_steps`)."""
-    N, T = data.actions.shape[:2]
-    traj = torch.randint(0, N, (n,), generator=g)
-    start = torch.randint(0, T - length + 1, (n,), generator=g)
-    steps = start[:, None] + torch.arange(length)[None]
-    states = data.states[traj[:, None], torch.cat((steps, steps[:, -1:] + 1), 1)]
-    acts = data.actions[traj[:, None], steps]
-    forcing = data.forcing[traj]
+    states, acts, forcing = _windows(data, n, length, g)
     res_std = model.res_std.to(F64)
     x = states[:, 0]
     loss = x.new_zeros(())
@@ -215,6 +232,24 @@ def rollout_loss(
         scale = (k + 1) if norm_steps is None else norm_steps
         err = state_difference(model.vehicle, x, states[:, k + 1]) / (res_std * scale)
         loss = loss + (err**2).mean()
+    return loss / length
+
+
+def long_rollout_loss(
+    model: HybridSurrogate, runs: TransitionData, n: int, length: int, g: torch.Generator
+) -> Tensor:
+    """Mean squared position error (m^2, summed over the position axes) along ``length``-step
+    rollouts from ``n`` windows of whole macro runs (:attr:`TrainConfig.long_rollout_len`).
+
+    Unnormalized and in metres: it is the validation's metric, and over tens of seconds the
+    error it measures is a drift, not one step's scatter."""
+    states, acts, forcing = _windows(runs, n, length, g)
+    pos = list(model.vehicle.pos_idx)
+    x = states[:, 0]
+    loss = x.new_zeros(())
+    for k in range(length):
+        x = model.step(x, acts[:, k], forcing)
+        loss = loss + ((x[:, pos] - states[:, k + 1, pos]) ** 2).sum(-1).mean()
     return loss / length
 
 
@@ -241,8 +276,16 @@ def train(
     val_data: TransitionData,
     cfg: TrainConfig,
     progress: bool = True,
+    runs: TransitionData | None = None,
 ) -> TrainResult:
-    """Train ``model.net`` in place; returns the history. Restores the best validation weights."""
+    """Train ``model.net`` in place; returns the history. Restores the best validation weights.
+
+    ``runs``: whole macro runs (training ones only) for the long-rollout term; needed when
+    ``cfg.long_rollout_len`` is set."""
+    if cfg.long_rollout_len:
+        if runs is None or runs.actions.shape[1] < cfg.long_rollout_len:
+            raise ValueError(f"the long-rollout term needs runs of at least "
+                             f"{cfg.long_rollout_len} steps")  # fmt: skip
     torch.manual_seed(cfg.seed)
     g = torch.Generator().manual_seed(cfg.seed)
     # physics in float64 throughout training (the residual is ~1e-6 m; float32 would hide it)
@@ -291,6 +334,11 @@ def train(
                                    cfg.rollout_norm_steps)  # fmt: skip
                 loss = loss + cfg.weights.rollout * lr_
                 parts["rollout"] = lr_.item()
+            if cfg.long_rollout_len and b % cfg.long_rollout_every == 0:
+                ll = long_rollout_loss(model, runs, cfg.long_rollout_batch,
+                                       cfg.long_rollout_len, g)  # fmt: skip
+                loss = loss + cfg.weights.long_rollout * ll
+                parts["long_rollout"] = ll.item()
             opt.zero_grad(set_to_none=True)
             loss.backward()
             if cfg.lr_schedule != "constant":
@@ -307,9 +355,11 @@ def train(
         with torch.no_grad():
             val = _validation_one_step(model, va)
         rec = {"epoch": epoch, "val_one_step": val,
-               **{k: v / done for k, v in sums.items() if k != "rollout"}}  # fmt: skip
+               **{k: v / done for k, v in sums.items() if "rollout" not in k}}  # fmt: skip
         if "rollout" in sums:
             rec["rollout"] = sums["rollout"] / math.ceil(done / cfg.rollout_every)
+        if "long_rollout" in sums:
+            rec["long_rollout"] = sums["long_rollout"] / math.ceil(done / cfg.long_rollout_every)
         history.append(rec)
         if val < best - 1e-6:
             best, best_epoch, bad = val, epoch, 0

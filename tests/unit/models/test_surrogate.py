@@ -2,9 +2,11 @@
 
 import copy
 import dataclasses
+import math
 
 import pytest
 import torch
+from torch import Tensor
 
 from models.checkpoint_io import CheckpointError, load, save
 from models.dynamics import (
@@ -16,8 +18,15 @@ from models.dynamics import (
     simulate,
     simulate_truth,
 )
-from models.dynamics.environment import FORCING_DIM, PHYSICS_FORCING_DIM, SEA_DIM, Environment
-from models.surrogate import HybridSurrogate, SurrogateConfig, with_sea_state_inputs
+from models.dynamics.environment import FORCING_DIM, PHYSICS_FORCING_DIM, Environment
+from models.surrogate import (
+    SEA_FEATURES,
+    TP_REF_S,
+    HybridSurrogate,
+    SurrogateConfig,
+    sea_features,
+    with_sea_state_inputs,
+)
 
 F64 = torch.float64
 N_POSE = {"auv": 6, "asv": 3}
@@ -216,7 +225,7 @@ def test_sea_state_inputs_start_from_the_given_network_and_round_trip(tmp_path) 
     m.config = SurrogateConfig("asv", gated=False)  # as a fine-tune runs it
     veh = m.vehicle
     w = with_sea_state_inputs(m)
-    assert w.config.sea_state_inputs and w.in_dim == m.in_dim + SEA_DIM
+    assert w.config.sea_state_inputs and w.in_dim == m.in_dim + SEA_FEATURES
     g = torch.Generator().manual_seed(9)
     x = veh.rest_state(torch.randn(4, 3, generator=g, dtype=F64))
     a = torch.rand(4, 2, generator=g, dtype=F64) * 2 - 1
@@ -224,12 +233,13 @@ def test_sea_state_inputs_start_from_the_given_network_and_round_trip(tmp_path) 
     f, calm_sea = env.forcing(F64), dataclasses.replace(env, wave_hs=0.0).forcing(F64)
     assert f.shape == (FORCING_DIM,)
     assert torch.allclose(w.step(x, a, f), m.step(x, a, f), rtol=0, atol=1e-12)  # zero weights
-    assert torch.equal(w.features(x, a, f)[:, -SEA_DIM:], f[PHYSICS_FORCING_DIM:].expand(4, -1))
+    sea = torch.stack(sea_features(x[:, veh.yaw_idx], *f[PHYSICS_FORCING_DIM:]), -1)
+    assert torch.equal(w.features(x, a, f)[:, -SEA_FEATURES:], sea)  # unit scale until trained
     assert torch.equal(m.step(x, a, f[:PHYSICS_FORCING_DIM]), m.step(x, a, f))  # reads 5 only
     with pytest.raises(ValueError, match="forcing has 5 entries, this surrogate reads 8"):
         w.step(x, a, f[:PHYSICS_FORCING_DIM])
     with torch.no_grad():
-        w.net.body[0].weight[:, -SEA_DIM:].normal_(generator=g)
+        w.net.body[0].weight[:, -SEA_FEATURES:].normal_(generator=g)
     assert (w.step(x, a, f) - w.step(x, a, calm_sea)).abs().max() > 1e-6
     acts = a[:, None].expand(4, 20, 2)
     with torch.no_grad():
@@ -240,6 +250,30 @@ def test_sea_state_inputs_start_from_the_given_network_and_round_trip(tmp_path) 
     back = load("asv", path=tmp_path / "sea.pt")
     assert back.config.sea_state_inputs and back.in_dim == w.in_dim
     assert torch.allclose(back.double().step(x, a, f), w.double().step(x, a, f), atol=1e-5)
+
+
+def test_the_sea_state_inputs_are_the_hulls_and_vanish_in_a_calm_sea() -> None:
+    """Turning the boat and the waves together leaves them as they were; the waves from abeam
+    read as Hs to starboard; a calm sea reads all zeros whatever its Tp (the training's small
+    seas tend to it), a rough one does not."""
+    psi = torch.tensor([0.3, -2.0], dtype=F64)
+    hs, chi, tp = 0.9, 1.1, torch.tensor(6.0, dtype=F64)
+
+    def feats(heading: Tensor, wave_heading: float, h: float = hs) -> Tensor:
+        hn, he = torch.tensor(h * math.cos(wave_heading)), torch.tensor(h * math.sin(wave_heading))
+        return torch.stack(sea_features(heading, hn.double(), he.double(), tp), -1)
+
+    turned = feats(psi + 0.7, chi + 0.7)
+    assert torch.allclose(turned, feats(psi, chi), atol=1e-12)
+    beam = feats(torch.tensor([0.0], dtype=F64), math.pi / 2)[0]  # waves heading east, boat north
+    assert torch.allclose(beam[:2], torch.tensor([0.0, hs], dtype=F64), atol=1e-12)
+    assert beam[2] == pytest.approx(-(hs**2)) and beam[4] == pytest.approx(hs**2)
+    assert beam[5] == pytest.approx(hs * (6.0 - TP_REF_S))
+    calm = Environment(wave_hs=0.0, wave_tp=5.0).forcing(F64)
+    calm_f = sea_features(psi, *calm[PHYSICS_FORCING_DIM:].unbind(-1))
+    assert all(torch.equal(c, torch.zeros(2, dtype=F64)) for c in calm_f)
+    assert feats(psi, chi, h=0.05).abs().max() < 0.05  # small seas are near calm
+    assert feats(psi, chi).abs().max() > 0.5
 
 
 def _card(residual_60: float, physics_60: float) -> dict:

@@ -8,14 +8,22 @@ import torch
 from app.cli import main
 from models.checkpoint_io import load
 from models.dynamics import make_vehicle
-from models.dynamics.environment import PHYSICS_FORCING_DIM, SEA_DIM
+from models.dynamics.environment import PHYSICS_FORCING_DIM
 from models.dynamics.macros import macro_set
-from models.surrogate import HybridSurrogate, SurrogateConfig
-from models.training.data import TransitionData, generate, generate_macro_runs
+from models.surrogate import SEA_FEATURES, HybridSurrogate, SurrogateConfig
+from models.training.data import (
+    TransitionData,
+    cut_runs,
+    generate,
+    generate_macro_runs,
+    simulate_macro_runs,
+)
 from models.training.train import (
     LR_FLOOR,
+    LossWeights,
     TrainConfig,
     fit_normalization,
+    long_rollout_loss,
     lr_factor,
     prepare,
     rollout_loss,
@@ -137,7 +145,8 @@ def test_hifi_data_and_finetune_smoke(tmp_path, capsys, monkeypatch) -> None:
     out = tmp_path / "asv-hifi.pt"
     rc = main(["train", "--platform", "asv", "--hifi", "--transitions", "3000", "--max-epochs",
                "2", "--macro-run-fraction", "0.4", "--lr-schedule", "cosine", "--out", str(out),
-               "--rollout-norm-steps", "5", "--sea-state", "--json"])  # fmt: skip
+               "--rollout-norm-steps", "5", "--sea-state", "--long-rollout", "50",
+               "--json"])  # fmt: skip
     card = json.loads(capsys.readouterr().out)
     assert rc == 0 and card["variant"] == "hifi" and card["data"]["simulator"] == "hifi"
     assert set(card["before_finetune"]["rmse"]) == set(card["validation"]["rmse"]) == {
@@ -150,26 +159,58 @@ def test_hifi_data_and_finetune_smoke(tmp_path, capsys, monkeypatch) -> None:
     assert card["sea_state_inputs"] is True and load("asv", path=out).config.sea_state_inputs
     assert (
         card["in_dim"]
-        == HybridSurrogate(make_vehicle("asv"), SurrogateConfig("asv")).in_dim + SEA_DIM
+        == HybridSurrogate(make_vehicle("asv"), SurrogateConfig("asv")).in_dim + SEA_FEATURES
     )
     assert card["train"]["config"]["lr_schedule"] == "cosine"
     cfg = card["train"]["config"]  # the fine-tune's batched rollout term, as documented
     assert {k: cfg[k] for k in pipeline.FINETUNE_ROLLOUT} == pipeline.FINETUNE_ROLLOUT
     assert cfg["weights"]["rollout"] == pipeline.FINETUNE_ROLLOUT_WEIGHT
     assert cfg["rollout_norm_steps"] == 5.0  # --rollout-norm-steps reaches the fine-tune
+    assert cfg["long_rollout_len"] == 50 and card["final_losses"]["long_rollout"] > 0
     with pytest.raises(SystemExit):
         main(["train", "--platform", "asv", "--hifi", "--macro-run-fraction", "1.5"])
     assert "outside [0, 1]" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         main(["train", "--platform", "asv", "--hifi", "--rollout-norm-steps", "0"])
     assert "not above 0" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["train", "--platform", "asv", "--hifi", "--long-rollout", "-1"])
+    assert "below 0" in capsys.readouterr().err
+    with pytest.raises(SystemExit, match="--long-rollout needs --hifi"):
+        main(["train", "--platform", "asv", "--long-rollout", "50"])
+
+
+def _long_rollout_term_learns_the_runs_drift(runs: TransitionData) -> None:
+    """The long-rollout term alone (every other weight 0) brings the positions of 5 s rollouts
+    from the hi-fi runs closer; it needs whole runs at least its length."""
+    m = HybridSurrogate(make_vehicle("asv"), SurrogateConfig("asv", gated=False, richardson=False))
+    windows = cut_runs(runs)
+    off = LossWeights(one_step=0, absolute=0, angle=0, rollout=0, equilibrium=0, residual=0)
+    cfg = TrainConfig(max_epochs=1, batch=120, lr=3e-3, long_rollout_len=50,
+                      long_rollout_batch=12, long_rollout_every=1, weights=off)  # fmt: skip
+    with pytest.raises(ValueError, match="runs of at least 50 steps"):
+        train(m, windows, windows, cfg, progress=False)
+
+    def error() -> float:
+        m.eval()
+        m.vehicle.double()  # float64 physics, as train runs it
+        with torch.no_grad():
+            return long_rollout_loss(m, runs, 24, 50, torch.Generator().manual_seed(1)).item()
+
+    before = error()
+    res = train(m, windows, windows, cfg, progress=False, runs=runs)
+    assert res.history[0]["long_rollout"] > 0
+    assert error() < 0.7 * before
 
 
 def test_macro_runs_are_whole_planner_runs_cut_into_windows() -> None:
     # 20 s runs (the fine-tune's are 60 s): the 0.01 s hi-fi steps are the test's cost
-    r = generate_macro_runs("asv", 1200, seed=5, run_s=20.0)  # six runs, two 10 s windows each
+    whole = simulate_macro_runs("asv", 1200, seed=5, run_s=20.0)  # six runs
+    assert whole.actions.shape == (6, 200, 2)
+    r = cut_runs(whole)  # two 10 s windows each
     assert r.actions.shape == (12, 100, 2) and (r.kind == 3).all()
     assert torch.equal(r.states, generate_macro_runs("asv", 1200, seed=5, run_s=20.0).states)
+    _long_rollout_term_learns_the_runs_drift(whole)
     runs = r.states.reshape(6, 2, 101, -1)
     assert torch.equal(runs[:, 1:, 0], runs[:, :-1, -1])  # each window goes on from the last
     assert (runs[:, 0, 0, 3:6] == 0).all()  # a run starts at rest, as a mission does
@@ -209,3 +250,30 @@ def test_the_rmse_tables_yaw_is_the_heading(platform) -> None:
     off_other[..., other_angles] = 0.3
     assert rmse_table(veh, off_heading, truth, 0.1)["60"]["yaw_rad"] == pytest.approx(0.3)
     assert rmse_table(veh, off_other, truth, 0.1)["60"]["yaw_rad"] == 0.0
+
+
+def test_the_long_rollout_split_keeps_each_run_on_one_side() -> None:
+    """With the long-rollout term the runs are split whole (its training runs are the training
+    windows' runs, no validation run is trained on); without it, the shipped recipes' split."""
+    from models.training.pipeline import split
+
+    data = generate(make_vehicle("asv"), 1000, seed=0)
+    n, T, S = 30, 600, data.states.shape[-1]
+    states = torch.zeros(n, T + 1, S, dtype=torch.float64)
+    states[..., 0] = torch.arange(n)[:, None] * 1000.0 + torch.arange(T + 1)  # run id, tick
+    runs = TransitionData(states, torch.zeros(n, T, 2, dtype=torch.float64),
+                          torch.zeros(n, data.forcing.shape[1], dtype=torch.float64),
+                          torch.full((n,), 3), 0.1)  # fmt: skip
+
+    def run_ids(d: TransitionData) -> set[int]:
+        return {int(r) for r in d.states[d.kind == 3, 0, 0] // 1000}
+
+    tr, va, runs_tr = split(data, runs, seed=0, by_run=True)
+    assert run_ids(tr) and run_ids(va) and not run_ids(tr) & run_ids(va)
+    assert run_ids(tr) == {int(r) for r in runs_tr.states[:, 0, 0] // 1000}
+    assert runs_tr.actions.shape[1] == T  # whole
+    assert tr.n_transitions + va.n_transitions == data.n_transitions + n * T
+    tr0, va0, none = split(data, runs, seed=0)
+    ref = TransitionData.concat([data, cut_runs(runs)]).split(0.1, torch.Generator().manual_seed(1))
+    assert none is None and torch.equal(tr0.states, ref[0].states)
+    assert torch.equal(va0.states, ref[1].states) and run_ids(tr0) & run_ids(va0)
