@@ -38,8 +38,9 @@ SEA_STATE_INPUTS = {"auv": False, "asv": False}
 RUN_SEED_OFFSET = 7919  # keeps the runs' stream apart from generate()'s and the validation's
 
 
-def split(data: TransitionData, runs: TransitionData | None, seed: int,
-          by_run: bool = False) -> tuple[TransitionData, TransitionData, TransitionData | None]:
+def split(
+    data: TransitionData, runs: TransitionData | None, seed: int, by_run: bool = False
+) -> tuple[TransitionData, TransitionData, TransitionData | None]:
     """Training and validation trajectories (1 in 10 validates) of ``data`` and the macro
     ``runs`` (whole, or None), cut into 10 s windows; and the training runs, whole, with
     ``by_run`` (the long-rollout term reads them), else None.

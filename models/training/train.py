@@ -282,10 +282,9 @@ def train(
 
     ``runs``: whole macro runs (training ones only) for the long-rollout term; needed when
     ``cfg.long_rollout_len`` is set."""
-    if cfg.long_rollout_len:
-        if runs is None or runs.actions.shape[1] < cfg.long_rollout_len:
-            raise ValueError(f"the long-rollout term needs runs of at least "
-                             f"{cfg.long_rollout_len} steps")  # fmt: skip
+    if cfg.long_rollout_len and (runs is None or runs.actions.shape[1] < cfg.long_rollout_len):
+        raise ValueError(f"the long-rollout term needs runs of at least "
+                         f"{cfg.long_rollout_len} steps")  # fmt: skip
     torch.manual_seed(cfg.seed)
     g = torch.Generator().manual_seed(cfg.seed)
     # physics in float64 throughout training (the residual is ~1e-6 m; float32 would hide it)
