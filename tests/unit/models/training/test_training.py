@@ -260,17 +260,20 @@ def test_the_long_rollout_split_keeps_each_run_on_one_side() -> None:
     data = generate(make_vehicle("asv"), 1000, seed=0)
     n, T, S = 30, 600, data.states.shape[-1]
     states = torch.zeros(n, T + 1, S, dtype=torch.float64)
-    states[..., 0] = torch.arange(n)[:, None] * 1000.0 + torch.arange(T + 1)  # run id, tick
+    # x reads 1e6 + run id x 1000 + tick: far from generate()'s positions (its own macro
+    # trajectories are kind 3 too)
+    states[..., 0] = 1e6 + torch.arange(n)[:, None] * 1000.0 + torch.arange(T + 1)
     runs = TransitionData(states, torch.zeros(n, T, 2, dtype=torch.float64),
                           torch.zeros(n, data.forcing.shape[1], dtype=torch.float64),
                           torch.full((n,), 3), 0.1)  # fmt: skip
 
     def run_ids(d: TransitionData) -> set[int]:
-        return {int(r) for r in d.states[d.kind == 3, 0, 0] // 1000}
+        x = d.states[:, 0, 0]
+        return {int(r) for r in (x[x > 1e5] - 1e6) // 1000}
 
     tr, va, runs_tr = split(data, runs, seed=0, by_run=True)
     assert run_ids(tr) and run_ids(va) and not run_ids(tr) & run_ids(va)
-    assert run_ids(tr) == {int(r) for r in runs_tr.states[:, 0, 0] // 1000}
+    assert run_ids(tr) == run_ids(runs_tr) and len(run_ids(tr) | run_ids(va)) == n
     assert runs_tr.actions.shape[1] == T  # whole
     assert tr.n_transitions + va.n_transitions == data.n_transitions + n * T
     tr0, va0, none = split(data, runs, seed=0)
