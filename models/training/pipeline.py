@@ -30,10 +30,11 @@ MACRO_RUN_FRACTION = {"auv": 0.4, "asv": 0.4}
 # Length of one fine-tune macro run (s): a mission's length, long enough for the steady states
 # (weathervaning, wave drift) the short trajectories never reach; cut into 10 s windows.
 MACRO_RUN_S = 60.0
-# Whether the fine-tune's network reads the sea state (Hs along the waves' heading, Tp), per
-# platform. The hi-fi waves are most of the shipped ASV model's 60 s error, and with these inputs
-# the ASV fine-tune meets the RMSE target (1.35 m, 72 %), but it planned worse in the mission
-# environments (README, "Transfer"): off, so the shipped recipe stays the shipped checkpoint's.
+# Whether the fine-tune's network reads the sea state (surrogate.sea_features), per platform.
+# Off: no shipped checkpoint reads it. The waves are most of the ASV model's 60 s error; with
+# these inputs and the long-rollout term (`train --hifi --sea-state --long-rollout 200`) the ASV
+# fine-tune reaches 1.40 m (68.1 %) against the shipped 2.05 m, but its open-loop plans were
+# worse in the mission environments (README, "Transfer"), as the raw inputs' were before.
 SEA_STATE_INPUTS = {"auv": False, "asv": False}
 RUN_SEED_OFFSET = 7919  # keeps the runs' stream apart from generate()'s and the validation's
 

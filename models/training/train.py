@@ -35,8 +35,9 @@ class LossWeights:
     rollout: float = 0.5  # w4
     equilibrium: float = 1.0  # w_eq
     residual: float = 0.1  # w_res
-    # The long-rollout term's weight (TrainConfig.long_rollout_len); not in the paper
-    long_rollout: float = 1.0
+    # The long-rollout term's weight (TrainConfig.long_rollout_len); not in the paper. ASV hi-fi,
+    # 200 steps: weight 1 -> 60 s RMSE 1.58 m, 3 -> 1.40 m, 6 -> 1.55 m (README, "Transfer")
+    long_rollout: float = 3.0
 
 
 @dataclass

@@ -185,7 +185,8 @@ def _long_rollout_term_learns_the_runs_drift(runs: TransitionData) -> None:
     from the hi-fi runs closer; it needs whole runs at least its length."""
     m = HybridSurrogate(make_vehicle("asv"), SurrogateConfig("asv", gated=False, richardson=False))
     windows = cut_runs(runs)
-    off = LossWeights(one_step=0, absolute=0, angle=0, rollout=0, equilibrium=0, residual=0)
+    off = LossWeights(one_step=0, absolute=0, angle=0, rollout=0, equilibrium=0, residual=0,
+                      long_rollout=1.0)  # fmt: skip
     cfg = TrainConfig(max_epochs=1, batch=120, lr=3e-3, long_rollout_len=50,
                       long_rollout_batch=12, long_rollout_every=1, weights=off)  # fmt: skip
     with pytest.raises(ValueError, match="runs of at least 50 steps"):
