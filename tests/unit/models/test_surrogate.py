@@ -272,6 +272,8 @@ def test_the_sea_state_inputs_are_the_hulls_and_vanish_in_a_calm_sea() -> None:
     calm = Environment(wave_hs=0.0, wave_tp=5.0).forcing(F64)
     calm_f = sea_features(psi, *calm[PHYSICS_FORCING_DIM:].unbind(-1))
     assert all(torch.equal(c, torch.zeros(2, dtype=F64)) for c in calm_f)
+    zero = torch.zeros((), dtype=F64)  # no waves, yet a period: still all zeros
+    assert all(torch.equal(c, torch.zeros(2, dtype=F64)) for c in sea_features(psi, zero, zero, tp))
     assert feats(psi, chi, h=0.05).abs().max() < 0.05  # small seas are near calm
     assert feats(psi, chi).abs().max() > 0.5
 
