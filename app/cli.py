@@ -639,7 +639,7 @@ def build_parser() -> argparse.ArgumentParser:
         type=_steps,
         default=None,
         help="with --hifi: add the long-rollout term, position error along N-step rollouts "
-        "from whole 60 s macro runs (0: off; default: the platform's recipe)",
+        "from whole 60 s macro runs (default 0: off)",
     )
     p_tr.add_argument("--max-epochs", type=int, default=200)
     p_tr.add_argument("--threads", type=int, default=0, help="torch threads (0: torch default)")

@@ -20,7 +20,8 @@ With ``SurrogateConfig.sea_state_inputs`` the network also reads the forcing's s
 hull's frame (:func:`sea_features`): the hi-fi waves move the boat in ways their mean conditions
 predict on average. The fine-tune's one-step targets alone make little of them (ASV 60 s hi-fi
 RMSE 1.93 m, against 2.05 m for the shipped model, which reads no sea state); with the
-long-rollout term (``train.TrainConfig.long_rollout_len``) 1.58 m (README "Transfer").
+long-rollout term (``train.TrainConfig.long_rollout_len``, 200 steps) 1.58 m at weight 1 and
+1.40 m at weight 3, the default, but that model plans worse (README "Transfer").
 Until 2026-12-22 these inputs were the raw ``(Hs n, Hs e, Tp)``, where a calm sea read Tp = 0,
 which no fine-tune world has; every feature now vanishes in a calm sea.
 
