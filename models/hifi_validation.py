@@ -27,22 +27,50 @@ F64 = torch.float64
 STEP_S = (2.0, 10.0)
 
 
+# Plan-shaped sequences (``shape="plan"``): what the planner's skeletons look like -- legs of
+# ``move_forward`` (PLAN_LEG_S, s) each after one other macro held briefly (PLAN_MANOEUVRE_S, s:
+# the plans' turns run 0.3-8 s, shorter than STEP_S allows). The fine-tune can train on them.
+PLAN_LEG_S = (3.0, 20.0)
+PLAN_MANOEUVRE_S = (0.3, 6.0)
+SHAPES = ("random", "plan")
+
+
+def _uniform_steps(lo_hi: tuple[float, float], dt: float, g: torch.Generator) -> int:
+    lo, hi = round(lo_hi[0] / dt), round(lo_hi[1] / dt)
+    return int(torch.randint(lo, hi + 1, (1,), generator=g))
+
+
 def macro_trajectories(
-    platform: str, n: int, seed: int, horizon_s: float = 60.0, dt: float = 0.1
-) -> tuple[torch.Tensor, list[Environment], torch.Tensor]:
-    """``n`` random macro sequences ``(n, T, A)``, their environments, start states ``(n, S)``."""
+    platform: str, n: int, seed: int, horizon_s: float = 60.0, dt: float = 0.1,
+    shape: str = "random",
+) -> tuple[torch.Tensor, list[Environment], torch.Tensor]:  # fmt: skip
+    """``n`` macro sequences ``(n, T, A)``, their environments, start states ``(n, S)``.
+
+    ``shape``: ``"random"`` (the validation's: any macro, :data:`STEP_S` each) or ``"plan"``
+    (alternating a brief manoeuvre and a forward leg, :data:`PLAN_MANOEUVRE_S` /
+    :data:`PLAN_LEG_S`)."""
+    if shape not in SHAPES:
+        raise ValueError(f"unknown sequence shape {shape!r}; known: {', '.join(SHAPES)}")
     g = torch.Generator().manual_seed(seed)
     ms = macro_set(platform)
     cmds = ms.commands(F64)
+    forward = ms.index("move_forward")
+    others = [k for k in range(len(ms.names)) if k != forward]
     T = round(horizon_s / dt)
     acts = torch.empty(n, T, cmds.shape[1], dtype=F64)
     envs = []
     for i in range(n):
-        t = 0
+        t, leg = 0, False
         while t < T:
-            k = int(torch.randint(len(ms.names), (1,), generator=g))
-            steps = int(torch.randint(round(STEP_S[0] / dt), round(STEP_S[1] / dt) + 1, (1,),
-                                      generator=g))  # fmt: skip
+            if shape == "random":
+                k = int(torch.randint(len(ms.names), (1,), generator=g))
+                steps = _uniform_steps(STEP_S, dt, g)
+            elif leg:
+                k, steps = forward, _uniform_steps(PLAN_LEG_S, dt, g)
+            else:
+                k = others[int(torch.randint(len(others), (1,), generator=g))]
+                steps = _uniform_steps(PLAN_MANOEUVRE_S, dt, g)
+            leg = not leg
             acts[i, t : t + steps] = cmds[k]
             t += steps
         r = torch.rand(6, generator=g, dtype=F64)
@@ -62,13 +90,16 @@ def macro_trajectories(
 
 
 def simulate_macro_trajectories(
-    platform: str, n: int, seed: int, horizon_s: float = 60.0, dt: float = 0.1
-) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """:func:`macro_trajectories` run in the hi-fi simulator (its world seeded ``seed + 1``).
+    platform: str, n: int, seed: int, horizon_s: float = 60.0, dt: float = 0.1,
+    shape: str = "random",
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:  # fmt: skip
+    """:func:`macro_trajectories` (of ``shape``) run in the hi-fi simulator (its world seeded
+    ``seed + 1``).
 
     Returns actions ``(n, T, A)``, the mean forcing ``(n, FORCING_DIM)`` (what the surrogate and
     the planner see) and the hi-fi states ``(n, T + 1, S)``."""
-    acts, envs, x0 = macro_trajectories(platform, n, seed, horizon_s=horizon_s, dt=dt)
+    acts, envs, x0 = macro_trajectories(platform, n, seed, horizon_s=horizon_s, dt=dt,
+                                        shape=shape)  # fmt: skip
     veh = make_hifi_vehicle(platform).double()
     world = HifiWorld(envs, veh.hp, torch.Generator().manual_seed(seed + 1))
     with torch.no_grad():

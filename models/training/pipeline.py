@@ -36,6 +36,9 @@ MACRO_RUN_S = 60.0
 # fine-tune reaches 1.40 m (68.1 %) against the shipped 2.05 m, but its open-loop plans were
 # worse in the mission environments (README, "Transfer"), as the raw inputs' were before.
 SEA_STATE_INPUTS = {"auv": False, "asv": False}
+# Share of the macro runs that are plan-shaped (forward legs after brief turns,
+# ``hifi_validation.macro_trajectories(shape="plan")``), per platform.
+PLAN_RUN_SHARE = {"auv": 0.0, "asv": 0.0}
 RUN_SEED_OFFSET = 7919  # keeps the runs' stream apart from generate()'s and the validation's
 
 
@@ -61,10 +64,10 @@ def split(
 
 
 def _fit(model: HybridSurrogate, n: int, seed: int, cfg: TrainConfig, progress: bool,
-         hifi: bool, run_fraction: float = 0.0) -> dict:  # fmt: skip
+         hifi: bool, run_fraction: float = 0.0, plan_share: float = 0.0) -> dict:  # fmt: skip
     """Generate ``n`` transitions (truth or hi-fi simulator; of them ``run_fraction`` from
-    long hi-fi macro runs), train ``model``'s residual network on them, and return the model
-    card's common fields."""
+    long hi-fi macro runs, ``plan_share`` of those plan-shaped), train ``model``'s residual
+    network on them, and return the model card's common fields."""
     platform = model.vehicle.name
     sim = "hifi" if hifi else "truth"
     t0 = time.monotonic()
@@ -80,7 +83,7 @@ def _fit(model: HybridSurrogate, n: int, seed: int, cfg: TrainConfig, progress: 
     runs = None
     if n_runs:
         runs = simulate_macro_runs(platform, n_runs, seed=seed + RUN_SEED_OFFSET, dt=model.dt,
-                                   run_s=MACRO_RUN_S)  # fmt: skip
+                                   run_s=MACRO_RUN_S, plan_share=plan_share)  # fmt: skip
     tr, va, runs_tr = split(data, runs, seed, by_run=bool(cfg.long_rollout_len))
     gen_s = time.monotonic() - t0
     result = train(model, tr, va, cfg, progress=progress, runs=runs_tr)
@@ -95,7 +98,7 @@ def _fit(model: HybridSurrogate, n: int, seed: int, cfg: TrainConfig, progress: 
                  "trajectories": tr.states.shape[0] + va.states.shape[0],
                  "horizon_steps": tr.actions.shape[1],
                  "seed": seed, "val_fraction": 0.1,
-                 "macro_run_fraction": run_fraction},
+                 "macro_run_fraction": run_fraction, "plan_run_share": plan_share},
         "train": {"epochs": result.epochs, "best_epoch": result.best_epoch,
                   "stopped": result.stopped, "wall_s": round(result.wall_s, 1),
                   "data_gen_s": round(gen_s, 1), "config": asdict(cfg)},
@@ -180,6 +183,7 @@ def run_finetune(
     run_fraction: float | None = None,
     gated: bool = False,
     sea_state: bool | None = None,
+    plan_share: float | None = None,
 ) -> dict:
     """Fine-tune the shipped surrogate's residual network on hi-fi transitions (the analytical
     step is not trainable: only the MLP learns) and write the ``{platform}-hifi`` checkpoint.
@@ -187,8 +191,9 @@ def run_finetune(
     ``run_fraction``: share of the data from 60 s macro runs (None: the platform's
     :data:`MACRO_RUN_FRACTION`). ``gated``: keep the residual's transient gate (False by default:
     the hi-fi gap acts in steady state, see ``models.surrogate``). ``sea_state``: give the network
-    the sea state (``SurrogateConfig.sea_state_inputs``; None: :data:`SEA_STATE_INPUTS`). The
-    card's ``validation`` is the open-loop table against the hi-fi simulator (so the loader's
+    the sea state (``SurrogateConfig.sea_state_inputs``; None: :data:`SEA_STATE_INPUTS`).
+    ``plan_share``: share of the macro runs that are plan-shaped (None: :data:`PLAN_RUN_SHARE`).
+    The card's ``validation`` is the open-loop table against the hi-fi simulator (so the loader's
     "does the residual help" rule judges it there); ``before_finetune`` is the shipped model on
     the same trajectories."""
     from models.checkpoint_io import load
@@ -207,7 +212,10 @@ def run_finetune(
         model = with_sea_state_inputs(model)
     if run_fraction is None:
         run_fraction = MACRO_RUN_FRACTION[platform]
-    card = _fit(model, n, seed, cfg, progress, hifi=True, run_fraction=run_fraction)
+    if plan_share is None:
+        plan_share = PLAN_RUN_SHARE[platform]
+    card = _fit(model, n, seed, cfg, progress, hifi=True, run_fraction=run_fraction,
+                plan_share=plan_share)  # fmt: skip
     card.update(base="the shipped analytical checkpoint", before_finetune=before,
                 validation=validate_hifi(model))  # fmt: skip
     path = out or checkpoint_path(platform, "hifi")

@@ -222,6 +222,60 @@ def test_macro_runs_are_whole_planner_runs_cut_into_windows() -> None:
     assert mixed.states.shape[0] == 22 and mixed.kind[-1] == 3
 
 
+def _steps(acts: torch.Tensor, cmds: torch.Tensor) -> list[tuple[int, int]]:
+    """(macro index, ticks) of each held step of one ``(T, A)`` macro sequence."""
+    idx = (acts[:, None] == cmds[None]).all(-1).float().argmax(-1).tolist()
+    out: list[tuple[int, int]] = []
+    for k in idx:
+        if out and out[-1][0] == k:
+            out[-1] = (k, out[-1][1] + 1)
+        else:
+            out.append((k, 1))
+    return out
+
+
+@pytest.mark.parametrize("platform", ["asv", "auv"])
+def test_plan_shaped_sequences_alternate_brief_manoeuvres_and_forward_legs(platform) -> None:
+    from models.hifi_validation import PLAN_LEG_S, PLAN_MANOEUVRE_S, macro_trajectories
+
+    ms = macro_set(platform)
+    cmds, fwd = ms.commands(torch.float64), ms.index("move_forward")
+    acts, envs, _ = macro_trajectories(platform, 8, seed=3, shape="plan")
+    seen = set()
+    for a in acts:
+        steps = _steps(a, cmds)
+        # manoeuvre, leg, manoeuvre, ... (a manoeuvre may repeat-merge only if drawn twice in a
+        # row, which alternation rules out); the last step may be cut short by the horizon
+        for j, (k, n) in enumerate(steps[:-1]):
+            lo, hi = PLAN_LEG_S if j % 2 else PLAN_MANOEUVRE_S
+            assert (k == fwd) == bool(j % 2)
+            assert round(lo * 10) <= n <= round(hi * 10)
+            seen.add(k)
+    assert len(seen) >= 3  # several kinds of manoeuvre, not one turn
+    assert len(envs) == 8
+    # the validation's random sequences are unchanged by the new option
+    assert torch.equal(macro_trajectories(platform, 4, seed=3)[0],
+                       macro_trajectories(platform, 4, seed=3, shape="random")[0])  # fmt: skip
+    with pytest.raises(ValueError, match="unknown sequence shape 'zigzag'"):
+        macro_trajectories(platform, 1, seed=3, shape="zigzag")
+
+
+def test_plan_share_replaces_runs_with_plan_shaped_ones() -> None:
+    cmds = macro_set("asv").commands(torch.float64)
+    fwd = macro_set("asv").index("move_forward")
+    plain = simulate_macro_runs("asv", 800, seed=5, run_s=20.0)  # four 20 s runs
+    mixed = simulate_macro_runs("asv", 800, seed=5, run_s=20.0, plan_share=0.5)
+    assert mixed.actions.shape == plain.actions.shape == (4, 200, 2)
+    # the random runs are the plain set's first ones (their world noise differs with the batch)
+    assert torch.equal(mixed.actions[:2], plain.actions[:2])
+    assert torch.equal(mixed.forcing[:2], plain.forcing[:2])
+    for a in mixed.actions[2:]:
+        assert [k == fwd for k, _ in _steps(a, cmds)][1::2] == [True] * (len(_steps(a, cmds)) // 2)
+    assert torch.isfinite(mixed.states).all() and (mixed.kind == 3).all()
+    with pytest.raises(ValueError, match="plan_share must be within"):
+        simulate_macro_runs("asv", 800, seed=5, run_s=20.0, plan_share=1.5)
+
+
 def test_validate_hifi_reports_the_shipped_finetune(capsys, monkeypatch) -> None:
     from models.dynamics import checks
 
