@@ -126,6 +126,16 @@ def _positive(text: str) -> float:
     return v
 
 
+def _nonnegative(text: str) -> float:
+    """argparse type: a finite number, 0 or more."""
+    v = _number(text)
+    if not math.isfinite(v):
+        raise argparse.ArgumentTypeError(f"{v} is not a finite number")
+    if v < 0.0:
+        raise argparse.ArgumentTypeError(f"{v} is below 0")
+    return v
+
+
 def _steps(text: str) -> int:
     """argparse type: a whole number of steps, 0 or more."""
     try:
@@ -166,12 +176,18 @@ def cmd_train(args: argparse.Namespace) -> int:
         torch.set_num_threads(args.threads)
     given = {"max_minutes": args.max_minutes, "lr_schedule": args.lr_schedule,
              "rollout_norm_steps": args.rollout_norm_steps,
-             "long_rollout_len": args.long_rollout}  # fmt: skip
+             "long_rollout_len": args.long_rollout,
+             "long_rollout_yaw_m": args.long_rollout_yaw}  # fmt: skip
     given = {k: v for k, v in given.items() if v is not None}  # the rest: each mode's defaults
     out = Path(args.out) if args.out else None
     if args.long_rollout and not args.hifi:
         raise SystemExit("wmplan: --long-rollout needs --hifi (it reads the fine-tune's 60 s "
                          "macro runs)")  # fmt: skip
+    if args.long_rollout_yaw and not args.long_rollout:
+        raise SystemExit("wmplan: --long-rollout-yaw needs --long-rollout N (it is that term's "
+                         "heading share)")  # fmt: skip
+    if args.plan_runs is not None and not args.hifi:
+        raise SystemExit("wmplan: --plan-runs needs --hifi (it shapes the fine-tune's macro runs)")
     if args.hifi:
         from models.training.pipeline import finetune_config, run_finetune
 
@@ -179,7 +195,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         card = run_finetune(args.platform, n_transitions=args.transitions, seed=args.seed,
                             cfg=cfg, out=out, progress=not args.json,
                             run_fraction=args.macro_run_fraction,
-                            sea_state=args.sea_state)  # fmt: skip
+                            sea_state=args.sea_state, plan_share=args.plan_runs)  # fmt: skip
         b, a = card["before_finetune"]["rmse"]["60"], card["validation"]["rmse"]["60"]
         print(
             f"[wmplan train] {args.platform} hi-fi 60 s open-loop RMSE: before "
@@ -615,6 +631,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="with --hifi: share of the data from 60 s macro runs, 0-1 (default 0.4)",
     )
     p_tr.add_argument(
+        "--plan-runs",
+        type=_fraction,
+        default=None,
+        help="with --hifi: share of those macro runs that are plan-shaped, forward legs after "
+        "brief manoeuvres, 0-1 (default 0)",
+    )
+    p_tr.add_argument(
         "--sea-state",
         action=argparse.BooleanOptionalAction,
         default=None,
@@ -640,6 +663,14 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="with --hifi: add the long-rollout term, position error along N-step rollouts "
         "from whole 60 s macro runs (default 0: off)",
+    )
+    p_tr.add_argument(
+        "--long-rollout-yaw",
+        type=_nonnegative,
+        default=None,
+        metavar="M",
+        help="with --long-rollout: add the heading error along those rollouts, as the miss it "
+        "makes over M metres (default 0: positions only)",
     )
     p_tr.add_argument("--max-epochs", type=int, default=200)
     p_tr.add_argument("--threads", type=int, default=0, help="torch threads (0: torch default)")

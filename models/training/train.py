@@ -63,6 +63,9 @@ class TrainConfig:
     long_rollout_len: int = 0
     long_rollout_batch: int = 128
     long_rollout_every: int = 60  # batches between its evaluations (cost: the serial steps)
+    # The heading's share of that term: its error (rad, wrapped) times this lever arm (m) is
+    # added to the position error, as the miss it would cause over that many metres; 0: off.
+    long_rollout_yaw_m: float = 0.0
     seed: int = 0
     # "constant" (the paper's Adam lr 1e-3) or "cosine": lr decays to LR_FLOOR x lr over the
     # budget (the time budget or max_epochs, whichever runs out first), see :func:`lr_factor`
@@ -237,20 +240,31 @@ def rollout_loss(
 
 
 def long_rollout_loss(
-    model: HybridSurrogate, runs: TransitionData, n: int, length: int, g: torch.Generator
+    model: HybridSurrogate,
+    runs: TransitionData,
+    n: int,
+    length: int,
+    g: torch.Generator,
+    yaw_m: float = 0.0,
 ) -> Tensor:
     """Mean squared position error (m^2, summed over the position axes) along ``length``-step
-    rollouts from ``n`` windows of whole macro runs (:attr:`TrainConfig.long_rollout_len`).
+    rollouts from ``n`` windows of whole macro runs (:attr:`TrainConfig.long_rollout_len`),
+    plus ``(yaw_m x heading error)^2`` (:attr:`TrainConfig.long_rollout_yaw_m`).
 
     Unnormalized and in metres: it is the validation's metric, and over tens of seconds the
     error it measures is a drift, not one step's scatter."""
     states, acts, forcing = _windows(runs, n, length, g)
     pos = list(model.vehicle.pos_idx)
+    yaw = model.vehicle.yaw_idx
     x = states[:, 0]
     loss = x.new_zeros(())
     for k in range(length):
         x = model.step(x, acts[:, k], forcing)
-        loss = loss + ((x[:, pos] - states[:, k + 1, pos]) ** 2).sum(-1).mean()
+        err = ((x[:, pos] - states[:, k + 1, pos]) ** 2).sum(-1)
+        if yaw_m:
+            d = x[:, yaw] - states[:, k + 1, yaw]
+            err = err + (yaw_m * torch.atan2(torch.sin(d), torch.cos(d))) ** 2
+        loss = loss + err.mean()
     return loss / length
 
 
@@ -336,7 +350,7 @@ def train(
                 parts["rollout"] = lr_.item()
             if cfg.long_rollout_len and b % cfg.long_rollout_every == 0:
                 ll = long_rollout_loss(model, runs, cfg.long_rollout_batch,
-                                       cfg.long_rollout_len, g)  # fmt: skip
+                                       cfg.long_rollout_len, g, cfg.long_rollout_yaw_m)  # fmt: skip
                 loss = loss + cfg.weights.long_rollout * ll
                 parts["long_rollout"] = ll.item()
             opt.zero_grad(set_to_none=True)

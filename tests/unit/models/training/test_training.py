@@ -146,13 +146,14 @@ def test_hifi_data_and_finetune_smoke(tmp_path, capsys, monkeypatch) -> None:
     rc = main(["train", "--platform", "asv", "--hifi", "--transitions", "3000", "--max-epochs",
                "2", "--macro-run-fraction", "0.4", "--lr-schedule", "cosine", "--out", str(out),
                "--rollout-norm-steps", "5", "--sea-state", "--long-rollout", "50",
-               "--json"])  # fmt: skip
+               "--long-rollout-yaw", "10", "--plan-runs", "0.5", "--json"])  # fmt: skip
     card = json.loads(capsys.readouterr().out)
     assert rc == 0 and card["variant"] == "hifi" and card["data"]["simulator"] == "hifi"
     assert set(card["before_finetune"]["rmse"]) == set(card["validation"]["rmse"]) == {
         "10", "30", "60"}  # fmt: skip
     assert load("asv", path=out).in_dim == card["in_dim"]
     assert card["data"]["macro_run_fraction"] == 0.4 and card["data"]["transitions"] == 3000
+    assert card["data"]["plan_run_share"] == 0.5  # --plan-runs reaches the runs
     assert card["gated"] is False and load("asv", path=out).config.gated is False
     assert card["richardson"] is False  # the fine-tune drops the correction (pipeline)
     # --sea-state reaches the network (off by default: pipeline.SEA_STATE_INPUTS)
@@ -167,6 +168,7 @@ def test_hifi_data_and_finetune_smoke(tmp_path, capsys, monkeypatch) -> None:
     assert cfg["weights"]["rollout"] == pipeline.FINETUNE_ROLLOUT_WEIGHT
     assert cfg["rollout_norm_steps"] == 5.0  # --rollout-norm-steps reaches the fine-tune
     assert cfg["long_rollout_len"] == 50 and card["final_losses"]["long_rollout"] > 0
+    assert cfg["long_rollout_yaw_m"] == 10.0
     with pytest.raises(SystemExit):
         main(["train", "--platform", "asv", "--hifi", "--macro-run-fraction", "1.5"])
     assert "outside [0, 1]" in capsys.readouterr().err
@@ -178,6 +180,17 @@ def test_hifi_data_and_finetune_smoke(tmp_path, capsys, monkeypatch) -> None:
     assert "below 0" in capsys.readouterr().err
     with pytest.raises(SystemExit, match="--long-rollout needs --hifi"):
         main(["train", "--platform", "asv", "--long-rollout", "50"])
+    with pytest.raises(SystemExit, match="--long-rollout-yaw needs --long-rollout"):
+        main(["train", "--platform", "asv", "--hifi", "--long-rollout-yaw", "10"])
+    with pytest.raises(SystemExit):
+        main(["train", "--platform", "asv", "--hifi", "--long-rollout", "50",
+              "--long-rollout-yaw", "-1"])  # fmt: skip
+    assert "below 0" in capsys.readouterr().err
+    with pytest.raises(SystemExit, match="--plan-runs needs --hifi"):
+        main(["train", "--platform", "asv", "--plan-runs", "0.5"])
+    with pytest.raises(SystemExit):
+        main(["train", "--platform", "asv", "--hifi", "--plan-runs", "2"])
+    assert "outside [0, 1]" in capsys.readouterr().err
 
 
 def _long_rollout_term_learns_the_runs_drift(runs: TransitionData) -> None:
@@ -202,6 +215,24 @@ def _long_rollout_term_learns_the_runs_drift(runs: TransitionData) -> None:
     res = train(m, windows, windows, cfg, progress=False, runs=runs)
     assert res.history[0]["long_rollout"] > 0
     assert error() < 0.7 * before
+    _long_rollout_heading_share_is_wrapped(m, runs)
+
+
+def _long_rollout_heading_share_is_wrapped(m: HybridSurrogate, runs: TransitionData) -> None:
+    """``yaw_m`` adds the heading error as metres of miss, wrapped: headings that differ by a
+    full turn are the same heading."""
+
+    def loss(r: TransitionData, yaw_m: float) -> float:
+        with torch.no_grad():
+            return long_rollout_loss(m, r, 24, 50, torch.Generator().manual_seed(1),
+                                     yaw_m=yaw_m).item()  # fmt: skip
+
+    turned = runs.states.clone()  # every other state a full turn round: starts and targets
+    turned[:, 1::2, m.vehicle.yaw_idx] += 2 * torch.pi
+    turned_runs = TransitionData(turned, runs.actions, runs.forcing, runs.kind, runs.dt)
+    plain, with_yaw = loss(runs, 0.0), loss(runs, 10.0)
+    assert with_yaw > plain > 0
+    assert loss(turned_runs, 10.0) == pytest.approx(with_yaw, rel=1e-6)
 
 
 def test_macro_runs_are_whole_planner_runs_cut_into_windows() -> None:
