@@ -116,11 +116,16 @@ def _fraction(text: str) -> float:
     return v
 
 
-def _positive(text: str) -> float:
-    """argparse type: a finite number above 0."""
+def _finite(text: str) -> float:
     v = _number(text)
     if not math.isfinite(v):
         raise argparse.ArgumentTypeError(f"{v} is not a finite number")
+    return v
+
+
+def _positive(text: str) -> float:
+    """argparse type: a finite number above 0."""
+    v = _finite(text)
     if v <= 0.0:
         raise argparse.ArgumentTypeError(f"{v} is not above 0")
     return v
@@ -128,9 +133,7 @@ def _positive(text: str) -> float:
 
 def _nonnegative(text: str) -> float:
     """argparse type: a finite number, 0 or more."""
-    v = _number(text)
-    if not math.isfinite(v):
-        raise argparse.ArgumentTypeError(f"{v} is not a finite number")
+    v = _finite(text)
     if v < 0.0:
         raise argparse.ArgumentTypeError(f"{v} is below 0")
     return v

@@ -29,7 +29,8 @@ STEP_S = (2.0, 10.0)
 
 # Plan-shaped sequences (``shape="plan"``): what the planner's skeletons look like -- legs of
 # ``move_forward`` (PLAN_LEG_S, s) each after one other macro held briefly (PLAN_MANOEUVRE_S, s:
-# the plans' turns run 0.3-8 s, shorter than STEP_S allows). The fine-tune can train on them.
+# the plans' turns run 0.3-8 s, shorter than STEP_S allows). The fine-tune can train on them
+# (`train --hifi --plan-runs`); so far that made its errors worse (README, "Transfer").
 PLAN_LEG_S = (3.0, 20.0)
 PLAN_MANOEUVRE_S = (0.3, 6.0)
 SHAPES = ("random", "plan")

@@ -37,7 +37,9 @@ MACRO_RUN_S = 60.0
 # worse in the mission environments (README, "Transfer"), as the raw inputs' were before.
 SEA_STATE_INPUTS = {"auv": False, "asv": False}
 # Share of the macro runs that are plan-shaped (forward legs after brief turns,
-# ``hifi_validation.macro_trajectories(shape="plan")``), per platform.
+# ``hifi_validation.macro_trajectories(shape="plan")``), per platform. None: a third of the
+# ASV runs plan-shaped gave 3.29 m at 60 s and worse end points on the missions' plans too
+# (README, "Open-loop plans, traced").
 PLAN_RUN_SHARE = {"auv": 0.0, "asv": 0.0}
 RUN_SEED_OFFSET = 7919  # keeps the runs' stream apart from generate()'s and the validation's
 
