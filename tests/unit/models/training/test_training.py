@@ -1,5 +1,6 @@
 """Training smoke test and data-generation properties."""
 
+import itertools
 import json
 
 import pytest
@@ -256,13 +257,7 @@ def test_macro_runs_are_whole_planner_runs_cut_into_windows() -> None:
 def _steps(acts: torch.Tensor, cmds: torch.Tensor) -> list[tuple[int, int]]:
     """(macro index, ticks) of each held step of one ``(T, A)`` macro sequence."""
     idx = (acts[:, None] == cmds[None]).all(-1).float().argmax(-1).tolist()
-    out: list[tuple[int, int]] = []
-    for k in idx:
-        if out and out[-1][0] == k:
-            out[-1] = (k, out[-1][1] + 1)
-        else:
-            out.append((k, 1))
-    return out
+    return [(k, len(list(run))) for k, run in itertools.groupby(idx)]
 
 
 @pytest.mark.parametrize("platform", ["asv", "auv"])
@@ -284,7 +279,7 @@ def test_plan_shaped_sequences_alternate_brief_manoeuvres_and_forward_legs(platf
             seen.add(k)
     assert len(seen) >= 3  # several kinds of manoeuvre, not one turn
     assert len(envs) == 8
-    # the validation's random sequences are unchanged by the new option
+    # without a shape, the sequences are the validation's random ones
     assert torch.equal(macro_trajectories(platform, 4, seed=3)[0],
                        macro_trajectories(platform, 4, seed=3, shape="random")[0])  # fmt: skip
     with pytest.raises(ValueError, match="unknown sequence shape 'zigzag'"):
@@ -301,7 +296,8 @@ def test_plan_share_replaces_runs_with_plan_shaped_ones() -> None:
     assert torch.equal(mixed.actions[:2], plain.actions[:2])
     assert torch.equal(mixed.forcing[:2], plain.forcing[:2])
     for a in mixed.actions[2:]:
-        assert [k == fwd for k, _ in _steps(a, cmds)][1::2] == [True] * (len(_steps(a, cmds)) // 2)
+        legs = [k == fwd for k, _ in _steps(a, cmds)][1::2]
+        assert legs and all(legs)
     assert torch.isfinite(mixed.states).all() and (mixed.kind == 3).all()
     with pytest.raises(ValueError, match="plan_share must be within"):
         simulate_macro_runs("asv", 800, seed=5, run_s=20.0, plan_share=1.5)
