@@ -26,7 +26,7 @@ from services.mapping.raster import Georef, MapInputError, probe_image
 MAX_BODY_BYTES = 256 * 1024  # a mission with MAX_OBSTACLES boxes is ~10 KiB
 MAX_IMAGE_BYTES = 8 * 1024 * 1024  # an uploaded chart raster (PNG/JPEG)
 MAX_MAP_BODY_BYTES = MAX_IMAGE_BYTES * 4 // 3 + 64 * 1024  # base64 of it + the JSON around
-PlannerName = Literal["grad_mpc", "gradient", "uniform", "no_wm"]
+PlannerName = Literal["grad_mpc", "gradient", "gradient_robust", "uniform", "no_wm"]
 VEHICLE_ID = r"^[A-Za-z0-9._-]{1,64}$"
 
 

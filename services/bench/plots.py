@@ -10,6 +10,7 @@ from pathlib import Path
 from services.domain import Mission
 
 COLORS = {"grad_mpc": "tab:green", "gradient": "tab:blue", "uniform": "tab:orange",
+          "gradient_robust": "tab:purple",
           "no_wm": "tab:red"}  # fmt: skip
 
 

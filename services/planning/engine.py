@@ -96,22 +96,26 @@ class PlanEvaluator:
         return max(1, math.ceil((total + self.settle_s) / self.dt) + 1)
 
     def rollout(self, batch: Batch, base: Tensor | None = None,
-                keep: tuple[int, ...] | None = None,
-                components: bool = False) -> tuple[Tensor, int]:  # fmt: skip
+                keep: tuple[int, ...] | None = None, components: bool = False,
+                x0: Tensor | None = None,
+                forcing: Tensor | None = None) -> tuple[Tensor, int]:  # fmt: skip
         """Predicted states ``(B, T + 1, S)`` (or the ``keep`` components; ``(K, T + 1, B)``
         with ``components``) and ``T``. With ``base`` ``(B,)`` (each candidate's parent, a root
-        with ``base[r] == r``), ticks a candidate shares with its parent are simulated once
-        (``HybridSurrogate.rollout_shared``): same result, less work."""
+        with ``base[r] == r`` and the same start and forcing), ticks a candidate shares with its
+        parent are simulated once (``HybridSurrogate.rollout_shared``): same result, less work.
+        ``x0`` ``(B, S)`` / ``forcing`` ``(B, FORCING_DIM)``: per-candidate starts and forcing
+        (default the evaluator's own, :mod:`services.planning.robust` passes scenarios)."""
         T = self.horizon(batch)
         acts = self.actions(batch, T)
         B = acts.shape[0]
-        x0 = self.x0.expand(B, -1)
+        x0 = self.x0.expand(B, -1) if x0 is None else x0
+        forcing = self.forcing if forcing is None else forcing
         self.n_rollouts += B
         if base is not None:
-            traj = self.model.rollout_shared(x0, acts, self.forcing, base, compiled=self.compiled,
+            traj = self.model.rollout_shared(x0, acts, forcing, base, compiled=self.compiled,
                                              keep=keep, components=components)  # fmt: skip
             return traj, T
-        traj = self.model.rollout(x0, acts, self.forcing, compiled=self.compiled, keep=keep,
+        traj = self.model.rollout(x0, acts, forcing, compiled=self.compiled, keep=keep,
                                   components=components)  # fmt: skip
         return traj, T
 

@@ -1,8 +1,10 @@
 """Plan one mission: skeletons (LLM once + geometric candidates), then durations.
 
 Planners: ``gradient`` (phases 1-3), ``grad_mpc`` (the same plan, replanned during execution),
-``uniform`` (phase 1 only) and ``no_wm`` (a skeleton's own durations, unchecked: the LLM's if it
-answered, otherwise the first geometric candidate with naive kinematic durations).
+``gradient_robust`` (phases 1-3 on the mean cost over forecast and start-heading scenarios,
+:mod:`services.planning.robust`; open loop), ``uniform`` (phase 1 only) and ``no_wm`` (a
+skeleton's own durations, unchecked: the LLM's if it answered, otherwise the first geometric
+candidate with naive kinematic durations).
 """
 
 from __future__ import annotations
@@ -19,8 +21,9 @@ from services.domain import Mission, Skeleton, Step
 from services.planning.engine import Batch, PlanEvaluator, pad, warm_up_cost
 from services.planning.geometric import geometric_candidates
 from services.planning.optimizer import Progress, optimize
+from services.planning.robust import ScenarioPlanEvaluator
 
-PLANNERS = ("grad_mpc", "gradient", "uniform", "no_wm")
+PLANNERS = ("grad_mpc", "gradient", "gradient_robust", "uniform", "no_wm")
 
 
 class UnknownPlannerError(ValueError):
@@ -105,7 +108,8 @@ def plan_mission(
         skeletons.append(llm.skeleton)
     skeletons += geometric_candidates(mission)
     x0 = start_state(model, mission) if x0 is None else x0
-    ev = PlanEvaluator(model, mission, x0, compiled=compiled)
+    evaluator = ScenarioPlanEvaluator if planner == "gradient_robust" else PlanEvaluator
+    ev = evaluator(model, mission, x0, compiled=compiled)
     idx = [[ms.index(s.macro) for s in sk.steps] for sk in skeletons]
     lengths = [len(i) for i in idx]
     nominal = pad(idx, [sk.durations for sk in skeletons], ev.dtype)
