@@ -5,16 +5,19 @@ body velocities (m/s, rad/s), actual port / starboard thrust after the first-ord
 of charge, and the autopilot's heading-hold error ``e_psi = psi_ref - psi`` (rad, wrapped; below).
 Action ``a`` (2): normalized port / starboard commands in [-1, 1].
 
-Autopilot (ours, after ArduRover's steering: a rate loop, and a heading hold while the pilot's
-yaw input is zero): the thrust difference gets ``N = -K_r r + K_psi (1 - s) e_psi``, where
-``s = min(1, |N_demand| / heading_release_nm)`` is how much of a turn the command asks for
-(``N_demand`` the command's own yaw moment). The held heading follows the vehicle while it turns
-and stays put otherwise, ``psi_ref_dot = s r``, so ``e_psi_dot = -(1 - s) r``: a turn macro
-turns as before, and a ``move_forward`` holds the heading the turn left instead of drifting with
-wind and current (2026-12-20, 25 s plan-shaped runs in the five missions' environments: the
-heading changed 1.09 rad on average over the forward leg with the rate loop alone, 0.08 rad with
-the hold). The hold error is a state, not the held heading itself, so the surrogate's inputs stay
-invariant to the world frame.
+Autopilot (ours, after ArduRover's steering-rate controller: feed-forward, P and I on the yaw
+rate): the pilot's yaw input sets a turn rate ``r_set = N_demand / K_r`` (``N_demand`` the
+command's own open-loop yaw moment; 0 for a macro without a yaw demand), and the thrust
+difference adds ``N = -K_r r + K_psi e_psi`` to that demand, ``e_psi`` the heading error
+against a reference that turns at ``r_set`` (``e_psi_dot = r_set - r``). So the boat turns at
+``r_set`` and then holds the heading the turn reached: the rate loop is P on the rate error and
+the hold its integral. A turn of ``T`` s ends ``r_set T`` from where it began whatever the
+thrusters deliver (the hi-fi stand-in's slower, asymmetric thrusters turned the old open-loop
+pivot turn ~10 % short: 0.13 rad over 4 s, 2026-12-22), and a ``move_forward`` holds its heading
+against wind and current (2026-12-20, 25 s plan-shaped runs in the five missions' environments:
+the heading changed 1.09 rad on average over the forward leg with the rate loop alone, 0.08 rad
+with the hold). The error is a state, not the reference heading itself, so the surrogate's
+inputs stay invariant to the world frame.
 
 Kinetics: ``M nu_r_dot + C(nu_r) nu_r + D(nu_r) nu_r = tau + tau_wind`` (Fossen 2021 eq. 6.88),
 ``tau = [T_p + c T_s, 0, 0.5 B (T_p - c T_s)]`` (paper eq. asv_wrench; port thrust yaws to
@@ -121,9 +124,10 @@ class BlueboatParams:
     # hi-fi stand-in's 0.55 s thruster lag (Routh bound ~300 N m/rad); a 0.5 N m wind moment
     # leaves a 0.025 rad heading offset instead of a drift.
     heading_hold_gain: float = 20.0
-    # Commanded yaw moment at which the hold lets go completely (N m): the turn macros ask 14 N m,
-    # a move_forward 0; a tick that mixes the two (a step ending mid-tick) releases it in part.
-    heading_release_nm: float = 2.0
+    # Turn rate the pilot's yaw input asks for, rad/s per N m of open-loop yaw moment: 1 / K_r,
+    # so the demand is the rate loop's feed-forward (the 14 N m turn macros: 0.35 rad/s, what
+    # the open-loop pivot turn reached, ~0.34 rad/s).
+    turn_rate_per_nm: float = 1.0 / 40.0
     # Two 266.4 Wh packs; 10 W electronics hotel load (assumption).
     battery: BatteryParams = BatteryParams(capacity_j=2 * BATTERY_PACK_J, hotel_w=10.0)
 
@@ -170,22 +174,22 @@ class Blueboat(Vehicle):
 
     def autopilot(self, r: Tensor, e_psi: Tensor, a_p: Tensor,
                   a_s: Tensor) -> tuple[Tensor, Tensor]:  # fmt: skip
-        """The autopilot (module docstring) at yaw rate ``r``, hold error ``e_psi`` and commands
-        ``a_p``, ``a_s``, all ``(...)``: its differential thrust ``dn`` (N, added to port and
-        taken from starboard over ``c``) and the hold error's rate ``e_psi_dot`` (rad/s). Tensors
-        or componentwise inputs alike; one turn share serves both."""
+        """The autopilot (module docstring) at yaw rate ``r``, heading error ``e_psi`` and
+        commands ``a_p``, ``a_s``, all ``(...)``: its differential thrust ``dn`` (N, added to port
+        and taken from starboard over ``c``) and the heading error's rate ``e_psi_dot`` (rad/s).
+        Tensors or componentwise inputs alike."""
         p = self.params
-        held = 1.0 - self.turn_share(a_p, a_s)
-        n = -p.yaw_rate_gain * r + p.heading_hold_gain * held * e_psi
-        return n / p.beam, -held * r  # N = 0.5 B (T_p - c T_s) = B dn; psi_ref_dot - psi_dot
+        n = -p.yaw_rate_gain * r + p.heading_hold_gain * e_psi
+        return n / p.beam, self.turn_rate_set(a_p, a_s) - r  # N = 0.5 B (T_p - c T_s) = B dn
 
-    def turn_share(self, a_p: Tensor, a_s: Tensor) -> Tensor:
-        """How much of a turn the commands ``a_p``, ``a_s`` ``(...)`` ask for, in [0, 1]: their
+    def turn_rate_set(self, a_p: Tensor, a_s: Tensor) -> Tensor:
+        """The turn rate ``(...)`` rad/s the commands ``a_p``, ``a_s`` ``(...)`` ask for: their
         open-loop yaw moment (the analytical thrust curve: the autopilot reads the pilot's input,
-        not the thrusters) over ``heading_release_nm``."""
+        not the thrusters) times ``turn_rate_per_nm``. Linear in the commands, so a tick that
+        mixes a turn and a forward step (a step ending mid-tick) asks for its share of it."""
         p = self.params
         n = 0.5 * p.beam * p.t_max * (a_p.clamp(-1.0, 1.0) - p.c * a_s.clamp(-1.0, 1.0))
-        return (n.abs() / p.heading_release_nm).clamp(max=1.0)
+        return n * p.turn_rate_per_nm
 
     def thruster_curve(self, a: Tensor) -> Tensor:
         """Open-loop thrust of commands ``a`` ``(..., 2)``, N: linear and symmetric."""

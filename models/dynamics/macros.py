@@ -84,18 +84,18 @@ _AUV_SPEC = (
      (0, 0, 0, 0, 0, 1.2)),
 )  # fmt: skip
 
-# ASV: 20 N surge gives ~0.8 m/s; turns are pivot turns (no surge demand) against the autopilot's
-# yaw-rate loop (blueboat.py); the published sway-yaw coupling makes them sideslip. Every macro
-# without a yaw demand runs under the autopilot's heading hold (blueboat.py).
+# ASV: 20 N surge gives ~0.8 m/s; turns are pivot turns (no surge demand) at the autopilot's set
+# rate, 0.35 rad/s for the 14 N m demand (blueboat.py); the published sway-yaw coupling makes
+# them sideslip. Every macro without a yaw demand holds the heading the last turn reached.
 _ASV_SPEC = (
     ("stabilize", "no thrust demand: the boat drifts with wind and current, heading held",
      (0, 0, 0)),
     ("move_forward", "both thrusters ahead, 20 N surge, heading held (about 0.8 m/s)",
      (20, 0, 0)),
     ("move_backward", "both thrusters astern, 12 N, heading held (about 0.48 m/s)", (-12, 0, 0)),
-    ("turn_left", "pivot turn to port (counter-clockwise from above), 14 N m demand",
+    ("turn_left", "pivot turn to port (counter-clockwise from above), 0.35 rad/s",
      (0, 0, -14.0)),
-    ("turn_right", "pivot turn to starboard (clockwise from above), 14 N m demand",
+    ("turn_right", "pivot turn to starboard (clockwise from above), 0.35 rad/s",
      (0, 0, 14.0)),
 )  # fmt: skip
 

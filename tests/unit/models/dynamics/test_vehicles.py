@@ -156,9 +156,9 @@ def test_asv_wind_pushes_downwind() -> None:
 
 
 def test_asv_heading_hold_keeps_the_heading_a_turn_leaves() -> None:
-    """A beam wind weathervanes a move_forward under the rate loop alone; under the heading hold
-    the held heading stays the one the preceding turn ended on, the heading settles at a steady
-    offset from it, and the turn itself runs as without the hold."""
+    """The autopilot's reference heading (psi + e_psi) turns at the set rate while a turn macro
+    runs and stays where the turn left it after; a beam wind weathervanes a move_forward without
+    the hold, and under it the heading settles at a steady offset from the reference."""
     from dataclasses import replace
 
     from models.dynamics.blueboat import Blueboat, BlueboatParams
@@ -174,17 +174,42 @@ def test_asv_heading_hold_keeps_the_heading_a_turn_leaves() -> None:
         x0 = veh.rest_state(torch.tensor([[0.0, 0.0, 0.0]], dtype=F64))
         runs[gain] = simulate(veh, x0, acts, env.forcing(F64), substeps=5)[0]
     free, held = runs.values()
-    assert torch.equal(free[:21, :9], held[:21, :9])  # the turn runs with the hold released
-    assert held[20, 9] == 0.0
-    psi_turn = held[20, 2]
-    # the held heading, psi + e_psi, is the heading the turn ended on, whatever the wind does
-    assert torch.allclose(held[20:, 2] + held[20:, 9], psi_turn.expand(301), atol=1e-9)
+    p = BlueboatParams()
+    r_set = -14.0 * p.turn_rate_per_nm  # the turn_left macro's 14 N m demand, to port
+    ref = held[:, 2] + held[:, 9]
+    assert torch.allclose(ref[:21], r_set * CONTROL_DT * torch.arange(21, dtype=F64), atol=1e-9)
+    psi_turn = ref[20]
+    assert torch.allclose(ref[20:], psi_turn.expand(301), atol=1e-9)  # whatever the wind does
     drift_free = (free[-1, 2] - psi_turn).abs().item()
     drift_held = (held[-1, 2] - psi_turn).abs().item()
-    assert drift_free > 0.5  # rad after 30 s: weathervaning under the rate loop alone (0.67)
+    assert drift_free > 0.5  # rad after 30 s: weathervaning under the rate loop alone
     # the hold leaves a steady offset, the wind moment over K_psi (0.09 rad), not a drift
     assert drift_held < 0.2 * drift_free
     assert (held[-50:, 2] - held[-1, 2]).abs().max() < 1e-3
+
+
+def test_asv_turns_end_on_the_set_heading_with_the_hifi_thrusters_too() -> None:
+    """The hi-fi stand-in's slower, asymmetric thrusters deliver less yaw moment than the demand
+    (the open-loop pivot turn ended ~10 % short of the analytical one: 0.07 rad after 2 s, 0.13
+    after 4 s): the rate loop's integral, the heading hold, makes it up, so both boats end a
+    turn within 0.01 rad of each other once the hold has settled."""
+    from models.dynamics.blueboat import BlueboatParams
+    from models.dynamics.hifi import HIFI_FORCING_DIM, make_hifi_vehicle
+
+    ms = macro_set("asv")
+    cmd = ms.commands(F64)
+    for turn_ticks in (20, 40):
+        acts = torch.cat((cmd[ms.index("turn_left")].expand(1, turn_ticks, -1),
+                          cmd[ms.index("move_forward")].expand(1, 60, -1)), 1)  # fmt: skip
+        heading = []
+        for veh, dim in ((make_vehicle("asv").double(), None),
+                         (make_hifi_vehicle("asv").double(), HIFI_FORCING_DIM)):  # fmt: skip
+            forcing = calm(F64) if dim is None else torch.zeros(dim, dtype=F64)
+            x0 = veh.rest_state(torch.zeros(1, 3, dtype=F64))
+            heading.append(simulate(veh, x0, acts, forcing, substeps=5)[0, -1, 2].item())
+        set_heading = -14.0 * BlueboatParams().turn_rate_per_nm * turn_ticks * CONTROL_DT
+        assert abs(heading[0] - heading[1]) < 0.01, heading
+        assert abs(heading[0] - set_heading) < 0.03, heading
 
 
 def test_truth_simulator_rejects_incompatible_dt() -> None:
