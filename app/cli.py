@@ -707,7 +707,8 @@ def build_parser() -> argparse.ArgumentParser:
     p_bench.add_argument(
         "--planners",
         default="all",
-        help="comma list or 'all' (the four planners); grad_mpc_noguard = grad_mpc replanning "
+        help="comma list or 'all' (grad_mpc, gradient, gradient_robust, uniform, no_wm); "
+        "grad_mpc_noguard = grad_mpc replanning "
         "without the trust-region guard, for the ablation side by side with grad_mpc",
     )
     p_bench.add_argument("--trials", type=int, default=3)
