@@ -14,7 +14,7 @@ with ``SurrogateConfig.sea_state_inputs``.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import torch
 from torch import Tensor
@@ -46,6 +46,14 @@ class Environment:
         """Unit vector (north, east) of the direction the wind blows toward."""
         ang = math.radians(self.wind_from_deg)
         return (-math.cos(ang), -math.sin(ang))
+
+    def with_current_error(self, scale: float, rot_rad: float) -> Environment:
+        """This environment with the current's speed times ``scale`` and its horizontal
+        direction turned by ``rot_rad`` (counter-clockwise in the north-east plane): a current
+        forecast that is off by that much. The vertical component is kept."""
+        cn, ce, cd = self.current_ned
+        c, s = math.cos(rot_rad), math.sin(rot_rad)
+        return replace(self, current_ned=(scale * (c * cn - s * ce), scale * (s * cn + c * ce), cd))
 
     def wind_ned(self) -> tuple[float, float]:
         """Air velocity (toward), NED north/east components, m/s."""

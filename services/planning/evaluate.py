@@ -81,15 +81,11 @@ def trial_conditions(
     if "start" in disturbances:
         pose[:pos_n] += d_pos
         pose[veh.yaw_idx] += d_yaw
-    env = mission.environment
-    cn, ce, cd = env.current_ned
     scale = 1.0 + CURRENT_SCALE * (torch.rand((), generator=g).item() * 2 - 1)
     rot = math.radians(CURRENT_ROT_DEG) * (torch.rand((), generator=g).item() * 2 - 1)
     if "current" not in disturbances:
         scale, rot = 1.0, 0.0
-    c, s = math.cos(rot), math.sin(rot)
-    cur = (scale * (c * cn - s * ce), scale * (s * cn + c * ce), cd)
-    return pose, DynEnv(cur, env.wind_speed, env.wind_from_deg, env.wave_hs, env.wave_tp), g
+    return pose, mission.environment.dynamics().with_current_error(scale, rot), g
 
 
 def collided(mission: Mission, p: list[float]) -> bool:

@@ -12,16 +12,15 @@ Scenarios (:func:`sigma_scenarios`): the unscented transform without a centre po
 1 / 2n; the set has the uncertainty's mean and covariance. For a quantity uniform on +-a,
 sigma = a / sqrt(3), so with n = 3 each uniform quantity sits exactly at its bounds.
 
-The uncertainty is an operator's assumption about the forecast and the compass, set here; the
-values equal the bench's trial disturbances (``evaluate.trial_conditions``), which model the
-same thing. The hi-fi world's own unmodelled effects (its Gauss-Markov current drift, waves,
-thruster lag) are not in the set: the planner does not know them.
+The uncertainty is an operator's assumption about the forecast and the compass; the values are
+the bench's trial disturbances (``evaluate.trial_conditions``, whose constants this module
+reads), which model the same thing. The hi-fi world's own unmodelled effects (its Gauss-Markov
+current drift, waves, thruster lag) are not in the set: the planner does not know them.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import replace
 
 import torch
 from torch import Tensor
@@ -30,10 +29,8 @@ from models.surrogate import HybridSurrogate
 from services.domain import Mission
 from services.planning.cost import CostTerms
 from services.planning.engine import SETTLE_S, Batch, PlanEvaluator
+from services.planning.evaluate import CURRENT_ROT_DEG, CURRENT_SCALE, START_YAW_SIGMA_RAD
 
-# Forecast current error: speed within +-20 %, direction within +-10 deg (uniform), and the
-# compass error at the start, sigma 0.02 rad: the assumptions of evaluate.trial_conditions.
-CURRENT_SPEED_ERR, CURRENT_DIR_ERR_DEG, START_YAW_SIGMA_RAD = 0.2, 10.0, 0.02
 # Uncertain quantities: current speed, current direction, start heading.
 N_UNCERTAIN = 3
 
@@ -45,18 +42,15 @@ def sigma_scenarios(model: HybridSurrogate, mission: Mission, x0: Tensor,
     dtype. Order: current speed +-, current direction +-, start heading +-."""
     r = math.sqrt(N_UNCERTAIN)
     env = mission.environment.dynamics()
-    cn, ce, cd = env.current_ned
-    sigma_speed = CURRENT_SPEED_ERR / math.sqrt(3.0)  # uniform on +-a: sigma a / sqrt(3)
-    sigma_dir = math.radians(CURRENT_DIR_ERR_DEG) / math.sqrt(3.0)
+    sigma_speed = CURRENT_SCALE / math.sqrt(3.0)  # uniform on +-a: sigma a / sqrt(3)
+    sigma_dir = math.radians(CURRENT_ROT_DEG) / math.sqrt(3.0)
     # (speed factor, direction offset rad, start heading offset rad) per scenario
     offsets = [(1 + s * r * sigma_speed, 0.0, 0.0) for s in (1, -1)]
     offsets += [(1.0, s * r * sigma_dir, 0.0) for s in (1, -1)]
     offsets += [(1.0, 0.0, s * r * START_YAW_SIGMA_RAD) for s in (1, -1)]
     starts, forcings = [], []
     for speed, rot, yaw in offsets:
-        c, s = math.cos(rot), math.sin(rot)
-        cur = (speed * (c * cn - s * ce), speed * (s * cn + c * ce), cd)
-        forcings.append(replace(env, current_ned=cur).forcing(x0.dtype))
+        forcings.append(env.with_current_error(speed, rot).forcing(x0.dtype))
         x = x0.clone()
         x[model.vehicle.yaw_idx] += yaw
         starts.append(x)
