@@ -9,8 +9,9 @@ mis-predict an early goal reach.
 
 The search is built for a synchronous HTTP answer: ``REPLAN_ROUNDS`` (2) rounds, each ONE batched
 rollout of every candidate -- the warm durations, every step changed by each phase-2 delta
-(+-2, 1, 0.5, 0.2, 0.05 s) and the remaining plan rescaled by 0.8, 0.9 and 1.1x -- moving to
-the best; when the warm start stays best, the second round (the same candidates) is skipped.
+(+-2, 1, 0.5, 0.2, 0.05 s), the remaining plan rescaled by 0.8, 0.9 and 1.1x, and the last
+forward step moved together with each heading step before it (:func:`approach_moves`) -- moving
+to the best; when the warm start stays best, the second round (the same candidates) is skipped.
 The candidates share their ticks up to the changed step's end with the warm start, simulated once.
 That is a warm-started coordinate search with all step sizes tried at once: two sequential
 passes instead of the ~15 of phase 2 + phase 3 (on this CPU ~0.2 s per pass for a 10 s horizon,
@@ -46,6 +47,15 @@ REPLAN_ROUNDS = 2
 # AUV slalom and ASV straight_line (grad_mpc, seeds 0-1) they never won (1.1 once), and the
 # 1.3x candidate alone set the horizon of every pass (1.3x the remaining plan, not ~1.0x).
 REPLAN_SCALES = (0.8, 0.9, 1.1)
+# Joint moves of the last forward step and the heading steps just before it (the ASV's final
+# turn pair): a boat that ends a leg beside the goal needs a turn AND a forward run, and either
+# alone scores worse than the warm start, so the one-step moves never find it (ASV slalom, hi-fi
+# seed 0: the approach ended 2 m past the goal, 0.13 rad off, and nothing was corrected). Every
+# combination of these +- deltas (s) is one more candidate; they differ from the warm start only
+# near the end of the plan, so the shared-prefix rollout simulates just those tails.
+APPROACH_TURN_DELTAS = (4.0, 2.0, 1.0, 0.5)
+APPROACH_FORWARD_DELTAS = (4.0, 2.0, 1.0, 0.5)
+HEADING_MACROS = ("turn_left", "turn_right")
 REPLAN_SEARCHES = ("local", "full")
 Terms = dict[str, float]  # a plan's predicted "J" and "d_goal" (m)
 
@@ -104,7 +114,7 @@ def replan(model: HybridSurrogate, mission: Mission, macros: list[str], warm: li
     if search == "full":
         d, terms, warm_terms = _full_search(ev, idx, d)
     else:
-        d, terms, warm_terms = _local_search(ev, idx, d)
+        d, terms, warm_terms = _local_search(ev, macros, idx, d)
     proposed = d.tolist()
     warm_total, new_total = float(sum(warm)), float(sum(proposed))
     ok, reason, thr = guard(warm_total, new_total, hs)
@@ -118,13 +128,14 @@ def replan(model: HybridSurrogate, mission: Mission, macros: list[str], warm: li
                           terms["d_goal"], terms["J"])  # fmt: skip
 
 
-def _local_search(ev: PlanEvaluator, idx: list[int], d: Tensor) -> tuple[Tensor, Terms, Terms]:
-    """The bounded search from the warm durations ``d`` ``(K,)``: (best durations, their J and
-    goal distance, the warm start's)."""
+def _local_search(ev: PlanEvaluator, macros: list[str], idx: list[int],
+                  d: Tensor) -> tuple[Tensor, Terms, Terms]:  # fmt: skip
+    """The bounded search from the warm durations ``d`` ``(K,)`` of ``macros`` (``idx`` their
+    macro indices): (best durations, their J and goal distance, the warm start's)."""
     ceiling = ceilings(d, ev.max_step_s)  # from the warm start: max(validated, 2 x warm)
     warm_terms = terms = None
     for _ in range(REPLAN_ROUNDS):
-        cand = _candidates(d, ceiling)  # cand[0] is d itself
+        cand = _candidates(d, ceiling, macros)  # cand[0] is d itself
         with torch.no_grad():
             t = ev.evaluate(
                 Batch(torch.tensor([idx]).expand(len(cand), -1), cand),
@@ -154,9 +165,36 @@ def _full_search(ev: PlanEvaluator, idx: list[int], d: Tensor) -> tuple[Tensor, 
     return both[1], best, warm
 
 
-def _candidates(d: Tensor, ceiling: Tensor) -> Tensor:
-    """``(1 + 2 K len(DELTAS) + len(REPLAN_SCALES), K)``: ``d`` itself first, then every step
-    moved by every +-delta (phase 2's moves), then the whole plan rescaled (all clipped into
-    [0, ``ceiling``])."""
+def _candidates(d: Tensor, ceiling: Tensor, macros: list[str]) -> Tensor:
+    """``(1 + 2 K len(DELTAS) + len(REPLAN_SCALES) + M, K)``: ``d`` itself first, then every
+    step moved by every +-delta (phase 2's moves), then the whole plan rescaled, then the ``M``
+    joint moves of :func:`approach_moves` (all clipped into [0, ``ceiling``])."""
     scales = torch.tensor(REPLAN_SCALES, dtype=d.dtype)[:, None] * d[None]
-    return torch.cat((d[None], single_step_moves(d, d.shape[0], ceiling), bound(scales, ceiling)))
+    return torch.cat((d[None], single_step_moves(d, d.shape[0], ceiling), bound(scales, ceiling),
+                      approach_moves(d, macros, ceiling)))  # fmt: skip
+
+
+def approach_moves(d: Tensor, macros: list[str], ceiling: Tensor) -> Tensor:
+    """``(M, K)``: durations ``d`` ``(K,)`` of ``macros`` with the last ``move_forward`` and
+    one of the heading steps right before it moved together, by every pair of
+    :data:`APPROACH_TURN_DELTAS` and :data:`APPROACH_FORWARD_DELTAS` (each +-), clipped into
+    [0, ``ceiling``]. ``M`` is 0 when no heading step comes right before the last forward step
+    (the AUV's skeletons end on a depth and sway pair)."""
+    K = d.shape[-1]
+    fwd = max((i for i, m in enumerate(macros) if m == "move_forward"), default=None)
+    turns: list[int] = []
+    if fwd is not None:
+        i = fwd - 1
+        while i >= 0 and macros[i] in HEADING_MACROS:
+            turns.append(i)
+            i -= 1
+    if not turns:
+        return d.new_zeros((0, K))
+    eye = torch.eye(K, dtype=d.dtype)
+    # a heading step of zero length only lengthens (shortened, it would repeat a one-step move)
+    turn = torch.stack([sign * dt * eye[i] for i in turns for dt in APPROACH_TURN_DELTAS
+                        for sign in (1.0, -1.0) if sign > 0 or d[i] > 0])  # fmt: skip
+    f_del = torch.tensor(APPROACH_FORWARD_DELTAS, dtype=d.dtype)
+    move = torch.cat((f_del, -f_del))[:, None] * eye[fwd][None]  # (2 nF, K)
+    moved = bound(d + (turn[:, None] + move[None]).reshape(-1, K), ceiling)
+    return torch.unique(moved, dim=0)  # shortening past zero clips several alike

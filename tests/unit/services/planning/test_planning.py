@@ -430,3 +430,23 @@ def test_only_the_full_replan_search_can_collapse_a_long_plan_and_the_guard_stop
     assert full.collapsed
     with pytest.raises(ValueError, match="unknown replan search 'fast'"):
         replan(model, m, ["move_forward"], warm, near, search="fast")
+
+
+def test_the_replan_turns_and_runs_to_a_goal_beside_the_boat(monkeypatch) -> None:
+    """A boat that ended its last leg 2 m beside the goal needs a turn and a forward run
+    together: each alone scores worse than staying, so only the joint approach moves find it."""
+    import services.planning.replan as rp
+
+    m = Mission.model_validate({"platform": "asv", "start": [0, 0, 0], "goal": [6, 0]})
+    model = physics_only_model("asv")
+    beside = model.vehicle.rest_state(torch.tensor([[6.0, -2.0, 0.0]]))[0]  # heading north
+    macros, warm = ["turn_left", "turn_right", "move_forward"], [0.0, 0.0, 0.05]
+    moves = rp.approach_moves(torch.tensor(warm), macros, torch.full((3,), torch.inf))
+    assert moves.shape[0] == len(torch.unique(moves, dim=0)) > 0
+    assert (moves[:, :2] >= 0).all() and ((moves[:, 0] > 0) | (moves[:, 1] > 0)).all()
+    dec = rp.replan(model, m, macros, warm, beside)
+    assert dec.accepted and dec.predicted_d_goal_m < 0.7, dec
+    assert dec.durations[1] > 2.0 and dec.durations[2] > 1.0  # turned right (east), then ran
+    monkeypatch.setattr(rp, "approach_moves", lambda d, ms, c: d.new_zeros((0, d.shape[-1])))
+    alone = rp.replan(model, m, macros, warm, beside)
+    assert alone.predicted_d_goal_m > 1.5  # the one-step moves stay put
