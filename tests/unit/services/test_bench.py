@@ -99,7 +99,9 @@ def test_guard_ablation_rows_side_by_side(monkeypatch) -> None:
     assert on["trials"][0]["replans"] >= 1 and off["trials"][0]["replans_rejected"] == 0
     # a rejected replan is a collapsed one; without the guard a collapse is counted, not kept
     assert on["trials"][0]["replans_rejected"] == on["trials"][0]["replans_collapsed"]
-    assert off["trials"][0]["replan_min_ratio"] > 0.0  # a positive plan was proposed
+    ratio = off["trials"][0]["replan_min_ratio"]  # the smallest proposed / warm total
+    assert ratio is not None and ratio >= 0.0
+    assert (ratio < 0.5) == (off["trials"][0]["replans_collapsed"] > 0)  # counted, not kept
     assert grad["trials"][0]["replan_min_ratio"] is None  # no replans, no ratio
     assert grad["trials"][0]["replans"] == 0  # open loop
     assert [r["planner"] for r in doc["rows"]] == ["grad_mpc", "grad_mpc_noguard", "gradient"]
