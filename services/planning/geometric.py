@@ -35,6 +35,9 @@ SEGMENT_M = {"asv": 10.0, "auv": math.inf}
 # the goal (grad_mpc, seeds 0-2: 3.09 / 2.85 / 2.21 m).
 APPROACH_M = {"asv": 4.0, "auv": math.inf}
 MIN_TURN_RAD = math.radians(2.0)
+# The zero-length heading correction pair the skeletons carry (the replan lengthens it; its
+# approach moves look for it before the last forward step).
+HEADING_PAIR = ("turn_left", "turn_right")
 MAX_CANDIDATES = 4
 
 
@@ -144,7 +147,7 @@ def _turn_forward(platform: str, route, psi0: float, corrections: bool = False) 
     over 20 m in the 0.07 m/s ``straight_line`` current without one)."""
     steps: list[Step] = []
     psi = psi0
-    fix = ["turn_left", "turn_right"]
+    fix = list(HEADING_PAIR)
     if platform == "auv":
         fix += ["sway_left", "sway_right"]
     legs = list(pairwise(route))
@@ -204,7 +207,7 @@ def _final_fix(platform: str) -> list[Step]:
     every grad_mpc trial ended 3.6-5.1 m short of the goal (bench, N = 10)."""
     fix = ("descend", "ascend", "sway_left", "sway_right")
     if platform == "asv":
-        fix = ("turn_left", "turn_right", "move_forward")
+        fix = (*HEADING_PAIR, "move_forward")
     return [Step(macro=f, duration=0.0) for f in fix]
 
 

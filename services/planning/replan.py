@@ -37,6 +37,7 @@ from models.dynamics.macros import macro_set
 from models.surrogate import HybridSurrogate
 from services.domain import Mission
 from services.planning.engine import Batch, PlanEvaluator
+from services.planning.geometric import HEADING_PAIR
 from services.planning.optimizer import bound, ceilings, optimize, single_step_moves
 
 GUARD_RATIO = 0.5
@@ -55,7 +56,6 @@ REPLAN_SCALES = (0.8, 0.9, 1.1)
 # near the end of the plan, so the shared-prefix rollout simulates just those tails.
 APPROACH_TURN_DELTAS = (4.0, 2.0, 1.0, 0.5)
 APPROACH_FORWARD_DELTAS = (4.0, 2.0, 1.0, 0.5)
-HEADING_MACROS = ("turn_left", "turn_right")
 REPLAN_SEARCHES = ("local", "full")
 Terms = dict[str, float]  # a plan's predicted "J" and "d_goal" (m)
 
@@ -185,7 +185,7 @@ def approach_moves(d: Tensor, macros: list[str], ceiling: Tensor) -> Tensor:
     turns: list[int] = []
     if fwd is not None:
         i = fwd - 1
-        while i >= 0 and macros[i] in HEADING_MACROS:
+        while i >= 0 and macros[i] in HEADING_PAIR:
             turns.append(i)
             i -= 1
     if not turns:
