@@ -101,7 +101,8 @@ def test_guard_ablation_rows_side_by_side(monkeypatch) -> None:
     assert on["trials"][0]["replans_rejected"] == on["trials"][0]["replans_collapsed"]
     ratio = off["trials"][0]["replan_min_ratio"]  # the smallest proposed / warm total
     assert ratio is not None and ratio >= 0.0
-    assert (ratio < 0.5) == (off["trials"][0]["replans_collapsed"] > 0)  # counted, not kept
+    collapse = replan.guard_threshold(m.environment.wave_hs)  # calm: 0.5 x the warm start
+    assert (ratio < collapse) == (off["trials"][0]["replans_collapsed"] > 0)  # counted, not kept
     assert grad["trials"][0]["replan_min_ratio"] is None  # no replans, no ratio
     assert grad["trials"][0]["replans"] == 0  # open loop
     assert [r["planner"] for r in doc["rows"]] == ["grad_mpc", "grad_mpc_noguard", "gradient"]
