@@ -11,6 +11,7 @@ printed in the output.
 from __future__ import annotations
 
 import json
+import math
 import statistics
 import sys
 from collections.abc import Callable
@@ -18,7 +19,7 @@ from pathlib import Path
 
 from models.surrogate import HybridSurrogate
 from services.domain import Mission
-from services.planning.evaluate import DISTURBANCES, execute_trials
+from services.planning.evaluate import DISTURBANCES, GOAL_RADIUS_M, execute_trials
 from services.planning.planner import PLANNERS, LLMOutcome, plan_mission
 
 Log = Callable[[str], None]
@@ -82,12 +83,12 @@ def run_bench(
                                        "replans_collapsed": sum(r["collapsed"]
                                                                 for r in tr.replans),
                                        "replan_min_ratio": _min_ratio(tr.replans),
-                                       "executed": tr.executed})  # fmt: skip
+                                       "executed": tr.executed, "end": tr.end})  # fmt: skip
                     log(f"[bench] {platform} {m.name} {planner} seed {seed}: "
                         f"d_goal {tr.d_goal_m:.3f} m, collisions {tr.collisions}")  # fmt: skip
                 mission_rows.append({
                     "platform": platform, "mission": m.name, "planner": planner,
-                    "guard": guard,
+                    "guard": guard, "goal": list(m.goal),
                     "plan_time_s": res.plan_time_s, "llm_status": res.llm["status"],
                     "durations_source": res.durations_source,
                     "steps": [s.model_dump() for s in res.skeleton.steps],
@@ -106,13 +107,38 @@ def _min_ratio(replans: list[dict]) -> float | None:
     return min(ratios, default=None)
 
 
+def bias_and_spread(mission_rows: list[dict]) -> dict:
+    """Splits a row's misses into what its plans get wrong on average and what the trials'
+    randomness adds. Per mission: ``bias`` = the distance (m) from the goal to the mean of the
+    trials' end points; each trial's ``spread`` = its end point's distance (m) to that mean.
+    Returns ``bias_m`` (mean over missions), ``spread_m`` (mean over trials) and
+    ``reach_if_unbiased``: the share of trials within the goal radius of their mission's mean
+    end, i.e. the goal reach the same trials would score if every mission's mean end lay on
+    the goal -- for an open-loop plan, the ceiling its disturbances leave (an estimate from N
+    trials). All None where a row lacks end points (results from before they were recorded)."""
+    if not all("goal" in r and all(t.get("end") for t in r["trials"]) for r in mission_rows):
+        return {"bias_m": None, "spread_m": None, "reach_if_unbiased": None}
+    biases, spreads = [], []
+    for r in mission_rows:
+        ends = [t["end"] for t in r["trials"]]
+        mean = [statistics.fmean(axis) for axis in zip(*ends, strict=True)]
+        biases.append(math.dist(mean, r["goal"]))
+        spreads += [math.dist(e, mean) for e in ends]
+    return {
+        "bias_m": statistics.fmean(biases),
+        "spread_m": statistics.fmean(spreads),
+        "reach_if_unbiased": sum(s < GOAL_RADIUS_M for s in spreads) / len(spreads),
+    }
+
+
 def aggregate(mission_rows: list[dict]) -> list[dict]:
-    """Per (platform, planner): collision-free share, goal reach, mean/std distance, collisions."""
+    """Per (platform, planner): collision-free share, goal reach, mean/std distance, collisions,
+    and the split of the distance into bias and spread (:func:`bias_and_spread`)."""
     keys = sorted({(r["platform"], r["planner"]) for r in mission_rows})
     rows = []
     for platform, planner in keys:
-        ts = [t for r in mission_rows if (r["platform"], r["planner"]) == (platform, planner)
-              for t in r["trials"]]  # fmt: skip
+        mine = [r for r in mission_rows if (r["platform"], r["planner"]) == (platform, planner)]
+        ts = [t for r in mine for t in r["trials"]]
         d = [t["d_goal_m"] for t in ts]
         rows.append({
             "platform": platform, "planner": planner,
@@ -120,6 +146,7 @@ def aggregate(mission_rows: list[dict]) -> list[dict]:
             "goal_reach": sum(t["reached"] for t in ts) / len(ts),
             "dist_m": statistics.fmean(d), "dist_std_m": statistics.pstdev(d),
             "collisions": statistics.fmean(t["collisions"] for t in ts),
+            **bias_and_spread(mine),
         })  # fmt: skip
     return rows
 
@@ -133,13 +160,27 @@ def table_md(doc: dict) -> str:
     search = doc.get("replan_search", "local")
     lines = [f"{sim} planning results (N = {doc['trials']} trials/mission, "
              f"seeds {doc['seeds']}, disturbances: {dist}, replan search: {search})", "",
-             "| Platform | Planner | Coll.-Free | Goal Reach | Dist. [m] | Coll. |",
-             "|---|---|---|---|---|---|"]  # fmt: skip
+             "| Platform | Planner | Coll.-Free | Goal Reach | Dist. [m] | Coll. "
+             "| Bias [m] | Spread [m] | Reach if unbiased |",
+             "|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
     for r in doc["rows"]:
+        split = " | ".join(_num(r.get(k)) for k in ("bias_m", "spread_m", "reach_if_unbiased"))
         lines.append(f"| {r['platform']} | {r['planner']} | {r['collision_free']:.2f} | "
                      f"{r['goal_reach']:.2f} | {r['dist_m']:.2f} +- {r['dist_std_m']:.2f} | "
-                     f"{r['collisions']:.1f} |")  # fmt: skip
-    return "\n".join(lines) + "\n"
+                     f"{r['collisions']:.1f} | {split} |")  # fmt: skip
+    return "\n".join(lines) + "\n" + SPLIT_NOTE
+
+
+SPLIT_NOTE = (
+    "\nBias: the mean end point's distance from the goal, averaged over missions; "
+    "spread: each trial's distance from its mission's mean end point; reach if "
+    "unbiased: the share of trials within the goal radius of that mean (the ceiling "
+    "the trials' randomness leaves a plan that is right on average).\n"
+)
+
+
+def _num(v: float | None) -> str:
+    return "-" if v is None else f"{v:.2f}"
 
 
 def write_outputs(doc: dict, out: Path) -> None:

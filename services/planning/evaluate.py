@@ -40,6 +40,7 @@ class TrialResult:
     energy_j: float
     replans: list[dict] = field(default_factory=list)
     executed: list[list[float]] = field(default_factory=list)  # 1 Hz positions
+    end: list[float] = field(default_factory=list)  # final position (m), the one d_goal_m is of
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -283,5 +284,5 @@ def execute_trials(
         d_goal = math.dist(final, mission.goal)
         coll = sum(collided(mission, s) for s in r.samples)
         out.append(TrialResult(d_goal, d_goal < GOAL_RADIUS_M, coll, float(path[j]),
-                               float(energy[j]), r.replans, r.samples))  # fmt: skip
+                               float(energy[j]), r.replans, r.samples, final))  # fmt: skip
     return out

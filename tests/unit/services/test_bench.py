@@ -15,8 +15,28 @@ def test_aggregate_counts_like_the_paper() -> None:
     assert abs(r["dist_m"] - 0.8) < 1e-12 and abs(r["dist_std_m"] - 0.6) < 1e-12
     assert r["collisions"] == 1.0
     md = table_md({"sim": "hifi", "trials": 2, "seeds": [0, 1], "rows": [r]})
-    assert "| asv | gradient | 0.50 | 0.50 | 0.80 +- 0.60 | 1.0 |" in md
+    assert "| asv | gradient | 0.50 | 0.50 | 0.80 +- 0.60 | 1.0 | - | - | - |" in md  # no ends
     assert md.startswith("Hi-fi-simulator")  # the title names the simulator the trials ran in
+
+
+def test_bias_and_spread_split_a_rows_misses() -> None:
+    # Mission a: both trials end 2 m east of the goal, 1.2 m apart: bias 2, spreads 0.6 each,
+    # so neither reached the goal but both would have with the bias removed. Mission b: ends
+    # at the goal and 3 m north of it: mean 1.5 m north, spreads 1.5 each.
+    rows = [
+        {"platform": "asv", "planner": "gradient", "goal": [10.0, 0.0], "trials": [
+            {"d_goal_m": 2.1, "reached": False, "collisions": 0, "end": [12.0, 0.6]},
+            {"d_goal_m": 2.1, "reached": False, "collisions": 0, "end": [12.0, -0.6]}]},
+        {"platform": "asv", "planner": "gradient", "goal": [0.0, 5.0], "trials": [
+            {"d_goal_m": 0.0, "reached": True, "collisions": 0, "end": [0.0, 5.0]},
+            {"d_goal_m": 3.0, "reached": False, "collisions": 0, "end": [0.0, 8.0]}]},
+    ]  # fmt: skip
+    (r,) = aggregate(rows)
+    assert abs(r["bias_m"] - (2.0 + 1.5) / 2) < 1e-12
+    assert abs(r["spread_m"] - (0.6 + 0.6 + 1.5 + 1.5) / 4) < 1e-12
+    assert r["goal_reach"] == 0.25 and r["reach_if_unbiased"] == 0.5
+    md = table_md({"sim": "hifi", "trials": 2, "seeds": [0, 1], "rows": [r]})
+    assert "| 1.75 | 1.05 | 0.50 |" in md
 
 
 def test_bench_cli_one_mission(tmp_path, capsys, monkeypatch) -> None:
@@ -53,7 +73,10 @@ def test_bench_cli_one_mission(tmp_path, capsys, monkeypatch) -> None:
     ends = [t["executed"][-1][0] for m in doc["missions"] for t in m["trials"]]
     assert len(ends) == 2 and max(ends) < 15.0  # the shortened mission ran (8 m, not 30)
     assert set(doc["rows"][0]) == {"platform", "planner", "collision_free", "goal_reach",
-                                   "dist_m", "dist_std_m", "collisions"}  # fmt: skip
+                                   "dist_m", "dist_std_m", "collisions", "bias_m", "spread_m",
+                                   "reach_if_unbiased"}  # fmt: skip
+    for r in doc["rows"]:  # one trial per mission: it is its own mean, the miss all bias
+        assert abs(r["bias_m"] - r["dist_m"]) < 1e-9 and r["spread_m"] == 0.0
     no_wm = next(m for m in doc["missions"] if m["planner"] == "no_wm")
     assert no_wm["durations_source"] == "naive_kinematics"
     assert (tmp_path / "results.json").exists() and (tmp_path / "table.md").exists()
