@@ -198,7 +198,8 @@ def cmd_train(args: argparse.Namespace) -> int:
         card = run_finetune(args.platform, n_transitions=args.transitions, seed=args.seed,
                             cfg=cfg, out=out, progress=not args.json,
                             run_fraction=args.macro_run_fraction,
-                            sea_state=args.sea_state, plan_share=args.plan_runs)  # fmt: skip
+                            sea_state=args.sea_state, plan_share=args.plan_runs,
+                            hull_forcing=args.hull_forcing)  # fmt: skip
         b, a = card["before_finetune"]["rmse"]["60"], card["validation"]["rmse"]["60"]
         print(
             f"[wmplan train] {args.platform} hi-fi 60 s open-loop RMSE: before "
@@ -645,6 +646,12 @@ def build_parser() -> argparse.ArgumentParser:
         action=argparse.BooleanOptionalAction,
         default=None,
         help="with --hifi: the residual network also reads the sea state (Hs, Tp) (default: off)",
+    )
+    p_tr.add_argument(
+        "--hull-forcing",
+        action="store_true",
+        help="with --hifi: the residual network also reads the current and wind in the hull's "
+        "frame (default: off)",
     )
     p_tr.add_argument(
         "--lr-schedule",

@@ -60,6 +60,7 @@ def save(model: HybridSurrogate, path: Path, card: dict) -> None:
             "stage_inputs": cfg.stage_inputs,
             "richardson": cfg.richardson,
             "sea_state_inputs": cfg.sea_state_inputs,
+            "hull_forcing_inputs": cfg.hull_forcing_inputs,
             "in_dim": model.in_dim,
             "state_dim": model.vehicle.state_dim,
         },  # fmt: skip
@@ -91,7 +92,8 @@ def load(platform: str, variant: str = "", path: Path | None = None) -> HybridSu
                           dropout=c["dropout"], gated=c.get("gated", True),
                           stage_inputs=c.get("stage_inputs", False),
                           richardson=c.get("richardson", False),
-                          sea_state_inputs=c.get("sea_state_inputs", False))  # fmt: skip
+                          sea_state_inputs=c.get("sea_state_inputs", False),
+                          hull_forcing_inputs=c.get("hull_forcing_inputs", False))  # fmt: skip
     if c["platform"] != platform or c["state_dim"] != vehicle.state_dim:
         raise CheckpointError(
             f"surrogate checkpoint {path} is for {c['platform']!r} with state_dim "

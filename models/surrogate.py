@@ -91,7 +91,23 @@ JOIN_TICKS = 32
 SCAN_OPTIONS = {"cpp_wrapper": True, "max_fusion_size": 4096}
 # The sea-state inputs (SurrogateConfig.sea_state_inputs), see :func:`sea_features`.
 SEA_FEATURES = 6
+# The hull-frame forcing inputs (SurrogateConfig.hull_forcing_inputs), see :func:`hull_features`.
+HULL_FEATURES = 4
 TP_REF_S = 5.5  # s, the middle of the fine-tune's peak periods (4-7 s)
+
+
+def hull_features(
+    psi: Tensor, cur_n: Tensor, cur_e: Tensor, wind_n: Tensor, wind_e: Tensor
+) -> list[Tensor]:
+    """The network's HULL_FEATURES inputs, each shaped like ``psi`` (broadcast): the forcing's
+    horizontal current and wind (NED, m/s) turned into the hull's frame by the heading ``psi``
+    (rad), ``[current forward, current starboard, wind forward, wind starboard]``. The raw NED
+    inputs leave the network to learn that rotation, a product of inputs; these give it the
+    quantities the hull's drift depends on."""
+    psi, cur_n, cur_e, wind_n, wind_e = torch.broadcast_tensors(psi, cur_n, cur_e, wind_n, wind_e)
+    c, s = torch.cos(psi), torch.sin(psi)
+    return [cur_n * c + cur_e * s, -cur_n * s + cur_e * c,
+            wind_n * c + wind_e * s, -wind_n * s + wind_e * c]  # fmt: skip
 
 
 def sea_features(psi: Tensor, hs_n: Tensor, hs_e: Tensor, tp: Tensor) -> list[Tensor]:
@@ -135,6 +151,9 @@ class SurrogateConfig:
     # stage differences. The analytical model has no waves, so only a hi-fi fine-tune has use
     # for them (README, "Transfer"); False for the checkpoints trained before them.
     sea_state_inputs: bool = False
+    # The current and wind in the hull's frame (:func:`hull_features`) as residual inputs, after
+    # the sea state; False for the checkpoints trained before them.
+    hull_forcing_inputs: bool = False
 
 
 class ResidualMLP(nn.Module):
@@ -186,6 +205,8 @@ class HybridSurrogate(nn.Module):
             self.in_dim += 3 * S
         if config.sea_state_inputs:
             self.in_dim += SEA_FEATURES
+        if config.hull_forcing_inputs:
+            self.in_dim += HULL_FEATURES
         self.net = ResidualMLP(self.in_dim, S, config.hidden, config.dropout)
         # Normalization, set from training data (identity until then).
         self.register_buffer("feat_mean", torch.zeros(self.in_dim))
@@ -226,6 +247,15 @@ class HybridSurrogate(nn.Module):
         if self.config.sea_state_inputs:
             sea = forcing[..., PHYSICS_FORCING_DIM:FORCING_DIM].unbind(-1)
             parts.append(torch.stack(sea_features(x[..., self.vehicle.yaw_idx], *sea), -1))
+        if self.config.hull_forcing_inputs:
+            parts.append(
+                torch.stack(
+                    hull_features(
+                        x[..., self.vehicle.yaw_idx], *forcing[..., [0, 1, 3, 4]].unbind(-1)
+                    ),
+                    -1,
+                )
+            )
         return (torch.cat(parts, -1) - self.feat_mean) / self.feat_std
 
     def check_forcing(self, forcing: Tensor) -> None:
@@ -319,6 +349,8 @@ class HybridSurrogate(nn.Module):
             parts += self._stage_differences(stages)
         if self.config.sea_state_inputs:
             parts += sea_features(x[v.yaw_idx], *f[PHYSICS_FORCING_DIM:FORCING_DIM])
+        if self.config.hull_forcing_inputs:
+            parts += hull_features(x[v.yaw_idx], f[0], f[1], f[3], f[4])
         z = torch.stack(parts, -1)
         z = (z - self.feat_mean) / self.feat_std
         out = self.net(z.to(self.feat_mean.dtype)).clamp(-RES_CLIP, RES_CLIP).to(x[0].dtype)
@@ -594,16 +626,28 @@ def with_sea_state_inputs(model: HybridSurrogate) -> HybridSurrogate:
     (``SurrogateConfig.sea_state_inputs``): the first layer gains SEA_FEATURES input columns with
     zero weights, so the copy predicts exactly what ``model`` does until it is trained (a
     fine-tune starts from the shipped network, not from scratch)."""
-    if model.config.sea_state_inputs:
+    if model.config.hull_forcing_inputs:
+        raise ValueError("add the sea-state inputs before the hull-frame ones (input order)")
+    return _with_inputs(model, "sea_state_inputs", SEA_FEATURES)
+
+
+def with_hull_forcing_inputs(model: HybridSurrogate) -> HybridSurrogate:
+    """A copy of ``model`` that also reads the hull-frame current and wind
+    (``SurrogateConfig.hull_forcing_inputs``), zero-weighted like :func:`with_sea_state_inputs`."""
+    return _with_inputs(model, "hull_forcing_inputs", HULL_FEATURES)
+
+
+def _with_inputs(model: HybridSurrogate, flag: str, n: int) -> HybridSurrogate:
+    """A copy of ``model`` with config ``flag`` on and ``n`` zero-weight input columns last."""
+    if getattr(model.config, flag):
         return copy.deepcopy(model)
-    out = HybridSurrogate(copy.deepcopy(model.vehicle), replace(model.config,
-                          sea_state_inputs=True))  # fmt: skip
+    out = HybridSurrogate(copy.deepcopy(model.vehicle), replace(model.config, **{flag: True}))
     out = out.to(model.feat_mean.dtype)  # load_state_dict would cast to float32
     sd = model.state_dict()
     w = sd["net.body.0.weight"]  # (hidden, in_dim): the new inputs are the last columns
-    sd["net.body.0.weight"] = torch.cat((w, w.new_zeros(w.shape[0], SEA_FEATURES)), 1)
-    sd["feat_mean"] = torch.cat((sd["feat_mean"], sd["feat_mean"].new_zeros(SEA_FEATURES)))
-    sd["feat_std"] = torch.cat((sd["feat_std"], sd["feat_std"].new_ones(SEA_FEATURES)))
+    sd["net.body.0.weight"] = torch.cat((w, w.new_zeros(w.shape[0], n)), 1)
+    sd["feat_mean"] = torch.cat((sd["feat_mean"], sd["feat_mean"].new_zeros(n)))
+    sd["feat_std"] = torch.cat((sd["feat_std"], sd["feat_std"].new_ones(n)))
     out.load_state_dict(sd)
     out.residual_enabled, out.max_step_s = model.residual_enabled, model.max_step_s
     return out.train(model.training)

@@ -11,7 +11,12 @@ import torch
 
 from models.checkpoint_io import checkpoint_path, code_version, save
 from models.dynamics.macros import make_vehicle
-from models.surrogate import HybridSurrogate, SurrogateConfig, with_sea_state_inputs
+from models.surrogate import (
+    HybridSurrogate,
+    SurrogateConfig,
+    with_hull_forcing_inputs,
+    with_sea_state_inputs,
+)
 from models.training.data import TransitionData, cut_runs, generate, simulate_macro_runs
 from models.training.train import LossWeights, TrainConfig, train
 
@@ -94,7 +99,8 @@ def _fit(model: HybridSurrogate, n: int, seed: int, cfg: TrainConfig, progress: 
         "hidden": list(model.config.hidden), "gated": model.config.gated,
         "stage_inputs": model.config.stage_inputs,
         "richardson": model.config.richardson,
-        "sea_state_inputs": model.config.sea_state_inputs, "in_dim": model.in_dim,
+        "sea_state_inputs": model.config.sea_state_inputs,
+        "hull_forcing_inputs": model.config.hull_forcing_inputs, "in_dim": model.in_dim,
         "state_dim": model.vehicle.state_dim,
         "data": {"simulator": sim, "transitions": tr.n_transitions + va.n_transitions,
                  "trajectories": tr.states.shape[0] + va.states.shape[0],
@@ -186,6 +192,7 @@ def run_finetune(
     gated: bool = False,
     sea_state: bool | None = None,
     plan_share: float | None = None,
+    hull_forcing: bool = False,
 ) -> dict:
     """Fine-tune the shipped surrogate's residual network on hi-fi transitions (the analytical
     step is not trainable: only the MLP learns) and write the ``{platform}-hifi`` checkpoint.
@@ -195,9 +202,10 @@ def run_finetune(
     the hi-fi gap acts in steady state, see ``models.surrogate``). ``sea_state``: give the network
     the sea state (``SurrogateConfig.sea_state_inputs``; None: :data:`SEA_STATE_INPUTS`).
     ``plan_share``: share of the macro runs that are plan-shaped (None: :data:`PLAN_RUN_SHARE`).
-    The card's ``validation`` is the open-loop table against the hi-fi simulator (so the loader's
-    "does the residual help" rule judges it there); ``before_finetune`` is the shipped model on
-    the same trajectories."""
+    ``hull_forcing``: give the network the current and wind in the hull's frame
+    (``SurrogateConfig.hull_forcing_inputs``). The card's ``validation`` is the open-loop table
+    against the hi-fi simulator (so the loader's "does the residual help" rule judges it there);
+    ``before_finetune`` is the shipped model on the same trajectories."""
     from models.checkpoint_io import load
     from models.hifi_validation import validate_hifi
 
@@ -212,6 +220,8 @@ def run_finetune(
     model.config = replace(model.config, gated=gated, richardson=False)
     if SEA_STATE_INPUTS[platform] if sea_state is None else sea_state:
         model = with_sea_state_inputs(model)
+    if hull_forcing:
+        model = with_hull_forcing_inputs(model)
     if run_fraction is None:
         run_fraction = MACRO_RUN_FRACTION[platform]
     if plan_share is None:
