@@ -20,11 +20,14 @@ from models.dynamics import (
 )
 from models.dynamics.environment import FORCING_DIM, PHYSICS_FORCING_DIM, Environment
 from models.surrogate import (
+    HULL_FEATURES,
     SEA_FEATURES,
     TP_REF_S,
     HybridSurrogate,
     SurrogateConfig,
+    hull_features,
     sea_features,
+    with_hull_forcing_inputs,
     with_sea_state_inputs,
 )
 
@@ -416,3 +419,39 @@ def test_compiled_scan_rollout_matches_eager() -> None:
         ref = m.rollout(x0, acts, forcing)
         out = m.rollout(x0, acts, forcing, compiled=True)
     assert torch.allclose(out, ref, atol=1e-4)
+
+
+def test_hull_forcing_inputs_turn_with_the_boat_and_start_from_the_given_network(tmp_path) -> None:
+    """``with_hull_forcing_inputs``: current and wind in the hull's frame become the last inputs
+    (after the sea state), zero-weighted at first; a current from the north reads as one to
+    port for a boat heading east; the compiled path's components read them too."""
+    east = torch.tensor([math.pi / 2], dtype=F64)
+    one, zero = torch.ones(1, dtype=F64), torch.zeros(1, dtype=F64)
+    fwd, stbd, wf, ws = hull_features(east, one, zero, zero, 2 * one)  # current N, wind E
+    assert torch.allclose(torch.cat((fwd, stbd, wf, ws)),
+                          torch.tensor([0.0, -1.0, 2.0, 0.0], dtype=F64), atol=1e-12)  # fmt: skip
+    m = _model("asv").double()
+    m.config = SurrogateConfig("asv", gated=False)
+    w = with_hull_forcing_inputs(with_sea_state_inputs(m))
+    assert w.config.hull_forcing_inputs and w.in_dim == m.in_dim + SEA_FEATURES + HULL_FEATURES
+    with pytest.raises(ValueError, match="sea-state inputs before the hull-frame"):
+        with_sea_state_inputs(with_hull_forcing_inputs(m))
+    g = torch.Generator().manual_seed(3)
+    x = m.vehicle.rest_state(torch.randn(4, 3, generator=g, dtype=F64))
+    a = torch.rand(4, 2, generator=g, dtype=F64) * 2 - 1
+    f = Environment((0.1, 0.2, 0.0), 6.0, 250.0, wave_hs=0.8, wave_tp=5.0).forcing(F64)
+    assert torch.allclose(w.step(x, a, f), m.step(x, a, f), rtol=0, atol=1e-12)  # zero weights
+    with torch.no_grad():
+        w.net.body[0].weight[:, -HULL_FEATURES:].normal_(generator=g)
+    turned = x.clone()
+    turned[:, m.vehicle.yaw_idx] += 1.0  # the same forcing from another heading reads otherwise
+    assert (w.features(turned, a, f) - w.features(x, a, f))[:, -HULL_FEATURES:].abs().max() > 0.1
+    acts = a[:, None].expand(4, 20, 2)
+    with torch.no_grad():
+        ref = w.rollout(x, acts, f)
+        _, traj = w.scan_rollout(x, acts, f, compiled=False)
+    assert torch.allclose(traj, ref, atol=1e-9)
+    save(w.float(), tmp_path / "hull.pt", {})
+    back = load("asv", path=tmp_path / "hull.pt")
+    assert back.config.hull_forcing_inputs and back.in_dim == w.in_dim
+    assert torch.allclose(back.double().step(x, a, f), w.double().step(x, a, f), atol=1e-5)
