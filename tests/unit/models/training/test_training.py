@@ -11,7 +11,7 @@ from models.checkpoint_io import load
 from models.dynamics import make_vehicle
 from models.dynamics.environment import PHYSICS_FORCING_DIM
 from models.dynamics.macros import macro_set
-from models.surrogate import SEA_FEATURES, HybridSurrogate, SurrogateConfig
+from models.surrogate import HULL_FEATURES, SEA_FEATURES, HybridSurrogate, SurrogateConfig
 from models.training.data import (
     TransitionData,
     cut_runs,
@@ -147,7 +147,8 @@ def test_hifi_data_and_finetune_smoke(tmp_path, capsys, monkeypatch) -> None:
     rc = main(["train", "--platform", "asv", "--hifi", "--transitions", "3000", "--max-epochs",
                "2", "--macro-run-fraction", "0.4", "--lr-schedule", "cosine", "--out", str(out),
                "--rollout-norm-steps", "5", "--sea-state", "--long-rollout", "50",
-               "--long-rollout-yaw", "10", "--plan-runs", "0.5", "--json"])  # fmt: skip
+               "--long-rollout-yaw", "10", "--plan-runs", "0.5", "--hull-forcing",
+               "--json"])  # fmt: skip
     card = json.loads(capsys.readouterr().out)
     assert rc == 0 and card["variant"] == "hifi" and card["data"]["simulator"] == "hifi"
     assert set(card["before_finetune"]["rmse"]) == set(card["validation"]["rmse"]) == {
@@ -159,10 +160,10 @@ def test_hifi_data_and_finetune_smoke(tmp_path, capsys, monkeypatch) -> None:
     assert card["richardson"] is False  # the fine-tune drops the correction (pipeline)
     # --sea-state reaches the network (off by default: pipeline.SEA_STATE_INPUTS)
     assert card["sea_state_inputs"] is True and load("asv", path=out).config.sea_state_inputs
-    assert (
-        card["in_dim"]
-        == HybridSurrogate(make_vehicle("asv"), SurrogateConfig("asv")).in_dim + SEA_FEATURES
-    )
+    # so does --hull-forcing (off by default), its inputs after the sea state's
+    assert card["hull_forcing_inputs"] is True and load("asv", path=out).config.hull_forcing_inputs
+    plain_dim = HybridSurrogate(make_vehicle("asv"), SurrogateConfig("asv")).in_dim
+    assert card["in_dim"] == plain_dim + SEA_FEATURES + HULL_FEATURES
     assert card["train"]["config"]["lr_schedule"] == "cosine"
     cfg = card["train"]["config"]  # the fine-tune's batched rollout term, as documented
     assert {k: cfg[k] for k in pipeline.FINETUNE_ROLLOUT} == pipeline.FINETUNE_ROLLOUT
