@@ -244,15 +244,8 @@ def test_sea_state_inputs_start_from_the_given_network_and_round_trip(tmp_path) 
     with torch.no_grad():
         w.net.body[0].weight[:, -SEA_FEATURES:].normal_(generator=g)
     assert (w.step(x, a, f) - w.step(x, a, calm_sea)).abs().max() > 1e-6
-    acts = a[:, None].expand(4, 20, 2)
-    with torch.no_grad():
-        ref = w.rollout(x, acts, f)
-        _, traj = w.scan_rollout(x, acts, f, compiled=False)
-    assert torch.allclose(traj, ref, atol=1e-9)
-    save(w.float(), tmp_path / "sea.pt", {})
-    back = load("asv", path=tmp_path / "sea.pt")
-    assert back.config.sea_state_inputs and back.in_dim == w.in_dim
-    assert torch.allclose(back.double().step(x, a, f), w.double().step(x, a, f), atol=1e-5)
+    back = _scan_agrees_and_round_trips(w, x, a, f, tmp_path / "sea.pt")
+    assert back.config.sea_state_inputs
 
 
 def test_the_sea_state_inputs_are_the_hulls_and_vanish_in_a_calm_sea() -> None:
@@ -446,12 +439,21 @@ def test_hull_forcing_inputs_turn_with_the_boat_and_start_from_the_given_network
     turned = x.clone()
     turned[:, m.vehicle.yaw_idx] += 1.0  # the same forcing from another heading reads otherwise
     assert (w.features(turned, a, f) - w.features(x, a, f))[:, -HULL_FEATURES:].abs().max() > 0.1
+    assert _scan_agrees_and_round_trips(w, x, a, f, tmp_path / "hull.pt").config.hull_forcing_inputs
+
+
+def _scan_agrees_and_round_trips(w: HybridSurrogate, x: Tensor, a: Tensor, f: Tensor,
+                                 path) -> HybridSurrogate:  # fmt: skip
+    """Checks that ``w``'s scan (the compiled path's components) rolls out like its tensor step
+    for 20 steps of the commands ``a`` ``(4, 2)``, and that it saves and loads to the same step;
+    returns the loaded model."""
     acts = a[:, None].expand(4, 20, 2)
     with torch.no_grad():
         ref = w.rollout(x, acts, f)
         _, traj = w.scan_rollout(x, acts, f, compiled=False)
     assert torch.allclose(traj, ref, atol=1e-9)
-    save(w.float(), tmp_path / "hull.pt", {})
-    back = load("asv", path=tmp_path / "hull.pt")
-    assert back.config.hull_forcing_inputs and back.in_dim == w.in_dim
+    save(w.float(), path, {})
+    back = load("asv", path=path)
+    assert back.in_dim == w.in_dim
     assert torch.allclose(back.double().step(x, a, f), w.double().step(x, a, f), atol=1e-5)
+    return back
