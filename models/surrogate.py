@@ -248,14 +248,8 @@ class HybridSurrogate(nn.Module):
             sea = forcing[..., PHYSICS_FORCING_DIM:FORCING_DIM].unbind(-1)
             parts.append(torch.stack(sea_features(x[..., self.vehicle.yaw_idx], *sea), -1))
         if self.config.hull_forcing_inputs:
-            parts.append(
-                torch.stack(
-                    hull_features(
-                        x[..., self.vehicle.yaw_idx], *forcing[..., [0, 1, 3, 4]].unbind(-1)
-                    ),
-                    -1,
-                )
-            )
+            cur_wind = forcing[..., [0, 1, 3, 4]].unbind(-1)  # current n, e; wind n, e
+            parts.append(torch.stack(hull_features(x[..., self.vehicle.yaw_idx], *cur_wind), -1))
         return (torch.cat(parts, -1) - self.feat_mean) / self.feat_std
 
     def check_forcing(self, forcing: Tensor) -> None:
@@ -626,7 +620,7 @@ def with_sea_state_inputs(model: HybridSurrogate) -> HybridSurrogate:
     (``SurrogateConfig.sea_state_inputs``): the first layer gains SEA_FEATURES input columns with
     zero weights, so the copy predicts exactly what ``model`` does until it is trained (a
     fine-tune starts from the shipped network, not from scratch)."""
-    if model.config.hull_forcing_inputs:
+    if model.config.hull_forcing_inputs and not model.config.sea_state_inputs:
         raise ValueError("add the sea-state inputs before the hull-frame ones (input order)")
     return _with_inputs(model, "sea_state_inputs", SEA_FEATURES)
 
