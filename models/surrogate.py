@@ -93,6 +93,8 @@ SCAN_OPTIONS = {"cpp_wrapper": True, "max_fusion_size": 4096}
 SEA_FEATURES = 6
 # The hull-frame forcing inputs (SurrogateConfig.hull_forcing_inputs), see :func:`hull_features`.
 HULL_FEATURES = 4
+# The forcing entries they turn (``environment`` module docstring): current n, e; wind n, e.
+HULL_FORCING_IDX = (0, 1, 3, 4)
 TP_REF_S = 5.5  # s, the middle of the fine-tune's peak periods (4-7 s)
 
 
@@ -106,8 +108,13 @@ def hull_features(
     quantities the hull's drift depends on."""
     psi, cur_n, cur_e, wind_n, wind_e = torch.broadcast_tensors(psi, cur_n, cur_e, wind_n, wind_e)
     c, s = torch.cos(psi), torch.sin(psi)
-    return [cur_n * c + cur_e * s, -cur_n * s + cur_e * c,
-            wind_n * c + wind_e * s, -wind_n * s + wind_e * c]  # fmt: skip
+    return [*_to_hull(c, s, cur_n, cur_e), *_to_hull(c, s, wind_n, wind_e)]
+
+
+def _to_hull(c: Tensor, s: Tensor, north: Tensor, east: Tensor) -> tuple[Tensor, Tensor]:
+    """A horizontal NED vector turned into the hull's frame, ``c, s`` the cosine and sine of the
+    heading: ``(forward, starboard)``, in the vector's units."""
+    return north * c + east * s, -north * s + east * c
 
 
 def sea_features(psi: Tensor, hs_n: Tensor, hs_e: Tensor, tp: Tensor) -> list[Tensor]:
@@ -122,8 +129,7 @@ def sea_features(psi: Tensor, hs_n: Tensor, hs_e: Tensor, tp: Tensor) -> list[Te
     whatever Tp reads, so calm water is the limit of the training's small seas, not an input it
     never saw (the raw ``(Hs n, Hs e, Tp)`` read Tp = 0 there)."""
     psi, hs_n, hs_e, tp = torch.broadcast_tensors(psi, hs_n, hs_e, tp)
-    c, s = torch.cos(psi), torch.sin(psi)
-    h_f, h_s = hs_n * c + hs_e * s, -hs_n * s + hs_e * c
+    h_f, h_s = _to_hull(torch.cos(psi), torch.sin(psi), hs_n, hs_e)
     hs2 = hs_n * hs_n + hs_e * hs_e
     return [h_f, h_s, h_f * h_f - h_s * h_s, 2.0 * h_f * h_s, hs2,
             torch.sqrt(hs2) * (tp - TP_REF_S)]  # fmt: skip
@@ -248,7 +254,7 @@ class HybridSurrogate(nn.Module):
             sea = forcing[..., PHYSICS_FORCING_DIM:FORCING_DIM].unbind(-1)
             parts.append(torch.stack(sea_features(x[..., self.vehicle.yaw_idx], *sea), -1))
         if self.config.hull_forcing_inputs:
-            cur_wind = forcing[..., [0, 1, 3, 4]].unbind(-1)  # current n, e; wind n, e
+            cur_wind = forcing[..., list(HULL_FORCING_IDX)].unbind(-1)
             parts.append(torch.stack(hull_features(x[..., self.vehicle.yaw_idx], *cur_wind), -1))
         return (torch.cat(parts, -1) - self.feat_mean) / self.feat_std
 
@@ -344,7 +350,7 @@ class HybridSurrogate(nn.Module):
         if self.config.sea_state_inputs:
             parts += sea_features(x[v.yaw_idx], *f[PHYSICS_FORCING_DIM:FORCING_DIM])
         if self.config.hull_forcing_inputs:
-            parts += hull_features(x[v.yaw_idx], f[0], f[1], f[3], f[4])
+            parts += hull_features(x[v.yaw_idx], *(f[i] for i in HULL_FORCING_IDX))
         z = torch.stack(parts, -1)
         z = (z - self.feat_mean) / self.feat_std
         out = self.net(z.to(self.feat_mean.dtype)).clamp(-RES_CLIP, RES_CLIP).to(x[0].dtype)

@@ -107,6 +107,10 @@ def _min_ratio(replans: list[dict]) -> float | None:
     return min(ratios, default=None)
 
 
+# The row keys :func:`bias_and_spread` adds, in the order ``table_md`` prints them.
+SPLIT_KEYS = ("bias_m", "spread_m", "reach_if_unbiased")
+
+
 def bias_and_spread(mission_rows: list[dict]) -> dict:
     """Splits a row's misses into what its plans get wrong on average and what the trials'
     randomness adds. Per mission: ``bias`` = the distance (m) from the goal to the mean of the
@@ -117,7 +121,7 @@ def bias_and_spread(mission_rows: list[dict]) -> dict:
     the goal -- for an open-loop plan, the ceiling its disturbances leave (an estimate from N
     trials). All None where a row lacks end points (results from before they were recorded)."""
     if not all("goal" in r and all(t.get("end") for t in r["trials"]) for r in mission_rows):
-        return {"bias_m": None, "spread_m": None, "reach_if_unbiased": None}
+        return dict.fromkeys(SPLIT_KEYS)
     biases, spreads = [], []
     for r in mission_rows:
         ends = [t["end"] for t in r["trials"]]
@@ -164,7 +168,7 @@ def table_md(doc: dict) -> str:
              "| Bias [m] | Spread [m] | Reach if unbiased |",
              "|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
     for r in doc["rows"]:
-        split = " | ".join(_num(r.get(k)) for k in ("bias_m", "spread_m", "reach_if_unbiased"))
+        split = " | ".join(_num(r.get(k)) for k in SPLIT_KEYS)
         lines.append(f"| {r['platform']} | {r['planner']} | {r['collision_free']:.2f} | "
                      f"{r['goal_reach']:.2f} | {r['dist_m']:.2f} +- {r['dist_std_m']:.2f} | "
                      f"{r['collisions']:.1f} | {split} |")  # fmt: skip
