@@ -19,6 +19,9 @@ def _print(obj: dict, as_json: bool, text: str) -> None:
 def cmd_validate(args: argparse.Namespace) -> int:
     from models.dynamics.checks import run_checks
 
+    if args.floor_worlds and (args.sim != "hifi" or args.checks):
+        print("wmplan: --floor-worlds needs --sim hifi (and not --checks)", file=sys.stderr)
+        return 2
     platforms = PLATFORMS if args.platform == "all" else (args.platform,)
     reports = []
     failed = 0
@@ -36,7 +39,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
                 print(f"wmplan: {exc}", file=sys.stderr)
                 return 2
             if args.sim == "hifi":
-                rep["hifi"] = _hifi_report(p, model)
+                rep["hifi"] = _hifi_report(p, model, args.floor_worlds)
             else:
                 rep.update(validate_surrogate(model, seed=args.seed))
         reports.append(rep)
@@ -71,6 +74,17 @@ def cmd_validate(args: argparse.Namespace) -> int:
                     print(f"  hi-fi open-loop position RMSE, {which.replace('_', ' ')}: {text}")
                 if rep["hifi"].get("reduction_60s") is not None:
                     print(f"  60 s reduction: {100 * rep['hifi']['reduction_60s']:.0f} %")
+                if "floor" in rep["hifi"]:
+                    fl = rep["hifi"]["floor"]
+                    models = ", ".join(f"{k.removesuffix('_m').replace('_', ' ')} {fl[k]:.2f} m"
+                                       for k in ("before_finetune_m", "after_finetune_m")
+                                       if fl.get(k) is not None)  # fmt: skip
+                    print(
+                        f"  60 s floor ({fl['worlds']} more worlds, {fl['spread_m']:.2f} m"
+                        f" apart): the validation's world {fl['validation_world_m']:.2f} m"
+                        f" from their mean (best reduction"
+                        f" {100 * fl['best_reduction_60s']:.0f} %); from the mean: {models}"
+                    )
             if "maneuver_120s" in rep:
                 mv = rep["maneuver_120s"]
                 print(
@@ -80,24 +94,37 @@ def cmd_validate(args: argparse.Namespace) -> int:
     return 1 if failed else 0
 
 
-def _hifi_report(platform: str, model) -> dict:
+def _hifi_report(platform: str, model, floor_worlds: int = 0) -> dict:
     """``validate --sim hifi``: the shipped surrogate and, when it exists, the fine-tuned
-    ``P-hifi`` checkpoint on the same hi-fi trajectories, and the 60 s RMSE reduction."""
+    ``P-hifi`` checkpoint on the same hi-fi trajectories, and the 60 s RMSE reduction. With
+    ``floor_worlds`` (K >= 2), also the validation's floor against the mean of K more worlds
+    (``models.hifi_validation.worlds_mean_report``) and each model's distance from that mean."""
     from models.checkpoint_io import checkpoint_path, load
-    from models.hifi_validation import validate_hifi
+    from models.hifi_validation import validate_hifi, worlds_mean_report
 
     before = validate_hifi(model)
-    if not checkpoint_path(platform, "hifi").exists():
-        return {"before_finetune": before, "after_finetune": None,
-                "note": f"no {platform}-hifi checkpoint: run `wmplan train --platform "
-                        f"{platform} --hifi`"}  # fmt: skip
-    after = validate_hifi(load(platform, "hifi"))
-    b, a = before["rmse"]["60"]["position_m"], after["rmse"]["60"]["position_m"]
-    return {
-        "before_finetune": before,
-        "after_finetune": after,
-        "reduction_60s": 1.0 - a / b if b > 0 else None,
-    }
+    after_model = load(platform, "hifi") if checkpoint_path(platform, "hifi").exists() else None
+    rep: dict = {"before_finetune": before, "after_finetune": None}
+    if after_model is None:
+        rep["note"] = (
+            f"no {platform}-hifi checkpoint: run `wmplan train --platform {platform} --hifi`"
+        )
+    else:
+        rep["after_finetune"] = validate_hifi(after_model)
+        b = before["rmse"]["60"]["position_m"]
+        a = rep["after_finetune"]["rmse"]["60"]["position_m"]
+        rep["reduction_60s"] = 1.0 - a / b if b > 0 else None
+    if floor_worlds:
+        fl = worlds_mean_report(model, floor_worlds)
+        fl["best_reduction_60s"] = (
+            1.0 - fl["validation_world_m"] / before["rmse"]["60"]["position_m"]
+        )
+        fl["before_finetune_m"] = fl.pop("model_m")
+        fl["after_finetune_m"] = None
+        if after_model is not None:
+            fl["after_finetune_m"] = worlds_mean_report(after_model, floor_worlds)["model_m"]
+        rep["floor"] = fl
+    return rep
 
 
 def _number(text: str) -> float:
@@ -106,6 +133,17 @@ def _number(text: str) -> float:
         return float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+
+
+def _floor_worlds(text: str) -> int:
+    """argparse type: 0 (off) or a world count >= 2."""
+    try:
+        k = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+    if k == 1 or k < 0:
+        raise argparse.ArgumentTypeError(f"{k}: the floor needs 0 (off) or at least 2 worlds")
+    return k
 
 
 def _fraction(text: str) -> float:
@@ -608,6 +646,15 @@ def build_parser() -> argparse.ArgumentParser:
         choices=("analytical", "hifi"),
         default="analytical",
         help="hifi: 60 s open-loop RMSE vs the hi-fi simulator (macro trajectories)",
+    )
+    p_val.add_argument(
+        "--floor-worlds",
+        type=_floor_worlds,
+        default=0,
+        metavar="K",
+        help="with --sim hifi: also run the validation's commands in K (>= 2) more hi-fi worlds"
+        " and report the floor (the validation's world from their mean) and each model's"
+        " distance from that mean (default 0: off; 6 costs about a minute on 2 cores)",
     )
     p_val.add_argument("--json", action="store_true", help="machine-readable output")
     p_val.set_defaults(func=cmd_validate)

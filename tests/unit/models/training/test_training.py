@@ -318,6 +318,49 @@ def test_validate_hifi_reports_the_shipped_finetune(capsys, monkeypatch) -> None
     assert a < b  # the fine-tuned residual is closer to the hi-fi simulator than physics-only
 
 
+def test_validate_hifi_floor_measures_from_the_worlds_mean(capsys, monkeypatch) -> None:
+    """``--floor-worlds``: distances from the extra worlds' mean, less the mean's own sampling
+    error. Two fake worlds 0.5 m either side of the validation's world put their mean on it: the
+    floor is 0 and a model's distance is its RMSE with 0.5^2 / (2 - 1) taken out."""
+    from models import hifi_validation as hv
+    from models.dynamics import checks
+
+    monkeypatch.setattr(checks, "CHECKS", checks.CHECKS[:1])
+
+    def two_worlds_around_the_validation(platform, worlds, n, seed, dt, horizon_s):
+        own = hv._reference_trajectories(platform, n, seed, dt, horizon_s)[2][:, -1, :2]
+        step = torch.tensor([0.5, 0.0], dtype=own.dtype)
+        return torch.stack([own + step, own - step])
+
+    monkeypatch.setattr(hv, "_world_ends", two_worlds_around_the_validation)
+    assert main(["validate", "--platform", "asv", "--sim", "hifi", "--floor-worlds", "2",
+                 "--json"]) == 0  # fmt: skip
+    rep = json.loads(capsys.readouterr().out)["hifi"]
+    fl = rep["floor"]
+    assert fl["worlds"] == 2 and fl["spread_m"] == pytest.approx(0.5)
+    assert fl["validation_world_m"] == 0.0 and fl["best_reduction_60s"] == 1.0
+    for which in ("before_finetune", "after_finetune"):
+        rmse = rep[which]["rmse"]["60"]["position_m"]
+        assert fl[f"{which}_m"] == pytest.approx((rmse**2 - 0.25) ** 0.5, rel=1e-9)
+
+
+def test_the_floor_worlds_are_seeded_and_differ() -> None:
+    from models.hifi_validation import _world_ends
+
+    a = _world_ends.__wrapped__("asv", 2, 3, 7, 0.1, 2.0)
+    b = _world_ends.__wrapped__("asv", 2, 3, 7, 0.1, 2.0)
+    assert a.shape == (2, 3, 2) and torch.equal(a, b)
+    assert (a[0] - a[1]).norm(dim=-1).min() > 0  # each world has its own current and waves
+
+
+def test_the_floor_needs_two_worlds_and_the_hifi_validation(capsys) -> None:
+    with pytest.raises(SystemExit):
+        main(["validate", "--platform", "asv", "--sim", "hifi", "--floor-worlds", "1"])
+    assert "at least 2 worlds" in capsys.readouterr().err
+    assert main(["validate", "--platform", "asv", "--floor-worlds", "3"]) == 2
+    assert "--floor-worlds needs --sim hifi" in capsys.readouterr().err
+
+
 @pytest.mark.parametrize("platform", ["auv", "asv"])
 def test_the_rmse_tables_yaw_is_the_heading(platform) -> None:
     """The yaw column is psi's error, not the last angle's (the ASV's last angle is its
