@@ -206,6 +206,37 @@ def _disturbances(text: str) -> tuple[str, ...]:
         raise SystemExit(f"wmplan: {exc}, or none") from None
 
 
+def _positive_int(text: str) -> int:
+    """argparse type: a whole number, 1 or more."""
+    v = _steps(text)
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"{v} is below 1")
+    return v
+
+
+def cmd_fit_drift(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from models.checkpoint_io import CheckpointError
+    from models.training.pipeline import run_fit_drift
+
+    try:
+        card = run_fit_drift(args.platform, runs=args.runs, seed=args.seed,
+                             src=Path(args.src) if args.src else None,
+                             out=Path(args.out) if args.out else None,
+                             progress=not args.json)  # fmt: skip
+    except CheckpointError as exc:
+        print(f"wmplan: {exc}", file=sys.stderr)
+        return 2
+    b = (card["before_drift"] or {}).get("rmse", {}).get("60", {}).get("position_m")
+    a = card["validation"]["rmse"]["60"]["position_m"]
+    print(f"[wmplan fit-drift] {args.platform} hi-fi 60 s open-loop RMSE: before "
+          f"{b if b is None else round(b, 3)} m, after {a:.3f} m", file=sys.stderr)  # fmt: skip
+    if args.json:
+        print(json.dumps(card, indent=2))
+    return 0
+
+
 def cmd_train(args: argparse.Namespace) -> int:
     from pathlib import Path
 
@@ -735,6 +766,20 @@ def build_parser() -> argparse.ArgumentParser:
     p_tr.add_argument("--no-validate", action="store_true", help="skip the RMSE table")
     p_tr.add_argument("--json", action="store_true", help="print the model card")
     p_tr.set_defaults(func=cmd_train)
+
+    p_fd = sub.add_parser(
+        "fit-drift",
+        help="fit the hi-fi checkpoint's mean wave drift (surge, sway, yaw accelerations from"
+        " the sea state) to 60 s hi-fi macro runs; the network stays frozen",
+    )
+    p_fd.add_argument("--platform", choices=PLATFORMS, required=True)
+    p_fd.add_argument("--runs", type=_positive_int, default=None,
+                      help="60 s hi-fi macro runs to fit to (default 400)")  # fmt: skip
+    p_fd.add_argument("--seed", type=int, default=None, help="seed of the runs (default 7777)")
+    p_fd.add_argument("--from", dest="src", help="checkpoint to start from (default P-hifi.pt)")
+    p_fd.add_argument("--out", help="checkpoint path (default: the shipped P-hifi.pt)")
+    p_fd.add_argument("--json", action="store_true", help="print the model card")
+    p_fd.set_defaults(func=cmd_fit_drift)
 
     from services.planning.planner import PLANNERS
 

@@ -61,6 +61,7 @@ def save(model: HybridSurrogate, path: Path, card: dict) -> None:
             "richardson": cfg.richardson,
             "sea_state_inputs": cfg.sea_state_inputs,
             "hull_forcing_inputs": cfg.hull_forcing_inputs,
+            "wave_drift": cfg.wave_drift,
             "in_dim": model.in_dim,
             "state_dim": model.vehicle.state_dim,
         },  # fmt: skip
@@ -93,7 +94,8 @@ def load(platform: str, variant: str = "", path: Path | None = None) -> HybridSu
                           stage_inputs=c.get("stage_inputs", False),
                           richardson=c.get("richardson", False),
                           sea_state_inputs=c.get("sea_state_inputs", False),
-                          hull_forcing_inputs=c.get("hull_forcing_inputs", False))  # fmt: skip
+                          hull_forcing_inputs=c.get("hull_forcing_inputs", False),
+                          wave_drift=c.get("wave_drift", False))  # fmt: skip
     if c["platform"] != platform or c["state_dim"] != vehicle.state_dim:
         raise CheckpointError(
             f"surrogate checkpoint {path} is for {c['platform']!r} with state_dim "

@@ -96,6 +96,10 @@ HULL_FEATURES = 4
 # The forcing entries they turn (``environment`` module docstring): current n, e; wind n, e.
 HULL_FORCING_IDX = (0, 1, 3, 4)
 TP_REF_S = 5.5  # s, the middle of the fine-tune's peak periods (4-7 s)
+# The fitted mean wave drift (``SurrogateConfig.wave_drift``, :func:`wave_drift_features`): the
+# body accelerations it adds, by state name, and its feature count.
+WAVE_DRIFT_STATES = ("u", "v", "r")
+WAVE_DRIFT_FEATURES = 10
 
 
 def hull_features(
@@ -135,6 +139,22 @@ def sea_features(psi: Tensor, hs_n: Tensor, hs_e: Tensor, tp: Tensor) -> list[Te
             torch.sqrt(hs2) * (tp - TP_REF_S)]  # fmt: skip
 
 
+def wave_drift_features(psi: Tensor, u: Tensor, hs_n: Tensor, hs_e: Tensor, tp: Tensor) -> Tensor:
+    """The WAVE_DRIFT_FEATURES inputs of the fitted mean wave drift, ``(..., 10)`` (broadcast),
+    from the heading ``psi`` (rad), the surge speed ``u`` (m/s) and the forcing's sea vector.
+
+    With :func:`sea_features`' Hs vector ``(h_f, h_s)`` in the hull's frame:
+    ``q = [Hs^2, Hs h_f, Hs h_s, h_f^2 - h_s^2, 2 h_f h_s]`` (m^2) and ``q u``. A mean
+    second-order wave load grows with the amplitude squared and has a first and a second
+    harmonic in the encounter angle (Faltinsen 1990, *Sea loads on ships and offshore
+    structures*, ch. 5); the ``q u`` half lets it change with speed (added resistance). All
+    vanish in a calm sea."""
+    h_f, h_s, c2, s2, hs2, _ = sea_features(psi, hs_n, hs_e, tp)
+    hs = torch.sqrt(hs2)
+    q = torch.stack((hs2, hs * h_f, hs * h_s, c2, s2), -1)
+    return torch.cat((q, q * u.unsqueeze(-1)), -1)
+
+
 @dataclass(frozen=True)
 class SurrogateConfig:
     """What a checkpoint must match to be loaded (also stored in the model card)."""
@@ -160,6 +180,10 @@ class SurrogateConfig:
     # The current and wind in the hull's frame (:func:`hull_features`) as residual inputs, after
     # the sea state; False for the checkpoints trained before them.
     hull_forcing_inputs: bool = False
+    # A fitted mean wave drift after the network: ``drift_w`` (3, WAVE_DRIFT_FEATURES) maps
+    # :func:`wave_drift_features` to surge, sway and yaw accelerations added to every step
+    # (``models.training.wave_drift`` fits it); False for the checkpoints before it.
+    wave_drift: bool = False
 
 
 class ResidualMLP(nn.Module):
@@ -226,6 +250,13 @@ class HybridSurrogate(nn.Module):
         lo_s[self.thrust_idx], hi_s[self.thrust_idx] = lo, hi
         self.register_buffer("state_lo", lo_s, persistent=False)
         self.register_buffer("state_hi", hi_s, persistent=False)
+        if config.wave_drift:
+            # (3, F) m/s^2 per feature; (B, 3, F) gives each row its own (the fit's differences)
+            self.register_buffer("drift_w", torch.zeros(len(WAVE_DRIFT_STATES),
+                                                        WAVE_DRIFT_FEATURES))  # fmt: skip
+            idx = [vehicle.state_names.index(n) for n in WAVE_DRIFT_STATES]
+            self.register_buffer("drift_idx", torch.tensor(idx), persistent=False)
+            self.surge_idx = idx[0]  # the features' speed
         # False when the checkpoint's own validation shows the residual does not beat the
         # physics-only step at every horizon (checkpoint_io.load); rollouts then skip the MLP.
         self.residual_enabled = True
@@ -312,6 +343,14 @@ class HybridSurrogate(nn.Module):
         gap = (self.vehicle.thrust_target(x, a) - x[..., self.thrust_idx]).norm(dim=-1)
         return torch.tanh(gap / GATE_N).unsqueeze(-1) * res
 
+    def wave_drift_step(self, psi: Tensor, u: Tensor, sea: tuple[Tensor, ...]) -> Tensor:
+        """The fitted drift's velocity change over one step, ``(..., 3)`` (m/s, m/s, rad/s on
+        :data:`WAVE_DRIFT_STATES`), from the heading and surge speed ``(...)`` and the forcing's
+        three sea components (broadcast)."""
+        phi = wave_drift_features(psi, u, *sea)
+        w = self.drift_w.to(phi.dtype)
+        return (w @ phi.unsqueeze(-1)).squeeze(-1) * self.dt
+
     def project(self, x_next: Tensor, x_prev: Tensor) -> Tensor:
         """Physical invariants: wrap angles, saturate thrusts, SoC in [0, soc_prev]."""
         x_next = self.vehicle.finish_step(x_next, x_prev)
@@ -324,8 +363,12 @@ class HybridSurrogate(nn.Module):
         if not (use_residual and self.residual_enabled):
             return self.physics_step(x, a, forcing)
         xp, stages = rk4_stages(self.vehicle, x, a, forcing, self.dt)
-        xp = self.base_step(x, a, forcing, xp)
-        return self.project(xp + self.residual(x, a, forcing, stages), x)
+        xp = self.base_step(x, a, forcing, xp) + self.residual(x, a, forcing, stages)
+        if self.config.wave_drift:
+            sea = forcing[..., PHYSICS_FORCING_DIM:FORCING_DIM].unbind(-1)
+            dv = self.wave_drift_step(x[..., self.vehicle.yaw_idx], x[..., self.surge_idx], sea)
+            xp = xp.index_add(-1, self.drift_idx, dv.to(xp.dtype))
+        return self.project(xp, x)
 
     def step_components(self, x: cw.Comps, a: cw.Comps, f: cw.Comps,
                         use_residual: bool = True) -> cw.Comps:  # fmt: skip
@@ -360,6 +403,10 @@ class HybridSurrogate(nn.Module):
             gap = sum((t - n) ** 2 for t, n in
                       zip(v.thrust_target_components(x, a), thrusts, strict=True))  # fmt: skip
             res = torch.tanh(torch.sqrt(gap) / GATE_N).unsqueeze(-1) * res
+        if self.config.wave_drift:
+            dv = self.wave_drift_step(x[v.yaw_idx], x[self.surge_idx],
+                                      f[PHYSICS_FORCING_DIM:FORCING_DIM])  # fmt: skip
+            res = res.index_add(-1, self.drift_idx, dv.to(res.dtype))
         xn = cw.finish(v, [xi + ri for xi, ri in zip(xp, res.unbind(-1), strict=True)], x)
         lo, hi = v.thrust_limits()
         th = range(v.state_dim)[self.thrust_idx]
@@ -635,6 +682,18 @@ def with_hull_forcing_inputs(model: HybridSurrogate) -> HybridSurrogate:
     """A copy of ``model`` that also reads the hull-frame current and wind
     (``SurrogateConfig.hull_forcing_inputs``), zero-weighted like :func:`with_sea_state_inputs`."""
     return _with_inputs(model, "hull_forcing_inputs", HULL_FEATURES)
+
+
+def with_wave_drift(model: HybridSurrogate) -> HybridSurrogate:
+    """A copy of ``model`` with the fitted mean wave drift (``SurrogateConfig.wave_drift``) at
+    zero, so it predicts what ``model`` does until the drift is fitted; a copy if it has one."""
+    if model.config.wave_drift:
+        return copy.deepcopy(model)
+    out = HybridSurrogate(copy.deepcopy(model.vehicle), replace(model.config, wave_drift=True))
+    out = out.to(model.feat_mean.dtype)
+    out.load_state_dict({**model.state_dict(), "drift_w": out.drift_w})
+    out.residual_enabled, out.max_step_s = model.residual_enabled, model.max_step_s
+    return out.train(model.training)
 
 
 def _with_inputs(model: HybridSurrogate, flag: str, n: int) -> HybridSurrogate:

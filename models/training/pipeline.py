@@ -234,3 +234,33 @@ def run_finetune(
     save(model, path, card)
     print(f"[wmplan train] wrote {path} and {path.with_suffix('.json')}", file=sys.stderr)
     return card
+
+
+def run_fit_drift(
+    platform: str,
+    runs: int | None = None,
+    seed: int | None = None,
+    src: Path | None = None,
+    out: Path | None = None,
+    progress: bool = True,
+) -> dict:
+    """Fit the mean wave drift (``models.training.wave_drift``) of the ``{platform}-hifi``
+    checkpoint (or ``src``) and write it to ``out`` (default: the hi-fi checkpoint). The card
+    keeps everything it had, moves its ``validation`` to ``before_drift`` and gains
+    ``wave_drift`` (the fit's report) and the new ``validation`` on the same trajectories."""
+    from models.checkpoint_io import load, read_card
+    from models.hifi_validation import validate_hifi
+    from models.training.wave_drift import DRIFT_RUNS, DRIFT_SEED, fit_wave_drift
+
+    path = src or checkpoint_path(platform, "hifi")
+    model = load(platform, "hifi", path=path)
+    card = read_card(path)
+    fitted, report = fit_wave_drift(model, runs=runs or DRIFT_RUNS,
+                                    seed=DRIFT_SEED if seed is None else seed,
+                                    progress=progress)  # fmt: skip
+    card.update(before_drift=card.get("validation"), wave_drift=report,
+                validation=validate_hifi(fitted), code_version=code_version())  # fmt: skip
+    dest = out or checkpoint_path(platform, "hifi")
+    save(fitted, dest, card)
+    print(f"[wmplan fit-drift] wrote {dest} and {dest.with_suffix('.json')}", file=sys.stderr)
+    return card

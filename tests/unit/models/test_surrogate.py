@@ -23,12 +23,15 @@ from models.surrogate import (
     HULL_FEATURES,
     SEA_FEATURES,
     TP_REF_S,
+    WAVE_DRIFT_FEATURES,
     HybridSurrogate,
     SurrogateConfig,
     hull_features,
     sea_features,
+    wave_drift_features,
     with_hull_forcing_inputs,
     with_sea_state_inputs,
+    with_wave_drift,
 )
 
 F64 = torch.float64
@@ -440,6 +443,35 @@ def test_hull_forcing_inputs_turn_with_the_boat_and_start_from_the_given_network
     turned[:, m.vehicle.yaw_idx] += 1.0  # the same forcing from another heading reads otherwise
     assert (w.features(turned, a, f) - w.features(x, a, f))[:, -HULL_FEATURES:].abs().max() > 0.1
     assert _scan_agrees_and_round_trips(w, x, a, f, tmp_path / "hull.pt").config.hull_forcing_inputs
+
+
+def test_the_wave_drift_adds_its_accelerations_to_surge_sway_and_yaw(tmp_path) -> None:
+    """``with_wave_drift``: zero at first (the same step); fitted, it adds ``dt W phi`` to u, v
+    and r and nothing else, vanishes in a calm sea, and the compiled path's components and a
+    saved checkpoint carry it."""
+    m = _model("asv").double()
+    m.config = SurrogateConfig("asv", gated=False)
+    w = with_wave_drift(m)
+    assert w.config.wave_drift and w.drift_w.shape == (3, WAVE_DRIFT_FEATURES)
+    veh = m.vehicle
+    g = torch.Generator().manual_seed(4)
+    x = veh.rest_state(torch.randn(4, 3, generator=g, dtype=F64))
+    x[:, veh.state_names.index("u")] = torch.tensor([0.0, 0.5, 1.0, 1.5], dtype=F64)
+    a = torch.rand(4, 2, generator=g, dtype=F64) * 2 - 1
+    env = Environment((0.1, 0.2, 0.0), 6.0, 250.0, wave_hs=0.9, wave_tp=5.0)
+    f, calm_sea = env.forcing(F64), dataclasses.replace(env, wave_hs=0.0).forcing(F64)
+    assert torch.equal(w.step(x, a, f), m.step(x, a, f))
+    with torch.no_grad():
+        w.drift_w.normal_(std=0.05, generator=g)
+    u, v, r = (veh.state_names.index(n) for n in ("u", "v", "r"))
+    phi = wave_drift_features(x[:, veh.yaw_idx], x[:, u], *f[PHYSICS_FORCING_DIM:])
+    d = w.step(x, a, f) - m.step(x, a, f)
+    assert torch.allclose(d[:, [u, v, r]], m.dt * phi @ w.drift_w.T, atol=1e-12)
+    others = [i for i in range(veh.state_dim) if i not in (u, v, r)]
+    assert d[:, others].abs().max() == 0 and d.abs().max() > 1e-4
+    assert torch.equal(w.step(x, a, calm_sea), m.step(x, a, calm_sea))
+    back = _scan_agrees_and_round_trips(w, x, a, f, tmp_path / "drift.pt")
+    assert back.config.wave_drift and torch.allclose(back.drift_w.double(), w.drift_w, atol=1e-7)
 
 
 def _scan_agrees_and_round_trips(w: HybridSurrogate, x: Tensor, a: Tensor, f: Tensor,

@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from app.cli import main
-from models.checkpoint_io import load
+from models.checkpoint_io import checkpoint_path, load, read_card
 from models.dynamics import make_vehicle
 from models.dynamics.environment import PHYSICS_FORCING_DIM
 from models.dynamics.macros import macro_set
@@ -342,6 +342,49 @@ def test_validate_hifi_floor_measures_from_the_worlds_mean(capsys, monkeypatch) 
     for which in ("before_finetune", "after_finetune"):
         rmse = rep[which]["rmse"]["60"]["position_m"]
         assert fl[f"{which}_m"] == pytest.approx((rmse**2 - 0.25) ** 0.5, rel=1e-9)
+
+
+def test_the_drift_fit_recovers_a_known_drift() -> None:
+    """Runs made by the hi-fi model with a known drift: the Gauss-Newton fit from zero ends
+    them where that model does, to within a small share of where it started."""
+    from models.hifi_validation import macro_trajectories
+    from models.surrogate import with_wave_drift
+    from models.training.wave_drift import fit_to_runs
+
+    known = with_wave_drift(load("asv", "hifi")).double()
+    with torch.no_grad():
+        known.drift_w.normal_(std=0.02, generator=torch.Generator().manual_seed(1))
+    acts, envs, x0 = macro_trajectories("asv", 12, 5, horizon_s=20.0)
+    forcing = torch.stack([e.forcing(torch.float64) for e in envs])
+    with torch.no_grad():
+        truth = known.rollout(x0, acts, forcing)
+    m = with_wave_drift(load("asv", "hifi")).double()
+    rep = fit_to_runs(m, acts, forcing, truth, iterations=3, ridge=1e-9)
+    err = rep["runs_end_rmse_m"]
+    assert err["before"] > 0.1 and err["after"] < 0.02 * err["before"], err
+    assert torch.equal(m.drift_w, torch.tensor(rep["coefficients"], dtype=torch.float64))
+
+
+def test_fit_drift_writes_a_checkpoint_with_its_card(tmp_path, monkeypatch, capsys) -> None:
+    from models.training import wave_drift
+
+    real = wave_drift.simulate_macro_trajectories
+    monkeypatch.setattr(wave_drift, "simulate_macro_trajectories",
+                        lambda p, n, seed: real(p, n, seed, horizon_s=10.0))  # fmt: skip
+    out = tmp_path / "asv-hifi.pt"
+    assert main(["fit-drift", "--platform", "asv", "--runs", "3", "--out", str(out),
+                 "--json"]) == 0  # fmt: skip
+    card = json.loads(capsys.readouterr().out)
+    assert card["wave_drift"]["runs"] == 3 and card["wave_drift"]["seed"] == 7777
+    shipped = read_card(checkpoint_path("asv", "hifi"))
+    assert card["before_drift"] == shipped["validation"] and card["data"] == shipped["data"]
+    back = load("asv", "hifi", path=out)
+    assert back.config.wave_drift
+    want = torch.tensor(card["wave_drift"]["coefficients"])
+    assert torch.allclose(back.drift_w, want, atol=1e-6) and want.abs().max() > 0
+    assert "60" in card["validation"]["rmse"]
+    with pytest.raises(SystemExit):
+        main(["fit-drift", "--platform", "asv", "--runs", "0"])
 
 
 def test_the_floor_worlds_are_seeded_and_differ() -> None:
