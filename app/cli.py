@@ -774,7 +774,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p_fd.add_argument("--platform", choices=PLATFORMS, required=True)
     p_fd.add_argument("--runs", type=_positive_int, default=None,
-                      help="60 s hi-fi macro runs to fit to (default 400)")  # fmt: skip
+                      help="60 s hi-fi macro runs to fit to (default 800)")  # fmt: skip
     p_fd.add_argument("--seed", type=int, default=None, help="seed of the runs (default 7777)")
     p_fd.add_argument("--from", dest="src", help="checkpoint to start from (default P-hifi.pt)")
     p_fd.add_argument("--out", help="checkpoint path (default: the shipped P-hifi.pt)")

@@ -7,8 +7,8 @@ measured" (README) puts most of its 60 s bias in the high seas. The drift term i
 accelerations. It is linear in its coefficients, but what the validation scores is where a
 60 s rollout ends, so the fit is Gauss-Newton on the positions of whole rollouts: every
 iteration perturbs each of the ``3 F`` coefficients by ``eps`` in its own copy of the runs, all
-copies in one batched rollout (the step is op-bound, so this costs far less than ``3 F + 1``
-rollouts), and solves the ridge-regularized normal equations. The network stays frozen.
+copies in one batched rollout (~25k rows for 800 runs: ~4 min an iteration on 2 cores), and
+solves the ridge-regularized normal equations. The network stays frozen.
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ from models.surrogate import (
 )
 
 F64 = torch.float64
-DRIFT_RUNS = 400  # 60 s hi-fi macro runs from rest (README: 120 runs overfit 36 coefficients)
+DRIFT_RUNS = 800  # 60 s hi-fi macro runs from rest (README: 120 overfit, 400 fell short)
 DRIFT_SEED = 7777  # not the validation's 2000 / 2001, nor the fine-tune's data seeds
 SAMPLE_S = 10.0  # s between the rollout positions the fit compares
 RIDGE = 1.0  # x runs: the normal equations' regularization, (m / (m/s^2))^2 per coefficient
@@ -71,7 +71,7 @@ def fit_to_runs(
     first state: actions ``(N, T, A)``, forcing ``(N, FORCING_DIM)``, states ``(N, T + 1, S)``,
     compared every :data:`SAMPLE_S`. Returns the report: the coefficients and the runs' RMS
     position error at their end before and after (m). Memory grows with ``N (3 F + 1)``
-    rollout rows (400 runs of 60 s: ~12k rows, ~0.6 GB)."""
+    rollout rows (800 runs of 60 s: ~25k rows, ~3 GB resident)."""
     t0 = time.monotonic()
     runs = acts.shape[0]
     every = round(SAMPLE_S / m.dt)
