@@ -261,6 +261,6 @@ def run_fit_drift(
     card.update(before_drift=card.get("validation"), wave_drift=report,
                 validation=validate_hifi(fitted), code_version=code_version())  # fmt: skip
     dest = out or checkpoint_path(platform, "hifi")
-    save(fitted, dest, card)
+    save(fitted.float(), dest, card)  # float32 like the other checkpoints (the loader's dtype)
     print(f"[wmplan fit-drift] wrote {dest} and {dest.with_suffix('.json')}", file=sys.stderr)
     return card
