@@ -137,11 +137,8 @@ def _number(text: str) -> float:
 
 def _floor_worlds(text: str) -> int:
     """argparse type: 0 (off) or a world count >= 2."""
-    try:
-        k = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
-    if k == 1 or k < 0:
+    k = _steps(text)
+    if k == 1:
         raise argparse.ArgumentTypeError(f"{k}: the floor needs 0 (off) or at least 2 worlds")
     return k
 

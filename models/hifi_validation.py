@@ -96,17 +96,23 @@ def macro_trajectories(
 
 def simulate_macro_trajectories(
     platform: str, n: int, seed: int, horizon_s: float = 60.0, dt: float = 0.1,
-    shape: str = "random",
+    shape: str = "random", worlds: int = 1, world_seed: int | None = None,
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:  # fmt: skip
-    """:func:`macro_trajectories` (of ``shape``) run in the hi-fi simulator (its world seeded
-    ``seed + 1``).
+    """:func:`macro_trajectories` (of ``shape``) run in the hi-fi simulator, its world seeded
+    ``world_seed`` (default ``seed + 1``).
 
-    Returns actions ``(n, T, A)``, the mean forcing ``(n, FORCING_DIM)`` (what the surrogate and
-    the planner see) and the hi-fi states ``(n, T + 1, S)``."""
+    With ``worlds`` > 1 the same ``n`` command sequences run in that many worlds in one batch
+    (world-major: row ``w * n + i`` is sequence ``i`` in world ``w``); the step is op-bound, so
+    K worlds cost about one. Returns actions ``(worlds * n, T, A)``, the mean forcing
+    ``(worlds * n, FORCING_DIM)`` (what the surrogate and the planner see) and the hi-fi states
+    ``(worlds * n, T + 1, S)``."""
     acts, envs, x0 = macro_trajectories(platform, n, seed, horizon_s=horizon_s, dt=dt,
                                         shape=shape)  # fmt: skip
+    envs = envs * worlds
+    acts, x0 = acts.repeat(worlds, 1, 1), x0.repeat(worlds, 1)
     veh = make_hifi_vehicle(platform).double()
-    world = HifiWorld(envs, veh.hp, torch.Generator().manual_seed(seed + 1))
+    seed_w = seed + 1 if world_seed is None else world_seed
+    world = HifiWorld(envs, veh.hp, torch.Generator().manual_seed(seed_w))
     with torch.no_grad():
         truth = simulate_hifi(veh, x0, acts, world, dt=dt)
     return acts, torch.stack([e.forcing(F64) for e in envs]), truth
@@ -114,12 +120,13 @@ def simulate_macro_trajectories(
 
 @functools.lru_cache(maxsize=4)
 def _reference_trajectories(
-    platform: str, n: int, seed: int, dt: float, horizon_s: float = 60.0
+    platform: str, n: int, seed: int, dt: float, horizon_s: float
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """:func:`simulate_macro_trajectories`, kept per process: a fine-tune validates before and
     after on the same trajectories, and ``validate --sim hifi`` the shipped and the hi-fi model.
     The 0.01 s hi-fi step is op-bound (60 s of 50 ASV trajectories: ~26 s on 2 cores), and the
-    result is deterministic. Callers only read the tensors."""
+    result is deterministic. Callers only read the tensors, and pass every argument
+    positionally so that they share one cache key."""
     return simulate_macro_trajectories(platform, n, seed, horizon_s=horizon_s, dt=dt)
 
 
@@ -135,13 +142,11 @@ def _world_ends(
     ``worlds`` more hi-fi worlds, in one batch (the step is op-bound, so ``worlds`` cost about
     one): final positions ``(worlds, n, P)`` (m). Kept per process like
     :func:`_reference_trajectories`."""
-    acts, envs, x0 = macro_trajectories(platform, n, seed, horizon_s=horizon_s, dt=dt)
-    veh = make_hifi_vehicle(platform).double()
-    world = HifiWorld(envs * worlds, veh.hp,
-                      torch.Generator().manual_seed(seed + FLOOR_WORLD_SEED_OFFSET))  # fmt: skip
-    with torch.no_grad():
-        end = simulate_hifi(veh, x0.repeat(worlds, 1), acts.repeat(worlds, 1, 1), world, dt=dt)
-    return end[:, -1, list(veh.pos_idx)].reshape(worlds, n, -1)
+    truth = simulate_macro_trajectories(platform, n, seed, horizon_s=horizon_s, dt=dt,
+                                        worlds=worlds,
+                                        world_seed=seed + FLOOR_WORLD_SEED_OFFSET)[2]  # fmt: skip
+    pos = list(make_hifi_vehicle(platform).pos_idx)
+    return truth[:, -1, pos].reshape(worlds, n, -1)
 
 
 def worlds_mean_report(
