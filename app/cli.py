@@ -221,7 +221,8 @@ def cmd_fit_drift(args: argparse.Namespace) -> int:
         card = run_fit_drift(args.platform, runs=args.runs, seed=args.seed,
                              src=Path(args.src) if args.src else None,
                              out=Path(args.out) if args.out else None,
-                             progress=not args.json)  # fmt: skip
+                             progress=not args.json, forcing=args.forcing,
+                             iterations=args.iterations)  # fmt: skip
     except CheckpointError as exc:
         print(f"wmplan: {exc}", file=sys.stderr)
         return 2
@@ -774,6 +775,10 @@ def build_parser() -> argparse.ArgumentParser:
                       help="60 s hi-fi macro runs to fit to (default 800)")  # fmt: skip
     p_fd.add_argument("--seed", type=int, default=None, help="seed of the runs (default 7777)")
     p_fd.add_argument("--from", dest="src", help="checkpoint to start from (default P-hifi.pt)")
+    p_fd.add_argument("--forcing", action="store_true",
+                      help="also fit current and wind terms (in the hull's frame)")  # fmt: skip
+    p_fd.add_argument("--iterations", type=_positive_int, default=2,
+                      help="Gauss-Newton steps from the drift it has (default 2)")  # fmt: skip
     p_fd.add_argument("--out", help="checkpoint path (default: the shipped P-hifi.pt)")
     p_fd.add_argument("--json", action="store_true", help="print the model card")
     p_fd.set_defaults(func=cmd_fit_drift)

@@ -100,6 +100,8 @@ TP_REF_S = 5.5  # s, the middle of the fine-tune's peak periods (4-7 s)
 # body accelerations it adds, by state name, and its feature count.
 WAVE_DRIFT_STATES = ("u", "v", "r")
 WAVE_DRIFT_FEATURES = 10
+# ... and the current and wind terms it may add (``SurrogateConfig.drift_forcing``).
+DRIFT_FORCING_FEATURES = 4
 
 
 def hull_features(
@@ -155,6 +157,21 @@ def wave_drift_features(psi: Tensor, u: Tensor, hs_n: Tensor, hs_e: Tensor, tp: 
     return torch.cat((q, q * u.unsqueeze(-1)), -1)
 
 
+def drift_forcing_features(
+    psi: Tensor, cur_n: Tensor, cur_e: Tensor, wind_n: Tensor, wind_e: Tensor
+) -> Tensor:
+    """The DRIFT_FORCING_FEATURES current and wind inputs of the fitted drift
+    (``SurrogateConfig.drift_forcing``), ``(..., 4)`` (broadcast): with :func:`hull_features`'
+    current ``(c_f, c_s)`` and wind ``(w_f, w_s)`` in the hull's frame (m/s),
+    ``[c_f, c_s, |w| w_f, |w| w_s]`` (m/s, m^2/s^2). The current acts through the relative
+    velocity (linear near the hull's own speed), the wind load grows with its speed squared
+    (Fossen 2021, *Handbook of marine craft hydrodynamics*, 2nd ed., sec. 10.1). All vanish in
+    still air and water."""
+    c_f, c_s, w_f, w_s = hull_features(psi, cur_n, cur_e, wind_n, wind_e)
+    w = torch.sqrt(w_f * w_f + w_s * w_s)
+    return torch.stack((c_f, c_s, w * w_f, w * w_s), -1)
+
+
 @dataclass(frozen=True)
 class SurrogateConfig:
     """What a checkpoint must match to be loaded (also stored in the model card)."""
@@ -184,6 +201,9 @@ class SurrogateConfig:
     # :func:`wave_drift_features` to surge, sway and yaw accelerations added to every step
     # (``models.training.wave_drift`` fits it); False for the checkpoints before it.
     wave_drift: bool = False
+    # With ``wave_drift``: the drift also reads :func:`drift_forcing_features` (the current and
+    # wind in the hull's frame), ``drift_w`` (3, WAVE_DRIFT_FEATURES + DRIFT_FORCING_FEATURES).
+    drift_forcing: bool = False
 
 
 class ResidualMLP(nn.Module):
@@ -252,8 +272,8 @@ class HybridSurrogate(nn.Module):
         self.register_buffer("state_hi", hi_s, persistent=False)
         if config.wave_drift:
             # (3, F) m/s^2 per feature; (B, 3, F) gives each row its own (the fit's differences)
-            self.register_buffer("drift_w", torch.zeros(len(WAVE_DRIFT_STATES),
-                                                        WAVE_DRIFT_FEATURES))  # fmt: skip
+            n_drift = WAVE_DRIFT_FEATURES + DRIFT_FORCING_FEATURES * config.drift_forcing
+            self.register_buffer("drift_w", torch.zeros(len(WAVE_DRIFT_STATES), n_drift))
             idx = [vehicle.state_names.index(n) for n in WAVE_DRIFT_STATES]
             self.register_buffer("drift_idx", torch.tensor(idx), persistent=False)
             self.surge_idx = idx[0]  # the features' speed
@@ -343,11 +363,14 @@ class HybridSurrogate(nn.Module):
         gap = (self.vehicle.thrust_target(x, a) - x[..., self.thrust_idx]).norm(dim=-1)
         return torch.tanh(gap / GATE_N).unsqueeze(-1) * res
 
-    def wave_drift_step(self, psi: Tensor, u: Tensor, sea: tuple[Tensor, ...]) -> Tensor:
+    def wave_drift_step(self, psi: Tensor, u: Tensor, f: tuple[Tensor, ...]) -> Tensor:
         """The fitted drift's velocity change over one step, ``(..., 3)`` (m/s, m/s, rad/s on
         :data:`WAVE_DRIFT_STATES`), from the heading and surge speed ``(...)`` and the forcing's
-        three sea components (broadcast)."""
-        phi = wave_drift_features(psi, u, *sea)
+        FORCING_DIM components (broadcast)."""
+        phi = wave_drift_features(psi, u, *f[PHYSICS_FORCING_DIM:FORCING_DIM])
+        if self.config.drift_forcing:
+            extra = drift_forcing_features(psi, *(f[i] for i in HULL_FORCING_IDX))
+            phi = torch.cat((phi, extra), -1)
         w = self.drift_w.to(phi.dtype)
         return (w @ phi.unsqueeze(-1)).squeeze(-1) * self.dt
 
@@ -365,8 +388,8 @@ class HybridSurrogate(nn.Module):
         xp, stages = rk4_stages(self.vehicle, x, a, forcing, self.dt)
         xp = self.base_step(x, a, forcing, xp) + self.residual(x, a, forcing, stages)
         if self.config.wave_drift:
-            sea = forcing[..., PHYSICS_FORCING_DIM:FORCING_DIM].unbind(-1)
-            dv = self.wave_drift_step(x[..., self.vehicle.yaw_idx], x[..., self.surge_idx], sea)
+            dv = self.wave_drift_step(x[..., self.vehicle.yaw_idx], x[..., self.surge_idx],
+                                      forcing.unbind(-1))  # fmt: skip
             xp = xp.index_add(-1, self.drift_idx, dv.to(xp.dtype))
         return self.project(xp, x)
 
@@ -404,8 +427,7 @@ class HybridSurrogate(nn.Module):
                       zip(v.thrust_target_components(x, a), thrusts, strict=True))  # fmt: skip
             res = torch.tanh(torch.sqrt(gap) / GATE_N).unsqueeze(-1) * res
         if self.config.wave_drift:
-            dv = self.wave_drift_step(x[v.yaw_idx], x[self.surge_idx],
-                                      f[PHYSICS_FORCING_DIM:FORCING_DIM])  # fmt: skip
+            dv = self.wave_drift_step(x[v.yaw_idx], x[self.surge_idx], f)
             res = res.index_add(-1, self.drift_idx, dv.to(res.dtype))
         xn = cw.finish(v, [xi + ri for xi, ri in zip(xp, res.unbind(-1), strict=True)], x)
         lo, hi = v.thrust_limits()
@@ -684,14 +706,21 @@ def with_hull_forcing_inputs(model: HybridSurrogate) -> HybridSurrogate:
     return _with_inputs(model, "hull_forcing_inputs", HULL_FEATURES)
 
 
-def with_wave_drift(model: HybridSurrogate) -> HybridSurrogate:
-    """A copy of ``model`` with the fitted mean wave drift (``SurrogateConfig.wave_drift``) at
-    zero, so it predicts what ``model`` does until the drift is fitted; a copy if it has one."""
-    if model.config.wave_drift:
+def with_wave_drift(model: HybridSurrogate, forcing: bool = False) -> HybridSurrogate:
+    """A copy of ``model`` with the fitted mean wave drift (``SurrogateConfig.wave_drift``; with
+    ``forcing``, also ``drift_forcing``). Coefficients ``model`` lacks start at zero, so the copy
+    predicts what ``model`` does until the drift is (re)fitted."""
+    cfg = model.config
+    forcing = forcing or cfg.drift_forcing
+    if cfg.wave_drift and cfg.drift_forcing == forcing:
         return copy.deepcopy(model)
-    out = HybridSurrogate(copy.deepcopy(model.vehicle), replace(model.config, wave_drift=True))
+    out = HybridSurrogate(copy.deepcopy(model.vehicle),
+                          replace(cfg, wave_drift=True, drift_forcing=forcing))  # fmt: skip
     out = out.to(model.feat_mean.dtype)
-    out.load_state_dict({**model.state_dict(), "drift_w": out.drift_w})
+    w = out.drift_w.clone()
+    if cfg.wave_drift:  # keep the fitted wave terms, the forcing terms at zero
+        w[:, :WAVE_DRIFT_FEATURES] = model.drift_w
+    out.load_state_dict({**model.state_dict(), "drift_w": w})
     out.residual_enabled, out.max_step_s = model.residual_enabled, model.max_step_s
     return out.train(model.training)
 

@@ -243,9 +243,13 @@ def run_fit_drift(
     src: Path | None = None,
     out: Path | None = None,
     progress: bool = True,
+    forcing: bool = False,
+    iterations: int = 2,
 ) -> dict:
-    """Fit the mean wave drift (``models.training.wave_drift``) of the ``{platform}-hifi``
-    checkpoint (or ``src``) and write it to ``out`` (default: the hi-fi checkpoint). The card
+    """Fit the mean wave drift (``models.training.wave_drift``; with ``forcing``, also its
+    current and wind terms) of the ``{platform}-hifi`` checkpoint (or ``src``), ``iterations``
+    Gauss-Newton steps from the drift it has, and write it to ``out`` (default: the hi-fi
+    checkpoint). The card
     keeps everything it had, moves its ``validation`` to ``before_drift`` and gains
     ``wave_drift`` (the fit's report) and the new ``validation`` on the same trajectories."""
     from models.checkpoint_io import load, read_card
@@ -257,7 +261,8 @@ def run_fit_drift(
     card = read_card(path)
     fitted, report = fit_wave_drift(model, runs=runs or DRIFT_RUNS,
                                     seed=DRIFT_SEED if seed is None else seed,
-                                    progress=progress)  # fmt: skip
+                                    iterations=iterations, progress=progress,
+                                    forcing=forcing)  # fmt: skip
     card.update(before_drift=card.get("validation"), wave_drift=report,
                 validation=validate_hifi(fitted), code_version=code_version())  # fmt: skip
     dest = out or checkpoint_path(platform, "hifi")

@@ -19,12 +19,7 @@ import time
 import torch
 
 from models.hifi_validation import simulate_macro_trajectories
-from models.surrogate import (
-    WAVE_DRIFT_FEATURES,
-    WAVE_DRIFT_STATES,
-    HybridSurrogate,
-    with_wave_drift,
-)
+from models.surrogate import WAVE_DRIFT_STATES, HybridSurrogate, with_wave_drift
 
 F64 = torch.float64
 DRIFT_RUNS = 800  # 60 s hi-fi macro runs from rest (README: 120 overfit, 400 fell short)
@@ -51,12 +46,15 @@ def fit_wave_drift(
     iterations: int = 2,
     ridge: float = RIDGE,
     progress: bool = True,
+    forcing: bool = False,
 ) -> tuple[HybridSurrogate, dict]:
-    """A copy of ``model`` (a hi-fi checkpoint) with its wave drift fitted to ``runs`` 60 s
-    hi-fi macro runs (:func:`models.hifi_validation.simulate_macro_trajectories` of ``seed``):
-    :func:`fit_to_runs` on them. Returns the model (float64, eval) and the fit's report."""
+    """A copy of ``model`` (a hi-fi checkpoint) with its wave drift (with ``forcing``, also its
+    current and wind terms, ``SurrogateConfig.drift_forcing``) fitted to ``runs`` 60 s hi-fi
+    macro runs (:func:`models.hifi_validation.simulate_macro_trajectories` of ``seed``):
+    :func:`fit_to_runs` on them, from the drift ``model`` has. Returns the model (float64,
+    eval) and the fit's report."""
     t0 = time.monotonic()
-    m = with_wave_drift(model).double().eval()
+    m = with_wave_drift(model, forcing).double().eval()
     m.residual_enabled = True
     acts, forcing, truth = simulate_macro_trajectories(m.vehicle.name, runs, seed)
     report = fit_to_runs(m, acts, forcing, truth, iterations, ridge, progress)
@@ -77,8 +75,9 @@ def fit_to_runs(
     every = round(SAMPLE_S / m.dt)
     target = truth[:, every::every][..., list(m.vehicle.pos_idx)]  # (N, K, P)
     x0 = truth[:, 0]
-    n_w = len(WAVE_DRIFT_STATES) * WAVE_DRIFT_FEATURES
     w = m.drift_w.clone()  # start from the model's own (zero for a new drift)
+    n_f = w.shape[1]
+    n_w = len(WAVE_DRIFT_STATES) * n_f
 
     def end_rms(pos: torch.Tensor) -> float:
         return (pos[:, -1] - target[:, -1]).pow(2).sum(-1).mean().sqrt().item()
@@ -87,7 +86,7 @@ def fit_to_runs(
     for it in range(iterations):
         ws = w.expand(n_w + 1, runs, *w.shape).clone()
         for p in range(n_w):  # copy p + 1 has coefficient p moved by EPS
-            ws[p + 1, :, p // WAVE_DRIFT_FEATURES, p % WAVE_DRIFT_FEATURES] += EPS
+            ws[p + 1, :, p // n_f, p % n_f] += EPS
         pos = _positions(m, acts.repeat(n_w + 1, 1, 1), forcing.repeat(n_w + 1, 1),
                          x0.repeat(n_w + 1, 1), ws.reshape(-1, *w.shape), every)  # fmt: skip
         pos = pos.reshape(n_w + 1, runs, *target.shape[1:])
@@ -104,5 +103,6 @@ def fit_to_runs(
     after = end_rms(_positions(m, acts, forcing, x0, w, every))
     m.drift_w = w
     return {"iterations": iterations, "ridge": ridge, "eps": EPS, "sample_s": SAMPLE_S,
-            "states": list(WAVE_DRIFT_STATES), "coefficients": w.tolist(),
+            "states": list(WAVE_DRIFT_STATES), "forcing_terms": m.config.drift_forcing,
+            "coefficients": w.tolist(),
             "runs_end_rmse_m": {"before": rms_before, "after": after}}  # fmt: skip

@@ -20,12 +20,14 @@ from models.dynamics import (
 )
 from models.dynamics.environment import FORCING_DIM, PHYSICS_FORCING_DIM, Environment
 from models.surrogate import (
+    DRIFT_FORCING_FEATURES,
     HULL_FEATURES,
     SEA_FEATURES,
     TP_REF_S,
     WAVE_DRIFT_FEATURES,
     HybridSurrogate,
     SurrogateConfig,
+    drift_forcing_features,
     hull_features,
     sea_features,
     wave_drift_features,
@@ -472,6 +474,44 @@ def test_the_wave_drift_adds_its_accelerations_to_surge_sway_and_yaw(tmp_path) -
     assert torch.equal(w.step(x, a, calm_sea), m.step(x, a, calm_sea))
     back = _scan_agrees_and_round_trips(w, x, a, f, tmp_path / "drift.pt")
     assert back.config.wave_drift and torch.allclose(back.drift_w.double(), w.drift_w, atol=1e-7)
+
+
+def test_the_drift_s_current_and_wind_terms_read_the_hull_frame(tmp_path) -> None:
+    """``with_wave_drift(..., forcing=True)`` keeps a fitted wave drift (the same step) and adds
+    the current and wind terms at zero; fitted, they add ``dt W phi`` for the features of
+    :func:`drift_forcing_features`, which turn with the heading and vanish in still air and water,
+    and the compiled path and a saved checkpoint carry them."""
+    m = _model("asv").double()
+    m.config = SurrogateConfig("asv", gated=False)
+    wave = with_wave_drift(m)
+    g = torch.Generator().manual_seed(5)
+    with torch.no_grad():
+        wave.drift_w.normal_(std=0.05, generator=g)
+    w = with_wave_drift(wave, forcing=True)
+    assert w.config.drift_forcing and w.drift_w.shape == (3, WAVE_DRIFT_FEATURES + 4)
+    assert torch.equal(w.drift_w[:, :WAVE_DRIFT_FEATURES], wave.drift_w)
+    veh = m.vehicle
+    x = veh.rest_state(torch.randn(4, 3, generator=g, dtype=F64))
+    a = torch.rand(4, 2, generator=g, dtype=F64) * 2 - 1
+    env = Environment((0.1, -0.05, 0.0), 6.0, 250.0, wave_hs=0.6, wave_tp=5.0)
+    f = env.forcing(F64)
+    still = Environment((0.0, 0.0, 0.0), 0.0, 0.0, wave_hs=0.6, wave_tp=5.0).forcing(F64)
+    assert torch.equal(w.step(x, a, f), wave.step(x, a, f))
+    with torch.no_grad():
+        w.drift_w[:, WAVE_DRIFT_FEATURES:].normal_(std=0.05, generator=g)
+    psi, cw_ned = x[:, veh.yaw_idx], [f[i] for i in (0, 1, 3, 4)]  # current, wind (n, e)
+    phi = drift_forcing_features(psi, *cw_ned)
+    assert phi.shape == (4, DRIFT_FORCING_FEATURES)
+    u, v, r = (veh.state_names.index(n) for n in ("u", "v", "r"))
+    d = w.step(x, a, f) - wave.step(x, a, f)
+    want = m.dt * phi @ w.drift_w[:, WAVE_DRIFT_FEATURES:].T
+    assert torch.allclose(d[:, [u, v, r]], want, atol=1e-12) and d.abs().max() > 1e-4
+    assert torch.equal(w.step(x, a, still), wave.step(x, a, still))
+    c_f, c_s = phi[:, 0], phi[:, 1]  # the current's speed, whichever way the hull points
+    assert torch.allclose(c_f**2 + c_s**2, torch.full((4,), 0.1**2 + 0.05**2, dtype=F64))
+    assert (drift_forcing_features(psi + 1.0, *cw_ned) - phi).abs().max() > 0.01
+    back = _scan_agrees_and_round_trips(w, x, a, f, tmp_path / "forcing.pt")
+    assert back.config.drift_forcing and torch.allclose(back.drift_w.double(), w.drift_w, atol=1e-7)
 
 
 def _scan_agrees_and_round_trips(w: HybridSurrogate, x: Tensor, a: Tensor, f: Tensor,

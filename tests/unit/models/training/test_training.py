@@ -344,22 +344,25 @@ def test_validate_hifi_floor_measures_from_the_worlds_mean(capsys, monkeypatch) 
         assert fl[f"{which}_m"] == pytest.approx((rmse**2 - 0.25) ** 0.5, rel=1e-9)
 
 
-def test_the_drift_fit_recovers_a_known_drift() -> None:
-    """Runs made by the hi-fi model with a known drift: the Gauss-Newton fit from zero ends
-    them where that model does, to within a small share of where it started."""
+@pytest.mark.parametrize("forcing", [False, True], ids=["waves", "waves+current+wind"])
+def test_the_drift_fit_recovers_a_known_drift(forcing: bool) -> None:
+    """Runs made by the hi-fi model with a known drift (with ``forcing``, also current and wind
+    terms): the Gauss-Newton fit from the shipped drift ends them where that model does, to
+    within a small share of where it started."""
     from models.hifi_validation import macro_trajectories
     from models.surrogate import with_wave_drift
     from models.training.wave_drift import fit_to_runs
 
-    known = with_wave_drift(load("asv", "hifi")).double()
+    known = with_wave_drift(load("asv", "hifi"), forcing).double()
     with torch.no_grad():
         known.drift_w.normal_(std=0.02, generator=torch.Generator().manual_seed(1))
-    acts, envs, x0 = macro_trajectories("asv", 12, 5, horizon_s=20.0)
-    forcing = torch.stack([e.forcing(torch.float64) for e in envs])
+    acts, envs, x0 = macro_trajectories("asv", 20, 5, horizon_s=20.0)
+    env_f = torch.stack([e.forcing(torch.float64) for e in envs])
     with torch.no_grad():
-        truth = known.rollout(x0, acts, forcing)
-    m = with_wave_drift(load("asv", "hifi")).double()
-    rep = fit_to_runs(m, acts, forcing, truth, iterations=3, ridge=1e-9)
+        truth = known.rollout(x0, acts, env_f)
+    m = with_wave_drift(load("asv", "hifi"), forcing).double()
+    rep = fit_to_runs(m, acts, env_f, truth, iterations=3, ridge=1e-9)
+    assert rep["forcing_terms"] is forcing
     err = rep["runs_end_rmse_m"]
     assert err["before"] > 0.1 and err["after"] < 0.02 * err["before"], err
     assert torch.equal(m.drift_w, torch.tensor(rep["coefficients"], dtype=torch.float64))
@@ -373,13 +376,14 @@ def test_fit_drift_writes_a_checkpoint_with_its_card(tmp_path, monkeypatch, caps
                         lambda p, n, seed: real(p, n, seed, horizon_s=10.0))  # fmt: skip
     out = tmp_path / "asv-hifi.pt"
     assert main(["fit-drift", "--platform", "asv", "--runs", "3", "--out", str(out),
-                 "--json"]) == 0  # fmt: skip
+                 "--forcing", "--iterations", "1", "--json"]) == 0  # fmt: skip
     card = json.loads(capsys.readouterr().out)
     assert card["wave_drift"]["runs"] == 3 and card["wave_drift"]["seed"] == 7777
+    assert card["wave_drift"]["iterations"] == 1 and card["wave_drift"]["forcing_terms"]
     shipped = read_card(checkpoint_path("asv", "hifi"))
     assert card["before_drift"] == shipped["validation"] and card["data"] == shipped["data"]
     back = load("asv", "hifi", path=out)
-    assert back.config.wave_drift
+    assert back.config.wave_drift and back.config.drift_forcing
     want = torch.tensor(card["wave_drift"]["coefficients"])
     assert torch.allclose(back.drift_w, want, atol=1e-6) and want.abs().max() > 0
     assert "60" in card["validation"]["rmse"]
