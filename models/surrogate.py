@@ -363,14 +363,20 @@ class HybridSurrogate(nn.Module):
         gap = (self.vehicle.thrust_target(x, a) - x[..., self.thrust_idx]).norm(dim=-1)
         return torch.tanh(gap / GATE_N).unsqueeze(-1) * res
 
+    def drift_features(self, psi: Tensor, u: Tensor, f: tuple[Tensor, ...]) -> Tensor:
+        """The fitted drift's inputs ``(..., F)``, ``F = drift_w.shape[1]``: from the heading
+        and surge speed ``(...)`` and the forcing's FORCING_DIM components (broadcast),
+        :func:`wave_drift_features`, then (``config.drift_forcing``)
+        :func:`drift_forcing_features`."""
+        phi = wave_drift_features(psi, u, *f[PHYSICS_FORCING_DIM:FORCING_DIM])
+        if not self.config.drift_forcing:
+            return phi
+        return torch.cat((phi, drift_forcing_features(psi, *(f[i] for i in HULL_FORCING_IDX))), -1)
+
     def wave_drift_step(self, psi: Tensor, u: Tensor, f: tuple[Tensor, ...]) -> Tensor:
         """The fitted drift's velocity change over one step, ``(..., 3)`` (m/s, m/s, rad/s on
-        :data:`WAVE_DRIFT_STATES`), from the heading and surge speed ``(...)`` and the forcing's
-        FORCING_DIM components (broadcast)."""
-        phi = wave_drift_features(psi, u, *f[PHYSICS_FORCING_DIM:FORCING_DIM])
-        if self.config.drift_forcing:
-            extra = drift_forcing_features(psi, *(f[i] for i in HULL_FORCING_IDX))
-            phi = torch.cat((phi, extra), -1)
+        :data:`WAVE_DRIFT_STATES`): ``dt drift_w`` times :meth:`drift_features`."""
+        phi = self.drift_features(psi, u, f)
         w = self.drift_w.to(phi.dtype)
         return (w @ phi.unsqueeze(-1)).squeeze(-1) * self.dt
 

@@ -26,7 +26,10 @@ DRIFT_RUNS = 800  # 60 s hi-fi macro runs from rest (README: 120 overfit, 400 fe
 DRIFT_SEED = 7777  # not the validation's 2000 / 2001, nor the fine-tune's data seeds
 SAMPLE_S = 10.0  # s between the rollout positions the fit compares
 RIDGE = 1.0  # x runs: the normal equations' regularization, (m / (m/s^2))^2 per coefficient
-EPS = 0.01  # m/s^2 per unit feature: the forward-difference step
+# The forward-difference step: coefficient p moves by EPS / max(1, RMS of feature p over the
+# runs), so no perturbation moves the acceleration by more than EPS (m/s^2) RMS. The wave
+# features stay below 1 (their step is EPS per unit feature); the wind's |w| w are ~20 m^2/s^2.
+EPS = 0.01
 
 
 def _positions(model: HybridSurrogate, acts: torch.Tensor, forcing: torch.Tensor,
@@ -78,6 +81,10 @@ def fit_to_runs(
     w = m.drift_w.clone()  # start from the model's own (zero for a new drift)
     n_f = w.shape[1]
     n_w = len(WAVE_DRIFT_STATES) * n_f
+    states = truth[:, :-1]
+    phi = m.drift_features(states[..., m.vehicle.yaw_idx], states[..., m.surge_idx],
+                           forcing[:, None].expand(-1, states.shape[1], -1).unbind(-1))  # fmt: skip
+    eps = EPS / phi.pow(2).mean((0, 1)).sqrt().clamp(min=1.0)  # (F,)
 
     def end_rms(pos: torch.Tensor) -> float:
         return (pos[:, -1] - target[:, -1]).pow(2).sum(-1).mean().sqrt().item()
@@ -85,15 +92,16 @@ def fit_to_runs(
     rms_before = None
     for it in range(iterations):
         ws = w.expand(n_w + 1, runs, *w.shape).clone()
-        for p in range(n_w):  # copy p + 1 has coefficient p moved by EPS
-            ws[p + 1, :, p // n_f, p % n_f] += EPS
+        for p in range(n_w):  # copy p + 1 has coefficient p moved by its eps
+            ws[p + 1, :, p // n_f, p % n_f] += eps[p % n_f]
         pos = _positions(m, acts.repeat(n_w + 1, 1, 1), forcing.repeat(n_w + 1, 1),
                          x0.repeat(n_w + 1, 1), ws.reshape(-1, *w.shape), every)  # fmt: skip
         pos = pos.reshape(n_w + 1, runs, *target.shape[1:])
         if rms_before is None:
             rms_before = end_rms(pos[0])
         r = (pos[0] - target).reshape(-1)
-        jac = ((pos[1:] - pos[0]) / EPS).reshape(n_w, -1).T  # (N K P, n_w)
+        jac = (pos[1:] - pos[0]) / eps.repeat(len(WAVE_DRIFT_STATES))[:, None, None, None]
+        jac = jac.reshape(n_w, -1).T  # (N K P, n_w)
         a = jac.T @ jac + ridge * runs * torch.eye(n_w, dtype=F64)
         w = w - torch.linalg.solve(a, jac.T @ r).reshape(w.shape)
         if progress:
@@ -102,7 +110,7 @@ def fit_to_runs(
                   file=sys.stderr, flush=True)  # fmt: skip
     after = end_rms(_positions(m, acts, forcing, x0, w, every))
     m.drift_w = w
-    return {"iterations": iterations, "ridge": ridge, "eps": EPS, "sample_s": SAMPLE_S,
+    return {"iterations": iterations, "ridge": ridge, "eps": eps.tolist(), "sample_s": SAMPLE_S,
             "states": list(WAVE_DRIFT_STATES), "forcing_terms": m.config.drift_forcing,
             "coefficients": w.tolist(),
             "runs_end_rmse_m": {"before": rms_before, "after": after}}  # fmt: skip

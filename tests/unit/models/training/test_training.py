@@ -356,6 +356,7 @@ def test_the_drift_fit_recovers_a_known_drift(forcing: bool) -> None:
     known = with_wave_drift(load("asv", "hifi"), forcing).double()
     with torch.no_grad():
         known.drift_w.normal_(std=0.02, generator=torch.Generator().manual_seed(1))
+        known.drift_w[:, 12:] /= 20.0  # the wind's |w| w reach ~20 m^2/s^2 RMS
     acts, envs, x0 = macro_trajectories("asv", 20, 5, horizon_s=20.0)
     env_f = torch.stack([e.forcing(torch.float64) for e in envs])
     with torch.no_grad():
