@@ -68,11 +68,11 @@ def fit_to_runs(
     m: HybridSurrogate, acts: torch.Tensor, forcing: torch.Tensor, truth: torch.Tensor,
     iterations: int = 2, ridge: float = RIDGE, progress: bool = False,
 ) -> dict:  # fmt: skip
-    """Fit ``m.drift_w`` in place (``m``: float64, with ``config.wave_drift``) to runs from their
-    first state: actions ``(N, T, A)``, forcing ``(N, FORCING_DIM)``, states ``(N, T + 1, S)``,
-    compared every :data:`SAMPLE_S`. Returns the report: the coefficients and the runs' RMS
-    position error at their end before and after (m). Memory grows with ``N (3 F + 1)``
-    rollout rows (800 runs of 60 s: ~25k rows, ~3 GB resident)."""
+    """Fit ``m.drift_w`` in place (``m``: float64, in eval mode, with ``config.wave_drift``) to
+    runs from their first state: actions ``(N, T, A)``, forcing ``(N, FORCING_DIM)``, states
+    ``(N, T + 1, S)``, compared every :data:`SAMPLE_S`. Returns the report: the coefficients
+    and the runs' RMS position error at their end before and after (m). Memory grows with
+    ``N (3 F + 1)`` rollout rows (800 runs of 60 s, F = 10: ~25k rows, ~3 GB resident)."""
     t0 = time.monotonic()
     runs = acts.shape[0]
     every = round(SAMPLE_S / m.dt)

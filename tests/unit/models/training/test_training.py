@@ -2,6 +2,7 @@
 
 import itertools
 import json
+from dataclasses import replace
 
 import pytest
 import torch
@@ -347,13 +348,17 @@ def test_validate_hifi_floor_measures_from_the_worlds_mean(capsys, monkeypatch) 
 @pytest.mark.parametrize("forcing", [False, True], ids=["waves", "waves+current+wind"])
 def test_the_drift_fit_recovers_a_known_drift(forcing: bool) -> None:
     """Runs made by the hi-fi model with a known drift (with ``forcing``, also current and wind
-    terms): the Gauss-Newton fit from the shipped drift ends them where that model does, to
-    within a small share of where it started."""
+    terms): the Gauss-Newton fit from zero ends them where that model does, to within a small
+    share of where it started."""
     from models.hifi_validation import macro_trajectories
     from models.surrogate import with_wave_drift
     from models.training.wave_drift import fit_to_runs
 
-    known = with_wave_drift(load("asv", "hifi"), forcing).double()
+    hifi = load("asv", "hifi")  # the shipped network, its drift left out
+    base = HybridSurrogate(hifi.vehicle, replace(hifi.config, wave_drift=False,
+                                                 drift_forcing=False)).eval()  # fmt: skip
+    base.load_state_dict({k: v for k, v in hifi.state_dict().items() if k != "drift_w"})
+    known = with_wave_drift(base, forcing).double()
     with torch.no_grad():
         known.drift_w.normal_(std=0.02, generator=torch.Generator().manual_seed(1))
         known.drift_w[:, 12:] /= 20.0  # the wind's |w| w reach ~20 m^2/s^2 RMS
@@ -361,7 +366,7 @@ def test_the_drift_fit_recovers_a_known_drift(forcing: bool) -> None:
     env_f = torch.stack([e.forcing(torch.float64) for e in envs])
     with torch.no_grad():
         truth = known.rollout(x0, acts, env_f)
-    m = with_wave_drift(load("asv", "hifi"), forcing).double()
+    m = with_wave_drift(base, forcing).double()
     rep = fit_to_runs(m, acts, env_f, truth, iterations=3, ridge=1e-9)
     assert rep["forcing_terms"] is forcing
     err = rep["runs_end_rmse_m"]
