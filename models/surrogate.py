@@ -164,9 +164,9 @@ def drift_forcing_features(
     (``SurrogateConfig.drift_forcing``), ``(..., 4)`` (broadcast): with :func:`hull_features`'
     current ``(c_f, c_s)`` and wind ``(w_f, w_s)`` in the hull's frame (m/s),
     ``[c_f, c_s, |w| w_f, |w| w_s]`` (m/s, m^2/s^2). The current acts through the relative
-    velocity (linear near the hull's own speed), the wind load grows with its speed squared
-    (Fossen 2021, *Handbook of marine craft hydrodynamics*, 2nd ed., sec. 10.1). All vanish in
-    still air and water."""
+    velocity (Fossen 2021 eq. 6.88; linear near the hull's own speed), the wind load grows with
+    its speed squared (``0.5 rho_a V^2 C A``, Fossen 2021 section 10.1). All vanish in still air
+    and water."""
     c_f, c_s, w_f, w_s = hull_features(psi, cur_n, cur_e, wind_n, wind_e)
     w = torch.sqrt(w_f * w_f + w_s * w_s)
     return torch.stack((c_f, c_s, w * w_f, w * w_s), -1)
