@@ -714,8 +714,9 @@ def with_hull_forcing_inputs(model: HybridSurrogate) -> HybridSurrogate:
 
 def with_wave_drift(model: HybridSurrogate, forcing: bool = False) -> HybridSurrogate:
     """A copy of ``model`` with the fitted mean wave drift (``SurrogateConfig.wave_drift``; with
-    ``forcing``, also ``drift_forcing``). Coefficients ``model`` lacks start at zero, so the copy
-    predicts what ``model`` does until the drift is (re)fitted."""
+    ``forcing``, also ``drift_forcing``; a model that has those terms keeps them). Coefficients
+    ``model`` lacks start at zero, so the copy predicts what ``model`` does until the drift is
+    (re)fitted."""
     cfg = model.config
     forcing = forcing or cfg.drift_forcing
     if cfg.wave_drift and cfg.drift_forcing == forcing:

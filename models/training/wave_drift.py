@@ -3,8 +3,9 @@
 The fine-tuned residual network of a hi-fi model does not read the sea state, so it predicts
 the waves' mean effect averaged over the seas it was trained in; "The validation's floor,
 measured" (README) puts most of its 60 s bias in the high seas. The drift term is a linear map
-``drift_w`` (3, F) from :func:`models.surrogate.wave_drift_features` to surge, sway and yaw
-accelerations. It is linear in its coefficients, but what the validation scores is where a
+``drift_w`` (3, F) from :meth:`models.surrogate.HybridSurrogate.drift_features` (the sea
+state's, and with ``SurrogateConfig.drift_forcing`` the current's and wind's) to surge, sway and
+yaw accelerations. It is linear in its coefficients, but what the validation scores is where a
 60 s rollout ends, so the fit is Gauss-Newton on the positions of whole rollouts: every
 iteration perturbs each of the ``3 F`` coefficients by ``eps`` in its own copy of the runs, all
 copies in one batched rollout (~25k rows for 800 runs: ~4 min an iteration on 2 cores), and
@@ -85,6 +86,7 @@ def fit_to_runs(
     phi = m.drift_features(states[..., m.vehicle.yaw_idx], states[..., m.surge_idx],
                            forcing[:, None].expand(-1, states.shape[1], -1).unbind(-1))  # fmt: skip
     eps = EPS / phi.pow(2).mean((0, 1)).sqrt().clamp(min=1.0)  # (F,)
+    eps_p = eps.repeat(len(WAVE_DRIFT_STATES))  # (n_w,): coefficient p is row p // n_f
 
     def end_rms(pos: torch.Tensor) -> float:
         return (pos[:, -1] - target[:, -1]).pow(2).sum(-1).mean().sqrt().item()
@@ -93,14 +95,14 @@ def fit_to_runs(
     for it in range(iterations):
         ws = w.expand(n_w + 1, runs, *w.shape).clone()
         for p in range(n_w):  # copy p + 1 has coefficient p moved by its eps
-            ws[p + 1, :, p // n_f, p % n_f] += eps[p % n_f]
+            ws[p + 1, :, p // n_f, p % n_f] += eps_p[p]
         pos = _positions(m, acts.repeat(n_w + 1, 1, 1), forcing.repeat(n_w + 1, 1),
                          x0.repeat(n_w + 1, 1), ws.reshape(-1, *w.shape), every)  # fmt: skip
         pos = pos.reshape(n_w + 1, runs, *target.shape[1:])
         if rms_before is None:
             rms_before = end_rms(pos[0])
         r = (pos[0] - target).reshape(-1)
-        jac = (pos[1:] - pos[0]) / eps.repeat(len(WAVE_DRIFT_STATES))[:, None, None, None]
+        jac = (pos[1:] - pos[0]) / eps_p[:, None, None, None]
         jac = jac.reshape(n_w, -1).T  # (N K P, n_w)
         a = jac.T @ jac + ridge * runs * torch.eye(n_w, dtype=F64)
         w = w - torch.linalg.solve(a, jac.T @ r).reshape(w.shape)

@@ -22,6 +22,7 @@ from models.dynamics.environment import FORCING_DIM, PHYSICS_FORCING_DIM, Enviro
 from models.surrogate import (
     DRIFT_FORCING_FEATURES,
     HULL_FEATURES,
+    HULL_FORCING_IDX,
     SEA_FEATURES,
     TP_REF_S,
     WAVE_DRIFT_FEATURES,
@@ -488,7 +489,8 @@ def test_the_drift_s_current_and_wind_terms_read_the_hull_frame(tmp_path) -> Non
     with torch.no_grad():
         wave.drift_w.normal_(std=0.05, generator=g)
     w = with_wave_drift(wave, forcing=True)
-    assert w.config.drift_forcing and w.drift_w.shape == (3, WAVE_DRIFT_FEATURES + 4)
+    assert w.config.drift_forcing
+    assert w.drift_w.shape == (3, WAVE_DRIFT_FEATURES + DRIFT_FORCING_FEATURES)
     assert torch.equal(w.drift_w[:, :WAVE_DRIFT_FEATURES], wave.drift_w)
     veh = m.vehicle
     x = veh.rest_state(torch.randn(4, 3, generator=g, dtype=F64))
@@ -499,7 +501,7 @@ def test_the_drift_s_current_and_wind_terms_read_the_hull_frame(tmp_path) -> Non
     assert torch.equal(w.step(x, a, f), wave.step(x, a, f))
     with torch.no_grad():
         w.drift_w[:, WAVE_DRIFT_FEATURES:].normal_(std=0.05, generator=g)
-    psi, cw_ned = x[:, veh.yaw_idx], [f[i] for i in (0, 1, 3, 4)]  # current, wind (n, e)
+    psi, cw_ned = x[:, veh.yaw_idx], [f[i] for i in HULL_FORCING_IDX]  # current, wind (n, e)
     phi = drift_forcing_features(psi, *cw_ned)
     assert phi.shape == (4, DRIFT_FORCING_FEATURES)
     u, v, r = (veh.state_names.index(n) for n in ("u", "v", "r"))

@@ -12,7 +12,13 @@ from models.checkpoint_io import checkpoint_path, load, read_card
 from models.dynamics import make_vehicle
 from models.dynamics.environment import PHYSICS_FORCING_DIM
 from models.dynamics.macros import macro_set
-from models.surrogate import HULL_FEATURES, SEA_FEATURES, HybridSurrogate, SurrogateConfig
+from models.surrogate import (
+    HULL_FEATURES,
+    SEA_FEATURES,
+    WAVE_DRIFT_FEATURES,
+    HybridSurrogate,
+    SurrogateConfig,
+)
 from models.training.data import (
     TransitionData,
     cut_runs,
@@ -361,7 +367,7 @@ def test_the_drift_fit_recovers_a_known_drift(forcing: bool) -> None:
     known = with_wave_drift(base, forcing).double()
     with torch.no_grad():
         known.drift_w.normal_(std=0.02, generator=torch.Generator().manual_seed(1))
-        known.drift_w[:, 12:] /= 20.0  # the wind's |w| w reach ~20 m^2/s^2 RMS
+        known.drift_w[:, WAVE_DRIFT_FEATURES + 2 :] /= 20.0  # the wind's |w| w: ~20 m^2/s^2 RMS
     acts, envs, x0 = macro_trajectories("asv", 20, 5, horizon_s=20.0)
     env_f = torch.stack([e.forcing(torch.float64) for e in envs])
     with torch.no_grad():
