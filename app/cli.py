@@ -222,7 +222,7 @@ def cmd_fit_drift(args: argparse.Namespace) -> int:
                              src=Path(args.src) if args.src else None,
                              out=Path(args.out) if args.out else None,
                              progress=not args.json, forcing=args.forcing,
-                             iterations=args.iterations)  # fmt: skip
+                             iterations=args.iterations, sway=args.sway)  # fmt: skip
     except CheckpointError as exc:
         print(f"wmplan: {exc}", file=sys.stderr)
         return 2
@@ -777,6 +777,9 @@ def build_parser() -> argparse.ArgumentParser:
     p_fd.add_argument("--from", dest="src", help="checkpoint to start from (default P-hifi.pt)")
     p_fd.add_argument("--forcing", action="store_true",
                       help="also fit current and wind terms (in the hull's frame)")  # fmt: skip
+    p_fd.add_argument("--sway", action="store_true",
+                      help="also fit the waves' sway damping terms (the sea state times the"
+                      " sway speed)")  # fmt: skip
     p_fd.add_argument("--iterations", type=_positive_int, default=2,
                       help="Gauss-Newton steps from the drift it has (default 2)")  # fmt: skip
     p_fd.add_argument("--out", help="checkpoint path (default: the shipped P-hifi.pt)")

@@ -63,6 +63,7 @@ def save(model: HybridSurrogate, path: Path, card: dict) -> None:
             "hull_forcing_inputs": cfg.hull_forcing_inputs,
             "wave_drift": cfg.wave_drift,
             "drift_forcing": cfg.drift_forcing,
+            "drift_sway": cfg.drift_sway,
             "in_dim": model.in_dim,
             "state_dim": model.vehicle.state_dim,
         },  # fmt: skip
@@ -97,7 +98,8 @@ def load(platform: str, variant: str = "", path: Path | None = None) -> HybridSu
                           sea_state_inputs=c.get("sea_state_inputs", False),
                           hull_forcing_inputs=c.get("hull_forcing_inputs", False),
                           wave_drift=c.get("wave_drift", False),
-                          drift_forcing=c.get("drift_forcing", False))  # fmt: skip
+                          drift_forcing=c.get("drift_forcing", False),
+                          drift_sway=c.get("drift_sway", False))  # fmt: skip
     if c["platform"] != platform or c["state_dim"] != vehicle.state_dim:
         raise CheckpointError(
             f"surrogate checkpoint {path} is for {c['platform']!r} with state_dim "

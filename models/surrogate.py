@@ -100,8 +100,10 @@ TP_REF_S = 5.5  # s, the middle of the fine-tune's peak periods (4-7 s)
 # body accelerations it adds, by state name, and its feature count.
 WAVE_DRIFT_STATES = ("u", "v", "r")
 WAVE_DRIFT_FEATURES = 10
-# ... and the current and wind terms it may add (``SurrogateConfig.drift_forcing``).
+# ... the current and wind terms it may add (``SurrogateConfig.drift_forcing``) ...
 DRIFT_FORCING_FEATURES = 4
+# ... and the waves' sway damping terms (``SurrogateConfig.drift_sway``).
+DRIFT_SWAY_FEATURES = 6
 
 
 def hull_features(
@@ -151,10 +153,35 @@ def wave_drift_features(psi: Tensor, u: Tensor, hs_n: Tensor, hs_e: Tensor, tp: 
     harmonic in the encounter angle (Faltinsen 1990, *Sea loads on ships and offshore
     structures*, ch. 5); the ``q u`` half lets it change with speed (added resistance). All
     vanish in a calm sea."""
+    q = _wave_harmonics(psi, hs_n, hs_e, tp)
+    return torch.cat((q, q * u.unsqueeze(-1)), -1)
+
+
+def drift_sway_features(psi: Tensor, v: Tensor, hs_n: Tensor, hs_e: Tensor, tp: Tensor) -> Tensor:
+    """The DRIFT_SWAY_FEATURES inputs of the fitted drift (``SurrogateConfig.drift_sway``),
+    ``(..., 6)`` (broadcast): the sway speed ``v`` (m/s) times ``Hs [1, cos b, sin b, cos 2b,
+    sin 2b]`` and ``Hs^2`` (m, m^2), ``b`` the waves' encounter angle (from :func:`sea_features`'
+    Hs vector in the hull's frame; the angle terms are 0 in a calm sea).
+
+    In beam seas the hi-fi hull drifts sideways more slowly under the same wind (README, "The
+    waves' sway damping"): the wave-driven sway oscillation raises the quadratic sway drag's
+    effective linear damping, in proportion to the oscillation's amplitude, i.e. to Hs (a
+    describing-function argument; Hs^2 takes the curvature), with the encounter angle's
+    harmonics. The ``q u`` half of :func:`wave_drift_features` (surge speed only) cannot give
+    it. All vanish in a calm sea and at zero sway speed."""
     h_f, h_s, c2, s2, hs2, _ = sea_features(psi, hs_n, hs_e, tp)
     hs = torch.sqrt(hs2)
-    q = torch.stack((hs2, hs * h_f, hs * h_s, c2, s2), -1)
-    return torch.cat((q, q * u.unsqueeze(-1)), -1)
+    inv = torch.where(hs > 0, 1.0 / hs.clamp(min=1e-9), torch.zeros_like(hs))
+    q = torch.stack((hs, h_f, h_s, c2 * inv, s2 * inv, hs2), -1)
+    return q * v.unsqueeze(-1)
+
+
+def _wave_harmonics(psi: Tensor, hs_n: Tensor, hs_e: Tensor, tp: Tensor) -> Tensor:
+    """:func:`wave_drift_features`' ``q = [Hs^2, Hs h_f, Hs h_s, h_f^2 - h_s^2, 2 h_f h_s]``,
+    ``(..., 5)`` (m^2)."""
+    h_f, h_s, c2, s2, hs2, _ = sea_features(psi, hs_n, hs_e, tp)
+    hs = torch.sqrt(hs2)
+    return torch.stack((hs2, hs * h_f, hs * h_s, c2, s2), -1)
 
 
 def drift_forcing_features(
@@ -204,6 +231,9 @@ class SurrogateConfig:
     # With ``wave_drift``: the drift also reads :func:`drift_forcing_features` (the current and
     # wind in the hull's frame), ``drift_w`` (3, WAVE_DRIFT_FEATURES + DRIFT_FORCING_FEATURES).
     drift_forcing: bool = False
+    # With ``wave_drift``: the drift also reads :func:`drift_sway_features` (the waves' sway
+    # damping), DRIFT_SWAY_FEATURES more columns of ``drift_w``, last.
+    drift_sway: bool = False
 
 
 class ResidualMLP(nn.Module):
@@ -272,11 +302,11 @@ class HybridSurrogate(nn.Module):
         self.register_buffer("state_hi", hi_s, persistent=False)
         if config.wave_drift:
             # (3, F) m/s^2 per feature; (B, 3, F) gives each row its own (the fit's differences)
-            n_drift = WAVE_DRIFT_FEATURES + DRIFT_FORCING_FEATURES * config.drift_forcing
+            n_drift = sum(n for _, n in drift_columns(config))
             self.register_buffer("drift_w", torch.zeros(len(WAVE_DRIFT_STATES), n_drift))
             idx = [vehicle.state_names.index(n) for n in WAVE_DRIFT_STATES]
             self.register_buffer("drift_idx", torch.tensor(idx), persistent=False)
-            self.surge_idx = idx[0]  # the features' speed
+            self.surge_idx, self.sway_idx = idx[0], idx[1]  # the features' speeds
         # False when the checkpoint's own validation shows the residual does not beat the
         # physics-only step at every horizon (checkpoint_io.load); rollouts then skip the MLP.
         self.residual_enabled = True
@@ -363,20 +393,24 @@ class HybridSurrogate(nn.Module):
         gap = (self.vehicle.thrust_target(x, a) - x[..., self.thrust_idx]).norm(dim=-1)
         return torch.tanh(gap / GATE_N).unsqueeze(-1) * res
 
-    def drift_features(self, psi: Tensor, u: Tensor, f: tuple[Tensor, ...]) -> Tensor:
-        """The fitted drift's inputs ``(..., F)``, ``F = drift_w.shape[1]``: from the heading
-        and surge speed ``(...)`` and the forcing's FORCING_DIM components (broadcast),
+    def drift_features(self, psi: Tensor, u: Tensor, v: Tensor, f: tuple[Tensor, ...]) -> Tensor:
+        """The fitted drift's inputs ``(..., F)``, ``F = drift_w.shape[1]``: from the heading,
+        surge and sway speeds ``(...)`` and the forcing's FORCING_DIM components (broadcast),
         :func:`wave_drift_features`, then (``config.drift_forcing``)
-        :func:`drift_forcing_features`."""
-        phi = wave_drift_features(psi, u, *f[PHYSICS_FORCING_DIM:FORCING_DIM])
-        if not self.config.drift_forcing:
-            return phi
-        return torch.cat((phi, drift_forcing_features(psi, *(f[i] for i in HULL_FORCING_IDX))), -1)
+        :func:`drift_forcing_features`, then (``config.drift_sway``) :func:`drift_sway_features`
+        (the order of :func:`drift_columns`)."""
+        sea = f[PHYSICS_FORCING_DIM:FORCING_DIM]
+        parts = [wave_drift_features(psi, u, *sea)]
+        if self.config.drift_forcing:
+            parts.append(drift_forcing_features(psi, *(f[i] for i in HULL_FORCING_IDX)))
+        if self.config.drift_sway:
+            parts.append(drift_sway_features(psi, v, *sea))
+        return torch.cat(parts, -1) if len(parts) > 1 else parts[0]
 
-    def wave_drift_step(self, psi: Tensor, u: Tensor, f: tuple[Tensor, ...]) -> Tensor:
+    def wave_drift_step(self, psi: Tensor, u: Tensor, v: Tensor, f: tuple[Tensor, ...]) -> Tensor:
         """The fitted drift's velocity change over one step, ``(..., 3)`` (m/s, m/s, rad/s on
         :data:`WAVE_DRIFT_STATES`): ``dt drift_w`` times :meth:`drift_features`."""
-        phi = self.drift_features(psi, u, f)
+        phi = self.drift_features(psi, u, v, f)
         w = self.drift_w.to(phi.dtype)
         return (w @ phi.unsqueeze(-1)).squeeze(-1) * self.dt
 
@@ -395,7 +429,7 @@ class HybridSurrogate(nn.Module):
         xp = self.base_step(x, a, forcing, xp) + self.residual(x, a, forcing, stages)
         if self.config.wave_drift:
             dv = self.wave_drift_step(x[..., self.vehicle.yaw_idx], x[..., self.surge_idx],
-                                      forcing.unbind(-1))  # fmt: skip
+                                      x[..., self.sway_idx], forcing.unbind(-1))  # fmt: skip
             xp = xp.index_add(-1, self.drift_idx, dv.to(xp.dtype))
         return self.project(xp, x)
 
@@ -433,7 +467,7 @@ class HybridSurrogate(nn.Module):
                       zip(v.thrust_target_components(x, a), thrusts, strict=True))  # fmt: skip
             res = torch.tanh(torch.sqrt(gap) / GATE_N).unsqueeze(-1) * res
         if self.config.wave_drift:
-            dv = self.wave_drift_step(x[v.yaw_idx], x[self.surge_idx], f)
+            dv = self.wave_drift_step(x[v.yaw_idx], x[self.surge_idx], x[self.sway_idx], f)
             res = res.index_add(-1, self.drift_idx, dv.to(res.dtype))
         xn = cw.finish(v, [xi + ri for xi, ri in zip(xp, res.unbind(-1), strict=True)], x)
         lo, hi = v.thrust_limits()
@@ -712,24 +746,49 @@ def with_hull_forcing_inputs(model: HybridSurrogate) -> HybridSurrogate:
     return _with_inputs(model, "hull_forcing_inputs", HULL_FEATURES)
 
 
-def with_wave_drift(model: HybridSurrogate, forcing: bool = False) -> HybridSurrogate:
+def drift_columns(config: SurrogateConfig) -> list[tuple[str, int]]:
+    """The fitted drift's feature groups in ``drift_w``'s column order, ``(name, count)``:
+    ``wave`` (:func:`wave_drift_features`), then ``forcing`` (``config.drift_forcing``) and
+    ``sway`` (``config.drift_sway``) where the config has them; empty without ``wave_drift``."""
+    if not config.wave_drift:
+        return []
+    groups = [("wave", WAVE_DRIFT_FEATURES), ("forcing", DRIFT_FORCING_FEATURES),
+              ("sway", DRIFT_SWAY_FEATURES)]  # fmt: skip
+    on = {"wave": True, "forcing": config.drift_forcing, "sway": config.drift_sway}
+    return [(name, n) for name, n in groups if on[name]]
+
+
+def with_wave_drift(model: HybridSurrogate, forcing: bool = False,
+                    sway: bool = False) -> HybridSurrogate:  # fmt: skip
     """A copy of ``model`` with the fitted mean wave drift (``SurrogateConfig.wave_drift``; with
-    ``forcing``, also ``drift_forcing``; a model that has those terms keeps them). Coefficients
-    ``model`` lacks start at zero, so the copy predicts what ``model`` does until the drift is
-    (re)fitted."""
+    ``forcing``, also ``drift_forcing``; with ``sway``, also ``drift_sway``; a model that has
+    those terms keeps them). Coefficients ``model`` lacks start at zero and those it has are
+    kept, so the copy predicts what ``model`` does until the drift is (re)fitted."""
     cfg = model.config
-    forcing = forcing or cfg.drift_forcing
-    if cfg.wave_drift and cfg.drift_forcing == forcing:
+    new_cfg = replace(cfg, wave_drift=True, drift_forcing=forcing or cfg.drift_forcing,
+                      drift_sway=sway or cfg.drift_sway)  # fmt: skip
+    if new_cfg == cfg:
         return copy.deepcopy(model)
-    out = HybridSurrogate(copy.deepcopy(model.vehicle),
-                          replace(cfg, wave_drift=True, drift_forcing=forcing))  # fmt: skip
+    out = HybridSurrogate(copy.deepcopy(model.vehicle), new_cfg)
     out = out.to(model.feat_mean.dtype)
     w = out.drift_w.clone()
-    if cfg.wave_drift:  # keep the fitted wave terms, the forcing terms at zero
-        w[:, :WAVE_DRIFT_FEATURES] = model.drift_w
+    if cfg.wave_drift:  # each fitted group to its new columns
+        old = _column_starts(cfg)
+        for name, (start, n) in _column_starts(new_cfg).items():
+            if name in old:
+                w[:, start : start + n] = model.drift_w[:, old[name][0] : old[name][0] + n]
     out.load_state_dict({**model.state_dict(), "drift_w": w})
     out.residual_enabled, out.max_step_s = model.residual_enabled, model.max_step_s
     return out.train(model.training)
+
+
+def _column_starts(config: SurrogateConfig) -> dict[str, tuple[int, int]]:
+    """:func:`drift_columns` as ``{name: (first column, count)}``."""
+    out, start = {}, 0
+    for name, n in drift_columns(config):
+        out[name] = (start, n)
+        start += n
+    return out
 
 
 def _with_inputs(model: HybridSurrogate, flag: str, n: int) -> HybridSurrogate:

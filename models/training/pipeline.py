@@ -245,13 +245,14 @@ def run_fit_drift(
     progress: bool = True,
     forcing: bool = False,
     iterations: int = 2,
+    sway: bool = False,
 ) -> dict:
     """Fit the mean wave drift (``models.training.wave_drift``; with ``forcing``, also its
-    current and wind terms) of the ``{platform}-hifi`` checkpoint (or ``src``), ``iterations``
-    Gauss-Newton steps from the drift it has, and write it to ``out`` (default: the hi-fi
-    checkpoint). The card
-    keeps everything it had, moves its ``validation`` to ``before_drift`` and gains
-    ``wave_drift`` (the fit's report) and the new ``validation`` on the same trajectories."""
+    current and wind terms; with ``sway``, its sway damping terms) of the ``{platform}-hifi``
+    checkpoint (or ``src``), ``iterations`` Gauss-Newton steps from the drift it has, and write
+    it to ``out`` (default: the hi-fi checkpoint). The card keeps everything it had, moves its
+    ``validation`` to ``before_drift`` and gains ``wave_drift`` (the fit's report) and the new
+    ``validation`` on the same trajectories."""
     from models.checkpoint_io import load, read_card
     from models.hifi_validation import validate_hifi
     from models.training.wave_drift import DRIFT_RUNS, DRIFT_SEED, fit_wave_drift
@@ -262,7 +263,7 @@ def run_fit_drift(
     fitted, report = fit_wave_drift(model, runs=runs or DRIFT_RUNS,
                                     seed=DRIFT_SEED if seed is None else seed,
                                     iterations=iterations, progress=progress,
-                                    forcing=forcing)  # fmt: skip
+                                    forcing=forcing, sway=sway)  # fmt: skip
     card.update(before_drift=card.get("validation"), wave_drift=report,
                 validation=validate_hifi(fitted), code_version=code_version())  # fmt: skip
     dest = out or checkpoint_path(platform, "hifi")

@@ -51,14 +51,16 @@ def fit_wave_drift(
     ridge: float = RIDGE,
     progress: bool = True,
     forcing: bool = False,
+    sway: bool = False,
 ) -> tuple[HybridSurrogate, dict]:
     """A copy of ``model`` (a hi-fi checkpoint) with its wave drift (with ``forcing``, also its
-    current and wind terms, ``SurrogateConfig.drift_forcing``) fitted to ``runs`` 60 s hi-fi
+    current and wind terms, ``SurrogateConfig.drift_forcing``; with ``sway``, the waves' sway
+    damping, ``SurrogateConfig.drift_sway``) fitted to ``runs`` 60 s hi-fi
     macro runs (:func:`models.hifi_validation.simulate_macro_trajectories` of ``seed``):
     :func:`fit_to_runs` on them, from the drift ``model`` has. Returns the model (float64,
     eval) and the fit's report."""
     t0 = time.monotonic()
-    m = with_wave_drift(model, forcing).double().eval()
+    m = with_wave_drift(model, forcing, sway).double().eval()
     m.residual_enabled = True
     acts, forcing, truth = simulate_macro_trajectories(m.vehicle.name, runs, seed)
     report = fit_to_runs(m, acts, forcing, truth, iterations, ridge, progress)
@@ -83,8 +85,9 @@ def fit_to_runs(
     n_f = w.shape[1]
     n_w = len(WAVE_DRIFT_STATES) * n_f
     states = truth[:, :-1]
+    f = forcing[:, None].expand(-1, states.shape[1], -1).unbind(-1)
     phi = m.drift_features(states[..., m.vehicle.yaw_idx], states[..., m.surge_idx],
-                           forcing[:, None].expand(-1, states.shape[1], -1).unbind(-1))  # fmt: skip
+                           states[..., m.sway_idx], f)  # fmt: skip
     eps = EPS / phi.pow(2).mean((0, 1)).sqrt().clamp(min=1.0)  # (F,)
     eps_p = eps.repeat(len(WAVE_DRIFT_STATES))  # (n_w,): coefficient p is row p // n_f
 
@@ -114,5 +117,6 @@ def fit_to_runs(
     m.drift_w = w
     return {"iterations": iterations, "ridge": ridge, "eps": eps.tolist(), "sample_s": SAMPLE_S,
             "states": list(WAVE_DRIFT_STATES), "forcing_terms": m.config.drift_forcing,
+            "sway_terms": m.config.drift_sway,
             "coefficients": w.tolist(),
             "runs_end_rmse_m": {"before": rms_before, "after": after}}  # fmt: skip

@@ -21,6 +21,7 @@ from models.dynamics import (
 from models.dynamics.environment import FORCING_DIM, PHYSICS_FORCING_DIM, Environment
 from models.surrogate import (
     DRIFT_FORCING_FEATURES,
+    DRIFT_SWAY_FEATURES,
     HULL_FEATURES,
     HULL_FORCING_IDX,
     SEA_FEATURES,
@@ -29,6 +30,7 @@ from models.surrogate import (
     HybridSurrogate,
     SurrogateConfig,
     drift_forcing_features,
+    drift_sway_features,
     hull_features,
     sea_features,
     wave_drift_features,
@@ -514,6 +516,51 @@ def test_the_drift_s_current_and_wind_terms_read_the_hull_frame(tmp_path) -> Non
     assert (drift_forcing_features(psi + 1.0, *cw_ned) - phi).abs().max() > 0.01
     back = _scan_agrees_and_round_trips(w, x, a, f, tmp_path / "forcing.pt")
     assert back.config.drift_forcing and torch.allclose(back.drift_w.double(), w.drift_w, atol=1e-7)
+
+
+def test_the_drift_s_sway_terms_damp_sway_in_waves_and_keep_the_other_terms(tmp_path) -> None:
+    """``with_wave_drift(..., sway=True)`` adds the sway damping terms at zero and keeps every
+    fitted column where it was, whichever terms come first (wave, then sway, then forcing, which
+    goes between them); fitted, the sway terms add ``dt W phi`` for
+    :func:`drift_sway_features`, which vanish at zero sway speed and in a calm sea, and the
+    compiled path and a saved checkpoint carry them."""
+    m = _model("asv").double()
+    m.config = SurrogateConfig("asv", gated=False)
+    wave = with_wave_drift(m)
+    g = torch.Generator().manual_seed(6)
+    with torch.no_grad():
+        wave.drift_w.normal_(std=0.05, generator=g)
+    sway = with_wave_drift(wave, sway=True)
+    assert sway.config.drift_sway and not sway.config.drift_forcing
+    assert sway.drift_w.shape == (3, WAVE_DRIFT_FEATURES + DRIFT_SWAY_FEATURES)
+    assert torch.equal(sway.drift_w[:, :WAVE_DRIFT_FEATURES], wave.drift_w)
+    with torch.no_grad():
+        sway.drift_w[:, WAVE_DRIFT_FEATURES:].normal_(std=0.05, generator=g)
+    w = with_wave_drift(sway, forcing=True)  # the forcing columns go before the sway ones
+    n_wf = WAVE_DRIFT_FEATURES + DRIFT_FORCING_FEATURES
+    assert w.drift_w.shape == (3, n_wf + DRIFT_SWAY_FEATURES)
+    assert torch.equal(w.drift_w[:, :WAVE_DRIFT_FEATURES], wave.drift_w)
+    assert w.drift_w[:, WAVE_DRIFT_FEATURES:n_wf].abs().max() == 0
+    assert torch.equal(w.drift_w[:, n_wf:], sway.drift_w[:, WAVE_DRIFT_FEATURES:])
+    veh = m.vehicle
+    x = veh.rest_state(torch.randn(4, 3, generator=g, dtype=F64))
+    u, v, r = (veh.state_names.index(n) for n in ("u", "v", "r"))
+    x[:, v] = torch.tensor([0.0, 0.1, -0.2, 0.3], dtype=F64)
+    a = torch.rand(4, 2, generator=g, dtype=F64) * 2 - 1
+    env = Environment((0.1, -0.05, 0.0), 6.0, 250.0, wave_hs=0.6, wave_tp=5.0)
+    f = env.forcing(F64)
+    calm_sea = dataclasses.replace(env, wave_hs=0.0).forcing(F64)
+    assert torch.allclose(w.step(x, a, f), sway.step(x, a, f), atol=1e-12)
+    no_sway = with_wave_drift(wave, forcing=True)  # the same drift without the sway terms
+    no_sway.drift_w.copy_(w.drift_w[:, :n_wf])
+    phi = drift_sway_features(x[:, veh.yaw_idx], x[:, v], *f[PHYSICS_FORCING_DIM:])
+    assert phi.shape == (4, DRIFT_SWAY_FEATURES) and phi[0].abs().max() == 0  # v = 0
+    d = w.step(x, a, f) - no_sway.step(x, a, f)
+    want = m.dt * phi @ w.drift_w[:, n_wf:].T
+    assert torch.allclose(d[:, [u, v, r]], want, atol=1e-12) and d.abs().max() > 1e-5
+    assert torch.equal(w.step(x, a, calm_sea), no_sway.step(x, a, calm_sea))
+    back = _scan_agrees_and_round_trips(w, x, a, f, tmp_path / "sway.pt")
+    assert back.config.drift_sway and torch.allclose(back.drift_w.double(), w.drift_w, atol=1e-7)
 
 
 def _scan_agrees_and_round_trips(w: HybridSurrogate, x: Tensor, a: Tensor, f: Tensor,

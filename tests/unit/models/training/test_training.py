@@ -13,6 +13,7 @@ from models.dynamics import make_vehicle
 from models.dynamics.environment import PHYSICS_FORCING_DIM
 from models.dynamics.macros import macro_set
 from models.surrogate import (
+    DRIFT_FORCING_FEATURES,
     HULL_FEATURES,
     SEA_FEATURES,
     WAVE_DRIFT_FEATURES,
@@ -351,30 +352,32 @@ def test_validate_hifi_floor_measures_from_the_worlds_mean(capsys, monkeypatch) 
         assert fl[f"{which}_m"] == pytest.approx((rmse**2 - 0.25) ** 0.5, rel=1e-9)
 
 
-@pytest.mark.parametrize("forcing", [False, True], ids=["waves", "waves+current+wind"])
+@pytest.mark.parametrize("forcing", [False, True], ids=["waves", "waves+current+wind+sway"])
 def test_the_drift_fit_recovers_a_known_drift(forcing: bool) -> None:
-    """Runs made by the hi-fi model with a known drift (with ``forcing``, also current and wind
-    terms): the Gauss-Newton fit from zero ends them where that model does, to within a small
-    share of where it started."""
+    """Runs made by the hi-fi model with a known drift (with ``forcing``, also current, wind and
+    sway damping terms): the Gauss-Newton fit from zero ends them where that model does, to
+    within a small share of where it started."""
     from models.hifi_validation import macro_trajectories
     from models.surrogate import with_wave_drift
     from models.training.wave_drift import fit_to_runs
 
     hifi = load("asv", "hifi")  # the shipped network, its drift left out
     base = HybridSurrogate(hifi.vehicle, replace(hifi.config, wave_drift=False,
-                                                 drift_forcing=False)).eval()  # fmt: skip
+                                                 drift_forcing=False,
+                                                 drift_sway=False)).eval()  # fmt: skip
     base.load_state_dict({k: v for k, v in hifi.state_dict().items() if k != "drift_w"})
-    known = with_wave_drift(base, forcing).double()
+    known = with_wave_drift(base, forcing, sway=forcing).double()
     with torch.no_grad():
         known.drift_w.normal_(std=0.02, generator=torch.Generator().manual_seed(1))
-        known.drift_w[:, WAVE_DRIFT_FEATURES + 2 :] /= 20.0  # the wind's |w| w: ~20 m^2/s^2 RMS
+        wind = slice(WAVE_DRIFT_FEATURES + 2, WAVE_DRIFT_FEATURES + DRIFT_FORCING_FEATURES)
+        known.drift_w[:, wind] /= 20.0  # the wind's |w| w: ~20 m^2/s^2 RMS
     acts, envs, x0 = macro_trajectories("asv", 20, 5, horizon_s=20.0)
     env_f = torch.stack([e.forcing(torch.float64) for e in envs])
     with torch.no_grad():
         truth = known.rollout(x0, acts, env_f)
-    m = with_wave_drift(base, forcing).double()
+    m = with_wave_drift(base, forcing, sway=forcing).double()
     rep = fit_to_runs(m, acts, env_f, truth, iterations=3, ridge=1e-9)
-    assert rep["forcing_terms"] is forcing
+    assert rep["forcing_terms"] is forcing and rep["sway_terms"] is forcing
     err = rep["runs_end_rmse_m"]
     assert err["before"] > 0.1 and err["after"] < 0.02 * err["before"], err
     assert torch.equal(m.drift_w, torch.tensor(rep["coefficients"], dtype=torch.float64))
