@@ -222,7 +222,8 @@ def cmd_fit_drift(args: argparse.Namespace) -> int:
                              src=Path(args.src) if args.src else None,
                              out=Path(args.out) if args.out else None,
                              progress=not args.json, forcing=args.forcing,
-                             iterations=args.iterations, sway=args.sway)  # fmt: skip
+                             iterations=args.iterations, sway=args.sway,
+                             plan_fraction=args.plan_fraction)  # fmt: skip
     except CheckpointError as exc:
         print(f"wmplan: {exc}", file=sys.stderr)
         return 2
@@ -780,6 +781,9 @@ def build_parser() -> argparse.ArgumentParser:
     p_fd.add_argument("--sway", action="store_true",
                       help="also fit the waves' sway damping terms (the sea state times the"
                       " sway speed)")  # fmt: skip
+    p_fd.add_argument("--plan-fraction", type=_fraction, default=0.0,
+                      help="share of the runs that are plan-shaped (forward legs after brief"
+                      " manoeuvres; default 0)")  # fmt: skip
     p_fd.add_argument("--iterations", type=_positive_int, default=2,
                       help="Gauss-Newton steps from the drift it has (default 2)")  # fmt: skip
     p_fd.add_argument("--out", help="checkpoint path (default: the shipped P-hifi.pt)")

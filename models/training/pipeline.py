@@ -246,9 +246,11 @@ def run_fit_drift(
     forcing: bool = False,
     iterations: int = 2,
     sway: bool = False,
+    plan_fraction: float = 0.0,
 ) -> dict:
     """Fit the mean wave drift (``models.training.wave_drift``; with ``forcing``, also its
-    current and wind terms; with ``sway``, its sway damping terms) of the ``{platform}-hifi``
+    current and wind terms; with ``sway``, its sway damping terms; ``plan_fraction`` of the runs
+    plan-shaped) of the ``{platform}-hifi``
     checkpoint (or ``src``), ``iterations`` Gauss-Newton steps from the drift it has, and write
     it to ``out`` (default: the hi-fi checkpoint). The card keeps everything it had, moves its
     ``validation`` to ``before_drift`` and gains ``wave_drift`` (the fit's report) and the new
@@ -263,7 +265,8 @@ def run_fit_drift(
     fitted, report = fit_wave_drift(model, runs=runs or DRIFT_RUNS,
                                     seed=DRIFT_SEED if seed is None else seed,
                                     iterations=iterations, progress=progress,
-                                    forcing=forcing, sway=sway)  # fmt: skip
+                                    forcing=forcing, sway=sway,
+                                    plan_fraction=plan_fraction)  # fmt: skip
     card.update(before_drift=card.get("validation"), wave_drift=report,
                 validation=validate_hifi(fitted), code_version=code_version())  # fmt: skip
     dest = out or checkpoint_path(platform, "hifi")

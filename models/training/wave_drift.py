@@ -25,6 +25,7 @@ from models.surrogate import WAVE_DRIFT_STATES, HybridSurrogate, with_wave_drift
 F64 = torch.float64
 DRIFT_RUNS = 800  # 60 s hi-fi macro runs from rest (README: 120 overfit, 400 fell short)
 DRIFT_SEED = 7777  # not the validation's 2000 / 2001, nor the fine-tune's data seeds
+PLAN_SEED_OFFSET = 100  # the plan-shaped runs' seed: DRIFT_SEED + this
 SAMPLE_S = 10.0  # s between the rollout positions the fit compares
 RIDGE = 1.0  # x runs: the normal equations' regularization, (m / (m/s^2))^2 per coefficient
 # The forward-difference step: coefficient p moves by EPS / max(1, RMS of feature p over the
@@ -52,19 +53,28 @@ def fit_wave_drift(
     progress: bool = True,
     forcing: bool = False,
     sway: bool = False,
+    plan_fraction: float = 0.0,
 ) -> tuple[HybridSurrogate, dict]:
     """A copy of ``model`` (a hi-fi checkpoint) with its wave drift (with ``forcing``, also its
     current and wind terms, ``SurrogateConfig.drift_forcing``; with ``sway``, the waves' sway
     damping, ``SurrogateConfig.drift_sway``) fitted to ``runs`` 60 s hi-fi
-    macro runs (:func:`models.hifi_validation.simulate_macro_trajectories` of ``seed``):
-    :func:`fit_to_runs` on them, from the drift ``model`` has. Returns the model (float64,
-    eval) and the fit's report."""
+    macro runs (:func:`models.hifi_validation.simulate_macro_trajectories` of ``seed``), of
+    which ``plan_fraction`` are plan-shaped (``shape="plan"``, their own seed ``seed +``
+    :data:`PLAN_SEED_OFFSET`): :func:`fit_to_runs` on them, from the drift ``model`` has.
+    Returns the model (float64, eval) and the fit's report."""
     t0 = time.monotonic()
     m = with_wave_drift(model, forcing, sway).double().eval()
     m.residual_enabled = True
-    acts, forcing, truth = simulate_macro_trajectories(m.vehicle.name, runs, seed)
+    n_plan = round(runs * plan_fraction)
+    acts, forcing, truth = simulate_macro_trajectories(m.vehicle.name, runs - n_plan, seed)
+    if n_plan:
+        plan = simulate_macro_trajectories(m.vehicle.name, n_plan, seed + PLAN_SEED_OFFSET,
+                                           shape="plan")  # fmt: skip
+        both = zip((acts, forcing, truth), plan, strict=True)
+        acts, forcing, truth = (torch.cat(p) for p in both)
     report = fit_to_runs(m, acts, forcing, truth, iterations, ridge, progress)
-    return m, {"runs": runs, "seed": seed, **report, "seconds": time.monotonic() - t0}
+    return m, {"runs": runs, "seed": seed, "plan_runs": n_plan, **report,
+               "seconds": time.monotonic() - t0}  # fmt: skip
 
 
 def fit_to_runs(

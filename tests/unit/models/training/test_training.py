@@ -387,13 +387,20 @@ def test_fit_drift_writes_a_checkpoint_with_its_card(tmp_path, monkeypatch, caps
     from models.training import wave_drift
 
     real = wave_drift.simulate_macro_trajectories
-    monkeypatch.setattr(wave_drift, "simulate_macro_trajectories",
-                        lambda p, n, seed: real(p, n, seed, horizon_s=10.0))  # fmt: skip
+    made = []
+
+    def short_runs(p, n, seed, shape="random"):
+        made.append((n, seed, shape))
+        return real(p, n, seed, horizon_s=10.0, shape=shape)
+
+    monkeypatch.setattr(wave_drift, "simulate_macro_trajectories", short_runs)
     out = tmp_path / "asv-hifi.pt"
-    assert main(["fit-drift", "--platform", "asv", "--runs", "3", "--out", str(out),
-                 "--forcing", "--iterations", "1", "--json"]) == 0  # fmt: skip
+    assert main(["fit-drift", "--platform", "asv", "--runs", "3", "--out", str(out), "--forcing",
+                 "--iterations", "1", "--plan-fraction", "0.34", "--json"]) == 0  # fmt: skip
     card = json.loads(capsys.readouterr().out)
+    assert made == [(2, 7777, "random"), (1, 7777 + wave_drift.PLAN_SEED_OFFSET, "plan")]
     assert card["wave_drift"]["runs"] == 3 and card["wave_drift"]["seed"] == 7777
+    assert card["wave_drift"]["plan_runs"] == 1
     assert card["wave_drift"]["iterations"] == 1 and card["wave_drift"]["forcing_terms"]
     shipped = read_card(checkpoint_path("asv", "hifi"))
     assert card["before_drift"] == shipped["validation"] and card["data"] == shipped["data"]
@@ -402,8 +409,9 @@ def test_fit_drift_writes_a_checkpoint_with_its_card(tmp_path, monkeypatch, caps
     want = torch.tensor(card["wave_drift"]["coefficients"])
     assert torch.allclose(back.drift_w, want, atol=1e-6) and want.abs().max() > 0
     assert "60" in card["validation"]["rmse"]
-    with pytest.raises(SystemExit):
-        main(["fit-drift", "--platform", "asv", "--runs", "0"])
+    for bad in (["--runs", "0"], ["--plan-fraction", "1.5"]):
+        with pytest.raises(SystemExit):
+            main(["fit-drift", "--platform", "asv", *bad])
 
 
 def test_the_floor_worlds_are_seeded_and_differ() -> None:
