@@ -479,17 +479,25 @@ def test_the_wave_drift_adds_its_accelerations_to_surge_sway_and_yaw(tmp_path) -
     assert back.config.wave_drift and torch.allclose(back.drift_w.double(), w.drift_w, atol=1e-7)
 
 
+def _with_a_fitted_wave_drift(seed: int) -> tuple[HybridSurrogate, HybridSurrogate,
+                                                  torch.Generator]:  # fmt: skip
+    """An ungated ASV model, its copy with a random wave drift, and the generator that drew it
+    (``seed``), for the drift terms' tests."""
+    m = _model("asv").double()
+    m.config = SurrogateConfig("asv", gated=False)
+    wave = with_wave_drift(m)
+    g = torch.Generator().manual_seed(seed)
+    with torch.no_grad():
+        wave.drift_w.normal_(std=0.05, generator=g)
+    return m, wave, g
+
+
 def test_the_drift_s_current_and_wind_terms_read_the_hull_frame(tmp_path) -> None:
     """``with_wave_drift(..., forcing=True)`` keeps a fitted wave drift (the same step) and adds
     the current and wind terms at zero; fitted, they add ``dt W phi`` for the features of
     :func:`drift_forcing_features`, which turn with the heading and vanish in still air and water,
     and the compiled path and a saved checkpoint carry them."""
-    m = _model("asv").double()
-    m.config = SurrogateConfig("asv", gated=False)
-    wave = with_wave_drift(m)
-    g = torch.Generator().manual_seed(5)
-    with torch.no_grad():
-        wave.drift_w.normal_(std=0.05, generator=g)
+    m, wave, g = _with_a_fitted_wave_drift(5)
     w = with_wave_drift(wave, forcing=True)
     assert w.config.drift_forcing
     assert w.drift_w.shape == (3, WAVE_DRIFT_FEATURES + DRIFT_FORCING_FEATURES)
@@ -524,12 +532,7 @@ def test_the_drift_s_sway_terms_damp_sway_in_waves_and_keep_the_other_terms(tmp_
     goes between them); fitted, the sway terms add ``dt W phi`` for
     :func:`drift_sway_features`, which vanish at zero sway speed and in a calm sea, and the
     compiled path and a saved checkpoint carry them."""
-    m = _model("asv").double()
-    m.config = SurrogateConfig("asv", gated=False)
-    wave = with_wave_drift(m)
-    g = torch.Generator().manual_seed(6)
-    with torch.no_grad():
-        wave.drift_w.normal_(std=0.05, generator=g)
+    m, wave, g = _with_a_fitted_wave_drift(6)
     sway = with_wave_drift(wave, sway=True)
     assert sway.config.drift_sway and not sway.config.drift_forcing
     assert sway.drift_w.shape == (3, WAVE_DRIFT_FEATURES + DRIFT_SWAY_FEATURES)
