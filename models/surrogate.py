@@ -159,9 +159,11 @@ def wave_drift_features(psi: Tensor, u: Tensor, hs_n: Tensor, hs_e: Tensor, tp: 
 
 def drift_sway_features(psi: Tensor, v: Tensor, hs_n: Tensor, hs_e: Tensor, tp: Tensor) -> Tensor:
     """The DRIFT_SWAY_FEATURES inputs of the fitted drift (``SurrogateConfig.drift_sway``),
-    ``(..., 6)`` (broadcast): the sway speed ``v`` (m/s) times ``Hs [1, cos b, sin b, cos 2b,
-    sin 2b]`` and ``Hs^2`` (m, m^2), ``b`` the waves' encounter angle (from :func:`sea_features`'
-    Hs vector in the hull's frame; the angle terms are 0 in a calm sea).
+    ``(..., 6)`` (broadcast): the sway speed through the water ``v`` (m/s; the drift passes the
+    hull's sway less the current's, as the drag acts on the relative velocity) times
+    ``Hs [1, cos b, sin b, cos 2b, sin 2b]`` and ``Hs^2`` (m, m^2), ``b`` the waves' encounter
+    angle (from :func:`sea_features`' Hs vector in the hull's frame; the angle terms are 0 in a
+    calm sea).
 
     In beam seas the hi-fi hull drifts sideways more slowly under the same wind (README, "The
     waves' sway damping"): the wave-driven sway oscillation raises the quadratic sway drag's
@@ -171,7 +173,7 @@ def drift_sway_features(psi: Tensor, v: Tensor, hs_n: Tensor, hs_e: Tensor, tp: 
     it. All vanish in a calm sea and at zero sway speed."""
     h_f, h_s, c2, s2, hs2, _ = sea_features(psi, hs_n, hs_e, tp)
     hs = torch.sqrt(hs2)
-    inv = torch.where(hs > 0, 1.0 / hs.clamp(min=1e-9), torch.zeros_like(hs))
+    inv = 1.0 / hs.clamp(min=1e-9)  # c2 and s2 are 0 where Hs is
     q = torch.stack((hs, h_f, h_s, c2 * inv, s2 * inv, hs2), -1)
     return q * v.unsqueeze(-1)
 
@@ -403,8 +405,9 @@ class HybridSurrogate(nn.Module):
         parts = [wave_drift_features(psi, u, *sea)]
         if self.config.drift_forcing:
             parts.append(drift_forcing_features(psi, *(f[i] for i in HULL_FORCING_IDX)))
-        if self.config.drift_sway:
-            parts.append(drift_sway_features(psi, v, *sea))
+        if self.config.drift_sway:  # the drag acts on the sway speed through the water
+            c_s = _to_hull(torch.cos(psi), torch.sin(psi), f[0], f[1])[1]
+            parts.append(drift_sway_features(psi, v - c_s, *sea))
         return torch.cat(parts, -1) if len(parts) > 1 else parts[0]
 
     def wave_drift_step(self, psi: Tensor, u: Tensor, v: Tensor, f: tuple[Tensor, ...]) -> Tensor:
@@ -752,10 +755,10 @@ def drift_columns(config: SurrogateConfig) -> list[tuple[str, int]]:
     ``sway`` (``config.drift_sway``) where the config has them; empty without ``wave_drift``."""
     if not config.wave_drift:
         return []
-    groups = [("wave", WAVE_DRIFT_FEATURES), ("forcing", DRIFT_FORCING_FEATURES),
-              ("sway", DRIFT_SWAY_FEATURES)]  # fmt: skip
-    on = {"wave": True, "forcing": config.drift_forcing, "sway": config.drift_sway}
-    return [(name, n) for name, n in groups if on[name]]
+    groups = [("wave", WAVE_DRIFT_FEATURES, True),
+              ("forcing", DRIFT_FORCING_FEATURES, config.drift_forcing),
+              ("sway", DRIFT_SWAY_FEATURES, config.drift_sway)]  # fmt: skip
+    return [(name, n) for name, n, on in groups if on]
 
 
 def with_wave_drift(model: HybridSurrogate, forcing: bool = False,
@@ -772,11 +775,10 @@ def with_wave_drift(model: HybridSurrogate, forcing: bool = False,
     out = HybridSurrogate(copy.deepcopy(model.vehicle), new_cfg)
     out = out.to(model.feat_mean.dtype)
     w = out.drift_w.clone()
-    if cfg.wave_drift:  # each fitted group to its new columns
-        old = _column_starts(cfg)
-        for name, (start, n) in _column_starts(new_cfg).items():
-            if name in old:
-                w[:, start : start + n] = model.drift_w[:, old[name][0] : old[name][0] + n]
+    old = _column_starts(cfg)  # each fitted group to its new columns (none without a drift)
+    for name, (start, n) in _column_starts(new_cfg).items():
+        if name in old:
+            w[:, start : start + n] = model.drift_w[:, old[name][0] : old[name][0] + n]
     out.load_state_dict({**model.state_dict(), "drift_w": w})
     out.residual_enabled, out.max_step_s = model.residual_enabled, model.max_step_s
     return out.train(model.training)

@@ -530,8 +530,9 @@ def test_the_drift_s_sway_terms_damp_sway_in_waves_and_keep_the_other_terms(tmp_
     """``with_wave_drift(..., sway=True)`` adds the sway damping terms at zero and keeps every
     fitted column where it was, whichever terms come first (wave, then sway, then forcing, which
     goes between them); fitted, the sway terms add ``dt W phi`` for
-    :func:`drift_sway_features`, which vanish at zero sway speed and in a calm sea, and the
-    compiled path and a saved checkpoint carry them."""
+    :func:`drift_sway_features` of the sway through the water, which vanish when the hull
+    drifts with the current and in a calm sea, and the compiled path and a saved checkpoint
+    carry them."""
     m, wave, g = _with_a_fitted_wave_drift(6)
     sway = with_wave_drift(wave, sway=True)
     assert sway.config.drift_sway and not sway.config.drift_forcing
@@ -548,16 +549,18 @@ def test_the_drift_s_sway_terms_damp_sway_in_waves_and_keep_the_other_terms(tmp_
     veh = m.vehicle
     x = veh.rest_state(torch.randn(4, 3, generator=g, dtype=F64))
     u, v, r = (veh.state_names.index(n) for n in ("u", "v", "r"))
-    x[:, v] = torch.tensor([0.0, 0.1, -0.2, 0.3], dtype=F64)
-    a = torch.rand(4, 2, generator=g, dtype=F64) * 2 - 1
     env = Environment((0.1, -0.05, 0.0), 6.0, 250.0, wave_hs=0.6, wave_tp=5.0)
+    psi = x[:, veh.yaw_idx]
+    c_s = -0.1 * torch.sin(psi) - 0.05 * torch.cos(psi)  # the current to starboard
+    x[:, v] = c_s + torch.tensor([0.0, 0.1, -0.2, 0.3], dtype=F64)  # row 0 drifts with it
+    a = torch.rand(4, 2, generator=g, dtype=F64) * 2 - 1
     f = env.forcing(F64)
     calm_sea = dataclasses.replace(env, wave_hs=0.0).forcing(F64)
     assert torch.allclose(w.step(x, a, f), sway.step(x, a, f), atol=1e-12)
     no_sway = with_wave_drift(wave, forcing=True)  # the same drift without the sway terms
     no_sway.drift_w.copy_(w.drift_w[:, :n_wf])
-    phi = drift_sway_features(x[:, veh.yaw_idx], x[:, v], *f[PHYSICS_FORCING_DIM:])
-    assert phi.shape == (4, DRIFT_SWAY_FEATURES) and phi[0].abs().max() == 0  # v = 0
+    phi = drift_sway_features(psi, x[:, v] - c_s, *f[PHYSICS_FORCING_DIM:])
+    assert phi.shape == (4, DRIFT_SWAY_FEATURES) and phi[0].abs().max() < 1e-15  # through water
     d = w.step(x, a, f) - no_sway.step(x, a, f)
     want = m.dt * phi @ w.drift_w[:, n_wf:].T
     assert torch.allclose(d[:, [u, v, r]], want, atol=1e-12) and d.abs().max() > 1e-5
