@@ -223,7 +223,7 @@ def cmd_fit_drift(args: argparse.Namespace) -> int:
                              out=Path(args.out) if args.out else None,
                              progress=not args.json, forcing=args.forcing,
                              iterations=args.iterations, sway=args.sway,
-                             plan_fraction=args.plan_fraction)  # fmt: skip
+                             plan_fraction=args.plan_fraction, steep=args.steep)  # fmt: skip
     except CheckpointError as exc:
         print(f"wmplan: {exc}", file=sys.stderr)
         return 2
@@ -781,6 +781,9 @@ def build_parser() -> argparse.ArgumentParser:
     p_fd.add_argument("--sway", action="store_true",
                       help="also fit the waves' sway damping terms (the sea state times the"
                       " sway speed)")  # fmt: skip
+    p_fd.add_argument("--steep", action="store_true",
+                      help="also fit the steep-sea terms (hinges in the wave steepness"
+                      " 2 pi Hs / (g Tp^2))")  # fmt: skip
     p_fd.add_argument("--plan-fraction", type=_fraction, default=0.0,
                       help="share of the runs that are plan-shaped (forward legs after brief"
                       " manoeuvres; default 0)")  # fmt: skip

@@ -64,6 +64,7 @@ def save(model: HybridSurrogate, path: Path, card: dict) -> None:
             "wave_drift": cfg.wave_drift,
             "drift_forcing": cfg.drift_forcing,
             "drift_sway": cfg.drift_sway,
+            "drift_steep": cfg.drift_steep,
             "in_dim": model.in_dim,
             "state_dim": model.vehicle.state_dim,
         },  # fmt: skip
@@ -99,7 +100,8 @@ def load(platform: str, variant: str = "", path: Path | None = None) -> HybridSu
                           hull_forcing_inputs=c.get("hull_forcing_inputs", False),
                           wave_drift=c.get("wave_drift", False),
                           drift_forcing=c.get("drift_forcing", False),
-                          drift_sway=c.get("drift_sway", False))  # fmt: skip
+                          drift_sway=c.get("drift_sway", False),
+                          drift_steep=c.get("drift_steep", False))  # fmt: skip
     if c["platform"] != platform or c["state_dim"] != vehicle.state_dim:
         raise CheckpointError(
             f"surrogate checkpoint {path} is for {c['platform']!r} with state_dim "

@@ -102,8 +102,15 @@ WAVE_DRIFT_STATES = ("u", "v", "r")
 WAVE_DRIFT_FEATURES = 10
 # ... the current and wind terms it may add (``SurrogateConfig.drift_forcing``) ...
 DRIFT_FORCING_FEATURES = 4
-# ... and the waves' sway damping terms (``SurrogateConfig.drift_sway``).
+# ... the waves' sway damping terms (``SurrogateConfig.drift_sway``) ...
 DRIFT_SWAY_FEATURES = 6
+# ... and the steep-sea terms (``SurrogateConfig.drift_steep``): hinges in the wave steepness
+# 2 pi Hs / (g Tp^2) starting at these knots (README, "The steep-sea drift terms"), in units of
+# STEEP_UNIT, each times the encounter angle's harmonics [1, cos b, sin b, cos 2b, sin 2b].
+STEEP_KNOTS = (0.01, 0.02)
+STEEP_UNIT = 0.01
+DRIFT_STEEP_FEATURES = 5 * len(STEEP_KNOTS)
+GRAVITY = 9.81  # m/s^2, for the deep-water wavelength g Tp^2 / (2 pi)
 
 
 def hull_features(
@@ -178,6 +185,29 @@ def drift_sway_features(psi: Tensor, v: Tensor, hs_n: Tensor, hs_e: Tensor, tp: 
     return q * v.unsqueeze(-1)
 
 
+def drift_steep_features(psi: Tensor, hs_n: Tensor, hs_e: Tensor, tp: Tensor) -> Tensor:
+    """The DRIFT_STEEP_FEATURES inputs of the fitted drift (``SurrogateConfig.drift_steep``),
+    ``(..., 10)`` (broadcast): for each of :data:`STEEP_KNOTS`, ``max(0, S - knot) /
+    STEEP_UNIT`` times ``[1, cos b, sin b, cos 2b, sin 2b]``, where ``S = 2 pi Hs / (g Tp^2)``
+    is the wave steepness (Hs over the peak wavelength) and ``b`` the waves' encounter angle
+    (from :func:`sea_features`' Hs vector in the hull's frame).
+
+    The hi-fi hull's mean response to the waves is a threshold in the steepness, not a power
+    of Hs: in beam seas of Hs 0.8 m it loses 0.105 m/s of its 0.58 m/s forward speed at Tp 4 s,
+    0.010 at Tp 5.5 s and 0.003 at Tp 7 s, and at Tp 4 s the loss grows about linearly from
+    Hs 0.33 m (README, "The steep-sea drift terms"). The wave features (Hs^2 and its
+    harmonics) do not read Tp; these hinges do. All vanish in a calm sea and in seas less
+    steep than the first knot."""
+    h_f, h_s, c2, s2, hs2, _ = sea_features(psi, hs_n, hs_e, tp)
+    hs = torch.sqrt(hs2)
+    inv = 1.0 / hs.clamp(min=1e-9)  # h_f, h_s, c2 and s2 are 0 where Hs is
+    ang = torch.stack((torch.ones_like(hs), h_f * inv, h_s * inv, c2 * inv * inv,
+                       s2 * inv * inv), -1)  # fmt: skip
+    steep = 2.0 * torch.pi * hs / (GRAVITY * tp.clamp(min=1.0) ** 2)  # Tp is 0 in a calm sea
+    return torch.cat([ang * ((steep - k).clamp(min=0.0) / STEEP_UNIT).unsqueeze(-1)
+                      for k in STEEP_KNOTS], -1)  # fmt: skip
+
+
 def _wave_harmonics(psi: Tensor, hs_n: Tensor, hs_e: Tensor, tp: Tensor) -> Tensor:
     """:func:`wave_drift_features`' ``q = [Hs^2, Hs h_f, Hs h_s, h_f^2 - h_s^2, 2 h_f h_s]``,
     ``(..., 5)`` (m^2)."""
@@ -236,6 +266,9 @@ class SurrogateConfig:
     # With ``wave_drift``: the drift also reads :func:`drift_sway_features` (the waves' sway
     # damping), DRIFT_SWAY_FEATURES more columns of ``drift_w``, last.
     drift_sway: bool = False
+    # With ``wave_drift``: the drift also reads :func:`drift_steep_features` (hinges in the wave
+    # steepness), DRIFT_STEEP_FEATURES more columns of ``drift_w``, last.
+    drift_steep: bool = False
 
 
 class ResidualMLP(nn.Module):
@@ -399,8 +432,9 @@ class HybridSurrogate(nn.Module):
         """The fitted drift's inputs ``(..., F)``, ``F = drift_w.shape[1]``: from the heading,
         surge and sway speeds ``(...)`` and the forcing's FORCING_DIM components (broadcast),
         :func:`wave_drift_features`, then (``config.drift_forcing``)
-        :func:`drift_forcing_features`, then (``config.drift_sway``) :func:`drift_sway_features`
-        (the order of :func:`drift_columns`)."""
+        :func:`drift_forcing_features`, then (``config.drift_sway``) :func:`drift_sway_features`,
+        then (``config.drift_steep``) :func:`drift_steep_features` (the order of
+        :func:`drift_columns`)."""
         sea = f[PHYSICS_FORCING_DIM:FORCING_DIM]
         parts = [wave_drift_features(psi, u, *sea)]
         if self.config.drift_forcing:
@@ -408,6 +442,8 @@ class HybridSurrogate(nn.Module):
         if self.config.drift_sway:  # the drag acts on the sway speed through the water
             c_s = _to_hull(torch.cos(psi), torch.sin(psi), f[0], f[1])[1]
             parts.append(drift_sway_features(psi, v - c_s, *sea))
+        if self.config.drift_steep:
+            parts.append(drift_steep_features(psi, *sea))
         return torch.cat(parts, -1) if len(parts) > 1 else parts[0]
 
     def wave_drift_step(self, psi: Tensor, u: Tensor, v: Tensor, f: tuple[Tensor, ...]) -> Tensor:
@@ -751,25 +787,29 @@ def with_hull_forcing_inputs(model: HybridSurrogate) -> HybridSurrogate:
 
 def drift_columns(config: SurrogateConfig) -> list[tuple[str, int]]:
     """The fitted drift's feature groups in ``drift_w``'s column order, ``(name, count)``:
-    ``wave`` (:func:`wave_drift_features`), then ``forcing`` (``config.drift_forcing``) and
-    ``sway`` (``config.drift_sway``) where the config has them; empty without ``wave_drift``."""
+    ``wave`` (:func:`wave_drift_features`), then ``forcing`` (``config.drift_forcing``),
+    ``sway`` (``config.drift_sway``) and ``steep`` (``config.drift_steep``) where the config has
+    them; empty without ``wave_drift``."""
     if not config.wave_drift:
         return []
     groups = [("wave", WAVE_DRIFT_FEATURES, True),
               ("forcing", DRIFT_FORCING_FEATURES, config.drift_forcing),
-              ("sway", DRIFT_SWAY_FEATURES, config.drift_sway)]  # fmt: skip
+              ("sway", DRIFT_SWAY_FEATURES, config.drift_sway),
+              ("steep", DRIFT_STEEP_FEATURES, config.drift_steep)]  # fmt: skip
     return [(name, n) for name, n, on in groups if on]
 
 
-def with_wave_drift(model: HybridSurrogate, forcing: bool = False,
-                    sway: bool = False) -> HybridSurrogate:  # fmt: skip
+def with_wave_drift(model: HybridSurrogate, forcing: bool = False, sway: bool = False,
+                    steep: bool = False) -> HybridSurrogate:  # fmt: skip
     """A copy of ``model`` with the fitted mean wave drift (``SurrogateConfig.wave_drift``; with
-    ``forcing``, also ``drift_forcing``; with ``sway``, also ``drift_sway``; a model that has
-    those terms keeps them). Coefficients ``model`` lacks start at zero and those it has are
-    kept, so the copy predicts what ``model`` does until the drift is (re)fitted."""
+    ``forcing``, also ``drift_forcing``; with ``sway``, also ``drift_sway``; with ``steep``, also
+    ``drift_steep``; a model that has those terms keeps them). Coefficients ``model`` lacks
+    start at zero and those it has are kept, so the copy predicts what ``model`` does until the
+    drift is (re)fitted."""
     cfg = model.config
     new_cfg = replace(cfg, wave_drift=True, drift_forcing=forcing or cfg.drift_forcing,
-                      drift_sway=sway or cfg.drift_sway)  # fmt: skip
+                      drift_sway=sway or cfg.drift_sway,
+                      drift_steep=steep or cfg.drift_steep)  # fmt: skip
     if new_cfg == cfg:
         return copy.deepcopy(model)
     out = HybridSurrogate(copy.deepcopy(model.vehicle), new_cfg)

@@ -247,12 +247,13 @@ def run_fit_drift(
     iterations: int = 2,
     sway: bool = False,
     plan_fraction: float = 0.0,
+    steep: bool = False,
 ) -> dict:
     """Fit the mean wave drift (``models.training.wave_drift``; with ``forcing``, also its
-    current and wind terms; with ``sway``, its sway damping terms; ``plan_fraction`` of the runs
-    plan-shaped) of the ``{platform}-hifi`` checkpoint (or ``src``), ``iterations``
-    Gauss-Newton steps from the drift it has, and write it to ``out`` (default: the hi-fi
-    checkpoint). The card keeps everything it had, moves its ``validation`` to ``before_drift``
+    current and wind terms; with ``sway``, its sway damping terms; with ``steep``, its
+    steep-sea terms; ``plan_fraction`` of the runs plan-shaped) of the ``{platform}-hifi``
+    checkpoint (or ``src``), ``iterations`` Gauss-Newton steps from the drift it has, and write
+    it to ``out`` (default: the hi-fi checkpoint). The card keeps everything it had, moves its ``validation`` to ``before_drift``
     and gains ``wave_drift`` (the fit's report) and the new ``validation`` on the same
     trajectories."""
     from models.checkpoint_io import load, read_card
@@ -266,7 +267,7 @@ def run_fit_drift(
                                     seed=DRIFT_SEED if seed is None else seed,
                                     iterations=iterations, progress=progress,
                                     forcing=forcing, sway=sway,
-                                    plan_fraction=plan_fraction)  # fmt: skip
+                                    plan_fraction=plan_fraction, steep=steep)  # fmt: skip
     card.update(before_drift=card.get("validation"), wave_drift=report,
                 validation=validate_hifi(fitted), code_version=code_version())  # fmt: skip
     dest = out or checkpoint_path(platform, "hifi")

@@ -54,16 +54,18 @@ def fit_wave_drift(
     forcing: bool = False,
     sway: bool = False,
     plan_fraction: float = 0.0,
+    steep: bool = False,
 ) -> tuple[HybridSurrogate, dict]:
     """A copy of ``model`` (a hi-fi checkpoint) with its wave drift (with ``forcing``, also its
     current and wind terms, ``SurrogateConfig.drift_forcing``; with ``sway``, the waves' sway
-    damping, ``SurrogateConfig.drift_sway``) fitted to ``runs`` 60 s hi-fi
+    damping, ``SurrogateConfig.drift_sway``; with ``steep``, the steep-sea terms,
+    ``SurrogateConfig.drift_steep``) fitted to ``runs`` 60 s hi-fi
     macro runs (:func:`models.hifi_validation.simulate_macro_trajectories` of ``seed``), of
     which ``plan_fraction`` are plan-shaped (``shape="plan"``, their own seed ``seed +``
     :data:`PLAN_SEED_OFFSET`): :func:`fit_to_runs` on them, from the drift ``model`` has.
     Returns the model (float64, eval) and the fit's report."""
     t0 = time.monotonic()
-    m = with_wave_drift(model, forcing, sway).double().eval()
+    m = with_wave_drift(model, forcing, sway, steep).double().eval()
     m.residual_enabled = True
     n_plan = round(runs * plan_fraction)
     acts, forcing, truth = simulate_macro_trajectories(m.vehicle.name, runs - n_plan, seed)
@@ -127,6 +129,6 @@ def fit_to_runs(
     m.drift_w = w
     return {"iterations": iterations, "ridge": ridge, "eps": eps.tolist(), "sample_s": SAMPLE_S,
             "states": list(WAVE_DRIFT_STATES), "forcing_terms": m.config.drift_forcing,
-            "sway_terms": m.config.drift_sway,
+            "sway_terms": m.config.drift_sway, "steep_terms": m.config.drift_steep,
             "coefficients": w.tolist(),
             "runs_end_rmse_m": {"before": rms_before, "after": after}}  # fmt: skip

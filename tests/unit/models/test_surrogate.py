@@ -21,6 +21,7 @@ from models.dynamics import (
 from models.dynamics.environment import FORCING_DIM, PHYSICS_FORCING_DIM, Environment
 from models.surrogate import (
     DRIFT_FORCING_FEATURES,
+    DRIFT_STEEP_FEATURES,
     DRIFT_SWAY_FEATURES,
     HULL_FEATURES,
     HULL_FORCING_IDX,
@@ -30,6 +31,7 @@ from models.surrogate import (
     HybridSurrogate,
     SurrogateConfig,
     drift_forcing_features,
+    drift_steep_features,
     drift_sway_features,
     hull_features,
     sea_features,
@@ -567,6 +569,52 @@ def test_the_drift_s_sway_terms_damp_sway_in_waves_and_keep_the_other_terms(tmp_
     assert torch.equal(w.step(x, a, calm_sea), no_sway.step(x, a, calm_sea))
     back = _scan_agrees_and_round_trips(w, x, a, f, tmp_path / "sway.pt")
     assert back.config.drift_sway and torch.allclose(back.drift_w.double(), w.drift_w, atol=1e-7)
+
+
+def test_the_steep_sea_terms_are_hinges_in_the_wave_steepness(tmp_path) -> None:
+    """:func:`drift_steep_features` are ``max(0, 2 pi Hs / (g Tp^2) - knot) / 0.01`` times the
+    encounter angle's harmonics, for knots 0.01 and 0.02: zero in a calm sea and in a long,
+    low swell; ``with_wave_drift(..., steep=True)`` keeps every fitted column, adds these last
+    at zero, and, fitted, adds ``dt W phi``; the compiled path and a checkpoint carry them."""
+    psi = torch.tensor([-1.33, 0.4, 0.0, 2.0], dtype=F64)
+    hs_n = torch.tensor([0.8, 0.3, 0.0, 0.0], dtype=F64)
+    hs_e = torch.tensor([0.0, 0.0, 0.0, -1.0], dtype=F64)
+    tp = torch.tensor([4.0, 7.0, 0.0, 5.0], dtype=F64)
+    phi = drift_steep_features(psi, hs_n, hs_e, tp)
+    assert phi.shape == (4, DRIFT_STEEP_FEATURES)
+    assert phi[1:3].abs().max() == 0  # steepness 0.0039 (below both knots); a calm sea
+    for row, hs, b in ((0, 0.8, 0.0 - -1.33), (3, 1.0, -math.pi / 2 - 2.0)):
+        steep = 2 * math.pi * hs / (9.81 * tp[row].item() ** 2)  # 0.032 and 0.0256
+        ang = torch.tensor([1.0, math.cos(b), math.sin(b), math.cos(2 * b), math.sin(2 * b)],
+                           dtype=F64)  # fmt: skip
+        want = torch.cat([ang * max(0.0, steep - k) / 0.01 for k in (0.01, 0.02)])
+        assert torch.allclose(phi[row], want, atol=1e-12)
+    m, wave, g = _with_a_fitted_wave_drift(7)
+    both = with_wave_drift(wave, forcing=True)
+    with torch.no_grad():
+        both.drift_w.normal_(std=0.05, generator=g)
+    w = with_wave_drift(both, steep=True)
+    n_wf = WAVE_DRIFT_FEATURES + DRIFT_FORCING_FEATURES
+    assert w.config.drift_steep and w.drift_w.shape == (3, n_wf + DRIFT_STEEP_FEATURES)
+    assert torch.equal(w.drift_w[:, :n_wf], both.drift_w)
+    assert w.drift_w[:, n_wf:].abs().max() == 0
+    veh = m.vehicle
+    x = veh.rest_state(torch.randn(4, 3, generator=g, dtype=F64))
+    a = torch.rand(4, 2, generator=g, dtype=F64) * 2 - 1
+    steep_sea = Environment((0.1, -0.05, 0.0), 6.0, 200.0, wave_hs=0.8, wave_tp=4.0)
+    f = steep_sea.forcing(F64)
+    assert torch.allclose(w.step(x, a, f), both.step(x, a, f), atol=1e-12)
+    with torch.no_grad():
+        w.drift_w[:, n_wf:].normal_(std=0.05, generator=g)
+    d = w.step(x, a, f) - both.step(x, a, f)
+    phi = drift_steep_features(x[:, veh.yaw_idx], *f[PHYSICS_FORCING_DIM:])
+    want = m.dt * phi @ w.drift_w[:, n_wf:].T
+    idx = [veh.state_names.index(n) for n in ("u", "v", "r")]
+    assert torch.allclose(d[:, idx], want, atol=1e-12) and d.abs().max() > 1e-5
+    swell = dataclasses.replace(steep_sea, wave_hs=0.3, wave_tp=7.0).forcing(F64)
+    assert torch.equal(w.step(x, a, swell), both.step(x, a, swell))
+    back = _scan_agrees_and_round_trips(w, x, a, f, tmp_path / "steep.pt")
+    assert back.config.drift_steep and torch.allclose(back.drift_w.double(), w.drift_w, atol=1e-7)
 
 
 def _scan_agrees_and_round_trips(w: HybridSurrogate, x: Tensor, a: Tensor, f: Tensor,

@@ -14,6 +14,7 @@ from models.dynamics.environment import PHYSICS_FORCING_DIM
 from models.dynamics.macros import macro_set
 from models.surrogate import (
     DRIFT_FORCING_FEATURES,
+    DRIFT_STEEP_FEATURES,
     HULL_FEATURES,
     SEA_FEATURES,
     WAVE_DRIFT_FEATURES,
@@ -397,17 +398,20 @@ def test_fit_drift_writes_a_checkpoint_with_its_card(tmp_path, monkeypatch, caps
     monkeypatch.setattr(wave_drift, "simulate_macro_trajectories", short_runs)
     out = tmp_path / "asv-hifi.pt"
     assert main(["fit-drift", "--platform", "asv", "--runs", "3", "--out", str(out), "--forcing",
-                 "--iterations", "1", "--plan-fraction", "0.34", "--json"]) == 0  # fmt: skip
+                 "--iterations", "1", "--plan-fraction", "0.34", "--steep",
+                 "--json"]) == 0  # fmt: skip
     card = json.loads(capsys.readouterr().out)
     assert made == [(2, 7777, "random"), (1, 7777 + wave_drift.PLAN_SEED_OFFSET, "plan")]
     assert card["wave_drift"]["runs"] == 3 and card["wave_drift"]["seed"] == 7777
     assert card["wave_drift"]["plan_runs"] == 1
     assert card["wave_drift"]["iterations"] == 1 and card["wave_drift"]["forcing_terms"]
+    assert card["wave_drift"]["steep_terms"] and not card["wave_drift"]["sway_terms"]
     shipped = read_card(checkpoint_path("asv", "hifi"))
     assert card["before_drift"] == shipped["validation"] and card["data"] == shipped["data"]
     back = load("asv", "hifi", path=out)
-    assert back.config.wave_drift and back.config.drift_forcing
+    assert back.config.wave_drift and back.config.drift_forcing and back.config.drift_steep
     want = torch.tensor(card["wave_drift"]["coefficients"])
+    assert want.shape == (3, WAVE_DRIFT_FEATURES + DRIFT_FORCING_FEATURES + DRIFT_STEEP_FEATURES)
     assert torch.allclose(back.drift_w, want, atol=1e-6) and want.abs().max() > 0
     assert "60" in card["validation"]["rmse"]
     for bad in (["--runs", "0"], ["--plan-fraction", "1.5"]):
