@@ -253,9 +253,9 @@ def run_fit_drift(
     current and wind terms; with ``sway``, its sway damping terms; with ``steep``, its
     steep-sea terms; ``plan_fraction`` of the runs plan-shaped) of the ``{platform}-hifi``
     checkpoint (or ``src``), ``iterations`` Gauss-Newton steps from the drift it has, and write
-    it to ``out`` (default: the hi-fi checkpoint). The card keeps everything it had, moves its ``validation`` to ``before_drift``
-    and gains ``wave_drift`` (the fit's report) and the new ``validation`` on the same
-    trajectories."""
+    it to ``out`` (default: the hi-fi checkpoint). The card keeps everything it had, moves its
+    ``validation`` to ``before_drift`` and gains ``wave_drift`` (the fit's report) and the new
+    ``validation`` on the same trajectories."""
     from models.checkpoint_io import load, read_card
     from models.hifi_validation import validate_hifi
     from models.training.wave_drift import DRIFT_RUNS, DRIFT_SEED, fit_wave_drift
