@@ -780,7 +780,7 @@ def build_parser() -> argparse.ArgumentParser:
                       help="also fit current and wind terms (in the hull's frame)")  # fmt: skip
     p_fd.add_argument("--sway", action="store_true",
                       help="also fit the waves' sway damping terms (the sea state times the"
-                      " sway speed)")  # fmt: skip
+                      " sway speed through the water)")  # fmt: skip
     p_fd.add_argument("--steep", action="store_true",
                       help="also fit the steep-sea terms (hinges in the wave steepness"
                       " 2 pi Hs / (g Tp^2))")  # fmt: skip

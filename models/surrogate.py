@@ -177,7 +177,7 @@ def drift_sway_features(psi: Tensor, v: Tensor, hs_n: Tensor, hs_e: Tensor, tp: 
     effective linear damping, in proportion to the oscillation's amplitude, i.e. to Hs (a
     describing-function argument; Hs^2 takes the curvature), with the encounter angle's
     harmonics. The ``q u`` half of :func:`wave_drift_features` (surge speed only) cannot give
-    it. All vanish in a calm sea and at zero sway speed."""
+    it. All vanish in a calm sea and when the hull drifts with the current."""
     h_f, h_s, c2, s2, hs2, _ = sea_features(psi, hs_n, hs_e, tp)
     hs = torch.sqrt(hs2)
     inv = 1.0 / hs.clamp(min=1e-9)  # c2 and s2 are 0 where Hs is

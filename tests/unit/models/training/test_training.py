@@ -365,8 +365,8 @@ def test_the_drift_fit_recovers_a_known_drift(forcing: bool) -> None:
 
     hifi = load("asv", "hifi")  # the shipped network, its drift left out
     base = HybridSurrogate(hifi.vehicle, replace(hifi.config, wave_drift=False,
-                                                 drift_forcing=False,
-                                                 drift_sway=False)).eval()  # fmt: skip
+                                                 drift_forcing=False, drift_sway=False,
+                                                 drift_steep=False)).eval()  # fmt: skip
     base.load_state_dict({k: v for k, v in hifi.state_dict().items() if k != "drift_w"})
     known = with_wave_drift(base, forcing).double()
     with torch.no_grad():
