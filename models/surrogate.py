@@ -178,11 +178,22 @@ def drift_sway_features(psi: Tensor, v: Tensor, hs_n: Tensor, hs_e: Tensor, tp: 
     describing-function argument; Hs^2 takes the curvature), with the encounter angle's
     harmonics. The ``q u`` half of :func:`wave_drift_features` (surge speed only) cannot give
     it. All vanish in a calm sea and when the hull drifts with the current."""
+    hs, ang = _encounter_harmonics(psi, hs_n, hs_e, tp)
+    q = torch.cat((hs.unsqueeze(-1) * ang, (hs * hs).unsqueeze(-1)), -1)
+    return q * v.unsqueeze(-1)
+
+
+def _encounter_harmonics(psi: Tensor, hs_n: Tensor, hs_e: Tensor,
+                         tp: Tensor) -> tuple[Tensor, Tensor]:  # fmt: skip
+    """Hs ``(...)`` (m) and the waves' encounter angle harmonics ``[1, cos b, sin b, cos 2b,
+    sin 2b]`` ``(..., 5)``, from :func:`sea_features`' Hs vector in the hull's frame; the angle
+    terms are 0 in a calm sea."""
     h_f, h_s, c2, s2, hs2, _ = sea_features(psi, hs_n, hs_e, tp)
     hs = torch.sqrt(hs2)
-    inv = 1.0 / hs.clamp(min=1e-9)  # c2 and s2 are 0 where Hs is
-    q = torch.stack((hs, h_f, h_s, c2 * inv, s2 * inv, hs2), -1)
-    return q * v.unsqueeze(-1)
+    inv = 1.0 / hs.clamp(min=1e-9)  # h_f, h_s, c2 and s2 are 0 where Hs is
+    ang = torch.stack((torch.ones_like(hs), h_f * inv, h_s * inv, c2 * inv * inv,
+                       s2 * inv * inv), -1)  # fmt: skip
+    return hs, ang
 
 
 def drift_steep_features(psi: Tensor, hs_n: Tensor, hs_e: Tensor, tp: Tensor) -> Tensor:
@@ -198,11 +209,7 @@ def drift_steep_features(psi: Tensor, hs_n: Tensor, hs_e: Tensor, tp: Tensor) ->
     Hs 0.33 m (README, "The steep-sea drift terms"). The wave features (Hs^2 and its
     harmonics) do not read Tp; these hinges do. All vanish in a calm sea and in seas less
     steep than the first knot."""
-    h_f, h_s, c2, s2, hs2, _ = sea_features(psi, hs_n, hs_e, tp)
-    hs = torch.sqrt(hs2)
-    inv = 1.0 / hs.clamp(min=1e-9)  # h_f, h_s, c2 and s2 are 0 where Hs is
-    ang = torch.stack((torch.ones_like(hs), h_f * inv, h_s * inv, c2 * inv * inv,
-                       s2 * inv * inv), -1)  # fmt: skip
+    hs, ang = _encounter_harmonics(psi, hs_n, hs_e, tp)
     steep = 2.0 * torch.pi * hs / (GRAVITY * tp.clamp(min=1.0) ** 2)  # Tp is 0 in a calm sea
     return torch.cat([ang * ((steep - k).clamp(min=0.0) / STEEP_UNIT).unsqueeze(-1)
                       for k in STEEP_KNOTS], -1)  # fmt: skip
