@@ -129,7 +129,8 @@ def routes(m: Mission) -> list[list[tuple[float, float]]]:
     return [[nodes[i] for i in p] for p in found[:MAX_CANDIDATES]]
 
 
-def _wrap(a: float) -> float:
+def wrap(a: float) -> float:
+    """The angle ``a`` (rad) wrapped into [-pi, pi)."""
     return (a + math.pi) % (2 * math.pi) - math.pi
 
 
@@ -138,41 +139,50 @@ def _step(platform: str, macro: str, amount: float) -> Step:
 
 
 def _turn_forward(platform: str, route, psi0: float, corrections: bool = False) -> list[Step]:
-    """Turn-forward per leg. With ``corrections`` each leg over 4 m is split into equal segments
-    (two, or more of at most :data:`SEGMENT_M`; the route's last leg ends with one of
-    :data:`APPROACH_M`) around zero-length turn_left / turn_right pairs
-    the optimizer may lengthen: the Blueboat's Munk moment turns it in a beam wind
-    (blueboat.py), and only a heading correction can take that out. The AUV also gets a
-    zero-length sway_left / sway_right pair there: a cross current pushes it off the leg (2.5 m
-    over 20 m in the 0.07 m/s ``straight_line`` current without one)."""
+    """Turn-forward per leg, with nominal durations (:func:`leg_steps` lays each leg out)."""
     steps: list[Step] = []
     psi = psi0
-    fix = list(HEADING_PAIR)
-    if platform == "auv":
-        fix += ["sway_left", "sway_right"]
     legs = list(pairwise(route))
     for k, (p, q) in enumerate(legs):
         heading = math.atan2(q[1] - p[1], q[0] - p[0])
-        dpsi = _wrap(heading - psi)
+        dpsi = wrap(heading - psi)
+        turn = None
         if abs(dpsi) > MIN_TURN_RAD:
-            steps.append(_step(platform, "turn_right" if dpsi > 0 else "turn_left", abs(dpsi)))
+            turn = _step(platform, "turn_right" if dpsi > 0 else "turn_left", abs(dpsi))
         dist = math.dist(p, q)
-        if corrections and dist > 4.0:
-            n = max(2, math.ceil(dist / SEGMENT_M[platform]))
-            total = nominal_duration(platform, "move_forward", dist)  # s, from rest once
-            segs = [total / n] * n  # s
-            last = APPROACH_M[platform]
-            if k == len(legs) - 1 and dist / n > last:  # the approach: a short last segment
-                n = max(1, math.ceil((dist - last) / SEGMENT_M[platform]))
-                approach = total * last / dist  # the leg's time, split by length
-                segs = [(total - approach) / n] * n + [approach]
-            for i, seg in enumerate(segs):
-                if i:
-                    steps += [Step(macro=f, duration=0.0) for f in fix]
-                steps.append(Step(macro="move_forward", duration=seg))
-        else:
-            steps.append(_step(platform, "move_forward", dist))
+        forward_s = nominal_duration(platform, "move_forward", dist)  # s, from rest once
+        steps += leg_steps(platform, turn, forward_s, dist, k == len(legs) - 1, corrections)
         psi = heading
+    return steps
+
+
+def leg_steps(platform: str, turn: Step | None, forward_s: float, dist: float, last: bool,
+              corrections: bool = True) -> list[Step]:  # fmt: skip
+    """One route leg of ``dist`` m as steps: the ``turn`` (if any), then ``forward_s`` s of
+    ``move_forward``. With ``corrections`` a leg over 4 m is split into equal segments (two, or
+    more of at most :data:`SEGMENT_M`; the route's ``last`` leg ends with one of
+    :data:`APPROACH_M`, its time split by length) around zero-length turn_left / turn_right
+    pairs the optimizer may lengthen: the Blueboat's Munk moment turns it in a beam wind
+    (blueboat.py), and only a heading correction can take that out. The AUV also gets a
+    zero-length sway_left / sway_right pair there: a cross current pushes it off the leg (2.5 m
+    over 20 m in the 0.07 m/s ``straight_line`` current without one)."""
+    steps = [turn] if turn is not None else []
+    if not (corrections and dist > 4.0):
+        return [*steps, Step(macro="move_forward", duration=forward_s)]
+    fix = list(HEADING_PAIR)
+    if platform == "auv":
+        fix += ["sway_left", "sway_right"]
+    n = max(2, math.ceil(dist / SEGMENT_M[platform]))
+    segs = [forward_s / n] * n  # s
+    approach_m = APPROACH_M[platform]
+    if last and dist / n > approach_m:  # the approach: a short last segment
+        n = max(1, math.ceil((dist - approach_m) / SEGMENT_M[platform]))
+        approach = forward_s * approach_m / dist
+        segs = [(forward_s - approach) / n] * n + [approach]
+    for i, seg in enumerate(segs):
+        if i:
+            steps += [Step(macro=f, duration=0.0) for f in fix]
+        steps.append(Step(macro="move_forward", duration=seg))
     return steps
 
 
@@ -197,7 +207,7 @@ def _translate(route, psi: float) -> list[Step]:
     return steps
 
 
-def _final_fix(platform: str) -> list[Step]:
+def final_fix(platform: str) -> list[Step]:
     """Zero-length steps after the last leg, which the replan after it (from the measured
     state) can lengthen. AUV: a depth and sway pair. Nothing else in a skeleton changes depth
     after the first step: in the hi-fi simulator the AUV ended 0.55-1.36 m too shallow on every
@@ -229,15 +239,15 @@ def geometric_candidates(m: Mission) -> list[Skeleton]:
     if m.platform == "asv":
         for rt in rts:
             steps = _turn_forward("asv", rt, m.start[2], corrections=True)
-            out.append(Skeleton(steps=steps + _final_fix("asv"), source="geometric"))
+            out.append(Skeleton(steps=steps + final_fix("asv"), source="geometric"))
         return out
     psi0 = m.start[5]
     depth = _depth_step(m)
     for rt in rts:
         steps = depth + _turn_forward("auv", rt, psi0, corrections=True)
-        out.append(Skeleton(steps=steps + _final_fix("auv"), source="geometric"))
+        out.append(Skeleton(steps=steps + final_fix("auv"), source="geometric"))
         trans = _merge(_translate(rt, psi0))
         if trans:
-            out.append(Skeleton(steps=depth + trans + _final_fix("auv"),
+            out.append(Skeleton(steps=depth + trans + final_fix("auv"),
                                 source="geometric_holonomic"))  # fmt: skip
     return out

@@ -1,5 +1,9 @@
 """Plan one mission: skeletons (LLM once + geometric candidates), then durations.
 
+The ASV's geometric routes are timed by shooting through the planning model
+(:mod:`services.planning.shooting`) for every planner that has a world model; ``no_wm`` and the
+AUV keep the routes' nominal durations.
+
 Planners: ``gradient`` (phases 1-3), ``grad_mpc`` (the same plan, replanned during execution),
 ``gradient_robust`` (phases 1-3 on the mean cost over forecast and start-heading scenarios,
 :mod:`services.planning.robust`; open loop), ``uniform`` (phase 1 only) and ``no_wm`` (a
@@ -22,6 +26,7 @@ from services.planning.engine import Batch, PlanEvaluator, pad, warm_up_cost
 from services.planning.geometric import geometric_candidates
 from services.planning.optimizer import Progress, optimize
 from services.planning.robust import ScenarioPlanEvaluator
+from services.planning.shooting import shot_candidates
 
 PLANNERS = ("grad_mpc", "gradient", "gradient_robust", "uniform", "no_wm")
 
@@ -106,10 +111,13 @@ def plan_mission(
     skeletons: list[Skeleton] = []
     if llm.skeleton is not None:
         skeletons.append(llm.skeleton)
-    skeletons += geometric_candidates(mission)
     x0 = start_state(model, mission) if x0 is None else x0
     evaluator = ScenarioPlanEvaluator if planner == "gradient_robust" else PlanEvaluator
     ev = evaluator(model, mission, x0, compiled=compiled)
+    if mission.platform == "asv" and planner != "no_wm":
+        skeletons += shot_candidates(ev, mission)
+    else:
+        skeletons += geometric_candidates(mission)
     idx = [[ms.index(s.macro) for s in sk.steps] for sk in skeletons]
     lengths = [len(i) for i in idx]
     nominal = pad(idx, [sk.durations for sk in skeletons], ev.dtype)

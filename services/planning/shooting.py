@@ -1,0 +1,111 @@
+"""ASV route skeletons timed by shooting through the world model.
+
+The geometric candidates time each leg from the analytical truth's response in calm water
+(:func:`models.dynamics.macros.nominal_duration`). In a mission's current and wind the
+planning model's hull goes elsewhere, and phase 1's uniform scales cannot mend an error that
+differs leg by leg. On ``asv-hifi`` the slalom skeleton at its nominal durations ends 10.6 m
+from the goal (the southerly wind and the current push it on), phases 2-3 set off from there
+and kept a stretched, weaving plan (115 s for a 36 m transit, its forward steps at their
+ceilings), and what the trial disturbances do to an open-loop plan grows with its length
+(a current 20 % off moves the hull 0.02 m/s x the plan's duration). README, "Transfer",
+"Route timing by shooting".
+
+Shooting times the same routes through the model, one leg at a time: from the state the model
+predicts at the leg's start it tries :data:`SHOOT_ANGLES` turn angles around the bearing to the
+leg's end (crabbing into a cross current is a turn past the bearing), holds ``move_forward``,
+and keeps the angle and forward time whose predicted track passes closest to the waypoint; the
+next leg starts from that predicted state. One batched rollout per leg serves every route and
+angle. The skeletons keep the geometric layout (segments, correction pairs, the last approach;
+:func:`geometric.leg_steps`), and the optimizer starts from these durations.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from torch import Tensor
+
+from models.dynamics.macros import macro_set, nominal_duration
+from services.domain import Mission, Skeleton, Step
+from services.planning.engine import Batch, PlanEvaluator
+from services.planning.geometric import final_fix, leg_steps, routes, wrap
+
+# Turn angles tried per leg: the bearing to the waypoint +- SHOOT_SPAN_RAD, SHOOT_ANGLES of
+# them (0.025 rad apart: 0.5 m across a 20 m leg; the optimizer refines from there). A 0.1 m/s
+# cross current on a 0.56 m/s hull needs a 0.18 rad crab; the span leaves room for wind too.
+SHOOT_SPAN_RAD = 0.6
+SHOOT_ANGLES = 49
+# The forward hold lasts the leg's length at this speed plus SHOOT_PAD_S: long enough for a
+# hull slowed to less than half its calm 0.56 m/s (asv-hifi) by a head current and wind.
+SHOOT_SLOW_MPS = 0.25
+SHOOT_PAD_S = 5.0
+
+
+def shot_candidates(ev: PlanEvaluator, mission: Mission) -> list[Skeleton]:
+    """The ASV mission's geometric routes as skeletons timed by shooting through ``ev``'s model
+    from ``ev.x0`` in ``ev.forcing`` (module docstring); always at least one."""
+    rts = routes(mission) or [[tuple(mission.start[:2]), tuple(mission.goal[:2])]]
+    out = []
+    for rt, legs in zip(rts, shoot_routes(ev, rts), strict=True):
+        steps = []
+        for k, (turn, turn_s, forward_s) in enumerate(legs):
+            dist = math.dist(rt[k], rt[k + 1])
+            steps += leg_steps("asv", Step(macro=turn, duration=turn_s), forward_s, dist,
+                               k == len(legs) - 1)  # fmt: skip
+        out.append(Skeleton(steps=steps + final_fix("asv"), source="shot"))
+    return out
+
+
+def shoot_routes(ev: PlanEvaluator, rts: list[list[tuple[float, float]]],
+                 ) -> list[list[tuple[str, float, float]]]:  # fmt: skip
+    """Per route (waypoints, m, start first), per leg: ``(turn macro, turn s, forward s)``
+    from shooting through ``ev``'s model (module docstring). Leg ``k`` of every route that has
+    one is one batched rollout of ``routes x SHOOT_ANGLES`` candidates, each from the state
+    its route's leg ``k - 1`` ended in."""
+    veh = ev.model.vehicle
+    names = macro_set("asv").names
+    left, right, forward = (names.index(n) for n in ("turn_left", "turn_right", "move_forward"))
+    states = [ev.x0] * len(rts)
+    legs: list[list[tuple[str, float, float]]] = [[] for _ in rts]
+    offsets = torch.linspace(-SHOOT_SPAN_RAD, SHOOT_SPAN_RAD, SHOOT_ANGLES, dtype=torch.float64)
+    for k in range(max(len(rt) for rt in rts) - 1):
+        active = [r for r, rt in enumerate(rts) if len(rt) > k + 1]
+        angles, starts, holds, targets = [], [], [], []
+        for r in active:
+            x, q = states[r], rts[r][k + 1]
+            p = veh.position(x)[:2].tolist()
+            bearing = math.atan2(q[1] - p[1], q[0] - p[0])
+            angles.append(wrap(bearing - float(x[veh.yaw_idx])) + offsets)
+            starts.append(x.expand(SHOOT_ANGLES, -1))
+            holds.append(math.dist(p, q) / SHOOT_SLOW_MPS + SHOOT_PAD_S)
+            targets.append(q)
+        ang = torch.cat(angles)  # (B,) rad, + is a turn to starboard
+        turn_s = torch.tensor([nominal_duration("asv", "turn_right", abs(a)) for a in ang.tolist()],
+                              dtype=ev.dtype)  # fmt: skip
+        hold = torch.tensor(holds, dtype=ev.dtype).repeat_interleave(SHOOT_ANGLES)
+        turn = torch.where(ang > 0, right, left)
+        idx = torch.stack((turn, torch.full_like(turn, forward)), 1)
+        with torch.no_grad():
+            traj, _ = ev.rollout(Batch(idx, torch.stack((turn_s, hold), 1)), x0=torch.cat(starts))
+        goal = torch.tensor(targets, dtype=traj.dtype).repeat_interleave(SHOOT_ANGLES, 0)
+        tick, miss = closest_approach(veh.position(traj)[..., :2], goal, turn_s / ev.dt)
+        for i, r in enumerate(active):
+            rows = slice(i * SHOOT_ANGLES, (i + 1) * SHOOT_ANGLES)
+            j = i * SHOOT_ANGLES + int(miss[rows].argmin())
+            t_end = int(tick[j])
+            legs[r].append(("turn_right" if ang[j] > 0 else "turn_left", float(turn_s[j]),
+                            max(0.0, t_end * ev.dt - float(turn_s[j]))))  # fmt: skip
+            states[r] = traj[j, t_end]
+    return legs
+
+
+def closest_approach(pos: Tensor, target: Tensor, after: Tensor) -> tuple[Tensor, Tensor]:
+    """Where predicted tracks pass closest to their targets: ``pos`` ``(B, T + 1, 2)`` m,
+    ``target`` ``(B, 2)`` m, only ticks ``>= after`` ``(B,)`` (fractional ticks: the turn's
+    end). Returns the tick ``(B,)`` (long) and the distance there ``(B,)`` m."""
+    d = (pos - target[:, None, :]).norm(dim=-1)  # (B, T + 1)
+    ticks = torch.arange(d.shape[1], dtype=after.dtype)
+    d = torch.where(ticks[None] >= after[:, None], d, torch.full_like(d, torch.inf))
+    miss, tick = d.min(1)
+    return tick, miss
