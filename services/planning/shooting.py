@@ -11,11 +11,12 @@ ceilings), and what the trial disturbances do to an open-loop plan grows with it
 "Route timing by shooting".
 
 Shooting times the same routes through the model, one leg at a time: from the state the model
-predicts at the leg's start it tries :data:`SHOOT_ANGLES` turn angles around the bearing to the
-leg's end (crabbing into a cross current is a turn past the bearing), holds ``move_forward``,
-and keeps the angle and forward time whose predicted track passes closest to the waypoint; the
-next leg starts from that predicted state. One batched rollout per leg serves every route and
-angle. The skeletons keep the geometric layout (segments, correction pairs, the last approach;
+predicts at the leg's start it tries turn angles around the bearing to the leg's end (crabbing
+into a cross current is a turn past the bearing), then finer ones around the best
+(:data:`SHOOT_PASSES`), each followed by ``move_forward``, and keeps the angle and forward time
+whose predicted track passes closest to the waypoint; the next leg starts from that predicted
+state. One batched rollout per pass and leg serves every route and angle. The skeletons keep
+the geometric layout (segments, correction pairs, the last approach;
 :func:`geometric.leg_steps`), and the optimizer starts from these durations.
 """
 
@@ -31,13 +32,15 @@ from services.domain import Mission, Skeleton, Step
 from services.planning.engine import Batch, PlanEvaluator
 from services.planning.geometric import final_fix, leg_steps, routes, wrap
 
-# Turn angles tried per leg: the bearing to the waypoint +- SHOOT_SPAN_RAD, SHOOT_ANGLES of
-# them (0.025 rad apart: 0.5 m across a 20 m leg; the optimizer refines from there). A 0.1 m/s
-# cross current on a 0.56 m/s hull needs a 0.18 rad crab; the span leaves room for wind too.
-SHOOT_SPAN_RAD = 0.6
-SHOOT_ANGLES = 49
-# The forward hold lasts the leg's length at this speed plus SHOOT_PAD_S: long enough for a
-# hull slowed to less than half its calm 0.56 m/s (asv-hifi) by a head current and wind.
+# Turn angles tried per leg, coarse to fine: SHOOT_PASSES of (half-span rad, count) around the
+# bearing to the waypoint, then around the best angle of the pass before. 0.1 rad apart, then
+# 0.01 (0.2 m across a 20 m leg; the optimizer refines from there). A 0.1 m/s cross current on
+# a 0.56 m/s hull needs a 0.18 rad crab; the first span leaves room for wind too. Two passes of
+# 13 and 11 cost a quarter of one pass of 49 at 0.025 rad, the second one on a shorter hold.
+SHOOT_PASSES = ((0.6, 13), (0.05, 11))
+# The first pass holds move_forward for the leg's length at this speed plus SHOOT_PAD_S: long
+# enough for a hull slowed to less than half its calm 0.56 m/s (asv-hifi) by a head current and
+# wind. A later pass holds SHOOT_PAD_S past the time the pass before found.
 SHOOT_SLOW_MPS = 0.25
 SHOOT_PAD_S = 5.0
 
@@ -60,44 +63,59 @@ def shot_candidates(ev: PlanEvaluator, mission: Mission) -> list[Skeleton]:
 def shoot_routes(ev: PlanEvaluator, rts: list[list[tuple[float, float]]],
                  ) -> list[list[tuple[str, float, float]]]:  # fmt: skip
     """Per route (waypoints, m, start first), per leg: ``(turn macro, turn s, forward s)``
-    from shooting through ``ev``'s model (module docstring). Leg ``k`` of every route that has
-    one is one batched rollout of ``routes x SHOOT_ANGLES`` candidates, each from the state
-    its route's leg ``k - 1`` ended in."""
+    from shooting through ``ev``'s model (module docstring). Each pass of :data:`SHOOT_PASSES`
+    over leg ``k`` of every route that has one is one batched rollout, each route's
+    candidates from the state its leg ``k - 1`` ended in."""
     veh = ev.model.vehicle
-    names = macro_set("asv").names
-    left, right, forward = (names.index(n) for n in ("turn_left", "turn_right", "move_forward"))
     states = [ev.x0] * len(rts)
     legs: list[list[tuple[str, float, float]]] = [[] for _ in rts]
-    offsets = torch.linspace(-SHOOT_SPAN_RAD, SHOOT_SPAN_RAD, SHOOT_ANGLES, dtype=torch.float64)
     for k in range(max(len(rt) for rt in rts) - 1):
         active = [r for r, rt in enumerate(rts) if len(rt) > k + 1]
-        angles, starts, holds, targets = [], [], [], []
-        for r in active:
-            x, q = states[r], rts[r][k + 1]
-            p = veh.position(x)[:2].tolist()
+        targets = [rts[r][k + 1] for r in active]
+        centre, hold = [], []
+        for r, q in zip(active, targets, strict=True):
+            p = veh.position(states[r])[:2].tolist()
             bearing = math.atan2(q[1] - p[1], q[0] - p[0])
-            angles.append(wrap(bearing - float(x[veh.yaw_idx])) + offsets)
-            starts.append(x.expand(SHOOT_ANGLES, -1))
-            holds.append(math.dist(p, q) / SHOOT_SLOW_MPS + SHOOT_PAD_S)
-            targets.append(q)
-        ang = torch.cat(angles)  # (B,) rad, + is a turn to starboard
-        turn_s = torch.tensor([nominal_duration("asv", "turn_right", abs(a)) for a in ang.tolist()],
-                              dtype=ev.dtype)  # fmt: skip
-        hold = torch.tensor(holds, dtype=ev.dtype).repeat_interleave(SHOOT_ANGLES)
-        turn = torch.where(ang > 0, right, left)
-        idx = torch.stack((turn, torch.full_like(turn, forward)), 1)
-        with torch.no_grad():
-            traj, _ = ev.rollout(Batch(idx, torch.stack((turn_s, hold), 1)), x0=torch.cat(starts))
-        goal = torch.tensor(targets, dtype=traj.dtype).repeat_interleave(SHOOT_ANGLES, 0)
-        tick, miss = closest_approach(veh.position(traj)[..., :2], goal, turn_s / ev.dt)
-        for i, r in enumerate(active):
-            rows = slice(i * SHOOT_ANGLES, (i + 1) * SHOOT_ANGLES)
-            j = i * SHOOT_ANGLES + int(miss[rows].argmin())
-            t_end = int(tick[j])
-            legs[r].append(("turn_right" if ang[j] > 0 else "turn_left", float(turn_s[j]),
-                            max(0.0, t_end * ev.dt - float(turn_s[j]))))  # fmt: skip
-            states[r] = traj[j, t_end]
+            centre.append(wrap(bearing - float(states[r][veh.yaw_idx])))
+            hold.append(math.dist(p, q) / SHOOT_SLOW_MPS + SHOOT_PAD_S)
+        for span, n in SHOOT_PASSES:
+            best = _shoot_pass(ev, [states[r] for r in active], targets, centre, hold, span, n)
+            centre = [b[0] for b in best]
+            hold = [b[2] + SHOOT_PAD_S for b in best]
+        for r, (angle, turn_s, forward_s, x) in zip(active, best, strict=True):
+            legs[r].append(("turn_right" if angle > 0 else "turn_left", turn_s, forward_s))
+            states[r] = x
     return legs
+
+
+def _shoot_pass(ev: PlanEvaluator, starts: list[Tensor], targets: list[tuple[float, float]],
+                centre: list[float], hold: list[float], span: float,
+                n: int) -> list[tuple[float, float, float, Tensor]]:  # fmt: skip
+    """One pass over one leg of several routes: ``n`` turn angles ``centre +- span`` (rad, +
+    to starboard) per route, each then ``hold`` s of move_forward, from ``starts`` ``(S,)``
+    toward ``targets``. Per route, the candidate passing closest: ``(angle rad, turn s,
+    forward s to the closest approach, the state there (S,))``."""
+    names = macro_set("asv").names
+    left, right, forward = (names.index(m) for m in ("turn_left", "turn_right", "move_forward"))
+    offsets = torch.linspace(-span, span, n, dtype=torch.float64)
+    ang = torch.cat([c + offsets for c in centre])  # (B,), B = routes x n
+    turn_s = torch.tensor([nominal_duration("asv", "turn_right", abs(a)) for a in ang.tolist()],
+                          dtype=ev.dtype)  # fmt: skip
+    turn = torch.where(ang > 0, right, left)
+    idx = torch.stack((turn, torch.full_like(turn, forward)), 1)
+    durs = torch.stack((turn_s, torch.tensor(hold, dtype=ev.dtype).repeat_interleave(n)), 1)
+    x0 = torch.stack(starts).repeat_interleave(n, 0)
+    with torch.no_grad():
+        traj, _ = ev.rollout(Batch(idx, durs), x0=x0)  # (B, T + 1, S)
+    goal = torch.tensor(targets, dtype=traj.dtype).repeat_interleave(n, 0)
+    tick, miss = closest_approach(ev.model.vehicle.position(traj)[..., :2], goal, turn_s / ev.dt)
+    out = []
+    for i in range(len(starts)):
+        j = i * n + int(miss[i * n : (i + 1) * n].argmin())
+        t_end = int(tick[j])
+        out.append((float(ang[j]), float(turn_s[j]), max(0.0, t_end * ev.dt - float(turn_s[j])),
+                    traj[j, t_end]))  # fmt: skip
+    return out
 
 
 def closest_approach(pos: Tensor, target: Tensor, after: Tensor) -> tuple[Tensor, Tensor]:
