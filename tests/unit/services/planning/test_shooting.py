@@ -76,12 +76,13 @@ def test_shooting_passes_every_waypoint_of_a_route_around_a_box() -> None:
             assert (x[:2] - torch.tensor(q)).norm() < 0.3
 
 
-def test_world_model_planners_plan_on_shot_skeletons_and_no_wm_on_nominal_ones() -> None:
+def test_optimizing_planners_start_from_shot_skeletons_and_the_ablations_do_not() -> None:
     m = Mission.model_validate({"platform": "asv", "start": [0, 0, 0], "goal": [12, 0],
                                 "environment": {"current_ned": [0.0, 0.1, 0.0]}})  # fmt: skip
     model = physics_only_model("asv")
-    wm = plan_mission(m, "uniform", model)
-    assert [c["source"] for c in wm.candidates] == ["shot"]
-    base = plan_mission(m, "no_wm", model)
-    assert [c["source"] for c in base.candidates] == ["geometric"]
-    assert wm.d_goal_m < base.d_goal_m
+    shot = plan_mission(m, "gradient", model, cd_rounds=1, adam_iters=1)
+    assert [c["source"] for c in shot.candidates] == ["shot"]
+    for planner in ("uniform", "no_wm"):  # phase 1 only / no world model: nominal durations
+        res = plan_mission(m, planner, model)
+        assert [c["source"] for c in res.candidates] == ["geometric"]
+        assert shot.d_goal_m < res.d_goal_m
