@@ -113,8 +113,9 @@ def _shoot_pass(ev: PlanEvaluator, starts: list[Tensor], targets: list[tuple[flo
     for i in range(len(starts)):
         j = i * n + int(miss[i * n : (i + 1) * n].argmin())
         t_end = int(tick[j])
+        state = traj[j, t_end].clone()  # a copy, not a view that keeps the batch alive
         out.append((float(ang[j]), float(turn_s[j]), max(0.0, t_end * ev.dt - float(turn_s[j])),
-                    traj[j, t_end]))  # fmt: skip
+                    state))  # fmt: skip
     return out
 
 
