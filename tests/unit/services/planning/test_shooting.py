@@ -68,8 +68,7 @@ def test_shooting_passes_every_waypoint_of_a_route_around_a_box() -> None:
     for rt, route_legs in zip(rts, legs, strict=True):
         x = ev.x0
         for (turn, turn_s, fwd_s), q in zip(route_legs, rt[1:], strict=True):
-            idx = torch.tensor([[ms.index(turn), ms.index("move_forward")]])
-            b = pad([idx[0].tolist()], [[turn_s, fwd_s]], ev.dtype)
+            b = pad([[ms.index(turn), ms.index("move_forward")]], [[turn_s, fwd_s]], ev.dtype)
             with torch.no_grad():
                 traj, _ = ev.rollout(b, x0=x[None])
             x = traj[0, round((turn_s + fwd_s) / ev.dt)]
