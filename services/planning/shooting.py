@@ -3,8 +3,9 @@
 The geometric candidates time each leg from the analytical truth's response in calm water
 (:func:`models.dynamics.macros.nominal_duration`). In a mission's current and wind the
 planning model's hull goes elsewhere, and phase 1's uniform scales cannot mend an error that
-differs leg by leg. On ``asv-hifi`` the slalom skeleton at its nominal durations ends 10.6 m
-from the goal (the southerly wind and the current push it on), phases 2-3 set off from there
+differs leg by leg. On ``asv-hifi`` the slalom skeleton at its nominal durations ends 7.8 m
+from the goal, 6.9 m east of it (the current and wind set it there), and the best uniform
+scale (1.1x) still ends 7.6 m off, 7.6 m east. Phases 2-3 set off from there
 and kept a stretched, weaving plan (115 s for a 36 m transit, its forward steps at their
 ceilings), and what the trial disturbances do to an open-loop plan grows with its length
 (a current 20 % off moves the hull 0.02 m/s x the plan's duration). README, "Transfer",
