@@ -1,9 +1,10 @@
 """Plan one mission: skeletons (LLM once + geometric candidates), then durations.
 
-For :data:`SHOT_PLANNERS` the ASV's geometric routes are timed by shooting through the
-planning model (:mod:`services.planning.shooting`) before the optimizer's phases; ``uniform``
-and ``no_wm`` keep the routes' nominal durations, so the paper's ablation rows (phase 1 only,
-no world model) mean what they did, and the AUV keeps them too (not tried on it yet).
+For :data:`SHOT_PLANNERS` the geometric routes are timed by shooting through the planning
+model (:mod:`services.planning.shooting`) before the optimizer's phases (the AUV's also keep
+their nominal-duration skeletons beside the shot ones); ``uniform`` and ``no_wm`` keep the
+routes' nominal durations, so the paper's ablation rows (phase 1 only, no world model) mean
+what they did.
 
 Planners: ``gradient`` (phases 1-3), ``grad_mpc`` (the same plan, replanned during execution),
 ``gradient_robust`` (phases 1-3 on the mean cost over forecast and start-heading scenarios,
@@ -30,7 +31,7 @@ from services.planning.robust import ScenarioPlanEvaluator
 from services.planning.shooting import shot_candidates
 
 PLANNERS = ("grad_mpc", "gradient", "gradient_robust", "uniform", "no_wm")
-SHOT_PLANNERS = ("grad_mpc", "gradient", "gradient_robust")  # ASV: shot route timing
+SHOT_PLANNERS = ("grad_mpc", "gradient", "gradient_robust")  # shot route timing
 
 
 class UnknownPlannerError(ValueError):
@@ -116,7 +117,7 @@ def plan_mission(
     x0 = start_state(model, mission) if x0 is None else x0
     evaluator = ScenarioPlanEvaluator if planner == "gradient_robust" else PlanEvaluator
     ev = evaluator(model, mission, x0, compiled=compiled)
-    if mission.platform == "asv" and planner in SHOT_PLANNERS:
+    if planner in SHOT_PLANNERS:
         skeletons += shot_candidates(ev, mission)
     else:
         skeletons += geometric_candidates(mission)

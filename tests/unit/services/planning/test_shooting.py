@@ -1,4 +1,4 @@
-"""Route timing by shooting through the planning model (ASV)."""
+"""Route timing by shooting through the planning model."""
 
 import torch
 
@@ -23,7 +23,7 @@ def test_closest_approach_reads_only_after_the_turn() -> None:
 
 def _ends(model, m: Mission, skeletons) -> torch.Tensor:
     """Predicted goal distances ``(N,)`` of skeletons at their own durations."""
-    ms = macro_set("asv")
+    ms = macro_set(m.platform)
     ev = PlanEvaluator(model, m, start_state(model, m))
     idx = [[ms.index(s.macro) for s in sk.steps] for sk in skeletons]
     with torch.no_grad():
@@ -85,3 +85,27 @@ def test_optimizing_planners_start_from_shot_skeletons_and_the_ablations_do_not(
         res = plan_mission(m, planner, model)
         assert [c["source"] for c in res.candidates] == ["geometric"]
         assert shot.d_goal_m < res.d_goal_m
+
+
+def test_auv_shooting_changes_depth_first_and_crabs_into_a_cross_current() -> None:
+    m = Mission.model_validate({"platform": "auv", "start": [0, 0, 2, 0, 0, 0],
+                                "goal": [16, 0, 6],
+                                "environment": {"current_ned": [0.0, 0.1, 0.0]}})  # fmt: skip
+    model = physics_only_model("auv")
+    ev = PlanEvaluator(model, m, start_state(model, m))
+    shot = shot_candidates(ev, m)
+    assert [sk.source for sk in shot] == ["shot", "geometric", "geometric_holonomic"]
+    sk = shot[0]
+    assert sk.steps[0].macro == "descend"
+    # the current sets to the east (+y): the vehicle heads west of the goal's bearing
+    assert sk.steps[1].macro == "turn_left" and sk.steps[1].duration > 0.2
+    ms = macro_set("auv")
+    one = pad([[ms.index("descend")]], [[sk.steps[0].duration]], ev.dtype)
+    with torch.no_grad():  # the depth step alone settles within 0.1 m of the goal's depth
+        settled = ev.rollout(one)[0][0, -1, model.vehicle.pos_idx[2]]
+    assert abs(float(settled) - 6.0) < 0.1
+    nominal = geometric_candidates(m)[:1]  # the turn-forward one
+    assert nominal[0].source == "geometric" and shot[1:] == geometric_candidates(m)
+    d_shot, d_nominal = _ends(model, m, shot[:1]), _ends(model, m, nominal)
+    assert float(d_nominal[0]) > 2.0 and float(d_shot[0]) < 1.0
+    assert sk.macros[2:] == nominal[0].macros[1:]  # the same layout after the depth step
