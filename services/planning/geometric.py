@@ -186,7 +186,8 @@ def leg_steps(platform: str, turn: Step | None, forward_s: float, dist: float, l
     return steps
 
 
-def _depth_step(m: Mission) -> list[Step]:
+def depth_step(m: Mission) -> list[Step]:
+    """The AUV's depth change from start to goal at its nominal duration; none under 0.2 m."""
     dz = m.goal[2] - m.start[2]
     if abs(dz) < 0.2:
         return []
@@ -242,7 +243,7 @@ def geometric_candidates(m: Mission) -> list[Skeleton]:
             out.append(Skeleton(steps=steps + final_fix("asv"), source="geometric"))
         return out
     psi0 = m.start[5]
-    depth = _depth_step(m)
+    depth = depth_step(m)
     for rt in rts:
         steps = depth + _turn_forward("auv", rt, psi0, corrections=True)
         out.append(Skeleton(steps=steps + final_fix("auv"), source="geometric"))

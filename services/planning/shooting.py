@@ -37,7 +37,14 @@ from torch import Tensor
 from models.dynamics.macros import macro_set, nominal_duration
 from services.domain import Mission, Skeleton, Step
 from services.planning.engine import Batch, PlanEvaluator
-from services.planning.geometric import final_fix, geometric_candidates, leg_steps, routes, wrap
+from services.planning.geometric import (
+    depth_step,
+    final_fix,
+    geometric_candidates,
+    leg_steps,
+    routes,
+    wrap,
+)
 
 # Turn angles tried per leg, coarse to fine: SHOOT_PASSES of (half-span rad, count) around the
 # bearing to the waypoint, then around the best angle of the pass before. 0.1 rad apart, then
@@ -79,20 +86,18 @@ def shot_candidates(ev: PlanEvaluator, mission: Mission) -> list[Skeleton]:
 
 
 def shoot_depth(ev: PlanEvaluator) -> tuple[list[Step], Tensor]:
-    """The AUV's depth change to the goal's depth, timed through ``ev``'s model: the
-    ``descend`` / ``ascend`` durations :data:`DEPTH_SCALES` x nominal from ``ev.x0``, each
-    followed by the evaluator's hold (``stabilize``, ``settle_s``), and the one that settles
-    closest to the goal depth. Returns the step (none for a change under 0.2 m, as
-    ``geometric``) and the state ``(S,)`` where it ends, the legs' start."""
-    veh = ev.model.vehicle
-    z_idx = veh.pos_idx[2]
-    dz = float(ev.goal[2] - ev.x0[z_idx])
-    if abs(dz) < 0.2:
+    """The AUV's depth change to the goal's depth, timed through ``ev``'s model: the geometric
+    candidates' depth step (:func:`geometric.depth_step`; none for a change under 0.2 m) at
+    :data:`DEPTH_SCALES` x its nominal duration from ``ev.x0``, each followed by the
+    evaluator's hold (``stabilize``, ``settle_s``), and the one that settles closest to the
+    goal depth. Returns the step and the state ``(S,)`` where it ends, the legs' start."""
+    nominal = depth_step(ev.mission)
+    if not nominal:
         return [], ev.x0
-    macro = "descend" if dz > 0 else "ascend"
-    names = macro_set("auv").names
-    durs = nominal_duration("auv", macro, abs(dz)) * torch.tensor(DEPTH_SCALES, dtype=ev.dtype)
-    idx = torch.full((len(DEPTH_SCALES), 1), names.index(macro))
+    macro = nominal[0].macro
+    z_idx = ev.model.vehicle.pos_idx[2]
+    durs = nominal[0].duration * torch.tensor(DEPTH_SCALES, dtype=ev.dtype)
+    idx = torch.full((len(DEPTH_SCALES), 1), macro_set("auv").index(macro))
     with torch.no_grad():
         traj, _ = ev.rollout(Batch(idx, durs[:, None]), x0=ev.x0.expand(len(durs), -1))
     j = int((traj[:, -1, z_idx] - ev.goal[2]).abs().argmin())

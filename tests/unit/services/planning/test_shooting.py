@@ -104,8 +104,8 @@ def test_auv_shooting_changes_depth_first_and_crabs_into_a_cross_current() -> No
     with torch.no_grad():  # the depth step alone settles within 0.1 m of the goal's depth
         settled = ev.rollout(one)[0][0, -1, model.vehicle.pos_idx[2]]
     assert abs(float(settled) - 6.0) < 0.1
-    nominal = geometric_candidates(m)[:1]  # the turn-forward one
-    assert nominal[0].source == "geometric" and shot[1:] == geometric_candidates(m)
-    d_shot, d_nominal = _ends(model, m, shot[:1]), _ends(model, m, nominal)
+    nominal = geometric_candidates(m)  # the turn-forward one first
+    assert nominal[0].source == "geometric" and shot[1:] == nominal
+    d_shot, d_nominal = _ends(model, m, shot[:1]), _ends(model, m, nominal[:1])
     assert float(d_nominal[0]) > 2.0 and float(d_shot[0]) < 1.0
     assert sk.macros[2:] == nominal[0].macros[1:]  # the same layout after the depth step
