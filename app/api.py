@@ -7,16 +7,16 @@ import contextlib
 import logging
 
 import httpx
-from fastapi import FastAPI, Request
+from fastapi import FastAPI
 from fastapi.responses import JSONResponse, Response
 from prometheus_client import CONTENT_TYPE_LATEST, generate_latest
 from sqlalchemy import text
-from starlette.middleware.base import BaseHTTPMiddleware
 
 from app import maps_api, plans_api, problems, replan_api
 from app.auth import AS_READER, Principal
 from app.metrics import QUEUE_DEPTH
 from app.queue import make_app
+from app.request_guard import RequestGuard
 from app.runtime import Runtime
 from app.schemas import MAX_BODY_BYTES, MAX_MAP_BODY_BYTES
 from models.dynamics import PLATFORMS, macro_set, make_vehicle
@@ -44,17 +44,6 @@ def platforms_document() -> dict:
               "max_body_bytes": MAX_BODY_BYTES,
               "max_map_body_bytes": MAX_MAP_BODY_BYTES}  # fmt: skip
     return {"platforms": out, "limits": limits}
-
-
-class BodyLimit(BaseHTTPMiddleware):
-    async def dispatch(self, request: Request, call_next):
-        n = request.headers.get("content-length")
-        limit = MAX_MAP_BODY_BYTES if request.url.path == "/v1/maps" else MAX_BODY_BYTES
-        if n is not None and (not n.isdigit() or int(n) > limit):
-            return problems.problem_response(413, "Content Too Large",
-                                             f"request bodies are limited to {limit} bytes "
-                                             "here", str(request.url.path))  # fmt: skip
-        return await call_next(request)
 
 
 def graph_check(rt: Runtime) -> dict:
@@ -85,7 +74,10 @@ def create_app(rt: Runtime) -> FastAPI:
                   description="World-model-grounded LLM planning for marine robots near offshore "
                   "wind farms. Errors are RFC 9457 problem documents.")  # fmt: skip
     app.state.rt, app.state.queue = rt, queue
-    app.add_middleware(BodyLimit)
+    st = rt.settings
+    app.add_middleware(RequestGuard, key_rate=st.rate_limit_per_s, key_burst=st.rate_limit_burst,
+                       addr_rate=st.anon_rate_limit_per_s,
+                       addr_burst=st.anon_rate_limit_burst)  # fmt: skip
     problems.install(app)
     app.include_router(plans_api.router)
     app.include_router(replan_api.router)

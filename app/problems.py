@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import json
+import re
+
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
@@ -10,6 +13,7 @@ from sqlalchemy.exc import DataError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 PROBLEM = "application/problem+json"
+_MEMBER = re.compile(r'"((?:[^"\\]|\\.){1,64})"\s*:')
 
 
 class ProblemDoc(BaseModel):
@@ -22,11 +26,23 @@ class ProblemDoc(BaseModel):
 
 
 class Problem(Exception):  # noqa: N818
-    """Raise to answer with a problem document."""
+    """Raise to answer with a problem document (``extra`` become members of it)."""
 
-    def __init__(self, status: int, title: str, detail: str = "", **extra) -> None:
+    def __init__(self, status: int, title: str, detail: str = "",
+                 headers: dict[str, str] | None = None, **extra) -> None:  # fmt: skip
         super().__init__(detail or title)
         self.status, self.title, self.detail, self.extra = status, title, detail, extra
+        self.headers = headers
+
+
+class AsciiJSONResponse(JSONResponse):
+    """JSON with every non-ASCII character escaped: any Python string renders, a lone
+    surrogate echoed from a request (``"\\udfff"``) included, so an error about bad input can
+    never become a 500 itself."""
+
+    def render(self, content) -> bytes:
+        return json.dumps(content, ensure_ascii=True, allow_nan=False,
+                          separators=(",", ":")).encode("ascii")  # fmt: skip
 
 
 def problem_response(status: int, title: str, detail: str = "", instance: str | None = None,
@@ -35,7 +51,21 @@ def problem_response(status: int, title: str, detail: str = "", instance: str | 
     if instance:
         body["instance"] = instance
     body.update(extra)
-    return JSONResponse(body, status_code=status, media_type=PROBLEM, headers=headers)
+    return AsciiJSONResponse(body, status_code=status, media_type=PROBLEM, headers=headers)
+
+
+def _json_error(e: dict, doc: object) -> dict:
+    """A JSON syntax error as a field error: the position, and the last member name before it
+    (the field being written when the text went wrong)."""
+    loc = e.get("loc", ())
+    pos = loc[1] if len(loc) > 1 and isinstance(loc[1], int) else 0
+    text = doc[:pos] if isinstance(doc, str) else ""
+    names = _MEMBER.findall(text)
+    why = (e.get("ctx") or {}).get("error", "invalid JSON")
+    return {
+        "field": names[-1] if names else "body",
+        "message": f"invalid JSON at char {pos} (line {text.count(chr(10)) + 1}): {why}",
+    }
 
 
 def _field(loc: tuple | list) -> str:
@@ -46,12 +76,15 @@ def install(app: FastAPI) -> None:
     @app.exception_handler(Problem)
     async def _problem(request: Request, exc: Problem):
         return problem_response(exc.status, exc.title, exc.detail, str(request.url.path),
-                                **exc.extra)  # fmt: skip
+                                headers=exc.headers, **exc.extra)  # fmt: skip
 
     @app.exception_handler(RequestValidationError)
     async def _invalid(request: Request, exc: RequestValidationError):
         errors = []
         for e in exc.errors():
+            if e.get("type") == "json_invalid":
+                errors.append(_json_error(e, exc.body))
+                continue
             msg = str(e.get("msg", "invalid")).removeprefix("Value error, ")
             errors.append({"field": _field(e.get("loc", ())), "message": msg})
         detail = "; ".join(f"{e['field']}: {e['message']}" for e in errors[:5])
@@ -76,13 +109,17 @@ def install(app: FastAPI) -> None:
         import logging
 
         logging.getLogger("wmplan.api").exception("unhandled error on %s", request.url.path)
+        # Connection: close, so the client is told the connection ends with this answer.
         return problem_response(500, "Internal Server Error",
                                 f"{type(exc).__name__}; see the server log",
-                                str(request.url.path))  # fmt: skip
+                                str(request.url.path),
+                                headers={"Connection": "close"})  # fmt: skip
 
 
 ERRORS = {code: {"model": ProblemDoc, "content": {PROBLEM: {}}, "description": desc}
           for code, desc in ((401, "missing or unknown API key"),
                              (403, "the key's role does not allow this"),
                              (404, "no such resource"), (409, "conflict with the current state"),
-                             (422, "invalid request; `errors` names each field"))}  # fmt: skip
+                             (413, "the body is larger than this route accepts"),
+                             (422, "invalid request; `errors` names each field"),
+                             (429, "request rate limit reached; see Retry-After"))}  # fmt: skip

@@ -41,6 +41,12 @@ class Settings(BaseSettings):
         "faster passes after a one-off compile per platform (about a minute cold), "
         "done at process start",
     )
+    rate_limit_per_s: float = Field(20.0, gt=0, description="requests per second per API key")
+    rate_limit_burst: float = Field(60.0, ge=1, description="requests at once per API key")
+    anon_rate_limit_per_s: float = Field(
+        5.0, gt=0, description="requests per second per client address without a valid key"
+    )
+    anon_rate_limit_burst: float = Field(30.0, ge=1)
     worker_concurrency: int = Field(1, ge=1, le=16)
     heartbeat_s: float = Field(10.0, gt=0, description="worker heartbeat interval")
     stalled_after_s: float = Field(30.0, gt=0, description="a job is retried after this silence")
