@@ -418,6 +418,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
         f"  predicted: J {p['J']:.3f}, goal distance {p['d_goal_m']:.3f} m, "
         f"path {p['path_m']:.1f} m, collision field {p['collision']:.4f}"
     )
+    for w in res.safety["warnings"]:
+        print(f"  UNSAFE: {w}")
     if "executed" in out:
         e = out["executed"]
         print(

@@ -39,6 +39,7 @@ def plan_out(p: Plan) -> PlanOut:
         id=p.id, status=p.status, platform=p.platform, vehicle_id=p.vehicle_id,
         planner=p.planner, name=p.mission.get("name", "mission"), progress=p.progress or {},
         steps=steps, predicted=res.get("predicted"), predicted_path=res.get("predicted_path"),
+        safety=res.get("safety"),
         candidates=res.get("candidates"), phases=res.get("phases"),
         map_check=res.get("map_check"),
         llm=p.llm and {"status": p.llm["status"], **p.llm.get("detail", {})},

@@ -19,7 +19,7 @@ from pydantic import (
     model_validator,
 )
 
-from services.domain import MAX_OBSTACLES, Box, Environment, Mission, Platform
+from services.domain import MAX_OBSTACLES, Box, Environment, Label, Mission, Platform
 from services.mapping.pipeline import MAX_CELLS
 from services.mapping.raster import Georef, MapInputError, probe_image
 
@@ -69,7 +69,7 @@ class MissionRequest(BaseModel):
     model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [EXAMPLE_MISSION]})
     platform: Platform
     vehicle_id: str = Field(pattern=VEHICLE_ID)
-    name: str = Field("mission", max_length=120)
+    name: Label = "mission"
     start: list[float] = Field(min_length=3, max_length=6)
     goal: list[float] = Field(min_length=2, max_length=3)
     boxes: list[Box] = Field(default_factory=list, max_length=MAX_OBSTACLES)
@@ -137,6 +137,10 @@ class PlanOut(BaseModel):
     steps: list[StepOut] | None = Field(None, description="current plan (after replans)")
     predicted: dict | None = Field(None, description="J, goal distance, path, collision field")
     predicted_path: list[list[float]] | None = Field(None, description="1 Hz positions, m")
+    safety: dict | None = Field(None, description="``safe`` false, with ``warnings``, when "
+                                "the predicted path enters an obstacle box or ends more than "
+                                "``goal_tolerance_m`` from the goal; ``min_clearance_m`` "
+                                "between the hull and the nearest box")  # fmt: skip
     candidates: list[dict] | None = None
     phases: list[dict] | None = None
     llm: dict | None = None
@@ -211,7 +215,7 @@ class MapRequest(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
     platform: Literal["asv"] = "asv"
-    name: str = Field("map", max_length=120)
+    name: Label = "map"
     image_base64: str = Field(min_length=16, max_length=MAX_IMAGE_BYTES * 4 // 3 + 4)
     georef: Georef
     start: list[float] | None = Field(None, min_length=2, max_length=3)

@@ -7,9 +7,16 @@ Missions are validated on construction with messages that name the field, so the
 from __future__ import annotations
 
 import math
-from typing import Literal
+from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    ConfigDict,
+    Field,
+    field_validator,
+    model_validator,
+)
 
 from models.dynamics.environment import Environment as DynEnvironment
 from models.dynamics.macros import macro_set
@@ -23,9 +30,27 @@ WORKSPACE_HALF_M = 500.0  # |x|, |y| bound for start and goal
 MAX_DEPTH_M = 300.0
 MAX_STEP_S = 120.0
 MAX_STEPS = 32  # geometric AUV skeletons reach 26 (corrections + the final depth / sway pair)
+MAX_TILT_RAD = 1.5  # |roll|, |pitch| of a start pose: upright-ish (zyx Euler is singular at pi/2)
+TWO_PI = 2.0 * math.pi  # |heading| of a start pose: one turn either way, rad
 MAX_SUMMARY_CHARS = 600  # terrain summaries stay short (services.mapping.summary)
 # Vehicle radius for collision checks: half the larger hull dimension.
 VEHICLE_RADIUS_M = {"auv": 0.575 / 2 + 0.08, "asv": 0.6}  # BlueROV2 Heavy 457x575 mm (+ frame)
+
+
+def _storable(v: str) -> str:
+    """Text a client sends must survive UTF-8 storage and JSON answers: no NUL, no lone UTF-16
+    surrogate (valid in a JSON ``\\uXXXX`` escape, not encodable as UTF-8)."""
+    if "\x00" in v:
+        raise ValueError("text must not contain NUL characters")
+    for i, ch in enumerate(v):
+        if "\ud800" <= ch <= "\udfff":
+            raise ValueError(f"text has a lone UTF-16 surrogate U+{ord(ch):04X} at {i}")
+    return v
+
+
+# Free text from clients (names, labels): bounded and storable.
+Label = Annotated[str, Field(max_length=120), AfterValidator(_storable)]
+LongText = Annotated[str, Field(max_length=2000), AfterValidator(_storable)]
 
 
 def _finite(name: str, values: list[float]) -> list[float]:
@@ -41,7 +66,7 @@ class Box(BaseModel):
     model_config = ConfigDict(extra="forbid")
     center: list[float] = Field(min_length=2, max_length=3)
     half: list[float] = Field(min_length=2, max_length=3)
-    label: str = ""
+    label: Label = ""
 
     @model_validator(mode="after")
     def _check(self) -> Box:
@@ -66,7 +91,7 @@ class Cylinder(BaseModel):
     center: list[float] = Field(min_length=2, max_length=2)
     radius: float = Field(gt=0, le=MAX_HALF_EXTENT_M)
     z: list[float] = Field(default=[-10.0, 1000.0], min_length=2, max_length=2)
-    label: str = ""
+    label: Label = ""
 
     def distance(self, p: list[float] | tuple[float, ...]) -> float:
         """Distance from ``p`` to the solid (0 inside)."""
@@ -107,7 +132,7 @@ class Mission(BaseModel):
     to count collisions in evaluation (optional outside benchmarks)."""
 
     model_config = ConfigDict(extra="forbid")
-    name: str = "mission"
+    name: Label = "mission"
     platform: Platform
     start: list[float]
     goal: list[float]
@@ -115,7 +140,7 @@ class Mission(BaseModel):
     cylinders_true: list[Cylinder] = Field(default_factory=list, max_length=MAX_OBSTACLES)
     boxes_true: list[Box] = Field(default_factory=list, max_length=MAX_OBSTACLES)
     environment: Environment = Field(default_factory=Environment)
-    description: str = ""
+    description: LongText = ""
     terrain_summary: str = Field("", max_length=MAX_SUMMARY_CHARS)  # from a map, for the LLM
 
     @model_validator(mode="after")
@@ -141,9 +166,15 @@ class Mission(BaseModel):
         for i, b in enumerate(self.boxes + self.boxes_true):
             if len(b.center) != dim:
                 raise ValueError(f"box {i} must have {dim}-D center and half for {self.platform}")
+        angles = ((3, "roll", MAX_TILT_RAD), (4, "pitch", MAX_TILT_RAD), (5, "heading", TWO_PI))
+        for k, what, bound in angles if dim == 3 else ((2, "heading", TWO_PI),):
+            if abs(self.start[k]) > bound:
+                raise ValueError(f"start[{k}] ({what}) must be within +-{bound:.4f} rad, got "
+                                 f"{self.start[k]:.6g}")  # fmt: skip
         for i, b in enumerate(self.boxes):
-            if b.contains(self.goal):
-                raise ValueError(f"goal is inside obstacle box {i} ({b.label or 'unnamed'})")
+            for nm, p in (("start", self.start[:dim]), ("goal", self.goal)):
+                if b.contains(p):
+                    raise ValueError(f"{nm} is inside obstacle box {i} ({b.label or 'unnamed'})")
         if self.platform == "asv" and abs(self.environment.current_ned[2]) > 0:
             raise ValueError("environment.current_ned: the ASV has no vertical current")
         return self

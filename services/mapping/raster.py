@@ -158,7 +158,7 @@ def probe_image(data: bytes, georef: Georef, points: list[list[float]]) -> tuple
     ``points`` ([north, east, ...] m) lie on the map. Returns (width, height) px."""
     try:
         img = Image.open(io.BytesIO(data))
-    except (UnidentifiedImageError, OSError) as exc:
+    except (UnidentifiedImageError, OSError, Image.DecompressionBombError) as exc:
         raise MapInputError(f"the image cannot be read: {exc}") from None
     if img.format not in ("PNG", "JPEG"):
         raise MapInputError(f"image format {img.format} is not supported (PNG or JPEG)")

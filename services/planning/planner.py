@@ -28,6 +28,7 @@ from services.planning.engine import Batch, PlanEvaluator, pad, warm_up_cost
 from services.planning.geometric import geometric_candidates
 from services.planning.optimizer import Progress, optimize
 from services.planning.robust import ScenarioPlanEvaluator
+from services.planning.safety import assess
 from services.planning.shooting import shot_candidates
 
 PLANNERS = ("grad_mpc", "gradient", "gradient_robust", "uniform", "no_wm")
@@ -72,6 +73,7 @@ class PlanResult:
     llm: dict
     durations_source: str
     plan_time_s: float
+    safety: dict
 
     def as_dict(self) -> dict:
         return {
@@ -85,6 +87,7 @@ class PlanResult:
             "phases": self.phases,
             "llm": self.llm,
             "plan_time_s": self.plan_time_s,
+            "safety": self.safety,
         }  # fmt: skip
 
 
@@ -153,9 +156,10 @@ def plan_mission(
     cands = [{"source": sk.source, "macros": sk.macros, "J": j}
              for sk, j in zip(skeletons, all_J, strict=True)]  # fmt: skip
     llm_info = {"status": llm.status, **llm.detail}
-    return PlanResult(planner, final, float(terms.J[0]), float(terms.d_goal[0]),
-                      float(terms.path[0]), float(terms.coll[0]), path, cands, phases, llm_info,
-                      src, time.perf_counter() - t0)  # fmt: skip
+    d_goal = float(terms.d_goal[0])
+    return PlanResult(planner, final, float(terms.J[0]), d_goal, float(terms.path[0]),
+                      float(terms.coll[0]), path, cands, phases, llm_info, src,
+                      time.perf_counter() - t0, assess(mission, pos, d_goal))  # fmt: skip
 
 
 def warm_up_compiled(model: HybridSurrogate, platform: str) -> None:
