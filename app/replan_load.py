@@ -20,6 +20,7 @@ import sys
 import tempfile
 import threading
 import time
+from datetime import UTC, datetime
 from pathlib import Path
 
 import httpx
@@ -29,6 +30,10 @@ MISSION = {
     "boxes": [{"center": [4.0, -1.5], "half": [0.6, 0.6]}],
     "options": {"use_llm": False, "budget": {"cd_rounds": 4, "adam_iters": 2}},
 }  # fmt: skip
+
+
+def _now() -> str:
+    return datetime.now(UTC).isoformat()
 
 
 def _port() -> int:
@@ -86,8 +91,9 @@ def main(argv: list[str] | None = None) -> int:
             with httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=600) as c:
                 for i in range(args.requests):
                     x = 0.5 * (i % n_steps) + 0.05 * k
-                    body = {"step_index": i % n_steps, "seq": i + 1,
-                            "timestamp": "2026-12-13T12:00:00Z",
+                    # step 0 re-reported: every request replans the same remaining steps
+                    body = {"step_index": 0, "seq": i + 1,
+                            "timestamp": _now(),
                             "state": [x, 0.1, 0.05, 0.5, 0.0, 0.0, 20.0, 20.0, 0.99,
                                       0.0]}  # fmt: skip
                     t0 = time.perf_counter()

@@ -201,6 +201,9 @@ class ReplanOut(BaseModel):
     remaining_steps: list[StepOut]
     proposed_durations: list[float]
     predicted_d_goal_m: float | None
+    measured_d_goal_m: float = Field(description="the reported position's distance to the goal")
+    goal_reached: bool = Field(description="the report is within 0.5 m of the goal: the "
+                               "remaining steps are skipped (durations 0)")  # fmt: skip
     replayed: bool = False
 
 

@@ -28,6 +28,7 @@ guard ablation), not the synchronous endpoint.
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass
 
 import torch
@@ -121,6 +122,8 @@ def replan(model: HybridSurrogate, mission: Mission, macros: list[str], warm: li
     collapsed = not ok
     if not use_guard:
         ok, reason = True, "guard disabled"
+    if not all(map(math.isfinite, [*proposed, terms["J"]])):  # never hand out NaN durations
+        ok, reason, proposed, new_total = False, "the replan diverged; warm start kept", [], 0.0
     chosen = proposed if ok else list(warm)
     if not ok:  # report the prediction of the plan actually kept
         terms = warm_terms

@@ -12,6 +12,7 @@ import socket
 import subprocess
 import sys
 import time
+from datetime import UTC, datetime
 from pathlib import Path
 
 import httpx
@@ -29,6 +30,10 @@ MISSION = {
 }  # fmt: skip
 SKELETON = json.dumps({"steps": [{"macro": "turn_left", "duration": 0.4},
                                  {"macro": "move_forward", "duration": 6.0}]})  # fmt: skip
+
+
+def _now() -> str:
+    return datetime.now(UTC).isoformat()
 
 
 def _port() -> int:
@@ -137,7 +142,7 @@ def test_mission_to_replans_over_http(tmp_path: Path, ollama: FakeOllama) -> Non
         state = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0]
         for i in range(len(plan["steps"])):
             state = [state[0] + 2.0, state[1] + 0.5, *state[2:]]
-            rep = {"step_index": i, "seq": i + 1, "timestamp": "2026-12-13T12:00:00Z",
+            rep = {"step_index": i, "seq": i + 1, "timestamp": _now(),
                    "state": state}  # fmt: skip
             d = http.post(f"/v1/plans/{pid}/replan", json=rep, headers=vh)
             assert d.status_code == 200, d.text

@@ -4,12 +4,17 @@ from __future__ import annotations
 
 import copy
 import json
+from datetime import UTC, datetime
 
 import pytest
 
 from app.db import Plan
 from app.jobs import run_plan
 from tests.integration.service.conftest import ASV_MISSION, Api
+
+
+def _now() -> str:
+    return datetime.now(UTC).isoformat()
 
 
 def _post(api: Api, body=None, role: str = "operator", **headers):
@@ -34,7 +39,7 @@ def test_auth_matrix(api: Api) -> None:
     pid = _post(api).json()["id"]
     assert c.post(f"/v1/plans/{pid}/cancel", headers=api.h("viewer")).status_code == 403
     assert c.post(f"/v1/plans/{pid}/cancel", headers=api.h("vessel")).status_code == 403
-    replan = {"step_index": 0, "seq": 1, "timestamp": "2026-12-13T12:00:00Z", "state": [0.0] * 10}
+    replan = {"step_index": 0, "seq": 1, "timestamp": _now(), "state": [0.0] * 10}
     assert c.post(f"/v1/plans/{pid}/replan", json=replan,
                   headers=api.h("operator")).status_code == 403  # fmt: skip
     # a vessel sees only its own vehicle's plans
@@ -143,7 +148,7 @@ def test_replan_guard_duplicates_and_order(api: Api) -> None:
     c, h = api.client, api.h("vessel")
     steps = c.get(f"/v1/plans/{pid}", headers=h).json()["steps"]
     state = [1.0, 0.1, 0.1, 0.5, 0.0, 0.0, 20.0, 20.0, 0.99, 0.0]
-    rep = {"step_index": 0, "seq": 5, "timestamp": "2026-12-13T12:00:03Z", "state": state}
+    rep = {"step_index": 0, "seq": 5, "timestamp": _now(), "state": state}
     r = c.post(f"/v1/plans/{pid}/replan", json=rep, headers=h)
     assert r.status_code == 200, r.text
     d = r.json()
@@ -157,7 +162,7 @@ def test_replan_guard_duplicates_and_order(api: Api) -> None:
     assert c.post(f"/v1/plans/{pid}/replan", json=older, headers=h).status_code == 409
     rough = {**rep, "seq": 6, "step_index": 1, "wave_hs": 1.5}
     assert c.post(f"/v1/plans/{pid}/replan", json=rough, headers=h).json()["threshold"] == 0.7
-    bad = {**rep, "seq": 7, "state": [0.0] * 5}
+    bad = {**rep, "seq": 7, "step_index": 1, "state": [0.0] * 5}
     r = c.post(f"/v1/plans/{pid}/replan", json=bad, headers=h)
     assert r.status_code == 422 and "state" in r.json()["detail"]
     assert c.post(f"/v1/plans/{pid}/replan", json={**rep, "seq": 8, "step_index": 40},

@@ -8,6 +8,7 @@ import copy
 import json
 import struct
 import zlib
+from datetime import UTC, datetime, timedelta
 
 import pytest
 
@@ -78,3 +79,59 @@ def test_a_plan_predicted_to_miss_says_so(api: Api) -> None:
     assert plan["status"] == "succeeded"
     s = plan["safety"]
     assert s["safe"] is False and s["warnings"], s
+
+
+def _planned(api: Api) -> tuple[str, list[dict]]:
+    pid = _post(api, ASV_MISSION).json()["id"]
+    run_plan(api.rt, pid)
+    plan = api.client.get(f"/v1/plans/{pid}", headers=api.h("viewer")).json()
+    assert plan["status"] == "succeeded", plan
+    return pid, plan["steps"]
+
+
+def _now(**delta: float) -> str:
+    return (datetime.now(UTC) + timedelta(**delta)).isoformat()
+
+
+STATE = [1.0, 0.1, 0.1, 0.5, 0.0, 0.0, 20.0, 20.0, 0.99, 0.0]
+
+
+@pytest.mark.parametrize(("patch", "field"), [
+    ({"state": [1.0, 0.1, 0.1, 1e4, 0, 0, 20, 20, 0.99, 0]}, "state[3]"),  # u = 10 km/s
+    ({"state": [1.0, 0.1, 0.1, 0.5, 0, 0, 20, 20, 1.5, 0]}, "state[8]"),  # soc 150 %
+    ({"state": [1.0, 0.1, 0.1, 0.5, 0, 0, 900, 20, 0.99, 0]}, "state[6]"),  # 900 N thrust
+    ({"timestamp": "1970-01-01T00:00:00Z"}, "timestamp"),
+    ({"timestamp": "2099-01-01T00:00:00Z"}, "timestamp"),
+])  # fmt: skip
+def test_implausible_reports_are_422_and_leave_the_plan(api: Api, patch: dict, field: str) -> None:
+    pid, steps = _planned(api)
+    rep = {"step_index": 0, "seq": 1, "timestamp": _now(), "state": STATE, **patch}
+    r = api.client.post(f"/v1/plans/{pid}/replan", json=rep, headers=api.h("vessel"))
+    assert r.status_code == 422, r.text
+    assert r.json()["errors"][0]["field"] == field, r.json()
+    after = api.client.get(f"/v1/plans/{pid}", headers=api.h("viewer")).json()["steps"]
+    assert after == steps
+
+
+def test_reports_never_go_back_in_steps_or_time(api: Api) -> None:
+    pid, _ = _planned(api)
+    c, h = api.client, api.h("vessel")
+    first = {"step_index": 1, "seq": 1, "timestamp": _now(), "state": STATE}
+    assert c.post(f"/v1/plans/{pid}/replan", json=first, headers=h).status_code == 200
+    back = {**first, "seq": 2, "step_index": 0, "timestamp": _now()}
+    r = c.post(f"/v1/plans/{pid}/replan", json=back, headers=h)
+    assert r.status_code == 409 and "already reported executed" in r.json()["detail"]
+    older = {**first, "seq": 3, "timestamp": _now(seconds=-60)}
+    r = c.post(f"/v1/plans/{pid}/replan", json=older, headers=h)
+    assert r.status_code == 422 and r.json()["errors"][0]["field"] == "timestamp"
+
+
+def test_a_vessel_at_the_goal_is_told_so(api: Api) -> None:
+    pid, steps = _planned(api)
+    at_goal = [4.8, 1.1, 0.2, 0.3, 0.0, 0.0, 10.0, 10.0, 0.98, 0.0]  # 0.22 m from [5, 1]
+    rep = {"step_index": 0, "seq": 1, "timestamp": _now(), "state": at_goal}
+    d = api.client.post(f"/v1/plans/{pid}/replan", json=rep, headers=api.h("vessel")).json()
+    assert d["goal_reached"] is True and d["accepted"] is True, d
+    assert abs(d["measured_d_goal_m"] - 0.2236) < 1e-3
+    assert [s["duration"] for s in d["remaining_steps"]] == [0.0] * (len(steps) - 1)
+    assert "goal reached" in d["reason"]
