@@ -112,13 +112,13 @@ def create_app(rt: Runtime) -> FastAPI:
         except Exception as exc:
             checks["queue"] = {"status": "down", "error": str(exc)[:200]}
         checks["graph"] = graph_check(rt)
+        llm = {"model": rt.settings.llm_model, "deadline_s": rt.settings.llm_deadline_s,
+               "breaker": rt.llm_breaker.status()}  # fmt: skip
         try:
             r = httpx.get(rt.settings.ollama_host.rstrip("/") + "/api/version", timeout=1.0)
-            checks["llm"] = {"status": "ok" if r.status_code == 200 else "unavailable",
-                             "model": rt.settings.llm_model}  # fmt: skip
+            checks["llm"] = {"status": "ok" if r.status_code == 200 else "unavailable", **llm}
         except httpx.HTTPError as exc:
-            checks["llm"] = {"status": "unavailable", "model": rt.settings.llm_model,
-                             "error": type(exc).__name__,
+            checks["llm"] = {"status": "unavailable", **llm, "error": type(exc).__name__,
                              "effect": "plans use geometric skeletons"}  # fmt: skip
         ok = all(checks[k]["status"] == "ok" for k in ("database", "queue"))
         return JSONResponse({"status": "ready" if ok else "not_ready", "checks": checks},

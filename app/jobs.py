@@ -12,7 +12,7 @@ from app.db import TERMINAL, Plan, utcnow
 from app.metrics import LLM_FALLBACKS, PLAN_LATENCY, PLANS_FINISHED
 from app.runtime import Runtime
 from services.domain import Mission
-from services.planning.llm_skeleton import llm_skeleton
+from services.planning.llm_skeleton import llm_skeleton_within
 from services.planning.planner import LLMOutcome, plan_mission
 
 log = logging.getLogger("wmplan.jobs")
@@ -57,12 +57,19 @@ def run_plan(rt: Runtime, plan_id: str, attempt: int = 0, max_attempts: int = 1)
         plan.touch()
         mission_doc, options, stored_llm = plan.mission, plan.options, plan.llm
         planner = plan.planner
+
+    def check_cancelled() -> None:
+        if _status(rt, plan_id) == "cancelled":
+            raise PlanCancelled
+
     try:
         mission = Mission.model_validate(mission_doc)
         if stored_llm is not None:
             llm = LLMOutcome.from_json(stored_llm)
         elif options.get("use_llm", True):
-            llm = llm_skeleton(mission, rt.llm_client())  # the one LLM call of this mission
+            # the one LLM call of this mission, bounded by the plan's deadline
+            llm = llm_skeleton_within(mission, rt.llm_client(), rt.settings.llm_deadline_s,
+                                      rt.llm_breaker, poll=check_cancelled)  # fmt: skip
             _update(rt, plan_id, llm=llm.to_json())  # committed before any optimization
         else:
             llm = LLMOutcome("not_configured", None, {"reason": "use_llm is false"})
@@ -71,14 +78,14 @@ def run_plan(rt: Runtime, plan_id: str, attempt: int = 0, max_attempts: int = 1)
             LLM_FALLBACKS.labels(llm.status).inc()
 
         def progress(phase: str, best: float) -> None:
-            if _status(rt, plan_id) == "cancelled":
-                raise PlanCancelled
+            check_cancelled()
             _update(rt, plan_id, progress={"phase": phase, "best_J": best,
                                            "attempt": attempt + 1})  # fmt: skip
 
         budget = options.get("budget") or {}
+        compiled = rt.compiled(mission.platform)  # False while the warm-up still compiles
         res = plan_mission(mission, planner, rt.model(mission.platform), llm=llm,
-                           compiled=rt.compiled(mission.platform), progress=progress,
+                           compiled=compiled, progress=progress,
                            cd_rounds=budget.get("cd_rounds"),
                            adam_iters=budget.get("adam_iters"))  # fmt: skip
     except PlanCancelled:
@@ -97,6 +104,11 @@ def run_plan(rt: Runtime, plan_id: str, attempt: int = 0, max_attempts: int = 1)
         _fail(rt, plan_id, f"internal error: {type(exc).__name__}: {exc}")
         raise
     doc = res.as_dict()
+    llm_wait = 0.0 if stored_llm is not None else llm.detail.get("wait_s", 0.0)
+    doc["timings"] = {"llm_wait_s": llm_wait, "optimize_s": round(res.plan_time_s, 3),
+                      "total_s": round(time.perf_counter() - t0, 3),
+                      "compiled": compiled}  # fmt: skip
+    doc["plan_time_s"] = doc["timings"]["total_s"]  # what the client waited, the LLM included
     if options.get("map_id"):
         doc["map_check"] = _map_check(rt, options["map_id"], res.predicted_path)
     steps = doc["steps"]

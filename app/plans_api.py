@@ -45,6 +45,7 @@ def plan_out(p: Plan) -> PlanOut:
         llm=p.llm and {"status": p.llm["status"], **p.llm.get("detail", {})},
         error=p.error, attempts=p.attempts, version=p.version, created_at=p.created_at,
         started_at=p.started_at, finished_at=p.finished_at, plan_time_s=res.get("plan_time_s"),
+        timings=res.get("timings"),
         links={"self": f"/v1/plans/{p.id}", "events": f"/v1/plans/{p.id}/events",
                "replan": f"/v1/plans/{p.id}/replan", "cancel": f"/v1/plans/{p.id}/cancel"},
     )  # fmt: skip

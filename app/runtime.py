@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 from app.db import Database
 from app.settings import Settings
 from models.surrogate import HybridSurrogate
+from services.llm.breaker import CircuitBreaker
 
 log = logging.getLogger("wmplan")
 
@@ -39,6 +40,7 @@ class Runtime:
     _lock: threading.Lock = field(default_factory=threading.Lock)
     _compiled: set[str] = field(default_factory=set)  # platforms whose step is compiled
     _graph: object | None = None  # services.graph.store.GraphStore, opened on first use
+    _breaker: CircuitBreaker | None = None
 
     @classmethod
     def start(cls, settings: Settings, migrate: bool = True) -> Runtime:
@@ -115,7 +117,19 @@ class Runtime:
         return self._graph is not None
 
     def llm_client(self):
+        """A client for a plan's one call. The plan stops waiting at its deadline
+        (``llm_skeleton_within``); the client's own timeout, a little later, ends the
+        abandoned request."""
         from services.llm import LLMClient
 
         st = self.settings
-        return LLMClient(st.ollama_host, st.llm_model, st.llm_timeout_s)
+        return LLMClient(st.ollama_host, st.llm_model, st.llm_deadline_s + 2.0)
+
+    @property
+    def llm_breaker(self) -> CircuitBreaker:
+        """This process's LLM circuit breaker (shared by its plan jobs)."""
+        with self._lock:
+            if self._breaker is None:
+                st = self.settings
+                self._breaker = CircuitBreaker(st.llm_breaker_failures, st.llm_breaker_cooldown_s)
+            return self._breaker

@@ -152,7 +152,13 @@ class PlanOut(BaseModel):
     created_at: datetime
     started_at: datetime | None = None
     finished_at: datetime | None = None
-    plan_time_s: float | None = None
+    plan_time_s: float | None = Field(
+        None,
+        description="seconds from the job's start to "
+        "the plan, the LLM wait included (= timings.total_s)",
+    )
+    timings: dict | None = Field(None, description="llm_wait_s, optimize_s, total_s, and "
+                                 "whether the rollouts ran compiled")  # fmt: skip
     links: dict[str, str]
 
 

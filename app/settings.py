@@ -34,7 +34,13 @@ class Settings(BaseSettings):
     copernicus_password: str | None = None
     ollama_host: str = DEFAULT_HOST
     llm_model: str = DEFAULT_MODEL
-    llm_timeout_s: float = Field(120.0, gt=0)
+    llm_timeout_s: float = Field(120.0, gt=0, description="per LLM call of the CLI (bench, "
+                                 "plan); the service's plans wait llm_deadline_s")  # fmt: skip
+    llm_deadline_s: float = Field(10.0, gt=0, le=600, description="a plan's wait for its LLM "
+                                  "skeleton; then it goes on with the geometric ones")  # fmt: skip
+    llm_breaker_failures: int = Field(3, ge=1, description="LLM failures in a row that open "
+                                      "the circuit breaker (plans skip the call)")  # fmt: skip
+    llm_breaker_cooldown_s: float = Field(60.0, gt=0, description="how long it stays open")
     compile: bool = Field(
         True,
         description="torch.compile rollouts (one scan per pass) and the plan cost: 3-8x "

@@ -10,9 +10,13 @@ reason. Either way the outcome is recorded (model, prompt hash, raw answer, late
 from __future__ import annotations
 
 import json
+import threading
+import time
+from collections.abc import Callable
 
 from models.dynamics.macros import macro_set
 from services.domain import MAX_STEP_S, MAX_STEPS, Mission, Skeleton, Step
+from services.llm.breaker import CircuitBreaker
 from services.llm.client import LLMClient, LLMUnavailable
 from services.planning.planner import LLMOutcome
 
@@ -112,3 +116,40 @@ def llm_skeleton(m: Mission, client: LLMClient, terrain_summary: str = "") -> LL
         return LLMOutcome("ok", parse_skeleton(reply.content, m.platform), detail)
     except SkeletonRejected as exc:
         return LLMOutcome("rejected", None, {**detail, "reason": str(exc)})
+
+
+def llm_skeleton_within(m: Mission, client: LLMClient, deadline_s: float,
+                        breaker: CircuitBreaker, poll: Callable[[], None] = lambda: None,
+                        poll_s: float = 0.25) -> LLMOutcome:  # fmt: skip
+    """:func:`llm_skeleton`, bounded: the answer within ``deadline_s`` or a ``timeout``
+    outcome; ``skipped`` without a call while ``breaker`` is open. ``poll`` runs every
+    ``poll_s`` while waiting and may raise to abandon the wait (a cancelled plan). The outcome's
+    ``wait_s`` is the time spent here. Timeouts and unreachable servers count as breaker
+    failures; any answer (even a rejected skeleton) as a success."""
+    t0 = time.perf_counter()
+    if not breaker.allow():
+        st = breaker.status()
+        return LLMOutcome("skipped", None, {
+            "model": client.model, "wait_s": 0.0,
+            "reason": f"the LLM failed {st['failures']} times in a row; not asked again for "
+                      f"{st.get('retry_in_s', 0)} s (circuit breaker open)"})  # fmt: skip
+    box: list[LLMOutcome] = []
+    worker = threading.Thread(target=lambda: box.append(llm_skeleton(m, client)),
+                              name="wmplan-llm-call", daemon=True)  # fmt: skip
+    worker.start()
+    try:
+        while worker.is_alive() and time.perf_counter() - t0 < deadline_s:
+            worker.join(poll_s)
+            poll()
+    except BaseException:
+        breaker.abandon()  # no verdict on the LLM
+        raise
+    wait = round(time.perf_counter() - t0, 3)
+    if not box:  # the thread ends by itself: the client's own timeout is the deadline too
+        breaker.record(False)
+        return LLMOutcome("timeout", None, {
+            "model": client.model, "wait_s": wait,
+            "reason": f"no answer within the plan's LLM deadline of {deadline_s:g} s"})  # fmt: skip
+    out = box[0]
+    breaker.record(out.status != "unavailable")
+    return LLMOutcome(out.status, out.skeleton, {**out.detail, "wait_s": wait})

@@ -43,7 +43,8 @@ class UnknownPlannerError(ValueError):
 class LLMOutcome:
     """What the skeleton LLM did for this mission (recorded in every result)."""
 
-    status: str = "not_configured"  # ok | unavailable | rejected | not_configured
+    # ok | unavailable | timeout | skipped (breaker open) | rejected | not_configured
+    status: str = "not_configured"
     skeleton: Skeleton | None = None
     detail: dict = field(default_factory=dict)
 
