@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import contextlib
 import logging
+from pathlib import Path
 
 import httpx
 from fastapi import FastAPI
@@ -12,7 +13,7 @@ from fastapi.responses import JSONResponse, Response
 from prometheus_client import CONTENT_TYPE_LATEST, generate_latest
 from sqlalchemy import text
 
-from app import maps_api, plans_api, problems, replan_api
+from app import keys_api, maps_api, plans_api, problems, replan_api
 from app.auth import AS_READER, Principal
 from app.metrics import QUEUE_DEPTH
 from app.queue import make_app
@@ -23,6 +24,8 @@ from models.dynamics import PLATFORMS, macro_set, make_vehicle
 from services import domain
 
 log = logging.getLogger("wmplan.api")
+SWAGGER_DIR = Path(__file__).parent / "ui" / "vendor" / "swagger-ui-5.36.0"
+DOCS_ASSETS = "/docs-assets"
 VEHICLES = {"auv": "BlueROV2 Heavy (6-DOF, 8 x T200)", "asv": "Blueboat (3-DOF, 2 x T200)"}
 
 
@@ -44,6 +47,25 @@ def platforms_document() -> dict:
               "max_body_bytes": MAX_BODY_BYTES,
               "max_map_body_bytes": MAX_MAP_BODY_BYTES}  # fmt: skip
     return {"platforms": out, "limits": limits}
+
+
+def install_docs(app: FastAPI) -> None:
+    """``/docs``: Swagger UI from the vendored ``swagger-ui-dist`` (no CDN: it works offline);
+    its Authorize button takes a key for either scheme of ``app.auth``."""
+    from fastapi.openapi.docs import get_swagger_ui_html
+    from fastapi.staticfiles import StaticFiles
+
+    app.mount(DOCS_ASSETS, StaticFiles(directory=SWAGGER_DIR), name="docs-assets")
+
+    @app.get("/docs", include_in_schema=False)
+    def docs() -> Response:
+        return get_swagger_ui_html(
+            openapi_url="/openapi.json",
+            title="wmplan API",
+            swagger_js_url=f"{DOCS_ASSETS}/swagger-ui-bundle.js",
+            swagger_css_url=f"{DOCS_ASSETS}/swagger-ui.css",
+            swagger_favicon_url=f"{DOCS_ASSETS}/favicon-32x32.png",
+        )
 
 
 def graph_check(rt: Runtime) -> dict:
@@ -70,7 +92,8 @@ def create_app(rt: Runtime) -> FastAPI:
         finally:
             queue.close()
 
-    app = FastAPI(title="wmplan", version="0.1.0", lifespan=lifespan,
+    app = FastAPI(title="wmplan", version="0.1.0", lifespan=lifespan, docs_url=None,
+                  redoc_url=None,
                   description="World-model-grounded LLM planning for marine robots near offshore "
                   "wind farms. Errors are RFC 9457 problem documents.")  # fmt: skip
     app.state.rt, app.state.queue = rt, queue
@@ -82,6 +105,8 @@ def create_app(rt: Runtime) -> FastAPI:
     app.include_router(plans_api.router)
     app.include_router(replan_api.router)
     app.include_router(maps_api.router)
+    app.include_router(keys_api.router)
+    install_docs(app)
 
     @app.get("/v1/platforms", responses=problems.ERRORS)
     def platforms(_: Principal = AS_READER) -> dict:

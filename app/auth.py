@@ -14,7 +14,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from datetime import datetime
 
-from fastapi import Request
+from fastapi import Request, Security
+from fastapi.security import APIKeyHeader, HTTPBearer
 from sqlalchemy import select
 
 from app.db import ApiKey, Database, utcnow
@@ -101,10 +102,16 @@ def authenticate(request: Request) -> Principal:
     return p
 
 
+# Declared for OpenAPI (securitySchemes, so /docs can authorize); the guard does the checking.
+BEARER = HTTPBearer(auto_error=False, description="Authorization: Bearer <key>")
+API_KEY_HEADER = APIKeyHeader(name="X-API-Key", auto_error=False, description="the same key")
+
+
 def require(*roles: str):
     """Dependency factory: the caller, if its role is one of ``roles``; else 403."""
 
-    def dep(request: Request) -> Principal:
+    def dep(request: Request, _b: object = Security(BEARER),
+            _k: object = Security(API_KEY_HEADER)) -> Principal:  # fmt: skip
         p = authenticate(request)
         if p.role not in roles:
             raise Problem(403, "Forbidden", f"role {p.role!r} may not do this; "

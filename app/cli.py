@@ -313,9 +313,9 @@ def cmd_worker(args: argparse.Namespace) -> int:
 
 
 def cmd_keys(args: argparse.Namespace) -> int:
-    from app.server import keys_create
+    from app.server import keys_command
 
-    return keys_create(args.role, args.vehicle, args.name, args.json)
+    return keys_command(args.keys_cmd, args)
 
 
 def _load_mission(args: argparse.Namespace):
@@ -948,8 +948,18 @@ def build_parser() -> argparse.ArgumentParser:
     p_kc.add_argument("--role", choices=("operator", "vessel", "viewer"), required=True)
     p_kc.add_argument("--vehicle", help="vehicle id (vessel keys only)")
     p_kc.add_argument("--name", default="", help="a label for listings")
+    p_kc.add_argument("--expires-in-days", type=float, help="the key stops working after this "
+                      "many days (default: never)")  # fmt: skip
     p_kc.add_argument("--json", action="store_true")
     p_kc.set_defaults(func=cmd_keys)
+    p_kl = ksub.add_parser("list", help="the keys (id, prefix, role, state; never the key)")
+    p_kl.add_argument("--all", action="store_true", help="include revoked and expired keys")
+    p_kl.add_argument("--json", action="store_true")
+    p_kl.set_defaults(func=cmd_keys)
+    p_kr = ksub.add_parser("revoke", help="revoke a key by its id (from keys list)")
+    p_kr.add_argument("id")
+    p_kr.add_argument("--json", action="store_true")
+    p_kr.set_defaults(func=cmd_keys)
     return parser
 
 

@@ -12,6 +12,11 @@ log = logging.getLogger("wmplan.embedded")
 DATABASE = "wmplan"
 
 
+def embedded_exists(data_dir: Path) -> bool:
+    """Has an embedded server been initialized under ``data_dir``?"""
+    return (Path(data_dir) / "postgres" / "PG_VERSION").is_file()
+
+
 def start_postgres(data_dir: Path) -> str:
     """Start (or attach to) the embedded server; returns a libpq URL of the ``wmplan``
     database, created on first start. The server stops when the last process using it exits."""

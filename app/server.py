@@ -6,8 +6,10 @@ import asyncio
 import logging
 import sys
 import threading
+from pathlib import Path
 
 from app.auth import count_keys, create_key
+from app.embedded import embedded_exists
 from app.runtime import Runtime
 from app.settings import Settings
 
@@ -110,17 +112,52 @@ def worker(metrics_port: int | None = None) -> int:
     return 0
 
 
-def keys_create(role: str, vehicle: str | None, name: str, as_json: bool) -> int:
+def _admin_runtime() -> Runtime:
+    """The service's database for an admin command, never a new one: with no
+    ``WMPLAN_DATABASE_URL``, the embedded database under ``WMPLAN_DATA_DIR`` must exist."""
+    st = Settings()
+    if not st.database_url and not embedded_exists(st.data_dir):
+        raise SystemExit(f"wmplan: no wmplan database under {Path(st.data_dir).resolve()}; run "
+                         "this where `wmplan serve` runs, or set WMPLAN_DATA_DIR (or "
+                         "WMPLAN_DATABASE_URL) to the service's")  # fmt: skip
+    return Runtime.start(st)
+
+
+def keys_command(cmd: str, args) -> int:
+    """``wmplan keys create|list|revoke`` (``args``: the parsed CLI arguments)."""
     import json
 
-    rt = Runtime.start(Settings())
+    from app.keys_admin import list_keys, new_key, revoke_key
+
+    rt = _admin_runtime()
     try:
-        row, key = create_key(rt.db, role, vehicle, name)
-    except ValueError as exc:
-        print(f"wmplan: {exc}", file=sys.stderr)
-        return 2
-    if as_json:
-        print(json.dumps({"id": row.id, "role": role, "vehicle_id": vehicle, "key": key}))
-    else:
-        print(f"{role} key{' for ' + vehicle if vehicle else ''} (shown once): {key}")
-    return 0
+        if cmd == "create":
+            try:
+                doc = new_key(rt.db, args.role, args.vehicle, args.name, args.expires_in_days)
+            except ValueError as exc:
+                print(f"wmplan: {exc}", file=sys.stderr)
+                return 2
+            if args.json:
+                print(json.dumps(doc))
+            else:
+                vehicle = " for " + args.vehicle if args.vehicle else ""
+                until = f", expires {doc['expires_at']}" if doc["expires_at"] else ""
+                print(f"{args.role} key{vehicle} (shown once{until}): {doc['key']}")
+            return 0
+        if cmd == "list":
+            docs = list_keys(rt.db, include_inactive=args.all)
+            if args.json:
+                print(json.dumps(docs))
+            for d in [] if args.json else docs:
+                print(f"{d['id']}  {d['prefix']}...  {d['role']:<8} {d['vehicle_id'] or '-':<16} "
+                      f"{d['state']:<8} created {d['created_at'][:19]}  "
+                      f"expires {(d['expires_at'] or 'never')[:19]}  {d['name']}")  # fmt: skip
+            return 0
+        doc = revoke_key(rt.db, args.id)
+        if doc is None:
+            print(f"wmplan: no key {args.id!r} (see wmplan keys list)", file=sys.stderr)
+            return 2
+        print(json.dumps(doc) if args.json else f"revoked {doc['id']} ({doc['prefix']}...)")
+        return 0
+    finally:
+        rt.db.dispose()

@@ -36,7 +36,8 @@ class Api:
 def api(db_url: str) -> Api:
     upgrade(db_url)
     st = Settings(database_url=db_url, ollama_host="http://127.0.0.1:9", compile=False,
-                  rate_limit_per_s=1000.0, rate_limit_burst=1000)  # fmt: skip
+                  rate_limit_per_s=1000.0, rate_limit_burst=1000,
+                  anon_rate_limit_per_s=1000.0, anon_rate_limit_burst=1000)  # fmt: skip
     rt = Runtime(st, Database(db_url))
     keys = {r: create_key(rt.db, r, "bb1" if r == "vessel" else None)[1]
             for r in ("operator", "viewer", "vessel")}  # fmt: skip
