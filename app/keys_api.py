@@ -6,19 +6,18 @@ from typing import Literal
 
 from fastapi import APIRouter, Query, Request
 from fastapi.responses import JSONResponse
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, Field
 
 from app.auth import AS_OPERATOR, Principal
 from app.keys_admin import list_keys, new_key, revoke_key
 from app.problems import ERRORS, Problem
-from app.schemas import VEHICLE_ID
+from app.schemas import VEHICLE_ID, RequestBody
 from services.domain import Label
 
 router = APIRouter(prefix="/v1", responses=ERRORS, tags=["keys"])
 
 
-class KeyRequest(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+class KeyRequest(RequestBody):
     role: Literal["operator", "vessel", "viewer"]
     vehicle_id: str | None = Field(None, pattern=VEHICLE_ID, description="vessel keys only")
     name: Label = ""

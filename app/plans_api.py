@@ -60,7 +60,9 @@ def cached_json(request: Request, doc, status: int = 200) -> Response:
     """JSON with an ETag; ``304`` when ``If-None-Match`` already has it."""
     tag = _etag(doc)
     inm = request.headers.get("if-none-match", "")
-    if tag in [t.strip() for t in inm.split(",")] or inm.strip() == "*":
+    # RFC 9110 section 13.1.2: If-None-Match uses the weak comparison (W/ is ignored)
+    presented = {t.strip().removeprefix("W/") for t in inm.split(",")}
+    if tag.removeprefix("W/") in presented or inm.strip() == "*":
         return Response(status_code=304, headers={"ETag": tag})
     return JSONResponse(jsonable_encoder(doc), status_code=status, headers={"ETag": tag})
 
@@ -242,25 +244,48 @@ def cancel_plan(request: Request, plan_id: str, who: Principal = AS_OPERATOR):
     return out
 
 
+def _stream_done(plan: Plan, follow: bool) -> bool:
+    """Ends a plan's event stream: a final status; with ``follow``, a succeeded plan only once
+    its execution is over (last step reported, or goal reached)."""
+    if plan.status in ("failed", "cancelled"):
+        return True
+    if plan.status != "succeeded":
+        return False
+    return not follow or bool((plan.execution or {}).get("done"))
+
+
+def _last_event_id(request: Request) -> int:
+    raw = request.headers.get("last-event-id", "")
+    return int(raw) if raw.isdigit() and len(raw) < 12 else -1
+
+
+FOLLOW = Query(
+    False, description="go on after `succeeded`: an event per replan until the execution is over"
+)
+
+
 @router.get("/plans/{plan_id}/events", response_class=StreamingResponse,
             responses={200: {"content": {"text/event-stream": {}},
                              "description": "a `plan` event per status/phase change"}})  # fmt: skip
-async def plan_events(request: Request, plan_id: str,
-                      who: Principal = AS_READER):  # fmt: skip
-    """Server-sent events: the plan document on every change, ending after a final status."""
+async def plan_events(request: Request, plan_id: str, who: Principal = AS_READER,
+                      follow: bool = FOLLOW):  # fmt: skip
+    """Server-sent events: the plan document on every change (``id`` is its version), ending
+    after a final status (with ``follow``, after the execution). A reconnecting client's
+    ``Last-Event-ID`` resumes after that version."""
     await run_in_threadpool(_get_plan, request, plan_id, who)  # 404 before streaming
+    seen = _last_event_id(request)
 
     async def stream():
-        seen = -1
+        nonlocal seen
         idle = 0.0
         while True:
             plan = await run_in_threadpool(_get_plan, request, plan_id, who)
-            if plan.version != seen:
+            if plan.version > seen:
                 seen = plan.version
                 doc = plan_out(plan).model_dump_json()
                 yield f"event: plan\nid: {plan.version}\ndata: {doc}\n\n"
-                if plan.status in TERMINAL:
-                    return
+            if _stream_done(plan, follow):
+                return
             if await request.is_disconnected():
                 return
             await asyncio.sleep(0.25)

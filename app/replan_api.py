@@ -104,7 +104,8 @@ def post_replan(request: Request, plan_id: str, req: ReplanRequest,
                           f"report ({cur['last_seq']})")  # fmt: skip
         plan.execution = {**cur, "durations": durations[: req.step_index + 1] + new_rest,
                           "executed_index": req.step_index, "last_seq": req.seq,
-                          "last_measured_at": req.timestamp.isoformat()}  # fmt: skip
+                          "last_measured_at": req.timestamp.isoformat(),
+                          "done": not rest_m or decision.goal_reached}  # fmt: skip
         plan.touch()
         s.add(Telemetry(plan_id=plan_id, seq=req.seq, step_index=req.step_index,
                         state=req.state, measured_at=req.timestamp, wave_hs=req.wave_hs,

@@ -7,7 +7,7 @@ import binascii
 import hashlib
 import math
 from datetime import datetime
-from typing import Literal
+from typing import ClassVar, Literal
 
 from pydantic import (
     BaseModel,
@@ -28,6 +28,41 @@ MAX_IMAGE_BYTES = 8 * 1024 * 1024  # an uploaded chart raster (PNG/JPEG)
 MAX_MAP_BODY_BYTES = MAX_IMAGE_BYTES * 4 // 3 + 64 * 1024  # base64 of it + the JSON around
 PlannerName = Literal["grad_mpc", "gradient", "gradient_robust", "uniform", "no_wm"]
 VEHICLE_ID = r"^[A-Za-z0-9._-]{1,64}$"
+
+
+def booleans_as_numbers(data: object, bool_fields: frozenset[str] = frozenset(),
+                        path: str = "") -> str | None:  # fmt: skip
+    """The path of the first JSON ``true``/``false`` standing where a number belongs (pydantic
+    would read it as 1 / 0), or None. ``bool_fields``: the dotted paths that are booleans."""
+    if isinstance(data, bool):
+        return None if path in bool_fields else path or "body"
+    if isinstance(data, dict):
+        subs = ((f"{path}.{k}" if path else str(k), v) for k, v in data.items())
+    elif isinstance(data, list):
+        subs = ((f"{path}[{i}]", v) for i, v in enumerate(data))
+    else:
+        return None
+    for sub, v in subs:
+        hit = booleans_as_numbers(v, bool_fields, sub)
+        if hit:
+            return hit
+    return None
+
+
+class RequestBody(BaseModel):
+    """A request body: unknown members refused, and booleans never read as numbers (only the
+    members named in ``BOOL_FIELDS`` are booleans)."""
+
+    model_config = ConfigDict(extra="forbid")
+    BOOL_FIELDS: ClassVar[frozenset[str]] = frozenset()
+
+    @model_validator(mode="before")
+    @classmethod
+    def _no_boolean_numbers(cls, data: object) -> object:
+        hit = booleans_as_numbers(data, cls.BOOL_FIELDS)
+        if hit:
+            raise ValueError(f"{hit}: true/false is not a number")
+        return data
 
 
 def body_hash(body: BaseModel) -> str:
@@ -61,12 +96,13 @@ EXAMPLE_MISSION = {
 }  # fmt: skip
 
 
-class MissionRequest(BaseModel):
+class MissionRequest(RequestBody):
     """A mission for one vehicle. Geometry as in :class:`services.domain.Mission`: ``start`` is
     the pose (AUV ``[x, y, z, phi, theta, psi]`` or ``[x, y, z, psi]``, ASV ``[x, y, psi]``),
     ``goal`` the position (AUV 3 values NED, ASV 2), ``boxes`` the inflated obstacles."""
 
     model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [EXAMPLE_MISSION]})
+    BOOL_FIELDS: ClassVar[frozenset[str]] = frozenset({"options.use_llm"})
     platform: Platform
     vehicle_id: str = Field(pattern=VEHICLE_ID)
     name: Label = "mission"
@@ -174,7 +210,7 @@ def _finite_list(v: list[float], name: str) -> list[float]:
     return v
 
 
-class ReplanRequest(BaseModel):
+class ReplanRequest(RequestBody):
     """Telemetry after executing step ``step_index`` (0-based): the measured state vector
     (``state_names`` of ``GET /v1/platforms``), when it was measured, the vessel's sequence
     number, and optionally the significant wave height it observes."""
@@ -213,7 +249,7 @@ class ReplanOut(BaseModel):
     replayed: bool = False
 
 
-class MapRequest(BaseModel):
+class MapRequest(RequestBody):
     """A chart raster to turn into obstacle boxes along a route. ``image_base64``: PNG or JPEG
     (at most 8 MiB); ``georef``: where it lies; ``start``/``goal``: the route ([north, east]
     m in the mission frame; ``start`` may carry a heading; both omitted: the whole map).

@@ -135,3 +135,47 @@ def test_a_vessel_at_the_goal_is_told_so(api: Api) -> None:
     assert abs(d["measured_d_goal_m"] - 0.2236) < 1e-3
     assert [s["duration"] for s in d["remaining_steps"]] == [0.0] * (len(steps) - 1)
     assert "goal reached" in d["reason"]
+
+
+def _events(api: Api, pid: str, **headers: str) -> list[tuple[int, dict]]:
+    url = f"/v1/plans/{pid}/events" + ("?follow=true" if headers.pop("follow", "") else "")
+    out, eid = [], None
+    with api.client.stream("GET", url, headers={**api.h("viewer"), **headers}) as s:
+        for line in s.iter_lines():
+            if line.startswith("id: "):
+                eid = int(line[4:])
+            elif line.startswith("data: "):
+                out.append((eid, json.loads(line[6:])))
+    return out
+
+
+def test_events_resume_after_last_event_id_and_follow_the_replans(api: Api) -> None:
+    pid, steps = _planned(api)
+    first = _events(api, pid)
+    v = first[-1][0]
+    assert first[-1][1]["status"] == "succeeded"
+    assert _events(api, pid, **{"Last-Event-ID": str(v)}) == []  # nothing new: ends at once
+    h = api.h("vessel")
+    for i in (0, len(steps) - 1):  # the first step, then the last: the execution is over
+        rep = {"step_index": i, "seq": i + 1, "timestamp": _now(), "state": STATE}
+        assert api.client.post(f"/v1/plans/{pid}/replan", json=rep, headers=h).status_code == 200
+    followed = _events(api, pid, follow="1", **{"Last-Event-ID": str(v)})
+    assert [e for e, _ in followed] == [v + 2]
+
+
+def test_weak_etags_match_and_booleans_are_not_numbers(api: Api) -> None:
+    pid, _ = _planned(api)
+    r = api.client.get(f"/v1/plans/{pid}", headers=api.h("viewer"))
+    strong = r.headers["ETag"].removeprefix("W/")
+    again = api.client.get(
+        f"/v1/plans/{pid}", headers={**api.h("viewer"), "If-None-Match": f'"x", {strong}'}
+    )
+    assert again.status_code == 304
+    bad = {**ASV_MISSION, "boxes": [{"center": [True, 0.0], "half": [1.0, 1.0]}]}
+    r = _post(api, bad)
+    assert r.status_code == 422 and "boxes[0].center[0]: true/false is not a number" in r.text
+    rep = {"step_index": True, "seq": 1, "timestamp": _now(), "state": STATE}
+    r = api.client.post(f"/v1/plans/{pid}/replan", json=rep, headers=api.h("vessel"))
+    assert r.status_code == 422 and "step_index" in r.json()["detail"]
+    ok = {**ASV_MISSION, "options": {"use_llm": False}}  # a real boolean is fine
+    assert _post(api, ok).status_code == 202
