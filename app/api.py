@@ -68,6 +68,41 @@ def install_docs(app: FastAPI) -> None:
         )
 
 
+def workers_check(rt: Runtime) -> dict:
+    """Workers heard from within ``stalled_after_s`` (in this process or anywhere else)."""
+    window = rt.settings.stalled_after_s
+    try:
+        with rt.db.engine.connect() as c:
+            n = c.execute(
+                text(
+                    "SELECT count(*) FROM procrastinate_workers WHERE last_heartbeat "
+                    "> now() - make_interval(secs => :s)"
+                ),
+                {"s": window},
+            ).scalar_one()
+    except Exception as exc:
+        return {"status": "down", "error": str(exc)[:200]}
+    if n == 0:
+        return {"status": "down", "alive": 0,
+                "effect": f"no worker heartbeat in the last {window:g} s: plans wait in the "
+                "queue; start `wmplan worker`"}  # fmt: skip
+    return {"status": "ok", "alive": n}
+
+
+def models_check(rt: Runtime) -> dict:
+    """Have this process's rollouts been compiled yet (``compile`` on)?"""
+    if not rt.settings.compile:
+        return {"status": "ok", "compiled": [], "note": "compile is off: eager rollouts"}
+    done = sorted(p for p in ("asv", "auv") if rt.compiled(p))
+    if len(done) == 2:
+        return {"status": "ok", "compiled": done}
+    return {
+        "status": "warming",
+        "compiled": done,
+        "effect": "plans and replans run eager (slower) until their platform compiles",
+    }
+
+
 def graph_check(rt: Runtime) -> dict:
     """The knowledge graph: reported, not required (only map ingest needs it; its jobs retry)."""
     effect = "map ingest jobs retry until it is back"
@@ -120,8 +155,9 @@ def create_app(rt: Runtime) -> FastAPI:
 
     @app.get("/readyz", responses={503: {"description": "a required dependency is down"}})
     def readyz() -> JSONResponse:
-        """Database and queue are required; graph and LLM are reported (planning degrades
-        to geometric skeletons without the LLM; map ingest waits for the graph)."""
+        """Database, queue and a live worker are required; the models, graph and LLM are
+        reported (replans run eager until compiled; planning degrades to geometric skeletons
+        without the LLM; map ingest waits for the graph)."""
         checks: dict[str, dict] = {}
         try:
             with rt.db.engine.connect() as c:
@@ -136,6 +172,8 @@ def create_app(rt: Runtime) -> FastAPI:
             checks["queue"] = {"status": "ok", "waiting": n}
         except Exception as exc:
             checks["queue"] = {"status": "down", "error": str(exc)[:200]}
+        checks["workers"] = workers_check(rt)
+        checks["models"] = models_check(rt)
         checks["graph"] = graph_check(rt)
         llm = {"model": rt.settings.llm_model, "deadline_s": rt.settings.llm_deadline_s,
                "breaker": rt.llm_breaker.status()}  # fmt: skip
@@ -145,7 +183,7 @@ def create_app(rt: Runtime) -> FastAPI:
         except httpx.HTTPError as exc:
             checks["llm"] = {"status": "unavailable", **llm, "error": type(exc).__name__,
                              "effect": "plans use geometric skeletons"}  # fmt: skip
-        ok = all(checks[k]["status"] == "ok" for k in ("database", "queue"))
+        ok = all(checks[k]["status"] == "ok" for k in ("database", "queue", "workers"))
         return JSONResponse({"status": "ready" if ok else "not_ready", "checks": checks},
                             status_code=200 if ok else 503)  # fmt: skip
 

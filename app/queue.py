@@ -13,10 +13,10 @@ jobs of workers whose heartbeat stopped (:func:`recover_stalled`), at start and 
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import logging
 
 import procrastinate
+import psycopg
 from procrastinate import RetryStrategy
 from sqlalchemy.exc import OperationalError
 from sqlalchemy.orm import Session
@@ -28,6 +28,7 @@ QUEUE = "plans"
 MAP_QUEUE = "maps"
 PLAN_TASK = "wmplan.plan_mission"
 MAP_TASK = "wmplan.ingest_map"
+RECOVERY_LOCK = 0x776D706C616E  # pg advisory lock key of stalled-job recovery ("wmplan")
 
 
 class TransientJobError(RuntimeError):
@@ -80,15 +81,28 @@ def defer_map(app: procrastinate.App, session: Session, map_id: str) -> int:
     return app.tasks[MAP_TASK].configure(connection=raw).defer(map_id=map_id)
 
 
-async def recover_stalled(app: procrastinate.App, stalled_after_s: float) -> int:
-    """Retry the running jobs of workers silent for ``stalled_after_s``; returns how many."""
-    jobs = await app.job_manager.get_stalled_jobs(seconds_since_heartbeat=stalled_after_s)
-    n = 0
-    for job in jobs:
-        log.warning("job %s (%s) lost its worker; retrying", job.id, job.task_name)
-        await app.job_manager.retry_job(job)
-        n += 1
-    return n
+async def recover_stalled(app: procrastinate.App, url: str, stalled_after_s: float) -> int:
+    """Retry the running jobs of workers silent for ``stalled_after_s``; returns how many.
+
+    One worker at a time (a PostgreSQL advisory lock; the others skip this round), and the
+    stalled list is read under the lock: a job another worker already retried and took is no
+    longer stalled, so it is never put back while it runs."""
+    async with await psycopg.AsyncConnection.connect(libpq_url(url), autocommit=True) as c:
+        got = await (
+            await c.execute("SELECT pg_try_advisory_lock(%s)", (RECOVERY_LOCK,))
+        ).fetchone()
+        if not got[0]:
+            return 0
+        try:
+            jobs = await app.job_manager.get_stalled_jobs(seconds_since_heartbeat=stalled_after_s)
+            n = 0
+            for job in jobs:
+                log.warning("job %s (%s) lost its worker; retrying", job.id, job.task_name)
+                await app.job_manager.retry_job(job)
+                n += 1
+            return n
+        finally:
+            await c.execute("SELECT pg_advisory_unlock(%s)", (RECOVERY_LOCK,))
 
 
 async def run_worker(rt, install_signal_handlers: bool = True) -> None:
@@ -99,8 +113,10 @@ async def run_worker(rt, install_signal_handlers: bool = True) -> None:
 
         async def recovery_loop() -> None:
             while True:
-                with contextlib.suppress(Exception):
-                    await recover_stalled(app, st.stalled_after_s)
+                try:
+                    await recover_stalled(app, rt.db.url, st.stalled_after_s)
+                except Exception as exc:  # the database blinked: try again next round
+                    log.warning("stalled-job recovery failed: %s", exc)
                 await asyncio.sleep(max(1.0, st.heartbeat_s))
 
         loop_task = asyncio.create_task(recovery_loop())

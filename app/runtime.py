@@ -43,15 +43,17 @@ class Runtime:
     _breaker: CircuitBreaker | None = None
 
     @classmethod
-    def start(cls, settings: Settings, migrate: bool = True) -> Runtime:
-        """Resolve the database (embedded when ``WMPLAN_DATABASE_URL`` is unset) and migrate."""
+    def start(cls, settings: Settings, migrate: bool = True, long_running: bool = False) -> Runtime:
+        """Resolve the database (embedded when ``WMPLAN_DATABASE_URL`` is unset) and migrate.
+        ``long_running`` (serve, worker): an embedded server gets a watchdog that stops it
+        however this process ends."""
         url, embedded = settings.database_url, False
         if not url:
             from app.embedded import start_postgres
 
             with warnings.catch_warnings():  # platformdirs: no XDG_RUNTIME_DIR in containers
                 warnings.simplefilter("ignore")
-                url = start_postgres(settings.data_dir)
+                url = start_postgres(settings.data_dir, watchdog=long_running)
             embedded = True
         if migrate:
             from app.migrate import upgrade

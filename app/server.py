@@ -76,7 +76,7 @@ def serve(host: str, port: int, with_worker: bool = True) -> int:
 
     _logging()
     st = Settings()
-    rt = Runtime.start(st)
+    rt = Runtime.start(st, long_running=True)
     _first_key(rt)
     rt.warm_up_in_background()
     _start_graph_in_background(rt)
@@ -87,6 +87,9 @@ def serve(host: str, port: int, with_worker: bool = True) -> int:
     where = f"embedded PostgreSQL under {st.data_dir}" if rt.embedded else "WMPLAN_DATABASE_URL"
     print(f"wmplan: serving http://{host}:{port} (database: {where}; "
           f"worker: {'in-process' if with_worker else 'none'})", flush=True)  # fmt: skip
+    if rt.embedded:  # more workers on this host can join the same queue
+        print(f"wmplan: more workers: WMPLAN_DATABASE_URL='{rt.db.url}' wmplan worker",
+              flush=True)  # fmt: skip
     try:
         uvicorn.run(create_app(rt), host=host, port=port, log_level="warning")
     finally:
@@ -105,7 +108,7 @@ def worker(metrics_port: int | None = None) -> int:
 
         start_http_server(metrics_port)
         log.info("worker metrics on :%d/metrics", metrics_port)
-    rt = Runtime.start(Settings())
+    rt = Runtime.start(Settings(), long_running=True)
     rt.warm_up_in_background()
     print("wmplan: worker running (Ctrl-C to stop)", flush=True)
     asyncio.run(run_worker(rt))

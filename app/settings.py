@@ -54,8 +54,10 @@ class Settings(BaseSettings):
     )
     anon_rate_limit_burst: float = Field(30.0, ge=1)
     worker_concurrency: int = Field(1, ge=1, le=16)
-    heartbeat_s: float = Field(10.0, gt=0, description="worker heartbeat interval")
-    stalled_after_s: float = Field(30.0, gt=0, description="a job is retried after this silence")
+    heartbeat_s: float = Field(5.0, gt=0, description="worker heartbeat interval")
+    stalled_after_s: float = Field(20.0, gt=0, description="a running job whose worker was "
+                                   "silent this long is retried (and /readyz counts workers "
+                                   "heard from within it)")  # fmt: skip
 
     @classmethod
     def from_env(cls) -> Settings:

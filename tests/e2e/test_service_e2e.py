@@ -53,7 +53,7 @@ def _wmplan(*args: str) -> list[str]:
 
 
 class Service:
-    def __init__(self, tmp: Path, ollama: str, *args: str) -> None:
+    def __init__(self, tmp: Path, ollama: str, *args: str, first_start: bool = True) -> None:
         self.port = _port()
         self.env = _env(tmp, ollama)
         self.tmp = tmp
@@ -71,7 +71,7 @@ class Service:
                 self.key = m.group(1)
             if "serving http" in line:
                 break
-        assert self.key, "no operator key printed on first start"
+        assert self.key or not first_start, "no operator key printed on first start"
         self.url = f"http://127.0.0.1:{self.port}"
         self.http = httpx.Client(base_url=self.url, timeout=30,
                                  headers={"Authorization": f"Bearer {self.key}"})  # fmt: skip
@@ -176,6 +176,8 @@ def test_sigkilled_worker_job_is_recovered(tmp_path: Path, ollama: FakeOllama) -
         slow = {**MISSION, "options": {"use_llm": True,
                                        "budget": {"cd_rounds": 12, "adam_iters": 6}}}  # fmt: skip
         pid = svc.http.post("/v1/missions", json=slow).json()["id"]
+        ready = svc.http.get("/readyz")  # --no-worker: nobody would plan it
+        assert ready.status_code == 503 and ready.json()["checks"]["workers"]["alive"] == 0
         w1 = start_worker()
         _wait(svc.http, pid, lambda d: d["status"] == "running" and d["llm"] is not None)
         w1.send_signal(signal.SIGKILL)  # mid-plan: after the LLM answer, before the result
@@ -186,6 +188,7 @@ def test_sigkilled_worker_job_is_recovered(tmp_path: Path, ollama: FakeOllama) -
         assert done["status"] == "succeeded", done
         assert done["attempts"] == 2
         assert ollama.chat_calls == 1  # the persisted answer was reused
+        assert svc.http.get("/readyz").json()["checks"]["workers"]["alive"] >= 1
     finally:
         for p in workers:
             if p.poll() is None:
@@ -195,4 +198,43 @@ def test_sigkilled_worker_job_is_recovered(tmp_path: Path, ollama: FakeOllama) -
                 except subprocess.TimeoutExpired:
                     p.kill()
         wlog.close()
+        svc.close()
+
+
+def _postmaster(tmp: Path) -> int:
+    return int((tmp / "var" / "postgres" / "postmaster.pid").read_text().split()[0])
+
+
+def _gone(pid: int, timeout: float = 20.0) -> bool:
+    import psutil
+
+    deadline = time.time() + timeout
+    while time.time() < deadline:
+        try:
+            if psutil.Process(pid).status() == psutil.STATUS_ZOMBIE:
+                return True
+        except psutil.NoSuchProcess:
+            return True
+        time.sleep(0.2)
+    return False
+
+
+def test_the_embedded_database_stops_however_the_service_ends(
+    tmp_path: Path, ollama: FakeOllama
+) -> None:
+    svc = Service(tmp_path, ollama.url)
+    try:
+        pm = _postmaster(tmp_path)
+        svc.proc.send_signal(signal.SIGKILL)
+        svc.proc.wait(10)
+        assert _gone(pm), "the embedded PostgreSQL outlived a SIGKILLed service"
+        again = Service(tmp_path, ollama.url, first_start=False)  # the dead pid is forgotten
+        assert again.http.get("/healthz").status_code == 200
+        pm = _postmaster(tmp_path)
+        again.http.close()
+        again.proc.send_signal(signal.SIGTERM)
+        again.proc.wait(30)
+        again.log.close()
+        assert _gone(pm), "the embedded PostgreSQL outlived a clean exit after a SIGKILL"
+    finally:
         svc.close()

@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 import pytest
 from fastapi.testclient import TestClient
+from sqlalchemy import text
 
 from app.api import create_app
 from app.auth import create_key
@@ -20,6 +21,12 @@ ASV_MISSION = {
     "boxes": [{"center": [2.5, -2.0], "half": [0.5, 0.5], "label": "buoy"}],
     "options": {"use_llm": False, "budget": {"cd_rounds": 2, "adam_iters": 1}},
 }  # fmt: skip
+
+
+def worker_heartbeat(rt: Runtime) -> None:
+    """A live worker's heartbeat row, as Procrastinate writes it (readiness counts these)."""
+    with rt.db.engine.begin() as conn:
+        conn.execute(text("INSERT INTO procrastinate_workers DEFAULT VALUES"))
 
 
 @dataclass

@@ -10,7 +10,7 @@ import pytest
 
 from app.db import Plan
 from app.jobs import run_plan
-from tests.integration.service.conftest import ASV_MISSION, Api
+from tests.integration.service.conftest import ASV_MISSION, Api, worker_heartbeat
 
 
 def _now() -> str:
@@ -177,7 +177,12 @@ def test_platforms_health_ready_metrics(api: Api) -> None:
     asv = next(p for p in doc["platforms"] if p["platform"] == "asv")
     assert asv["no_sway"] and len(asv["state_names"]) == 10
     assert c.get("/healthz").json()["status"] == "ok"
+    r = c.get("/readyz")  # no worker has ever run here: plans would wait forever
+    assert r.status_code == 503 and r.json()["checks"]["workers"]["status"] == "down"
+    worker_heartbeat(api.rt)
     ready = c.get("/readyz").json()
     assert ready["status"] == "ready" and ready["checks"]["llm"]["status"] == "unavailable"
+    assert ready["checks"]["workers"] == {"status": "ok", "alive": 1}
+    assert ready["checks"]["models"]["status"] == "ok"  # compile is off here
     m = c.get("/metrics")
     assert m.status_code == 200 and "wmplan_queue_depth" in m.text

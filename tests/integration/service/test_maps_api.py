@@ -21,7 +21,7 @@ from app.settings import Settings
 from services.mapping.evaluation import png_bytes
 from services.mapping.render import render, scene_for
 from services.scenarios import load_mission
-from tests.integration.service.conftest import Api
+from tests.integration.service.conftest import Api, worker_heartbeat
 
 
 def _settings(db_url: str, graph, **kw) -> Settings:
@@ -172,6 +172,7 @@ def test_graph_down_retries_then_fails_with_a_reason(db_url: str, graph_server,
             row = s.get(MapRecord, map_id)
             assert row.status == "failed" and "retries exhausted" in row.error
             assert "graph database at bolt://127.0.0.1:9" in row.error
+        worker_heartbeat(rt)
         ready = client.get("/readyz").json()
         assert ready["status"] == "ready" and ready["checks"]["graph"]["status"] == "down"
     rt.db.dispose()

@@ -14,7 +14,8 @@ EXAMPLES = 60
 
 def test_no_server_errors_and_schema_conformance(api: Api) -> None:
     schema = schemathesis.openapi.from_asgi("/openapi.json", api.client.app)
-    ops = [r.ok() for r in schema.get_all_operations()]
+    # /readyz is 503 by design until a worker heartbeats (test_api covers it): not fuzzed.
+    ops = [op for op in (r.ok() for r in schema.get_all_operations()) if op.path != "/readyz"]
     assert len(ops) >= 9
     total = 0
     for op in ops:
