@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import logging
+import os
+import socket
 import time
 
 from pydantic import ValidationError
@@ -16,6 +18,7 @@ from services.planning.llm_skeleton import llm_skeleton_within
 from services.planning.planner import LLMOutcome, plan_mission
 
 log = logging.getLogger("wmplan.jobs")
+WORKER = f"{socket.gethostname()}:{os.getpid()}"  # shown in a running plan's progress
 
 
 class PlanCancelled(Exception):  # noqa: N818
@@ -53,7 +56,8 @@ def run_plan(rt: Runtime, plan_id: str, attempt: int = 0, max_attempts: int = 1)
         plan.status = "running"
         plan.attempts += 1
         plan.started_at = plan.started_at or utcnow()
-        plan.progress = {"phase": "skeleton", "best_J": None, "attempt": plan.attempts}
+        plan.progress = {"phase": "skeleton", "best_J": None, "attempt": plan.attempts,
+                         "worker": WORKER}  # fmt: skip
         plan.touch()
         mission_doc, options, stored_llm = plan.mission, plan.options, plan.llm
         planner = plan.planner
@@ -80,7 +84,7 @@ def run_plan(rt: Runtime, plan_id: str, attempt: int = 0, max_attempts: int = 1)
         def progress(phase: str, best: float) -> None:
             check_cancelled()
             _update(rt, plan_id, progress={"phase": phase, "best_J": best,
-                                           "attempt": attempt + 1})  # fmt: skip
+                                           "attempt": attempt + 1, "worker": WORKER})  # fmt: skip
 
         budget = options.get("budget") or {}
         compiled = rt.compiled(mission.platform)  # False while the warm-up still compiles

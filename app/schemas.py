@@ -160,6 +160,7 @@ class Progress(BaseModel):
     best_J: float | None = None
     attempt: int | None = None
     note: str | None = None
+    worker: str | None = Field(None, description="host:pid of the worker running it")
 
 
 class PlanOut(BaseModel):
