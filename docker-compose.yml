@@ -44,7 +44,7 @@ services:
       WMPLAN_NEO4J_PASSWORD: wmplan-graph
       WMPLAN_OLLAMA_HOST: http://ollama:11434
       WMPLAN_LLM_MODEL: gemma4:26b
-      WMPLAN_LLM_TIMEOUT_S: "120"
+      WMPLAN_LLM_DEADLINE_S: "30"  # above the model's load time on a cold Ollama
     depends_on:
       postgres: {condition: service_healthy}
       neo4j: {condition: service_healthy}

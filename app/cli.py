@@ -312,6 +312,32 @@ def cmd_worker(args: argparse.Namespace) -> int:
     return worker(args.metrics_port)
 
 
+def cmd_soak(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from app.soak.report import run_soak, write
+
+    doc = run_soak(quick=args.quick)
+    if args.out:
+        write(doc, Path(args.out))
+    print(json.dumps(doc, indent=2) if args.json else f"soak done in {doc['seconds']} s"
+          + (f"; report: {args.out}" if args.out else ""))  # fmt: skip
+    return 0
+
+
+def cmd_load_replan(args: argparse.Namespace) -> int:
+    from app.soak.load import load_command
+
+    doc = load_command(args.vessels, args.rate, args.duration, args.compile)
+    if args.json:
+        print(json.dumps(doc))
+    else:
+        print(f"{doc['vessels']} vessels x {doc['rate_hz_each']} Hz for {doc['duration_s']} s: "
+              f"{doc['answered_per_s']} replans/s, p50 {doc['p50_ms']} ms, p99 "
+              f"{doc['p99_ms']} ms, errors {doc['errors'] or 0}")  # fmt: skip
+    return 0
+
+
 def cmd_keys(args: argparse.Namespace) -> int:
     from app.server import keys_command
 
@@ -941,6 +967,22 @@ def build_parser() -> argparse.ArgumentParser:
     p_mr.add_argument("--seed", type=int, default=0)
     p_mr.add_argument("--json", action="store_true")
     p_mr.set_defaults(func=cmd_map_render)
+
+    p_soak = sub.add_parser("soak", help="attacks, faults, scale-out and load against real "
+                            "processes on loopback: the reliability report (minutes)")  # fmt: skip
+    p_soak.add_argument("--quick", action="store_true", help="fewer missions, kills, seconds")
+    p_soak.add_argument("--out", help="write the report (Markdown), e.g. docs/reliability.md")
+    p_soak.add_argument("--json", action="store_true")
+    p_soak.set_defaults(func=cmd_soak)
+    p_ld = sub.add_parser("load-replan", help="vessels replanning at a fixed rate against a "
+                          "fresh wmplan serve: replans/s, p50 / p99, errors")  # fmt: skip
+    p_ld.add_argument("--vessels", type=int, default=16)
+    p_ld.add_argument("--rate", type=float, default=2.0, help="reports per second per vessel")
+    p_ld.add_argument("--duration", type=float, default=60.0, help="seconds")
+    p_ld.add_argument("--compile", action="store_true", help="compiled rollouts (waits for "
+                      "the warm-up first)")  # fmt: skip
+    p_ld.add_argument("--json", action="store_true")
+    p_ld.set_defaults(func=cmd_load_replan)
 
     p_keys = sub.add_parser("keys", help="API keys")
     ksub = p_keys.add_subparsers(dest="keys_cmd", required=True)

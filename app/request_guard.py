@@ -17,12 +17,13 @@ Responses that leave part of a body unread carry ``Connection: close``.
 from __future__ import annotations
 
 import math
+from collections import OrderedDict
 from collections.abc import Awaitable, Callable
 
 import anyio.to_thread
 from starlette.datastructures import Headers
 
-from app.auth import AUTH_CHALLENGE, lookup_principal, presented_key
+from app.auth import AUTH_CHALLENGE, hash_key, lookup_principal, presented_key
 from app.problems import problem_response
 from app.rate_limit import TokenBuckets
 from app.schemas import MAX_BODY_BYTES, MAX_MAP_BODY_BYTES
@@ -39,6 +40,9 @@ class RequestGuard:
         self.app = app
         self.per_key = TokenBuckets(key_rate, key_burst)
         self.per_addr = TokenBuckets(addr_rate, addr_burst)  # requests without a valid key
+        # Digests of keys that were valid lately: exempt from the address limit's early stop,
+        # so that one client guessing keys cannot lock out the others behind the same address.
+        self.recent_valid: OrderedDict[str, None] = OrderedDict()
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] != "http":
@@ -67,7 +71,8 @@ class RequestGuard:
         """Authenticate and rate-limit a ``/v1`` request; False when it was answered."""
         addr = (scope.get("client") or ("unknown", 0))[0]
         key = presented_key(headers)
-        if key is not None and self.per_addr.exhausted(addr):
+        digest = hash_key(key) if key is not None else ""
+        if key is not None and digest not in self.recent_valid and self.per_addr.exhausted(addr):
             await reply.rate_limited(self.per_addr.take(addr))  # stop key guessing early
             return False
         if key is None:
@@ -82,6 +87,10 @@ class RequestGuard:
             else:
                 await reply(401, "Unauthorized", reason, {"WWW-Authenticate": AUTH_CHALLENGE})
             return False
+        self.recent_valid[digest] = None
+        self.recent_valid.move_to_end(digest)
+        while len(self.recent_valid) > 10_000:
+            self.recent_valid.popitem(last=False)
         wait = self.per_key.take(principal.id)
         if wait > 0:
             await reply.rate_limited(wait)

@@ -20,8 +20,12 @@ from services.scenarios.generated import generated_missions
 # Phase-1-only plans (the uniform scale search): ~5 s each eager on a 2-core CPU, so that a
 # soak's minutes go to faults and recoveries rather than to optimizing.
 PLANNER = "uniform"
+# Rate limits out of the way (one client drives many principals from one address here; the
+# limits have tests of their own); fast heartbeats so that recoveries take seconds.
 ENV = {"WMPLAN_COMPILE": "0", "WMPLAN_HEARTBEAT_S": "1", "WMPLAN_STALLED_AFTER_S": "4",
-       "WMPLAN_OLLAMA_HOST": "http://127.0.0.1:9"}  # fmt: skip
+       "WMPLAN_OLLAMA_HOST": "http://127.0.0.1:9", "WMPLAN_RATE_LIMIT_PER_S": "1000",
+       "WMPLAN_RATE_LIMIT_BURST": "1000", "WMPLAN_ANON_RATE_LIMIT_PER_S": "1000",
+       "WMPLAN_ANON_RATE_LIMIT_BURST": "1000"}  # fmt: skip
 TERMINAL = ("succeeded", "failed", "cancelled")
 
 
@@ -37,7 +41,7 @@ def mission_bodies(n: int, seed: int) -> list[dict]:
     return out
 
 
-def _post_all(svc: Service, bodies: list[dict]) -> list[str]:
+def post_all(svc: Service, bodies: list[dict]) -> list[str]:
     ids = []
     for b in bodies:
         r = svc.http.post("/v1/missions", json=b)
@@ -46,11 +50,11 @@ def _post_all(svc: Service, bodies: list[dict]) -> list[str]:
     return ids
 
 
-def _plans(svc: Service, ids: list[str]) -> dict[str, dict]:
+def plans_now(svc: Service, ids: list[str]) -> dict[str, dict]:
     return {pid: svc.http.get(f"/v1/plans/{pid}").json() for pid in ids}
 
 
-def _wait_workers(svc: Service, n: int, timeout_s: float = 120.0) -> None:
+def wait_workers(svc: Service, n: int, timeout_s: float = 120.0) -> None:
     deadline = time.time() + timeout_s
     while time.time() < deadline:
         if svc.http.get("/readyz").json()["checks"]["workers"].get("alive", 0) >= n:
@@ -59,10 +63,10 @@ def _wait_workers(svc: Service, n: int, timeout_s: float = 120.0) -> None:
     raise RuntimeError(f"{n} workers never heartbeat: " + svc.log_tail())
 
 
-def _wait_done(svc: Service, ids: list[str], timeout_s: float) -> dict[str, dict]:
+def wait_done(svc: Service, ids: list[str], timeout_s: float) -> dict[str, dict]:
     deadline = time.time() + timeout_s
     while True:
-        docs = _plans(svc, ids)
+        docs = plans_now(svc, ids)
         if all(d["status"] in TERMINAL for d in docs.values()) or time.time() > deadline:
             return docs
         time.sleep(0.5)
@@ -74,9 +78,9 @@ def throughput(svc: Service, workers: int, bodies: list[dict], timeout_s: float)
     try:
         for _ in range(workers):
             pool.start()
-        _wait_workers(svc, workers)
+        wait_workers(svc, workers)
         t0 = time.perf_counter()
-        docs = _wait_done(svc, _post_all(svc, bodies), timeout_s)
+        docs = wait_done(svc, post_all(svc, bodies), timeout_s)
         dt = time.perf_counter() - t0
     finally:
         pool.close()
@@ -95,11 +99,11 @@ def killed_run(svc: Service, workers: int, bodies: list[dict], kills: int, seed:
     try:
         for _ in range(workers):
             pool.start()
-        _wait_workers(svc, workers)
-        ids = _post_all(svc, bodies)
+        wait_workers(svc, workers)
+        ids = post_all(svc, bodies)
         deadline = time.time() + timeout_s
         while sum(map(len, hits.values())) < kills and time.time() < deadline:
-            docs = _plans(svc, ids)
+            docs = plans_now(svc, ids)
             running = [(pid, d["progress"].get("worker")) for pid, d in docs.items()
                        if d["status"] == "running" and d["progress"].get("worker")]  # fmt: skip
             if all(d["status"] in TERMINAL for d in docs.values()):
@@ -113,7 +117,7 @@ def killed_run(svc: Service, workers: int, bodies: list[dict], kills: int, seed:
                     hits.setdefault(pid, []).append(time.time())
                     pool.start()
             time.sleep(rng.uniform(0.5, 2.0))
-        docs = _wait_done(svc, ids, max(30.0, deadline - time.time()))
+        docs = wait_done(svc, ids, max(30.0, deadline - time.time()))
     finally:
         pool.close()
     recovery = [datetime.fromisoformat(docs[pid]["finished_at"]).timestamp() - ts[-1]

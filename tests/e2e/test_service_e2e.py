@@ -18,8 +18,8 @@ from pathlib import Path
 import httpx
 import pytest
 
+from app.soak.ollama_stub import OllamaStub
 from tests.conftest import stop_embedded
-from tests.integration.fake_ollama import FakeOllama
 
 ROOT = Path(__file__).resolve().parents[2]
 MISSION = {
@@ -101,7 +101,7 @@ class Service:
 
 @pytest.fixture
 def ollama():
-    with FakeOllama() as f:
+    with OllamaStub() as f:
         yield f
 
 
@@ -115,7 +115,7 @@ def _wait(http: httpx.Client, pid: str, pred, timeout: float = 240.0) -> dict:
     raise AssertionError(f"plan never got there: {doc}")
 
 
-def test_mission_to_replans_over_http(tmp_path: Path, ollama: FakeOllama) -> None:
+def test_mission_to_replans_over_http(tmp_path: Path, ollama: OllamaStub) -> None:
     ollama.answers = [SKELETON]
     svc = Service(tmp_path, ollama.url)
     try:
@@ -160,7 +160,7 @@ def test_mission_to_replans_over_http(tmp_path: Path, ollama: FakeOllama) -> Non
         svc.close()
 
 
-def test_sigkilled_worker_job_is_recovered(tmp_path: Path, ollama: FakeOllama) -> None:
+def test_sigkilled_worker_job_is_recovered(tmp_path: Path, ollama: OllamaStub) -> None:
     ollama.answers = [SKELETON]
     svc = Service(tmp_path, ollama.url, "--no-worker")
     workers: list[subprocess.Popen] = []
@@ -220,7 +220,7 @@ def _gone(pid: int, timeout: float = 20.0) -> bool:
 
 
 def test_the_embedded_database_stops_however_the_service_ends(
-    tmp_path: Path, ollama: FakeOllama
+    tmp_path: Path, ollama: OllamaStub
 ) -> None:
     svc = Service(tmp_path, ollama.url)
     try:

@@ -5,10 +5,10 @@ import socket
 
 import pytest
 
+from app.soak.ollama_stub import OllamaStub
 from services.llm import LLMClient
 from services.planning.llm_skeleton import build_prompt, llm_skeleton, schema
 from services.scenarios import load_mission
-from tests.integration.fake_ollama import FakeOllama
 
 GOOD_ASV = json.dumps({"steps": [{"macro": "turn_left", "duration": 2},
                                  {"macro": "move_forward", "duration": 20},
@@ -18,7 +18,7 @@ GOOD_ASV = json.dumps({"steps": [{"macro": "turn_left", "duration": 2},
 
 def test_one_call_returns_a_validated_skeleton() -> None:
     m = load_mission("asv", "avoid_tower")
-    with FakeOllama() as srv:
+    with OllamaStub() as srv:
         srv.answers = [GOOD_ASV]
         client = LLMClient(host=srv.url, timeout_s=5)
         out = llm_skeleton(m, client)
@@ -40,7 +40,7 @@ def test_one_call_returns_a_validated_skeleton() -> None:
     (json.dumps({"plan": []}), "no non-empty 'steps'"),
 ])  # fmt: skip
 def test_bad_answers_are_rejected_with_a_reason(answer: str, reason: str) -> None:
-    with FakeOllama() as srv:
+    with OllamaStub() as srv:
         srv.answers = [answer]
         out = llm_skeleton(load_mission("asv", "slalom"), LLMClient(host=srv.url, timeout_s=5))
     assert out.status == "rejected" and out.skeleton is None
@@ -48,7 +48,7 @@ def test_bad_answers_are_rejected_with_a_reason(answer: str, reason: str) -> Non
 
 
 def test_model_not_found_is_unavailable_with_the_fix() -> None:
-    with FakeOllama() as srv:
+    with OllamaStub() as srv:
         srv.answers = [("status", 404, "model 'gemma4:26b' not found")]
         out = llm_skeleton(load_mission("auv", "slalom"), LLMClient(host=srv.url, timeout_s=5))
     assert out.status == "unavailable"
@@ -56,7 +56,7 @@ def test_model_not_found_is_unavailable_with_the_fix() -> None:
 
 
 def test_timeout_is_unavailable() -> None:
-    with FakeOllama() as srv:
+    with OllamaStub() as srv:
         srv.answers = [("sleep", 2.0)]
         out = llm_skeleton(load_mission("auv", "slalom"), LLMClient(host=srv.url, timeout_s=0.5))
     assert out.status == "unavailable" and "timed out" in out.detail["reason"]

@@ -4,13 +4,13 @@ import json
 
 import torch
 
+from app.soak.ollama_stub import OllamaStub
 from models.checkpoint_io import physics_only_model
 from services.domain import Mission
 from services.llm import LLMClient
 from services.planning.evaluate import execute
 from services.planning.llm_skeleton import llm_skeleton
 from services.planning.planner import plan_mission
-from tests.integration.fake_ollama import FakeOllama
 
 
 def test_one_llm_call_per_mission_and_none_on_replan(monkeypatch) -> None:
@@ -26,7 +26,7 @@ def test_one_llm_call_per_mission_and_none_on_replan(monkeypatch) -> None:
     model = physics_only_model("asv")
     answer = json.dumps({"steps": [{"macro": "turn_right", "duration": 0.5},
                                    {"macro": "move_forward", "duration": 7}]})  # fmt: skip
-    with FakeOllama() as srv:
+    with OllamaStub() as srv:
         client = LLMClient(host=srv.url, timeout_s=5)
         srv.answers = [answer]
         outcome = llm_skeleton(m, client)

@@ -8,13 +8,13 @@ import json
 
 import pytest
 
+from app.soak.ollama_stub import OllamaStub
 from services.graph.store import GraphStore, GraphUnavailable
 from services.llm.client import LLMClient
 from services.mapping.chart_classifier import ChartColourClassifier
 from services.mapping.render import render, scene_for
 from services.mapping.vlm import SCHEMA, VLMClassifier, parse_answer
 from services.scenarios import load_mission
-from tests.integration.fake_ollama import FakeOllama
 
 
 def _patches(n: int):
@@ -29,7 +29,7 @@ def _answer(cls: str, conf: float = 0.9, trav: float = 1.0) -> str:
 
 
 def test_vlm_answers_are_used_and_each_request_carries_the_patch_image():
-    with FakeOllama() as srv:
+    with OllamaStub() as srv:
         srv.answers = [_answer("shallow_water", 0.8, 0.7), _answer("open_water")]
         clf = VLMClassifier(LLMClient(srv.url, timeout_s=5), ChartColourClassifier(),
                             concurrency=1)  # fmt: skip
@@ -47,7 +47,7 @@ def test_vlm_answers_are_used_and_each_request_carries_the_patch_image():
 
 
 def test_malformed_answers_fall_back_per_cell_and_are_counted():
-    with FakeOllama() as srv:
+    with OllamaStub() as srv:
         srv.answers = ["not json", _answer("lava"), _answer("open_water", conf=1.7),
                        _answer("open_water")]  # fmt: skip
         clf = VLMClassifier(LLMClient(srv.url, timeout_s=5), ChartColourClassifier(),
@@ -68,7 +68,7 @@ def test_an_unreachable_vlm_stops_being_asked_and_says_why():
 
 
 def test_a_slow_vlm_times_out_per_cell():
-    with FakeOllama() as srv:
+    with OllamaStub() as srv:
         srv.answers = [("sleep", 2.0), _answer("open_water")]
         clf = VLMClassifier(LLMClient(srv.url, timeout_s=0.5), ChartColourClassifier(),
                             concurrency=1)  # fmt: skip

@@ -9,7 +9,7 @@ import time
 
 from app.db import Plan
 from app.jobs import run_plan
-from tests.integration.fake_ollama import FakeOllama
+from app.soak.ollama_stub import OllamaStub
 from tests.integration.service.conftest import ASV_MISSION, Api
 
 WITH_LLM = {**ASV_MISSION, "options": {**ASV_MISSION["options"], "use_llm": True}}
@@ -28,7 +28,7 @@ def _get(api: Api, pid: str) -> dict:
 def test_a_hung_llm_times_out_then_the_breaker_skips_it(api: Api) -> None:
     st = api.rt.settings
     st.llm_deadline_s, st.llm_breaker_failures, st.llm_breaker_cooldown_s = 1.0, 2, 300.0
-    with FakeOllama() as srv:
+    with OllamaStub() as srv:
         st.ollama_host = srv.url
         srv.answers = [("sleep", 20)] * 5  # accepts, never answers in time
         waits = []
@@ -56,7 +56,7 @@ def test_a_hung_llm_times_out_then_the_breaker_skips_it(api: Api) -> None:
 
 def test_cancelling_a_plan_stuck_in_the_llm_call_frees_the_worker(api: Api) -> None:
     api.rt.settings.llm_deadline_s = 30.0
-    with FakeOllama() as srv:
+    with OllamaStub() as srv:
         api.rt.settings.ollama_host = srv.url
         srv.answers = [("sleep", 20)]
         pid = _plan(api)

@@ -131,4 +131,6 @@ def test_rate_limits_answer_429_with_retry_after(api: Api) -> None:
         bad = [c.get("/v1/plans", headers={"X-API-Key": "guess"}).status_code
                for _ in range(4)]  # fmt: skip
         assert bad[:2] == [401, 401] and bad[2:] == [429, 429], bad
+        # the guesser's address is limited, not the known keys sent from it
+        assert c.get("/v1/plans", headers=api.h("operator")).status_code == 200
         assert c.get("/healthz").status_code == 200  # never limited

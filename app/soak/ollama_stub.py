@@ -1,6 +1,7 @@
-"""A local HTTP server that speaks Ollama's ``/api/chat`` (non-streaming) for tests.
+"""A local HTTP server that speaks Ollama's ``/api/chat`` (non-streaming): the LLM of tests and of
+``wmplan soak``'s fault runs.
 
-Scripted per test: ``answers`` is a list of behaviours consumed in order -- a string (returned
+Scripted per use: ``answers`` is a list of behaviours consumed in order -- a string (returned
 as ``message.content``), ``("status", code, error)`` for an HTTP error, or ``("sleep", s)`` to
 stall past the client's timeout. Requests are recorded.
 """
@@ -14,7 +15,7 @@ import time
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 
 
-class FakeOllama:
+class OllamaStub:
     def __init__(self) -> None:
         self.answers: list = []
         self.requests: list[dict] = []
@@ -70,7 +71,7 @@ class FakeOllama:
     def chat_calls(self) -> int:
         return sum(1 for r in self.requests if r["path"] == "/api/chat")
 
-    def __enter__(self) -> FakeOllama:
+    def __enter__(self) -> OllamaStub:
         self._t.start()
         return self
 
