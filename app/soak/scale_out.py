@@ -21,8 +21,10 @@ from services.scenarios.generated import generated_missions
 # soak's minutes go to faults and recoveries rather than to optimizing.
 PLANNER = "uniform"
 # Rate limits out of the way (one client drives many principals from one address here; the
-# limits have tests of their own); fast heartbeats so that recoveries take seconds.
-ENV = {"WMPLAN_COMPILE": "0", "WMPLAN_HEARTBEAT_S": "1", "WMPLAN_STALLED_AFTER_S": "4",
+# limits have tests of their own). Heartbeats every second; a worker is judged dead after 10 s
+# of silence: at 4 s, a live worker starved of CPU (two workers, the API and a restarting
+# worker's imports on two cores) missed its heartbeats and its job ran twice (soak, 2026-12-24).
+ENV = {"WMPLAN_COMPILE": "0", "WMPLAN_HEARTBEAT_S": "1", "WMPLAN_STALLED_AFTER_S": "10",
        "WMPLAN_OLLAMA_HOST": "http://127.0.0.1:9", "WMPLAN_RATE_LIMIT_PER_S": "1000",
        "WMPLAN_RATE_LIMIT_BURST": "1000", "WMPLAN_ANON_RATE_LIMIT_PER_S": "1000",
        "WMPLAN_ANON_RATE_LIMIT_BURST": "1000"}  # fmt: skip
@@ -72,6 +74,11 @@ def wait_done(svc: Service, ids: list[str], timeout_s: float) -> dict[str, dict]
         time.sleep(0.5)
 
 
+def epoch_s(iso: str | None) -> float:
+    """Epoch seconds of an ISO timestamp; 0 for none."""
+    return datetime.fromisoformat(iso).timestamp() if iso else 0.0
+
+
 def throughput(svc: Service, workers: int, bodies: list[dict], timeout_s: float) -> dict:
     """Plans per minute with ``workers`` workers on one batch (no faults)."""
     pool = Workers(svc)
@@ -102,7 +109,8 @@ def killed_run(svc: Service, workers: int, bodies: list[dict], kills: int, seed:
         wait_workers(svc, workers)
         ids = post_all(svc, bodies)
         deadline = time.time() + timeout_s
-        while sum(map(len, hits.values())) < kills and time.time() < deadline:
+        kills_done = 0
+        while kills_done < kills and time.time() < deadline:
             docs = plans_now(svc, ids)
             running = [(pid, d["progress"].get("worker")) for pid, d in docs.items()
                        if d["status"] == "running" and d["progress"].get("worker")]  # fmt: skip
@@ -114,20 +122,29 @@ def killed_run(svc: Service, workers: int, bodies: list[dict], kills: int, seed:
                 if proc is not None:
                     proc.kill()
                     proc.wait(10)
-                    hits.setdefault(pid, []).append(time.time())
+                    killed_at = time.time()
+                    kills_done += 1
+                    # the plan may have finished between the look and the kill: then the
+                    # kill hit an idle worker, not this plan
+                    after = svc.http.get(f"/v1/plans/{pid}").json()
+                    if (
+                        after["status"] == "running"
+                        or epoch_s(after.get("finished_at")) > killed_at
+                    ):
+                        hits.setdefault(pid, []).append(killed_at)
                     pool.start()
             time.sleep(rng.uniform(0.5, 2.0))
         docs = wait_done(svc, ids, max(30.0, deadline - time.time()))
     finally:
         pool.close()
-    recovery = [datetime.fromisoformat(docs[pid]["finished_at"]).timestamp() - ts[-1]
-                for pid, ts in hits.items() if docs[pid].get("finished_at")]  # fmt: skip
+    recovery = [epoch_s(docs[pid].get("finished_at")) - ts[-1] for pid, ts in hits.items()
+                if docs[pid].get("finished_at")]  # fmt: skip
     wrong = {
         pid: d["attempts"]
         for pid, d in docs.items()
         if d["status"] == "succeeded" and d["attempts"] != len(hits.get(pid, [])) + 1
     }
-    return {"workers": workers, "plans": len(ids), "kills": sum(map(len, hits.values())),
+    return {"workers": workers, "plans": len(ids), "kills": kills_done,
             "plans_hit": len(hits),
             "succeeded": sum(d["status"] == "succeeded" for d in docs.values()),
             "failed": sum(d["status"] == "failed" for d in docs.values()),

@@ -12,7 +12,7 @@ from tests.integration.service.conftest import Api
 EXAMPLES = 60
 
 
-def test_no_server_errors_and_schema_conformance(api: Api) -> None:
+def test_no_server_errors_and_schema_conformance(api: Api, capsys) -> None:
     schema = schemathesis.openapi.from_asgi("/openapi.json", api.client.app)
     # /readyz is 503 by design until a worker heartbeats (test_api covers it): not fuzzed.
     ops = [op for op in (r.ok() for r in schema.get_all_operations()) if op.path != "/readyz"]
@@ -33,5 +33,6 @@ def test_no_server_errors_and_schema_conformance(api: Api) -> None:
                                    excluded_checks=[positive_data_acceptance])  # fmt: skip
 
         run()
-    print(f"schemathesis: {total} cases over {len(ops)} operations")
+    with capsys.disabled():  # shown in CI's log whatever pytest's capture
+        print(f"\nschemathesis: {total} cases over {len(ops)} operations")
     assert total >= 200, total
