@@ -170,7 +170,9 @@ def markdown(doc: dict) -> str:
         f"{ld['vessels']} vessels x {ld['rate_hz_each']} Hz for {ld['duration_s']} s "
         f"(offered {ld['offered_per_s']}/s): answered {ld['answered_per_s']}/s, "
         f"p50 {ld['p50_ms']} ms, p99 {ld['p99_ms']} ms, errors {ld['errors'] or 0}. "
-        "Eager rollouts: a compiled service is faster (`wmplan load-replan`).",
+        "These are eager rollouts, and one replan computes at a time per process, so the "
+        "offered rate is over capacity here; the target (p99 <= 250 ms at 32 replans/s) is "
+        "for a compiled service: `wmplan load-replan --compile`.",
         "",
     ]
     return "\n".join(lines)
