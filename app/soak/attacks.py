@@ -198,40 +198,44 @@ def run_bad_input(svc: Service, vessel_key: str, plan_id: str) -> dict:
     return out
 
 
-def chunked_flood(svc: Service, megabytes: int = 60, with_key: bool = True) -> dict:
-    """POST a chunked body of ``megabytes`` while timing /healthz; the server's RSS growth."""
+def chunked_flood(port: int, key: str | None, server_pid: int, megabytes: int = 60) -> dict:
+    """POST a chunked body of ``megabytes`` to the server on ``port`` (with ``key``, or none)
+    while timing its /healthz; what it read before answering, its answer, and the RSS growth
+    of process ``server_pid``."""
     import psutil
 
-    proc = psutil.Process(svc.proc.pid)
+    proc = psutil.Process(server_pid)
     rss0 = proc.memory_info().rss
     sent, answer = [0], [b""]
 
     def flood() -> None:
         chunk = b"[" + b"1," * 32_767 + b"1"
-        auth = f"Authorization: Bearer {svc.key}\r\n" if with_key else ""
-        with socket.create_connection(("127.0.0.1", svc.port), timeout=10) as s:
+        auth = f"Authorization: Bearer {key}\r\n" if key else ""
+        with socket.create_connection(("127.0.0.1", port), timeout=10) as s:
             s.sendall(f"POST /v1/missions HTTP/1.1\r\nHost: x\r\nTransfer-Encoding: chunked\r\n"
                       f"Content-Type: application/json\r\n{auth}\r\n".encode())  # fmt: skip
             try:
                 while sent[0] < megabytes * 1024 * 1024:
                     s.sendall(f"{len(chunk):x}\r\n".encode() + chunk + b"\r\n")
                     sent[0] += len(chunk)
-                answer[0] = s.recv(200)
+                answer[0] = s.recv(4096)
             except OSError:
                 answer[0] = answer[0] or _recv_quietly(s)
 
     t = threading.Thread(target=flood)
     t.start()
     worst, probes = 0.0, 0
-    with httpx.Client(base_url=svc.url, timeout=30) as c:
+    with httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=30) as c:
         while t.is_alive() or probes < 20:  # through the flood, and a while after it
             t0 = time.perf_counter()
             c.get("/healthz")
             worst, probes = max(worst, time.perf_counter() - t0), probes + 1
             time.sleep(0.02)
     t.join()
-    return {"body_mb": megabytes, "with_key": with_key, "sent_mb": round(sent[0] / 2**20, 1),
+    return {"body_mb": megabytes, "with_key": key is not None,
+            "sent_mb": round(sent[0] / 2**20, 1),
             "answer": answer[0].split(b"\r\n", 1)[0].decode(errors="replace"),
+            "connection_close": b"connection: close" in answer[0].lower(),
             "healthz_worst_ms": round(worst * 1000, 1),
             "rss_growth_mb": round((proc.memory_info().rss - rss0) / 2**20, 1)}  # fmt: skip
 
@@ -272,6 +276,6 @@ def run_auth(svc: Service, keys: dict[str, str | None], plan_id: str) -> dict:
 
 def _recv_quietly(s: socket.socket) -> bytes:
     try:
-        return s.recv(200)
+        return s.recv(4096)
     except OSError:
         return b""

@@ -5,14 +5,16 @@ from __future__ import annotations
 
 import json
 import statistics
+import tempfile
 import threading
 import time
 from datetime import UTC, datetime
+from pathlib import Path
 
 import httpx
 
 from app.soak.cluster import Service
-from app.soak.scale_out import post_all, wait_done
+from app.soak.scale_out import ENV, post_all, wait_done
 
 MISSION = {"platform": "asv", "start": [0.0, 0.0, 0.0], "goal": [8.0, 2.0],
            "boxes": [{"center": [4.0, -1.5], "half": [0.6, 0.6]}],
@@ -82,15 +84,12 @@ def replan_load(svc: Service, vessels: int, rate_hz: float, duration_s: float) -
             "errors": errors}  # fmt: skip
 
 
-def load_command(vessels: int, rate_hz: float, duration_s: float, compile_: bool) -> dict:
-    """``wmplan load-replan``: a fresh ``wmplan serve`` (compiled rollouts with ``compile_``,
-    waited for), then :func:`replan_load` against it."""
-    import tempfile
-    from pathlib import Path
-
-    from app.soak.scale_out import ENV
-
-    workdir = Path(tempfile.mkdtemp(prefix="wmplan-load-"))
+def load_command(vessels: int, rate_hz: float, duration_s: float, compile_: bool,
+                 workdir: Path | None = None) -> dict:  # fmt: skip
+    """``wmplan load-replan`` (and the soak's load section): a fresh ``wmplan serve`` under
+    ``workdir`` (default a new temporary folder; compiled rollouts with ``compile_``, waited
+    for), then :func:`replan_load` against it."""
+    workdir = workdir or Path(tempfile.mkdtemp(prefix="wmplan-load-"))
     svc = Service(workdir, {**ENV, "WMPLAN_COMPILE": "1" if compile_ else "0"})
     try:
         t0 = time.perf_counter()

@@ -4,6 +4,7 @@ JSON and as ``docs/reliability.md``."""
 from __future__ import annotations
 
 import json
+import os
 import platform
 import subprocess
 import tempfile
@@ -46,19 +47,11 @@ def input_and_auth(workdir: Path) -> dict:
         keys = _keys(svc, "bb1")
         out = {"bad_input": attacks.run_bad_input(svc, keys["vessel bb1"], pid),
                "auth": attacks.run_auth(svc, keys, pid),
-               "flood": [attacks.chunked_flood(svc, 60, with_key=False),
-                         attacks.chunked_flood(svc, 60, with_key=True)]}  # fmt: skip
+               "flood": [attacks.chunked_flood(svc.port, k, svc.proc.pid)
+                         for k in (None, svc.key)]}  # fmt: skip
         rss1 = psutil.Process(svc.proc.pid).memory_info().rss
         out["memory_mb"] = {"before": round(rss0 / 2**20), "after": round(rss1 / 2**20)}
         return out
-    finally:
-        svc.close()
-
-
-def load_section(workdir: Path, vessels: int, rate_hz: float, duration_s: float) -> dict:
-    svc = Service(workdir, ENV)
-    try:
-        return load.replan_load(svc, vessels, rate_hz, duration_s)
     finally:
         svc.close()
 
@@ -70,13 +63,13 @@ def run_soak(quick: bool = False) -> dict:
     sub = lambda name: (root / name).mkdir() or root / name  # noqa: E731
     n, kills, secs = (8, 3, 15) if quick else (40, 10, 60)
     doc = {"command": COMMAND + (" --quick" if quick else ""), "date": _today(),
-           "commit": _commit(), "machine": f"{platform.machine()}, {_cores()} cores",
+           "commit": _commit(), "machine": f"{platform.machine()}, {os.cpu_count()} cores",
            "input_and_auth": input_and_auth(sub("attacks")),
            "scale_out": scale_out.scale_out(sub("scale"), missions=n, kills=kills, workers=2),
            "faults": {"llm": faults.llm_faults(sub("llm")),
                       "api_sigkill": faults.api_sigkill(sub("api")),
                       "database_restart": faults.database_restart(sub("db"))},
-           "load": load_section(sub("load"), 4, 1.0, secs)}  # fmt: skip
+           "load": load.load_command(4, 1.0, secs, False, sub("load"))}  # fmt: skip
     doc["seconds"] = round(time.perf_counter() - t0)
     return doc
 
@@ -92,12 +85,6 @@ def _commit() -> str:
         return out.stdout.strip()
     except (OSError, subprocess.CalledProcessError):
         return "unknown"
-
-
-def _cores() -> int:
-    import os
-
-    return os.cpu_count() or 0
 
 
 def markdown(doc: dict) -> str:

@@ -4,19 +4,19 @@ encodings refused, and the event loop free for other clients meanwhile."""
 
 from __future__ import annotations
 
-import contextlib
+import os
 import socket
 import threading
 import time
 
-import httpx
 import pytest
 import uvicorn
 
 from app.api import create_app
+from app.soak.attacks import chunked_flood
 from tests.integration.service.conftest import ASV_MISSION, Api
 
-ATTACK_BYTES = 60 * 1024 * 1024
+ATTACK_MB = 60
 
 
 @pytest.fixture
@@ -35,57 +35,17 @@ def live(api: Api):
     t.join(10)
 
 
-def _rss_mb() -> float:
-    with open("/proc/self/status") as f:
-        kb = next(int(line.split()[1]) for line in f if line.startswith("VmRSS:"))
-    return kb / 1024
-
-
-def _chunked_attack(base: str, headers: dict[str, str], out: dict) -> None:
-    """POST a 60 MB chunked body to /v1/missions as fast as the server takes it; ``out`` gets
-    the bytes sent and the server's answer."""
-    host, port = base.removeprefix("http://").split(":")
-    chunk = b"[" + b"1," * 32_767 + b"1"  # 64 KiB of JSON-ish bytes per chunk
-    out["sent"], out["answer"] = 0, b""
-    with socket.create_connection((host, int(port)), timeout=10) as s:
-        head = "".join(f"{k}: {v}\r\n" for k, v in headers.items())
-        s.sendall(f"POST /v1/missions HTTP/1.1\r\nHost: x\r\nTransfer-Encoding: chunked\r\n"
-                  f"Content-Type: application/json\r\n{head}\r\n".encode())  # fmt: skip
-        try:
-            while out["sent"] < ATTACK_BYTES:
-                s.sendall(f"{len(chunk):x}\r\n".encode() + chunk + b"\r\n")
-                out["sent"] += len(chunk)
-        except OSError:
-            pass  # the server answered and closed the connection, as it should
-        with contextlib.suppress(OSError):
-            out["answer"] = s.recv(65536)
-
-
 @pytest.mark.parametrize("who", ["anonymous", "operator"])
 def test_a_60mb_chunked_body_is_refused_while_healthz_stays_fast(live, who: str) -> None:
     api, base = live
-    headers = {} if who == "anonymous" else api.h("operator")
-    with httpx.Client(base_url=base, timeout=10) as c:
-        assert c.get("/healthz").status_code == 200
-        rss0 = _rss_mb()
-        out: dict = {}
-        t = threading.Thread(target=_chunked_attack, args=(base, headers, out))
-        t.start()
-        worst = 0.0
-        while t.is_alive():
-            t0 = time.perf_counter()
-            assert c.get("/healthz").status_code == 200
-            worst = max(worst, time.perf_counter() - t0)
-            time.sleep(0.02)
-        t.join()
-    print(f"{who}: sent {out['sent'] / 1e6:.1f} MB before the answer; /healthz worst "
-          f"{worst * 1000:.0f} ms; RSS {rss0:.0f} -> {_rss_mb():.0f} MB")  # fmt: skip
-    want = b"HTTP/1.1 401" if who == "anonymous" else b"HTTP/1.1 413"
-    assert out["answer"].startswith(want), out["answer"][:200]
-    assert b"connection: close" in out["answer"].lower()
-    assert out["sent"] < ATTACK_BYTES  # the server stopped reading long before the end
-    assert worst < 0.1
-    assert _rss_mb() - rss0 < 100
+    key = None if who == "anonymous" else api.keys["operator"]
+    out = chunked_flood(int(base.rsplit(":", 1)[1]), key, os.getpid(), ATTACK_MB)
+    print(f"{who}: {out}")
+    assert out["answer"].startswith("HTTP/1.1 401" if key is None else "HTTP/1.1 413"), out
+    assert out["connection_close"]
+    assert out["sent_mb"] < ATTACK_MB  # the server stopped reading long before the end
+    assert out["healthz_worst_ms"] < 100
+    assert out["rss_growth_mb"] < 100
 
 
 def test_declared_length_encodings_and_json_errors(api: Api) -> None:
