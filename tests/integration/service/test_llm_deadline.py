@@ -31,25 +31,22 @@ def test_a_hung_llm_times_out_then_the_breaker_skips_it(api: Api) -> None:
     with OllamaStub() as srv:
         st.ollama_host = srv.url
         srv.answers = [("sleep", 20)] * 5  # accepts, never answers in time
-        waits = []
         for _ in range(3):
             pid = _plan(api)
-            t0 = time.perf_counter()
             run_plan(api.rt, pid)
-            waits.append(time.perf_counter() - t0)
             plan = _get(api, pid)
             assert plan["status"] == "succeeded", plan
             assert all(c["source"] != "llm" for c in plan["candidates"])
             assert plan["timings"]["total_s"] == plan["plan_time_s"]
         assert srv.chat_calls == 2  # the third plan never asked
-    first = _get(api, pid)  # the last plan: skipped by the open breaker
-    assert first["llm"]["status"] == "skipped" and "circuit breaker" in first["llm"]["reason"]
+    skipped = _get(api, pid)  # the last plan: skipped by the open breaker
+    assert skipped["llm"]["status"] == "skipped" and "circuit breaker" in skipped["llm"]["reason"]
     with api.rt.db.session() as s:
         timed = [p for p in s.query(Plan).all() if p.llm["status"] == "timeout"]
     assert len(timed) == 2
     assert all(p.result["timings"]["llm_wait_s"] >= 1.0 for p in timed)
     assert all("deadline of 1 s" in p.llm["detail"]["reason"] for p in timed)
-    assert waits[2] < waits[0]  # no wait behind an open breaker
+    assert skipped["timings"]["llm_wait_s"] == 0.0  # no wait behind an open breaker
     ready = api.client.get("/readyz").json()["checks"]["llm"]
     assert ready["breaker"]["state"] == "open"
 
