@@ -34,18 +34,28 @@ def platforms_document() -> dict:
     out = []
     for p in PLATFORMS:
         v = make_vehicle(p)
-        out.append({
-            "platform": p, "vehicle": VEHICLES[p],
-            "macros": [{"name": m.name, "description": m.description} for m in macro_set(p).macros],
-            "state_names": list(v.state_names),
-            "vehicle_radius_m": domain.VEHICLE_RADIUS_M[p],
-            "no_sway": p == "asv",
-        })  # fmt: skip
-    limits = {"max_obstacles": domain.MAX_OBSTACLES, "max_half_extent_m": domain.MAX_HALF_EXTENT_M,
-              "workspace_half_m": domain.WORKSPACE_HALF_M, "max_depth_m": domain.MAX_DEPTH_M,
-              "max_step_s": domain.MAX_STEP_S, "max_steps": domain.MAX_STEPS,
-              "max_body_bytes": MAX_BODY_BYTES,
-              "max_map_body_bytes": MAX_MAP_BODY_BYTES}  # fmt: skip
+        out.append(
+            {
+                "platform": p,
+                "vehicle": VEHICLES[p],
+                "macros": [
+                    {"name": m.name, "description": m.description} for m in macro_set(p).macros
+                ],
+                "state_names": list(v.state_names),
+                "vehicle_radius_m": domain.VEHICLE_RADIUS_M[p],
+                "no_sway": p == "asv",
+            }
+        )
+    limits = {
+        "max_obstacles": domain.MAX_OBSTACLES,
+        "max_half_extent_m": domain.MAX_HALF_EXTENT_M,
+        "workspace_half_m": domain.WORKSPACE_HALF_M,
+        "max_depth_m": domain.MAX_DEPTH_M,
+        "max_step_s": domain.MAX_STEP_S,
+        "max_steps": domain.MAX_STEPS,
+        "max_body_bytes": MAX_BODY_BYTES,
+        "max_map_body_bytes": MAX_MAP_BODY_BYTES,
+    }
     return {"platforms": out, "limits": limits}
 
 
@@ -83,9 +93,12 @@ def workers_check(rt: Runtime) -> dict:
     except Exception as exc:
         return {"status": "down", "error": str(exc)[:200]}
     if n == 0:
-        return {"status": "down", "alive": 0,
-                "effect": f"no worker heartbeat in the last {window:g} s: plans wait in the "
-                "queue; start `wmplan worker`"}  # fmt: skip
+        return {
+            "status": "down",
+            "alive": 0,
+            "effect": f"no worker heartbeat in the last {window:g} s: plans wait in the "
+            "queue; start `wmplan worker`",
+        }
     return {"status": "ok", "alive": n}
 
 
@@ -107,8 +120,11 @@ def graph_check(rt: Runtime) -> dict:
     """The knowledge graph: reported, not required (only map ingest needs it; its jobs retry)."""
     effect = "map ingest jobs retry until it is back"
     if not rt.settings.neo4j_uri and not rt.graph_started():
-        return {"status": "not_started", "embedded": True,
-                "effect": "started by the first map ingest"}  # fmt: skip
+        return {
+            "status": "not_started",
+            "embedded": True,
+            "effect": "started by the first map ingest",
+        }
     try:
         agent = rt.graph().ping()
         return {"status": "ok", "server": agent, "embedded": not rt.settings.neo4j_uri}
@@ -127,15 +143,24 @@ def create_app(rt: Runtime) -> FastAPI:
         finally:
             queue.close()
 
-    app = FastAPI(title="wmplan", version="0.1.0", lifespan=lifespan, docs_url=None,
-                  redoc_url=None,
-                  description="World-model-grounded LLM planning for marine robots near offshore "
-                  "wind farms. Errors are RFC 9457 problem documents.")  # fmt: skip
+    app = FastAPI(
+        title="wmplan",
+        version="0.1.0",
+        lifespan=lifespan,
+        docs_url=None,
+        redoc_url=None,
+        description="World-model-grounded LLM planning for marine robots near offshore "
+        "wind farms. Errors are RFC 9457 problem documents.",
+    )
     app.state.rt, app.state.queue = rt, queue
     st = rt.settings
-    app.add_middleware(RequestGuard, key_rate=st.rate_limit_per_s, key_burst=st.rate_limit_burst,
-                       addr_rate=st.anon_rate_limit_per_s,
-                       addr_burst=st.anon_rate_limit_burst)  # fmt: skip
+    app.add_middleware(
+        RequestGuard,
+        key_rate=st.rate_limit_per_s,
+        key_burst=st.rate_limit_burst,
+        addr_rate=st.anon_rate_limit_per_s,
+        addr_burst=st.anon_rate_limit_burst,
+    )
     problems.install(app)
     app.include_router(plans_api.router)
     app.include_router(replan_api.router)
@@ -167,32 +192,46 @@ def create_app(rt: Runtime) -> FastAPI:
             checks["database"] = {"status": "down", "error": str(exc)[:200]}
         try:
             with rt.db.engine.connect() as c:
-                n = c.execute(text("SELECT count(*) FROM procrastinate_jobs "
-                                   "WHERE status = 'todo'")).scalar_one()  # fmt: skip
+                n = c.execute(
+                    text("SELECT count(*) FROM procrastinate_jobs WHERE status = 'todo'")
+                ).scalar_one()
             checks["queue"] = {"status": "ok", "waiting": n}
         except Exception as exc:
             checks["queue"] = {"status": "down", "error": str(exc)[:200]}
         checks["workers"] = workers_check(rt)
         checks["models"] = models_check(rt)
         checks["graph"] = graph_check(rt)
-        llm = {"model": rt.settings.llm_model, "deadline_s": rt.settings.llm_deadline_s,
-               "breaker": rt.llm_breaker.status()}  # fmt: skip
+        llm = {
+            "model": rt.settings.llm_model,
+            "deadline_s": rt.settings.llm_deadline_s,
+            "breaker": rt.llm_breaker.status(),
+        }
         try:
             r = httpx.get(rt.settings.ollama_host.rstrip("/") + "/api/version", timeout=1.0)
             checks["llm"] = {"status": "ok" if r.status_code == 200 else "unavailable", **llm}
         except httpx.HTTPError as exc:
-            checks["llm"] = {"status": "unavailable", **llm, "error": type(exc).__name__,
-                             "effect": "plans use geometric skeletons"}  # fmt: skip
+            checks["llm"] = {
+                "status": "unavailable",
+                **llm,
+                "error": type(exc).__name__,
+                "effect": "plans use geometric skeletons",
+            }
         ok = all(checks[k]["status"] == "ok" for k in ("database", "queue", "workers"))
-        return JSONResponse({"status": "ready" if ok else "not_ready", "checks": checks},
-                            status_code=200 if ok else 503)  # fmt: skip
+        return JSONResponse(
+            {"status": "ready" if ok else "not_ready", "checks": checks},
+            status_code=200 if ok else 503,
+        )
 
     @app.get("/metrics", response_class=Response)
     def metrics() -> Response:
         """Prometheus text format."""
         with contextlib.suppress(Exception), rt.db.engine.connect() as c:
-            rows = c.execute(text("SELECT status::text, count(*) FROM procrastinate_jobs "
-                                  "WHERE status IN ('todo', 'doing') GROUP BY status"))  # fmt: skip
+            rows = c.execute(
+                text(
+                    "SELECT status::text, count(*) FROM procrastinate_jobs "
+                    "WHERE status IN ('todo', 'doing') GROUP BY status"
+                )
+            )
             counts = dict(rows.all())
             for st in ("todo", "doing"):
                 QUEUE_DEPTH.labels(st).set(counts.get(st, 0))

@@ -39,8 +39,13 @@ def hash_key(key: str) -> str:
     return hashlib.sha256(key.encode()).hexdigest()
 
 
-def create_key(db: Database, role: str, vehicle_id: str | None = None, name: str = "",
-               expires_at: datetime | None = None) -> tuple[ApiKey, str]:  # fmt: skip
+def create_key(
+    db: Database,
+    role: str,
+    vehicle_id: str | None = None,
+    name: str = "",
+    expires_at: datetime | None = None,
+) -> tuple[ApiKey, str]:
     """Store a new key; returns the row and the plaintext key (the only time it exists).
     ``expires_at`` (aware datetime): the key is refused from then on; None: never expires."""
     if role not in ROLES:
@@ -52,8 +57,14 @@ def create_key(db: Database, role: str, vehicle_id: str | None = None, name: str
     key = "wmp_" + secrets.token_urlsafe(32)
     if expires_at is not None and expires_at <= utcnow():
         raise ValueError("the expiry must be in the future")
-    row = ApiKey(name=name, role=role, vehicle_id=vehicle_id, key_hash=hash_key(key),
-                 prefix=key[:10], expires_at=expires_at)  # fmt: skip
+    row = ApiKey(
+        name=name,
+        role=role,
+        vehicle_id=vehicle_id,
+        key_hash=hash_key(key),
+        prefix=key[:10],
+        expires_at=expires_at,
+    )
     with db.session() as s:
         s.add(row)
     return row, key
@@ -110,12 +121,14 @@ API_KEY_HEADER = APIKeyHeader(name="X-API-Key", auto_error=False, description="t
 def require(*roles: str):
     """Dependency factory: the caller, if its role is one of ``roles``; else 403."""
 
-    def dep(request: Request, _b: object = Security(BEARER),
-            _k: object = Security(API_KEY_HEADER)) -> Principal:  # fmt: skip
+    def dep(
+        request: Request, _b: object = Security(BEARER), _k: object = Security(API_KEY_HEADER)
+    ) -> Principal:
         p = authenticate(request)
         if p.role not in roles:
-            raise Problem(403, "Forbidden", f"role {p.role!r} may not do this; "
-                          f"needs {' or '.join(roles)}")  # fmt: skip
+            raise Problem(
+                403, "Forbidden", f"role {p.role!r} may not do this; needs {' or '.join(roles)}"
+            )
         return p
 
     return dep

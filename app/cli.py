@@ -63,22 +63,29 @@ def cmd_validate(args: argparse.Namespace) -> int:
                         f" {b['position_m']:20.5f}  {b['yaw_rad']:9.5f}"
                     )
                 if "correction_only_rmse" in rep:
-                    text = ", ".join(f"{h} s {v['position_m']:.5f} m"
-                                     for h, v in rep["correction_only_rmse"].items())  # fmt: skip
+                    text = ", ".join(
+                        f"{h} s {v['position_m']:.5f} m"
+                        for h, v in rep["correction_only_rmse"].items()
+                    )
                     print(f"    physics + Richardson correction, no network: {text}")
             if "hifi" in rep:
                 for which in ("before_finetune", "after_finetune"):
                     t = (rep["hifi"][which] or {}).get("rmse")
-                    text = ", ".join(f"{h} s {v['position_m']:.3f} m" for h, v in t.items()) \
-                        if t else rep["hifi"].get("note", "none")  # fmt: skip
+                    text = (
+                        ", ".join(f"{h} s {v['position_m']:.3f} m" for h, v in t.items())
+                        if t
+                        else rep["hifi"].get("note", "none")
+                    )
                     print(f"  hi-fi open-loop position RMSE, {which.replace('_', ' ')}: {text}")
                 if rep["hifi"].get("reduction_60s") is not None:
                     print(f"  60 s reduction: {100 * rep['hifi']['reduction_60s']:.0f} %")
                 if "floor" in rep["hifi"]:
                     fl = rep["hifi"]["floor"]
-                    models = ", ".join(f"{k.removesuffix('_m').replace('_', ' ')} {fl[k]:.2f} m"
-                                       for k in ("before_finetune_m", "after_finetune_m")
-                                       if fl.get(k) is not None)  # fmt: skip
+                    models = ", ".join(
+                        f"{k.removesuffix('_m').replace('_', ' ')} {fl[k]:.2f} m"
+                        for k in ("before_finetune_m", "after_finetune_m")
+                        if fl.get(k) is not None
+                    )
                     print(
                         f"  60 s floor ({fl['worlds']} more worlds, {fl['spread_m']:.2f} m"
                         f" apart): the validation's world {fl['validation_world_m']:.2f} m"
@@ -218,19 +225,29 @@ def cmd_fit_drift(args: argparse.Namespace) -> int:
     from models.training.pipeline import run_fit_drift
 
     try:
-        card = run_fit_drift(args.platform, runs=args.runs, seed=args.seed,
-                             src=Path(args.src) if args.src else None,
-                             out=Path(args.out) if args.out else None,
-                             progress=not args.json, forcing=args.forcing,
-                             iterations=args.iterations, sway=args.sway,
-                             plan_fraction=args.plan_fraction, steep=args.steep)  # fmt: skip
+        card = run_fit_drift(
+            args.platform,
+            runs=args.runs,
+            seed=args.seed,
+            src=Path(args.src) if args.src else None,
+            out=Path(args.out) if args.out else None,
+            progress=not args.json,
+            forcing=args.forcing,
+            iterations=args.iterations,
+            sway=args.sway,
+            plan_fraction=args.plan_fraction,
+            steep=args.steep,
+        )
     except CheckpointError as exc:
         print(f"wmplan: {exc}", file=sys.stderr)
         return 2
     b = (card["before_drift"] or {}).get("rmse", {}).get("60", {}).get("position_m")
     a = card["validation"]["rmse"]["60"]["position_m"]
-    print(f"[wmplan fit-drift] {args.platform} hi-fi 60 s open-loop RMSE: before "
-          f"{b if b is None else round(b, 3)} m, after {a:.3f} m", file=sys.stderr)  # fmt: skip
+    print(
+        f"[wmplan fit-drift] {args.platform} hi-fi 60 s open-loop RMSE: before "
+        f"{b if b is None else round(b, 3)} m, after {a:.3f} m",
+        file=sys.stderr,
+    )
     if args.json:
         print(json.dumps(card, indent=2))
     return 0
@@ -245,29 +262,41 @@ def cmd_train(args: argparse.Namespace) -> int:
         import torch
 
         torch.set_num_threads(args.threads)
-    given = {"max_minutes": args.max_minutes, "lr_schedule": args.lr_schedule,
-             "rollout_norm_steps": args.rollout_norm_steps,
-             "long_rollout_len": args.long_rollout,
-             "long_rollout_yaw_m": args.long_rollout_yaw}  # fmt: skip
+    given = {
+        "max_minutes": args.max_minutes,
+        "lr_schedule": args.lr_schedule,
+        "rollout_norm_steps": args.rollout_norm_steps,
+        "long_rollout_len": args.long_rollout,
+        "long_rollout_yaw_m": args.long_rollout_yaw,
+    }
     given = {k: v for k, v in given.items() if v is not None}  # the rest: each mode's defaults
     out = Path(args.out) if args.out else None
     if args.long_rollout and not args.hifi:
-        raise SystemExit("wmplan: --long-rollout needs --hifi (it reads the fine-tune's 60 s "
-                         "macro runs)")  # fmt: skip
+        raise SystemExit(
+            "wmplan: --long-rollout needs --hifi (it reads the fine-tune's 60 s macro runs)"
+        )
     if args.long_rollout_yaw and not args.long_rollout:
-        raise SystemExit("wmplan: --long-rollout-yaw needs --long-rollout N (it is that term's "
-                         "heading share)")  # fmt: skip
+        raise SystemExit(
+            "wmplan: --long-rollout-yaw needs --long-rollout N (it is that term's heading share)"
+        )
     if args.plan_runs is not None and not args.hifi:
         raise SystemExit("wmplan: --plan-runs needs --hifi (it shapes the fine-tune's macro runs)")
     if args.hifi:
         from models.training.pipeline import finetune_config, run_finetune
 
         cfg = finetune_config(args.platform, args.seed, max_epochs=args.max_epochs, **given)
-        card = run_finetune(args.platform, n_transitions=args.transitions, seed=args.seed,
-                            cfg=cfg, out=out, progress=not args.json,
-                            run_fraction=args.macro_run_fraction,
-                            sea_state=args.sea_state, plan_share=args.plan_runs,
-                            hull_forcing=args.hull_forcing)  # fmt: skip
+        card = run_finetune(
+            args.platform,
+            n_transitions=args.transitions,
+            seed=args.seed,
+            cfg=cfg,
+            out=out,
+            progress=not args.json,
+            run_fraction=args.macro_run_fraction,
+            sea_state=args.sea_state,
+            plan_share=args.plan_runs,
+            hull_forcing=args.hull_forcing,
+        )
         b, a = card["before_finetune"]["rmse"]["60"], card["validation"]["rmse"]["60"]
         print(
             f"[wmplan train] {args.platform} hi-fi 60 s open-loop RMSE: before "
@@ -278,8 +307,15 @@ def cmd_train(args: argparse.Namespace) -> int:
             print(json.dumps(card, indent=2))
         return 0
     cfg = train_config(args.platform, args.seed, max_epochs=args.max_epochs, **given)
-    card = run_training(args.platform, n_transitions=args.transitions, seed=args.seed, cfg=cfg,
-                        out=out, validate=not args.no_validate, progress=not args.json)  # fmt: skip
+    card = run_training(
+        args.platform,
+        n_transitions=args.transitions,
+        seed=args.seed,
+        cfg=cfg,
+        out=out,
+        validate=not args.no_validate,
+        progress=not args.json,
+    )
     if args.json:
         print(json.dumps(card, indent=2))
     else:
@@ -320,8 +356,11 @@ def cmd_soak(args: argparse.Namespace) -> int:
     doc = run_soak(quick=args.quick)
     if args.out:
         write(doc, Path(args.out))
-    print(json.dumps(doc, indent=2) if args.json else f"soak done in {doc['seconds']} s"
-          + (f"; report: {args.out}" if args.out else ""))  # fmt: skip
+    print(
+        json.dumps(doc, indent=2)
+        if args.json
+        else f"soak done in {doc['seconds']} s" + (f"; report: {args.out}" if args.out else "")
+    )
     return 0
 
 
@@ -332,9 +371,11 @@ def cmd_load_replan(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(doc))
     else:
-        print(f"{doc['vessels']} vessels x {doc['rate_hz_each']} Hz for {doc['duration_s']} s: "
-              f"{doc['answered_per_s']} replans/s, p50 {doc['p50_ms']} ms, p99 "
-              f"{doc['p99_ms']} ms, errors {doc['errors'] or 0}")  # fmt: skip
+        print(
+            f"{doc['vessels']} vessels x {doc['rate_hz_each']} Hz for {doc['duration_s']} s: "
+            f"{doc['answered_per_s']} replans/s, p50 {doc['p50_ms']} ms, p99 "
+            f"{doc['p99_ms']} ms, errors {doc['errors'] or 0}"
+        )
     return 0
 
 
@@ -386,11 +427,15 @@ def _planning_model(platform: str, sim: str | None):
 
     if sim == "hifi":
         if checkpoint_path(platform, "hifi").exists():
-            print(f"[wmplan] planning {platform} with the hi-fi fine-tuned surrogate",
-                  file=sys.stderr)  # fmt: skip
+            print(
+                f"[wmplan] planning {platform} with the hi-fi fine-tuned surrogate", file=sys.stderr
+            )
             return load(platform, "hifi")
-        print(f"[wmplan] no {platform}-hifi checkpoint: planning with the analytical surrogate "
-              f"(run `wmplan train --platform {platform} --hifi`)", file=sys.stderr)  # fmt: skip
+        print(
+            f"[wmplan] no {platform}-hifi checkpoint: planning with the analytical surrogate "
+            f"(run `wmplan train --platform {platform} --hifi`)",
+            file=sys.stderr,
+        )
     return load(platform)
 
 
@@ -415,10 +460,14 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
         llm = llm_skeleton(mission, _llm_client())  # the one LLM call of this mission
         if llm.status != "ok":
-            print(f"[wmplan plan] LLM {llm.status}: {llm.detail.get('reason')}; planning on "
-                  "geometric candidates", file=sys.stderr)  # fmt: skip
-    res = plan_mission(mission, args.planner, model, llm=llm, compiled=args.compile,
-                       progress=progress)  # fmt: skip
+            print(
+                f"[wmplan plan] LLM {llm.status}: {llm.detail.get('reason')}; planning on "
+                "geometric candidates",
+                file=sys.stderr,
+            )
+    res = plan_mission(
+        mission, args.planner, model, llm=llm, compiled=args.compile, progress=progress
+    )
     out = {"mission": mission.name, "platform": mission.platform, **res.as_dict()}
     if args.sim:
         trial = execute(
@@ -434,9 +483,11 @@ def cmd_plan(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(out, indent=2))
         return 0
-    print(f"{mission.platform} {mission.name} -- planner {args.planner} "
-          f"({res.plan_time_s:.1f} s, durations from {res.durations_source}, "
-          f"LLM {res.llm['status']})")  # fmt: skip
+    print(
+        f"{mission.platform} {mission.name} -- planner {args.planner} "
+        f"({res.plan_time_s:.1f} s, durations from {res.durations_source}, "
+        f"LLM {res.llm['status']})"
+    )
     for i, st in enumerate(res.skeleton.steps):
         print(f"  {i + 1:2d}. {st.macro:<14} {st.duration:7.2f} s")
     p = out["predicted"]
@@ -475,8 +526,10 @@ def cmd_bench(args: argparse.Namespace) -> int:
     except CheckpointError as exc:
         print(f"wmplan: {exc}", file=sys.stderr)
         return 2
-    missions = {p: [m for m in all_missions(p) if not args.missions or m.name in args.missions]
-                for p in platforms}  # fmt: skip
+    missions = {
+        p: [m for m in all_missions(p) if not args.missions or m.name in args.missions]
+        for p in platforms
+    }
     if args.boxes == "map":  # the paper's drop-in: boxes from chart renderings of the scenes
         from services.mapping.chart_classifier import ChartColourClassifier
         from services.mapping.evaluation import map_derived
@@ -487,17 +540,22 @@ def cmd_bench(args: argparse.Namespace) -> int:
         from services.planning.planner import LLMOutcome, plan_mission
 
         def predicted(mm):  # the plan the bench will make, to check it stays on the map
-            return plan_mission(mm, "gradient", models["asv"], llm=LLMOutcome(),
-                                compiled=args.compile).predicted_path  # fmt: skip
+            return plan_mission(
+                mm, "gradient", models["asv"], llm=LLMOutcome(), compiled=args.compile
+            ).predicted_path
 
         derived = []
         for m in missions["asv"]:
             if m.name in SCENE_EXTRAS:
-                mm, info = map_derived(m, ChartColourClassifier(), planner=predicted,
-                                       extras=args.map_extras)  # fmt: skip
-                print(f"[wmplan bench] {m.name}: {len(mm.boxes)} map-derived boxes from "
-                      f"{info['cells']} cells; unmapped points on the predicted path per "
-                      f"check: {info['unmapped_points']}", file=sys.stderr)  # fmt: skip
+                mm, info = map_derived(
+                    m, ChartColourClassifier(), planner=predicted, extras=args.map_extras
+                )
+                print(
+                    f"[wmplan bench] {m.name}: {len(mm.boxes)} map-derived boxes from "
+                    f"{info['cells']} cells; unmapped points on the predicted path per "
+                    f"check: {info['unmapped_points']}",
+                    file=sys.stderr,
+                )
                 derived.append(mm)
         missions["asv"] = derived
     llm = None
@@ -509,11 +567,24 @@ def cmd_bench(args: argparse.Namespace) -> int:
         def llm(m):
             return llm_skeleton(m, client)
 
-    print(f"[wmplan bench] seeds {args.seed}..{args.seed + args.trials - 1}, disturbances: "
-          f"{', '.join(disturbances) or 'none'}", file=sys.stderr)  # fmt: skip
-    doc = run_bench(models, missions, planners, args.trials, llm=llm, base_seed=args.seed,
-                    compiled=args.compile, sim=args.sim, use_guard=not args.no_guard,
-                    disturbances=disturbances, replan_search=args.replan)  # fmt: skip
+    print(
+        f"[wmplan bench] seeds {args.seed}..{args.seed + args.trials - 1}, disturbances: "
+        f"{', '.join(disturbances) or 'none'}",
+        file=sys.stderr,
+    )
+    doc = run_bench(
+        models,
+        missions,
+        planners,
+        args.trials,
+        llm=llm,
+        base_seed=args.seed,
+        compiled=args.compile,
+        sim=args.sim,
+        use_guard=not args.no_guard,
+        disturbances=disturbances,
+        replan_search=args.replan,
+    )
     if args.out:
         from services.bench.plots import write_plots
 
@@ -567,11 +638,13 @@ def cmd_perf(args: argparse.Namespace) -> int:
             )
     if not args.rollouts_only:
         n = len(out["plan_latency_s"]["missions"])
-        print(f"plan latency p50 {out['plan_latency_s']['p50']:.2f} s, replan latency p50 "
-              f"{out['replan_latency_s']['p50']:.3f} s over {n} missions "
-              f"(compiled={args.compile}); batched vs sequential reference: "
-              f"{out['speedup_vs_reference']:.1f}x faster, J ratio "
-              f"{out['j_ratio_vs_reference']:.4f}")  # fmt: skip
+        print(
+            f"plan latency p50 {out['plan_latency_s']['p50']:.2f} s, replan latency p50 "
+            f"{out['replan_latency_s']['p50']:.3f} s over {n} missions "
+            f"(compiled={args.compile}); batched vs sequential reference: "
+            f"{out['speedup_vs_reference']:.1f}x faster, J ratio "
+            f"{out['j_ratio_vs_reference']:.4f}"
+        )
     return 0
 
 
@@ -584,8 +657,12 @@ def cmd_map_render(args: argparse.Namespace) -> int:
     m = load_mission("asv", args.mission)
     raster = render(scene_for(m), seed=args.seed)
     Image.fromarray(raster.pixels).save(args.out)
-    doc = {"image": args.out, "georef": raster.georef.model_dump(exclude_none=True),
-           "start": m.start, "goal": m.goal}  # fmt: skip
+    doc = {
+        "image": args.out,
+        "georef": raster.georef.model_dump(exclude_none=True),
+        "start": m.start,
+        "goal": m.goal,
+    }
     _print(doc, args.json, f"wrote {args.out}; georef {doc['georef']}")
     return 0
 
@@ -602,18 +679,33 @@ def cmd_map_ingest(args: argparse.Namespace) -> int:
     st = Settings.from_env()
     map_id = Path(args.image).stem
     try:
-        georef = Georef(m_per_px=args.m_per_px, top_left_ned=args.top_left_ned,
-                        top_left_latlon=args.top_left_latlon,
-                        origin_latlon=args.origin_latlon)  # fmt: skip
+        georef = Georef(
+            m_per_px=args.m_per_px,
+            top_left_ned=args.top_left_ned,
+            top_left_latlon=args.top_left_latlon,
+            origin_latlon=args.origin_latlon,
+        )
         raster = load_raster(Path(args.image).read_bytes(), georef)
-        env = Environment.model_validate_json(Path(args.environment).read_text()) if \
-            args.environment else Environment()  # fmt: skip
+        env = (
+            Environment.model_validate_json(Path(args.environment).read_text())
+            if args.environment
+            else Environment()
+        )
 
         def say(note: str) -> None:
             print(f"[wmplan map] {note}", file=sys.stderr)
 
-        res, doc = ingest_with(st, raster, args.start, args.goal, args.classifier,
-                               args.forecast, env, map_id, progress=say)  # fmt: skip
+        res, doc = ingest_with(
+            st,
+            raster,
+            args.start,
+            args.goal,
+            args.classifier,
+            args.forecast,
+            env,
+            map_id,
+            progress=say,
+        )
     except (OSError, ValueError, MapInputError, ForecastUnavailable) as exc:
         print(f"wmplan map ingest: {exc}", file=sys.stderr)
         return 2
@@ -621,9 +713,11 @@ def cmd_map_ingest(args: argparse.Namespace) -> int:
         from app.runtime import open_graph
 
         doc["graph"] = write_graph(open_graph(st), map_id, res, {"summary": res.summary})
-    text = (f"{len(res.cells)} cells ({res.classifier}), {len(res.boxes)} boxes\n"
-            f"{res.summary}\n" + "\n".join(f"  {b.label}: center {b.center} half {b.half}"
-                                           for b in res.boxes))  # fmt: skip
+    text = (
+        f"{len(res.cells)} cells ({res.classifier}), {len(res.boxes)} boxes\n"
+        f"{res.summary}\n"
+        + "\n".join(f"  {b.label}: center {b.center} half {b.half}" for b in res.boxes)
+    )
     _print(doc, args.json, text)
     return 0
 
@@ -639,24 +733,40 @@ def cmd_map_fetch(args: argparse.Namespace) -> int:
 
     st = Settings.from_env()
     if not st.user_agent:
-        print("wmplan map fetch: set WMPLAN_USER_AGENT (identify this service and a contact)",
-              file=sys.stderr)  # fmt: skip
+        print(
+            "wmplan map fetch: set WMPLAN_USER_AGENT (identify this service and a contact)",
+            file=sys.stderr,
+        )
         return 2
-    charts = KartverketCharts(st.user_agent, st.data_dir / "cache" / "kartverket",
-                              base_url=args.base_url)  # fmt: skip
+    charts = KartverketCharts(
+        st.user_agent, st.data_dir / "cache" / "kartverket", base_url=args.base_url
+    )
     try:
-        raster = charts.chart(tuple(args.origin_latlon), tuple(args.north), tuple(args.east),
-                              zoom=args.zoom, m_per_px=args.m_per_px)  # fmt: skip
+        raster = charts.chart(
+            tuple(args.origin_latlon),
+            tuple(args.north),
+            tuple(args.east),
+            zoom=args.zoom,
+            m_per_px=args.m_per_px,
+        )
     except MapInputError as exc:
         print(f"wmplan map fetch: {exc}", file=sys.stderr)
         return 2
     finally:
         charts.close()
     Image.fromarray(raster.pixels).save(args.out)
-    doc = {"image": args.out, "georef": raster.georef.model_dump(exclude_none=True),
-           "tiles_fetched": charts.requests, "attribution": ATTRIBUTION}  # fmt: skip
-    _print(doc, args.json, f"wrote {args.out} ({charts.requests} tiles fetched); "
-                           f"georef {doc['georef']}; {ATTRIBUTION}")  # fmt: skip
+    doc = {
+        "image": args.out,
+        "georef": raster.georef.model_dump(exclude_none=True),
+        "tiles_fetched": charts.requests,
+        "attribution": ATTRIBUTION,
+    }
+    _print(
+        doc,
+        args.json,
+        f"wrote {args.out} ({charts.requests} tiles fetched); "
+        f"georef {doc['georef']}; {ATTRIBUTION}",
+    )
     return 0 if Path(args.out).exists() else 1
 
 
@@ -671,11 +781,13 @@ def cmd_map_eval(args: argparse.Namespace) -> int:
         st_client = _llm_client()
         clf = VLMClassifier(st_client, clf)
     doc = evaluate(clf)
-    text = (f"{doc['cells']} cells, classifier {doc['classifier']}: navigable accuracy "
-            f"{doc['navigable_accuracy']:.3f} (target >= 0.96), six-class "
-            f"{doc['six_class_accuracy']:.3f} (>= 0.87), box max error "
-            f"{doc['box_max_error_m']:.2f} m (<= 0.75); missed: "
-            f"{doc['boxes_missed'] or 'none'}")  # fmt: skip
+    text = (
+        f"{doc['cells']} cells, classifier {doc['classifier']}: navigable accuracy "
+        f"{doc['navigable_accuracy']:.3f} (target >= 0.96), six-class "
+        f"{doc['six_class_accuracy']:.3f} (>= 0.87), box max error "
+        f"{doc['box_max_error_m']:.2f} m (<= 0.75); missed: "
+        f"{doc['boxes_missed'] or 'none'}"
+    )
     _print(doc, args.json, text)
     return 0
 
@@ -800,23 +912,43 @@ def build_parser() -> argparse.ArgumentParser:
         " the sea state) to 60 s hi-fi macro runs; the network stays frozen",
     )
     p_fd.add_argument("--platform", choices=PLATFORMS, required=True)
-    p_fd.add_argument("--runs", type=_positive_int, default=None,
-                      help="60 s hi-fi macro runs to fit to (default 800)")  # fmt: skip
+    p_fd.add_argument(
+        "--runs",
+        type=_positive_int,
+        default=None,
+        help="60 s hi-fi macro runs to fit to (default 800)",
+    )
     p_fd.add_argument("--seed", type=int, default=None, help="seed of the runs (default 7777)")
     p_fd.add_argument("--from", dest="src", help="checkpoint to start from (default P-hifi.pt)")
-    p_fd.add_argument("--forcing", action="store_true",
-                      help="also fit current and wind terms (in the hull's frame)")  # fmt: skip
-    p_fd.add_argument("--sway", action="store_true",
-                      help="also fit the waves' sway damping terms (the sea state times the"
-                      " sway speed through the water)")  # fmt: skip
-    p_fd.add_argument("--steep", action="store_true",
-                      help="also fit the steep-sea terms (hinges in the wave steepness"
-                      " 2 pi Hs / (g Tp^2))")  # fmt: skip
-    p_fd.add_argument("--plan-fraction", type=_fraction, default=0.0,
-                      help="share of the runs that are plan-shaped (forward legs after brief"
-                      " manoeuvres; default 0)")  # fmt: skip
-    p_fd.add_argument("--iterations", type=_positive_int, default=2,
-                      help="Gauss-Newton steps from the drift it has (default 2)")  # fmt: skip
+    p_fd.add_argument(
+        "--forcing",
+        action="store_true",
+        help="also fit current and wind terms (in the hull's frame)",
+    )
+    p_fd.add_argument(
+        "--sway",
+        action="store_true",
+        help="also fit the waves' sway damping terms (the sea state times the"
+        " sway speed through the water)",
+    )
+    p_fd.add_argument(
+        "--steep",
+        action="store_true",
+        help="also fit the steep-sea terms (hinges in the wave steepness 2 pi Hs / (g Tp^2))",
+    )
+    p_fd.add_argument(
+        "--plan-fraction",
+        type=_fraction,
+        default=0.0,
+        help="share of the runs that are plan-shaped (forward legs after brief"
+        " manoeuvres; default 0)",
+    )
+    p_fd.add_argument(
+        "--iterations",
+        type=_positive_int,
+        default=2,
+        help="Gauss-Newton steps from the drift it has (default 2)",
+    )
     p_fd.add_argument("--out", help="checkpoint path (default: the shipped P-hifi.pt)")
     p_fd.add_argument("--json", action="store_true", help="print the model card")
     p_fd.set_defaults(func=cmd_fit_drift)
@@ -836,8 +968,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p_plan.add_argument("--seed", type=int, default=0, help="trial seed for --sim")
     p_plan.add_argument("--compile", action="store_true", help="torch.compile the rollouts")
-    p_plan.add_argument("--no-llm", action="store_true",
-                        help="do not ask the LLM (geometric candidates only)")  # fmt: skip
+    p_plan.add_argument(
+        "--no-llm", action="store_true", help="do not ask the LLM (geometric candidates only)"
+    )
     p_plan.add_argument("--json", action="store_true")
     p_plan.set_defaults(func=cmd_plan)
 
@@ -889,14 +1022,19 @@ def build_parser() -> argparse.ArgumentParser:
         help="map: replace the ASV missions' boxes by those the map pipeline "
         "extracts from chart renderings of their scenes (drop-in check)",
     )
-    p_bench.add_argument("--map-extras", action="store_true",
-                         help="with --boxes map: also draw the evaluation scenes' rocks, "
-                              "shallows, channel and restricted area on the charts")  # fmt: skip
+    p_bench.add_argument(
+        "--map-extras",
+        action="store_true",
+        help="with --boxes map: also draw the evaluation scenes' rocks, "
+        "shallows, channel and restricted area on the charts",
+    )
     p_bench.add_argument("--json", action="store_true")
     p_bench.set_defaults(func=cmd_bench)
 
-    perf_help = ("performance benchmark: rollout throughput vs matmul peak, plan/replan "
-                 "latency, speed-up vs the sequential reference")  # fmt: skip
+    perf_help = (
+        "performance benchmark: rollout throughput vs matmul peak, plan/replan "
+        "latency, speed-up vs the sequential reference"
+    )
     p_perf = sub.add_parser("perf", help=perf_help)
     p_perf.add_argument("--platform", choices=(*PLATFORMS, "all"), default="all")
     p_perf.add_argument("--compile", action="store_true", help="torch.compile the rollouts")
@@ -909,8 +1047,10 @@ def build_parser() -> argparse.ArgumentParser:
     p_perf.add_argument("--json", action="store_true")
     p_perf.set_defaults(func=cmd_perf)
 
-    p_srv = sub.add_parser("serve", help="API + in-process worker (+ embedded PostgreSQL when "
-                           "WMPLAN_DATABASE_URL is unset)")  # fmt: skip
+    p_srv = sub.add_parser(
+        "serve",
+        help="API + in-process worker (+ embedded PostgreSQL when WMPLAN_DATABASE_URL is unset)",
+    )
     p_srv.add_argument("--host", default="127.0.0.1")
     p_srv.add_argument("--port", type=int, default=8000)
     p_srv.add_argument("--no-worker", action="store_true", help="API only (run `wmplan worker`)")
@@ -930,14 +1070,22 @@ def build_parser() -> argparse.ArgumentParser:
     where = p_mi.add_mutually_exclusive_group(required=True)
     where.add_argument("--top-left-ned", type=float, nargs=2, metavar=("NORTH", "EAST"))
     where.add_argument("--top-left-latlon", type=float, nargs=2, metavar=("LAT", "LON"))
-    p_mi.add_argument("--origin-latlon", type=float, nargs=2, metavar=("LAT", "LON"),
-                      help="the mission frame's origin (needed for live forecasts)")  # fmt: skip
+    p_mi.add_argument(
+        "--origin-latlon",
+        type=float,
+        nargs=2,
+        metavar=("LAT", "LON"),
+        help="the mission frame's origin (needed for live forecasts)",
+    )
     p_mi.add_argument("--start", type=float, nargs=2, required=True, metavar=("NORTH", "EAST"))
     p_mi.add_argument("--goal", type=float, nargs=2, required=True, metavar=("NORTH", "EAST"))
-    p_mi.add_argument("--classifier", choices=("auto", "chart"), default="auto",
-                      help="auto: the VLM when Ollama answers, else chart colours")  # fmt: skip
-    p_mi.add_argument("--forecast", choices=("scenario", "metno", "copernicus"),
-                      default="scenario")  # fmt: skip
+    p_mi.add_argument(
+        "--classifier",
+        choices=("auto", "chart"),
+        default="auto",
+        help="auto: the VLM when Ollama answers, else chart colours",
+    )
+    p_mi.add_argument("--forecast", choices=("scenario", "metno", "copernicus"), default="scenario")
     p_mi.add_argument("--environment", help="environment JSON for the scenario forecast")
     p_mi.add_argument(
         "--graph",
@@ -951,8 +1099,14 @@ def build_parser() -> argparse.ArgumentParser:
     p_me.add_argument("--json", action="store_true")
     p_me.set_defaults(func=cmd_map_eval)
     p_mf = msub.add_parser("fetch", help="Kartverket sea-chart tiles -> a georeferenced PNG")
-    p_mf.add_argument("--origin-latlon", type=float, nargs=2, required=True,
-                      metavar=("LAT", "LON"), help="the mission frame's origin")  # fmt: skip
+    p_mf.add_argument(
+        "--origin-latlon",
+        type=float,
+        nargs=2,
+        required=True,
+        metavar=("LAT", "LON"),
+        help="the mission frame's origin",
+    )
     p_mf.add_argument("--north", type=float, nargs=2, required=True, metavar=("MIN", "MAX"))
     p_mf.add_argument("--east", type=float, nargs=2, required=True, metavar=("MIN", "MAX"))
     p_mf.add_argument("--zoom", type=int, default=18)
@@ -968,19 +1122,26 @@ def build_parser() -> argparse.ArgumentParser:
     p_mr.add_argument("--json", action="store_true")
     p_mr.set_defaults(func=cmd_map_render)
 
-    p_soak = sub.add_parser("soak", help="attacks, faults, scale-out and load against real "
-                            "processes on loopback: the reliability report (minutes)")  # fmt: skip
+    p_soak = sub.add_parser(
+        "soak",
+        help="attacks, faults, scale-out and load against real "
+        "processes on loopback: the reliability report (minutes)",
+    )
     p_soak.add_argument("--quick", action="store_true", help="fewer missions, kills, seconds")
     p_soak.add_argument("--out", help="write the report (Markdown), e.g. docs/reliability.md")
     p_soak.add_argument("--json", action="store_true")
     p_soak.set_defaults(func=cmd_soak)
-    p_ld = sub.add_parser("load-replan", help="vessels replanning at a fixed rate against a "
-                          "fresh wmplan serve: replans/s, p50 / p99, errors")  # fmt: skip
+    p_ld = sub.add_parser(
+        "load-replan",
+        help="vessels replanning at a fixed rate against a "
+        "fresh wmplan serve: replans/s, p50 / p99, errors",
+    )
     p_ld.add_argument("--vessels", type=int, default=16)
     p_ld.add_argument("--rate", type=float, default=2.0, help="reports per second per vessel")
     p_ld.add_argument("--duration", type=float, default=60.0, help="seconds")
-    p_ld.add_argument("--compile", action="store_true", help="compiled rollouts (waits for "
-                      "the warm-up first)")  # fmt: skip
+    p_ld.add_argument(
+        "--compile", action="store_true", help="compiled rollouts (waits for the warm-up first)"
+    )
     p_ld.add_argument("--json", action="store_true")
     p_ld.set_defaults(func=cmd_load_replan)
 
@@ -990,8 +1151,11 @@ def build_parser() -> argparse.ArgumentParser:
     p_kc.add_argument("--role", choices=("operator", "vessel", "viewer"), required=True)
     p_kc.add_argument("--vehicle", help="vehicle id (vessel keys only)")
     p_kc.add_argument("--name", default="", help="a label for listings")
-    p_kc.add_argument("--expires-in-days", type=float, help="the key stops working after this "
-                      "many days (default: never)")  # fmt: skip
+    p_kc.add_argument(
+        "--expires-in-days",
+        type=float,
+        help="the key stops working after this many days (default: never)",
+    )
     p_kc.add_argument("--json", action="store_true")
     p_kc.set_defaults(func=cmd_keys)
     p_kl = ksub.add_parser("list", help="the keys (id, prefix, role, state; never the key)")

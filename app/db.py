@@ -86,8 +86,9 @@ class Plan(Tracked, Base):
     attempts: Mapped[int] = mapped_column(Integer, default=0)
     job_id: Mapped[int | None] = mapped_column(Integer, nullable=True)
     created_by: Mapped[str | None] = mapped_column(ForeignKey("api_keys.id"), nullable=True)
-    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow,
-                                                 index=True)  # fmt: skip
+    created_at: Mapped[datetime] = mapped_column(
+        DateTime(timezone=True), default=utcnow, index=True
+    )
 
 
 class MapRecord(Tracked, Base):
@@ -162,8 +163,9 @@ class Database:
 
     def __init__(self, url: str, pool_size: int = 5) -> None:
         self.url = url
-        self.engine: Engine = create_engine(sqlalchemy_url(url), pool_size=pool_size,
-                                            pool_pre_ping=True)  # fmt: skip
+        self.engine: Engine = create_engine(
+            sqlalchemy_url(url), pool_size=pool_size, pool_pre_ping=True
+        )
         self._sessions = sessionmaker(self.engine, expire_on_commit=False)
 
     @contextmanager

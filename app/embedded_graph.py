@@ -88,28 +88,44 @@ def start_graph(data_dir: Path) -> EmbeddedGraph:
         with contextlib.suppress(ValueError, KeyError, OSError):
             info = json.loads(info_file.read_text())
             if _alive(info["pid"]) and _answers(info["bolt_port"]):
-                return EmbeddedGraph(f"bolt://127.0.0.1:{info['bolt_port']}", USER, password,
-                                     DATABASE, info["pid"])  # fmt: skip
+                return EmbeddedGraph(
+                    f"bolt://127.0.0.1:{info['bolt_port']}", USER, password, DATABASE, info["pid"]
+                )
     pkg = Path(arcadedb_embedded.__file__).resolve().parent
     bolt, http = _free_port(), _free_port()
-    cmd = [str(pkg / "jre" / "bin" / "java"), "-Xmx512m", "-cp", str(pkg / "jars" / "*"),
-           f"-Darcadedb.server.rootPath={root}", f"-Darcadedb.server.rootPassword={password}",
-           f"-Darcadedb.server.plugins={BOLT_PLUGIN}", f"-Darcadedb.bolt.port={bolt}",
-           "-Darcadedb.bolt.host=127.0.0.1", "-Darcadedb.server.httpIncomingHost=127.0.0.1",
-           f"-Darcadedb.server.httpIncomingPort={http}",
-           f"-Darcadedb.server.defaultDatabases={DATABASE}[{USER}]",
-           "com.arcadedb.server.ArcadeDBServer"]  # fmt: skip
+    cmd = [
+        str(pkg / "jre" / "bin" / "java"),
+        "-Xmx512m",
+        "-cp",
+        str(pkg / "jars" / "*"),
+        f"-Darcadedb.server.rootPath={root}",
+        f"-Darcadedb.server.rootPassword={password}",
+        f"-Darcadedb.server.plugins={BOLT_PLUGIN}",
+        f"-Darcadedb.bolt.port={bolt}",
+        "-Darcadedb.bolt.host=127.0.0.1",
+        "-Darcadedb.server.httpIncomingHost=127.0.0.1",
+        f"-Darcadedb.server.httpIncomingPort={http}",
+        f"-Darcadedb.server.defaultDatabases={DATABASE}[{USER}]",
+        "com.arcadedb.server.ArcadeDBServer",
+    ]
     logf = open(root / "server.log", "ab")  # noqa: SIM115 (the child keeps it)
     sitter = [sys.executable, "-m", "app.graph_sitter", str(os.getpid())]
-    proc = subprocess.Popen(sitter + cmd, stdout=logf, stderr=subprocess.STDOUT, cwd=root,
-                            stdin=subprocess.DEVNULL, start_new_session=True)  # fmt: skip
+    proc = subprocess.Popen(
+        sitter + cmd,
+        stdout=logf,
+        stderr=subprocess.STDOUT,
+        cwd=root,
+        stdin=subprocess.DEVNULL,
+        start_new_session=True,
+    )
     deadline = time.monotonic() + START_TIMEOUT_S
     while not (_answers(bolt) and _database_ready(bolt, password)):
         if proc.poll() is not None or time.monotonic() > deadline:
             proc.kill()
             tail = (root / "server.log").read_text(errors="replace")[-1500:]
-            raise RuntimeError(f"embedded ArcadeDB did not start (see {root / 'server.log'}):\n"
-                               f"{tail}")  # fmt: skip
+            raise RuntimeError(
+                f"embedded ArcadeDB did not start (see {root / 'server.log'}):\n{tail}"
+            )
         time.sleep(0.2)
     info_file.write_text(json.dumps({"pid": proc.pid, "bolt_port": bolt, "http_port": http}))
     atexit.register(_stop, proc, info_file)

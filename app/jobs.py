@@ -56,8 +56,12 @@ def run_plan(rt: Runtime, plan_id: str, attempt: int = 0, max_attempts: int = 1)
         plan.status = "running"
         plan.attempts += 1
         plan.started_at = plan.started_at or utcnow()
-        plan.progress = {"phase": "skeleton", "best_J": None, "attempt": plan.attempts,
-                         "worker": WORKER}  # fmt: skip
+        plan.progress = {
+            "phase": "skeleton",
+            "best_J": None,
+            "attempt": plan.attempts,
+            "worker": WORKER,
+        }
         plan.touch()
         mission_doc, options, stored_llm = plan.mission, plan.options, plan.llm
         planner = plan.planner
@@ -72,8 +76,13 @@ def run_plan(rt: Runtime, plan_id: str, attempt: int = 0, max_attempts: int = 1)
             llm = LLMOutcome.from_json(stored_llm)
         elif options.get("use_llm", True):
             # the one LLM call of this mission, bounded by the plan's deadline
-            llm = llm_skeleton_within(mission, rt.llm_client(), rt.settings.llm_deadline_s,
-                                      rt.llm_breaker, poll=check_cancelled)  # fmt: skip
+            llm = llm_skeleton_within(
+                mission,
+                rt.llm_client(),
+                rt.settings.llm_deadline_s,
+                rt.llm_breaker,
+                poll=check_cancelled,
+            )
             _update(rt, plan_id, llm=llm.to_json())  # committed before any optimization
         else:
             llm = LLMOutcome("not_configured", None, {"reason": "use_llm is false"})
@@ -83,15 +92,24 @@ def run_plan(rt: Runtime, plan_id: str, attempt: int = 0, max_attempts: int = 1)
 
         def progress(phase: str, best: float) -> None:
             check_cancelled()
-            _update(rt, plan_id, progress={"phase": phase, "best_J": best,
-                                           "attempt": attempt + 1, "worker": WORKER})  # fmt: skip
+            _update(
+                rt,
+                plan_id,
+                progress={"phase": phase, "best_J": best, "attempt": attempt + 1, "worker": WORKER},
+            )
 
         budget = options.get("budget") or {}
         compiled = rt.compiled(mission.platform)  # False while the warm-up still compiles
-        res = plan_mission(mission, planner, rt.model(mission.platform), llm=llm,
-                           compiled=compiled, progress=progress,
-                           cd_rounds=budget.get("cd_rounds"),
-                           adam_iters=budget.get("adam_iters"))  # fmt: skip
+        res = plan_mission(
+            mission,
+            planner,
+            rt.model(mission.platform),
+            llm=llm,
+            compiled=compiled,
+            progress=progress,
+            cd_rounds=budget.get("cd_rounds"),
+            adam_iters=budget.get("adam_iters"),
+        )
     except PlanCancelled:
         log.info("plan %s cancelled while running", plan_id)
         return
@@ -109,9 +127,12 @@ def run_plan(rt: Runtime, plan_id: str, attempt: int = 0, max_attempts: int = 1)
         raise
     doc = res.as_dict()
     llm_wait = 0.0 if stored_llm is not None else llm.detail.get("wait_s", 0.0)
-    doc["timings"] = {"llm_wait_s": llm_wait, "optimize_s": round(res.plan_time_s, 3),
-                      "total_s": round(time.perf_counter() - t0, 3),
-                      "compiled": compiled}  # fmt: skip
+    doc["timings"] = {
+        "llm_wait_s": llm_wait,
+        "optimize_s": round(res.plan_time_s, 3),
+        "total_s": round(time.perf_counter() - t0, 3),
+        "compiled": compiled,
+    }
     doc["plan_time_s"] = doc["timings"]["total_s"]  # what the client waited, the LLM included
     if options.get("map_id"):
         doc["map_check"] = _map_check(rt, options["map_id"], res.predicted_path)
@@ -121,9 +142,12 @@ def run_plan(rt: Runtime, plan_id: str, attempt: int = 0, max_attempts: int = 1)
         if plan is None or plan.status == "cancelled":
             return
         plan.result = {**doc, "predicted_path": res.predicted_path}
-        plan.execution = {"macros": [st["macro"] for st in steps],
-                          "durations": [st["duration"] for st in steps],
-                          "executed_index": -1, "last_seq": None}  # fmt: skip
+        plan.execution = {
+            "macros": [st["macro"] for st in steps],
+            "durations": [st["duration"] for st in steps],
+            "executed_index": -1,
+            "last_seq": None,
+        }
         plan.status = "succeeded"
         plan.progress = {"phase": "done", "best_J": res.J, "attempt": attempt + 1}
         plan.finished_at = utcnow()
@@ -147,9 +171,11 @@ def _map_check(rt: Runtime, map_id: str, path: list[list[float]]) -> dict:
     n = unmapped_points(georef, grid, path)
     out = {"map_id": map_id, "unmapped_points": n, "status": "ok" if n == 0 else "warning"}
     if n:
-        out["warning"] = (f"{n} predicted 1 Hz positions cross cells the map never classified "
-                          "(obstacles there are unknown); ingest the map without start/goal "
-                          "to classify all of it")  # fmt: skip
+        out["warning"] = (
+            f"{n} predicted 1 Hz positions cross cells the map never classified "
+            "(obstacles there are unknown); ingest the map without start/goal "
+            "to classify all of it"
+        )
     return out
 
 

@@ -22,9 +22,17 @@ def key_doc(row: ApiKey) -> dict:
     elif row.expires_at is not None and row.expires_at <= now:
         state = "expired"
     iso = lambda t: t.isoformat() if t else None  # noqa: E731
-    return {"id": row.id, "prefix": row.prefix, "role": row.role, "vehicle_id": row.vehicle_id,
-            "name": row.name, "state": state, "created_at": iso(row.created_at),
-            "expires_at": iso(row.expires_at), "revoked_at": iso(row.revoked_at)}  # fmt: skip
+    return {
+        "id": row.id,
+        "prefix": row.prefix,
+        "role": row.role,
+        "vehicle_id": row.vehicle_id,
+        "name": row.name,
+        "state": state,
+        "created_at": iso(row.created_at),
+        "expires_at": iso(row.expires_at),
+        "revoked_at": iso(row.revoked_at),
+    }
 
 
 def list_keys(db: Database, include_inactive: bool = False) -> list[dict]:
@@ -35,8 +43,9 @@ def list_keys(db: Database, include_inactive: bool = False) -> list[dict]:
     return docs if include_inactive else [d for d in docs if d["state"] == "active"]
 
 
-def new_key(db: Database, role: str, vehicle_id: str | None, name: str,
-            expires_in_days: float | None) -> dict:  # fmt: skip
+def new_key(
+    db: Database, role: str, vehicle_id: str | None, name: str, expires_in_days: float | None
+) -> dict:
     """Create a key; the document has the plaintext ``key`` (shown this once). Raises
     ValueError for a bad role / vehicle / expiry."""
     expires = None

@@ -38,9 +38,13 @@ class KeyOut(BaseModel):
 
 
 @router.get("/keys", response_model=list[KeyOut])
-def get_keys(request: Request, _: Principal = AS_OPERATOR,
-             include_inactive: bool = Query(False, alias="all", description="include revoked "
-                                            "and expired keys")):  # fmt: skip
+def get_keys(
+    request: Request,
+    _: Principal = AS_OPERATOR,
+    include_inactive: bool = Query(
+        False, alias="all", description="include revoked and expired keys"
+    ),
+):
     """The service's API keys (never the keys themselves), newest first."""
     return list_keys(request.app.state.rt.db, include_inactive=include_inactive)
 
@@ -49,8 +53,9 @@ def get_keys(request: Request, _: Principal = AS_OPERATOR,
 def post_key(request: Request, req: KeyRequest, _: Principal = AS_OPERATOR):
     """Create a key; the answer carries it, the only time it is shown."""
     try:
-        doc = new_key(request.app.state.rt.db, req.role, req.vehicle_id, req.name,
-                      req.expires_in_days)  # fmt: skip
+        doc = new_key(
+            request.app.state.rt.db, req.role, req.vehicle_id, req.name, req.expires_in_days
+        )
     except ValueError as exc:
         raise Problem(422, "Invalid request", str(exc)) from None
     return JSONResponse(doc, status_code=201)

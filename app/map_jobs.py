@@ -57,8 +57,10 @@ def choose_classifier(st: Settings, requested: str):
     try:
         httpx.get(host + "/api/version", timeout=2.0).raise_for_status()
     except httpx.HTTPError as exc:
-        return chart, (f"VLM unavailable (ollama at {host}: {type(exc).__name__}); "
-                       "chart-colour classifier used")  # fmt: skip
+        return chart, (
+            f"VLM unavailable (ollama at {host}: {type(exc).__name__}); "
+            "chart-colour classifier used"
+        )
     from services.llm.client import LLMClient
     from services.mapping.vlm import VLMClassifier
 
@@ -75,27 +77,48 @@ def choose_forecast(st: Settings, requested: str, env: Environment):
         from services.forecast.metno import MetNoForecast
 
         if not st.user_agent:
-            raise ForecastUnavailable("forecast 'metno' needs WMPLAN_USER_AGENT (an "
-                                      "identifying User-Agent with a contact)")  # fmt: skip
-        return MetNoForecast(st.user_agent, st.metno_base_url,
-                             cache_dir=st.data_dir / "cache" / "metno",
-                             ocean_fallback=scenario), scenario  # fmt: skip
+            raise ForecastUnavailable(
+                "forecast 'metno' needs WMPLAN_USER_AGENT (an "
+                "identifying User-Agent with a contact)"
+            )
+        return MetNoForecast(
+            st.user_agent,
+            st.metno_base_url,
+            cache_dir=st.data_dir / "cache" / "metno",
+            ocean_fallback=scenario,
+        ), scenario
     from services.forecast.copernicus import CopernicusForecast
 
     return CopernicusForecast(st.copernicus_username, st.copernicus_password), scenario
 
 
-def ingest_with(st: Settings, raster: GeoRaster, start: list[float] | None,
-                goal: list[float] | None, classifier: str, forecast: str, env: Environment,
-                map_id: str, platform: str = "asv",
-                progress: Callable[[str], None] | None = None,
-                ) -> tuple[MapResult, dict]:  # fmt: skip
+def ingest_with(
+    st: Settings,
+    raster: GeoRaster,
+    start: list[float] | None,
+    goal: list[float] | None,
+    classifier: str,
+    forecast: str,
+    env: Environment,
+    map_id: str,
+    platform: str = "asv",
+    progress: Callable[[str], None] | None = None,
+) -> tuple[MapResult, dict]:
     """The pipeline with the classifier and forecast chosen from settings (job and CLI alike):
     the result and its stored form, any classifier fallback noted first."""
     clf, note = choose_classifier(st, classifier)
     provider, fallback = choose_forecast(st, forecast, env)
-    res = ingest(raster, start, goal, clf, provider, fallback, map_id=map_id, platform=platform,
-                 progress=progress)  # fmt: skip
+    res = ingest(
+        raster,
+        start,
+        goal,
+        clf,
+        provider,
+        fallback,
+        map_id=map_id,
+        platform=platform,
+        progress=progress,
+    )
     doc = res.to_json()
     if note:
         doc["classifier_notes"] = [note, *doc["classifier_notes"]]
@@ -104,8 +127,9 @@ def ingest_with(st: Settings, raster: GeoRaster, start: list[float] | None,
 
 def write_graph(graph: GraphStore, map_id: str, res: MapResult, props: dict) -> dict:
     """Cells, adjacency, obstacles and membership of one ingest into the graph."""
-    return graph.write_map(map_id, props, [c.to_dict() for c in res.cells],
-                           res.graph_obstacles(map_id))  # fmt: skip
+    return graph.write_map(
+        map_id, props, [c.to_dict() for c in res.cells], res.graph_obstacles(map_id)
+    )
 
 
 def run_map(rt: Runtime, map_id: str, attempt: int = 0, max_attempts: int = 1) -> None:
@@ -122,14 +146,25 @@ def run_map(rt: Runtime, map_id: str, attempt: int = 0, max_attempts: int = 1) -
     try:
         raster = load_raster(data, Georef(**req["georef"]))
         res, doc = ingest_with(
-            rt.settings, raster, req.get("start"), req.get("goal"),
-            req.get("classifier", "auto"), req.get("forecast", "scenario"),
-            Environment(**req.get("environment", {})), map_id, req.get("platform", "asv"),
-            progress=lambda note: _update(rt, map_id, progress={
-                "phase": "classify", "note": note, "attempt": attempt + 1}))  # fmt: skip
+            rt.settings,
+            raster,
+            req.get("start"),
+            req.get("goal"),
+            req.get("classifier", "auto"),
+            req.get("forecast", "scenario"),
+            Environment(**req.get("environment", {})),
+            map_id,
+            req.get("platform", "asv"),
+            progress=lambda note: _update(
+                rt, map_id, progress={"phase": "classify", "note": note, "attempt": attempt + 1}
+            ),
+        )
         _update(rt, map_id, progress={"phase": "graph", "note": "", "attempt": attempt + 1})
-        props = {"name": req.get("name", "map"), "platform": req.get("platform", "asv"),
-                 "summary": res.summary}  # fmt: skip
+        props = {
+            "name": req.get("name", "map"),
+            "platform": req.get("platform", "asv"),
+            "summary": res.summary,
+        }
         graph = rt.graph()
         written = write_graph(graph, map_id, res, props)
     except (MapInputError, ForecastUnavailable, ValueError) as exc:
@@ -146,7 +181,8 @@ def run_map(rt: Runtime, map_id: str, attempt: int = 0, max_attempts: int = 1) -
         raise
     doc["graph"] = {"uri": graph.uri, **written}
     doc["attribution"] = ["Chart: as uploaded (not for navigation)"] + [
-        n for n in doc["forecast_notes"] if "CC BY" in n or "Copernicus" in n]  # fmt: skip
+        n for n in doc["forecast_notes"] if "CC BY" in n or "Copernicus" in n
+    ]
     with rt.db.session() as s:
         row = s.get(MapRecord, map_id, with_for_update=True)
         if row is None or row.status in TERMINAL:

@@ -16,18 +16,37 @@ from app.queue import defer_map
 from app.schemas import MapOut, MapRequest
 
 router = APIRouter(prefix="/v1", responses=ERRORS)
-RESULT_FIELDS = ("classifier", "forecast_source", "class_counts", "boxes", "summary", "review",
-                 "max_wave_hs", "guard_ratio")  # fmt: skip
+RESULT_FIELDS = (
+    "classifier",
+    "forecast_source",
+    "class_counts",
+    "boxes",
+    "summary",
+    "review",
+    "max_wave_hs",
+    "guard_ratio",
+)
 
 
 def map_out(m: MapRecord) -> MapOut:
     res = dict(m.result or {})
     res.pop("grid", None)  # the classified-cell list is for plan checks, not for clients
     top = {k: res.pop(k, None) for k in RESULT_FIELDS}
-    return MapOut(id=m.id, status=m.status, platform=m.platform, name=m.name,
-                  progress=m.progress or {}, result=res or None, error=m.error,
-                  attempts=m.attempts, version=m.version, created_at=m.created_at,
-                  finished_at=m.finished_at, links={"self": f"/v1/maps/{m.id}"}, **top)  # fmt: skip
+    return MapOut(
+        id=m.id,
+        status=m.status,
+        platform=m.platform,
+        name=m.name,
+        progress=m.progress or {},
+        result=res or None,
+        error=m.error,
+        attempts=m.attempts,
+        version=m.version,
+        created_at=m.created_at,
+        finished_at=m.finished_at,
+        links={"self": f"/v1/maps/{m.id}"},
+        **top,
+    )
 
 
 def get_map_record(request: Request, map_id: str) -> MapRecord | None:
@@ -35,18 +54,29 @@ def get_map_record(request: Request, map_id: str) -> MapRecord | None:
         return s.get(MapRecord, map_id) if len(map_id) <= 64 else None
 
 
-@router.post("/maps", status_code=202, response_model=MapOut,
-             summary="Upload a chart raster; the ingest runs in a worker",
-             responses={202: {"description": "accepted; poll Location"}})  # fmt: skip
+@router.post(
+    "/maps",
+    status_code=202,
+    response_model=MapOut,
+    summary="Upload a chart raster; the ingest runs in a worker",
+    responses={202: {"description": "accepted; poll Location"}},
+)
 def create_map(request: Request, req: MapRequest, who: Principal = AS_OPERATOR):
     """Queue a map ingest. The raster is stored with the job, so any worker can (re)do it."""
     rt = request.app.state.rt
     data = req.image()
     with rt.db.session() as s:  # row + job in one transaction
-        row = MapRecord(platform=req.platform, name=req.name, request=req.stored(), image=data,
-                        image_sha256=hashlib.sha256(data).hexdigest(),
-                        progress={"phase": "queued"}, attempts=0, version=1,
-                        created_by=who.id)  # fmt: skip
+        row = MapRecord(
+            platform=req.platform,
+            name=req.name,
+            request=req.stored(),
+            image=data,
+            image_sha256=hashlib.sha256(data).hexdigest(),
+            progress={"phase": "queued"},
+            attempts=0,
+            version=1,
+            created_by=who.id,
+        )
         s.add(row)
         s.flush()
         row.job_id = defer_map(request.app.state.queue, s, row.id)
@@ -54,8 +84,11 @@ def create_map(request: Request, req: MapRequest, who: Principal = AS_OPERATOR):
     return JSONResponse(body, status_code=202, headers={"Location": f"/v1/maps/{row.id}"})
 
 
-@router.get("/maps/{map_id}", response_model=MapOut,
-            responses={304: {"description": "unchanged (If-None-Match)"}})  # fmt: skip
+@router.get(
+    "/maps/{map_id}",
+    response_model=MapOut,
+    responses={304: {"description": "unchanged (If-None-Match)"}},
+)
 def get_map(request: Request, map_id: str, _: Principal = AS_READER):
     """Status, class counts, boxes, terrain summary, review list, classifier and forecast
     sources (``result`` has the rest: notes, graph counts, attribution)."""

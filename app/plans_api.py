@@ -33,22 +33,40 @@ def plan_out(p: Plan) -> PlanOut:
     steps = None
     if p.execution:
         ex = p.execution
-        steps = [{"macro": m, "duration": d}
-                 for m, d in zip(ex["macros"], ex["durations"], strict=True)]  # fmt: skip
+        steps = [
+            {"macro": m, "duration": d} for m, d in zip(ex["macros"], ex["durations"], strict=True)
+        ]
     return PlanOut(
-        id=p.id, status=p.status, platform=p.platform, vehicle_id=p.vehicle_id,
-        planner=p.planner, name=p.mission.get("name", "mission"), progress=p.progress or {},
-        steps=steps, predicted=res.get("predicted"), predicted_path=res.get("predicted_path"),
+        id=p.id,
+        status=p.status,
+        platform=p.platform,
+        vehicle_id=p.vehicle_id,
+        planner=p.planner,
+        name=p.mission.get("name", "mission"),
+        progress=p.progress or {},
+        steps=steps,
+        predicted=res.get("predicted"),
+        predicted_path=res.get("predicted_path"),
         safety=res.get("safety"),
-        candidates=res.get("candidates"), phases=res.get("phases"),
+        candidates=res.get("candidates"),
+        phases=res.get("phases"),
         map_check=res.get("map_check"),
         llm=p.llm and {"status": p.llm["status"], **p.llm.get("detail", {})},
-        error=p.error, attempts=p.attempts, version=p.version, created_at=p.created_at,
-        started_at=p.started_at, finished_at=p.finished_at, plan_time_s=res.get("plan_time_s"),
+        error=p.error,
+        attempts=p.attempts,
+        version=p.version,
+        created_at=p.created_at,
+        started_at=p.started_at,
+        finished_at=p.finished_at,
+        plan_time_s=res.get("plan_time_s"),
         timings=res.get("timings"),
-        links={"self": f"/v1/plans/{p.id}", "events": f"/v1/plans/{p.id}/events",
-               "replan": f"/v1/plans/{p.id}/replan", "cancel": f"/v1/plans/{p.id}/cancel"},
-    )  # fmt: skip
+        links={
+            "self": f"/v1/plans/{p.id}",
+            "events": f"/v1/plans/{p.id}/events",
+            "replan": f"/v1/plans/{p.id}/replan",
+            "cancel": f"/v1/plans/{p.id}/cancel",
+        },
+    )
 
 
 def _etag(doc) -> str:
@@ -74,8 +92,11 @@ def _create(request: Request, req: MissionRequest, who: Principal, key: str | No
         if not 1 <= len(key) <= 200:
             raise Problem(422, "Invalid request", "Idempotency-Key must be 1-200 characters")
         with rt.db.session() as s:  # claim the key (its own transaction, visible to others)
-            rec = s.scalar(select(IdempotencyRecord).where(
-                IdempotencyRecord.principal == who.id, IdempotencyRecord.key == key))  # fmt: skip
+            rec = s.scalar(
+                select(IdempotencyRecord).where(
+                    IdempotencyRecord.principal == who.id, IdempotencyRecord.key == key
+                )
+            )
             if rec is None:
                 s.add(IdempotencyRecord(principal=who.id, key=key, request_hash=h))
                 try:
@@ -92,9 +113,11 @@ def _create(request: Request, req: MissionRequest, who: Principal, key: str | No
                         "this Idempotency-Key was used with a different body",
                     )
                 if rec.state == "done":
-                    return JSONResponse(rec.response, status_code=rec.status_code or 202,
-                                        headers={"Location": rec.location or "",
-                                                 "Idempotent-Replayed": "true"})  # fmt: skip
+                    return JSONResponse(
+                        rec.response,
+                        status_code=rec.status_code or 202,
+                        headers={"Location": rec.location or "", "Idempotent-Replayed": "true"},
+                    )
                 if utcnow() - rec.created_at < IDEMPOTENCY_STALE:
                     raise Problem(
                         409, "Conflict", "a request with this Idempotency-Key is in flight"
@@ -105,9 +128,13 @@ def _create(request: Request, req: MissionRequest, who: Principal, key: str | No
     except BaseException:
         if key is not None:  # release the claim: a retry of this request may go ahead
             with rt.db.session() as s:
-                s.execute(delete(IdempotencyRecord).where(
-                    IdempotencyRecord.principal == who.id, IdempotencyRecord.key == key,
-                    IdempotencyRecord.state == "in_flight"))  # fmt: skip
+                s.execute(
+                    delete(IdempotencyRecord).where(
+                        IdempotencyRecord.principal == who.id,
+                        IdempotencyRecord.key == key,
+                        IdempotencyRecord.state == "in_flight",
+                    )
+                )
         raise
 
 
@@ -121,48 +148,82 @@ def _mission_for(rt, req: MissionRequest):
         m = s.get(MapRecord, req.map_id)
         status, result, error = (m.status, m.result, m.error) if m else (None, None, None)
     if status is None:
-        raise Problem(422, "Invalid request", f"map_id: no map {req.map_id!r}",
-                      errors=[{"field": "map_id", "message": "no such map"}])  # fmt: skip
+        raise Problem(
+            422,
+            "Invalid request",
+            f"map_id: no map {req.map_id!r}",
+            errors=[{"field": "map_id", "message": "no such map"}],
+        )
     if status in ("queued", "running"):
-        raise Problem(409, "Conflict", f"map {req.map_id} is still {status}; post the mission "
-                      "when GET /v1/maps/{id} says succeeded")  # fmt: skip
+        raise Problem(
+            409,
+            "Conflict",
+            f"map {req.map_id} is still {status}; post the mission "
+            "when GET /v1/maps/{id} says succeeded",
+        )
     if status != "succeeded":
-        raise Problem(422, "Invalid request", f"map_id: map {req.map_id} {status}: {error}",
-                      errors=[{"field": "map_id", "message": f"map {status}"}])  # fmt: skip
+        raise Problem(
+            422,
+            "Invalid request",
+            f"map_id: map {req.map_id} {status}: {error}",
+            errors=[{"field": "map_id", "message": f"map {status}"}],
+        )
     try:
         return req.with_map(result)
     except ValueError as exc:
-        raise Problem(422, "Invalid request", f"mission on map {req.map_id}: {exc}",
-                      errors=[{"field": "map_id", "message": str(exc)}]) from None  # fmt: skip
+        raise Problem(
+            422,
+            "Invalid request",
+            f"mission on map {req.map_id}: {exc}",
+            errors=[{"field": "map_id", "message": str(exc)}],
+        ) from None
 
 
-def _create_plan(rt, request: Request, req: MissionRequest, who: Principal,
-                 key: str | None) -> Response:  # fmt: skip
+def _create_plan(
+    rt, request: Request, req: MissionRequest, who: Principal, key: str | None
+) -> Response:
     mission = _mission_for(rt, req)
     with rt.db.session() as s:  # plan row + its job: one transaction
         options = {**req.options.model_dump(), "map_id": req.map_id}
-        plan = Plan(platform=req.platform, vehicle_id=req.vehicle_id, planner=req.planner,
-                    mission=mission.model_dump(), options=options,
-                    progress={"phase": "queued"}, attempts=0, version=1,
-                    created_by=who.id)  # fmt: skip
+        plan = Plan(
+            platform=req.platform,
+            vehicle_id=req.vehicle_id,
+            planner=req.planner,
+            mission=mission.model_dump(),
+            options=options,
+            progress={"phase": "queued"},
+            attempts=0,
+            version=1,
+            created_by=who.id,
+        )
         s.add(plan)
         s.flush()
         plan.job_id = defer_plan(request.app.state.queue, s, plan.id)
         body = jsonable_encoder(plan_out(plan))
         location = f"/v1/plans/{plan.id}"
         if key is not None:
-            rec = s.scalar(select(IdempotencyRecord).where(
-                IdempotencyRecord.principal == who.id, IdempotencyRecord.key == key))  # fmt: skip
+            rec = s.scalar(
+                select(IdempotencyRecord).where(
+                    IdempotencyRecord.principal == who.id, IdempotencyRecord.key == key
+                )
+            )
             rec.state, rec.status_code, rec.response, rec.location = "done", 202, body, location
     return JSONResponse(body, status_code=202, headers={"Location": location})
 
 
-@router.post("/missions", status_code=202, response_model=PlanOut,
-             summary="Post a mission; planning runs in a worker",
-             responses={202: {"description": "accepted; poll Location"}})  # fmt: skip
-def create_mission(request: Request, req: MissionRequest,
-                   who: Principal = AS_OPERATOR,
-                   idempotency_key: str | None = IDEMPOTENCY_HEADER):  # fmt: skip
+@router.post(
+    "/missions",
+    status_code=202,
+    response_model=PlanOut,
+    summary="Post a mission; planning runs in a worker",
+    responses={202: {"description": "accepted; poll Location"}},
+)
+def create_mission(
+    request: Request,
+    req: MissionRequest,
+    who: Principal = AS_OPERATOR,
+    idempotency_key: str | None = IDEMPOTENCY_HEADER,
+):
     """Queue a plan for the mission. With ``Idempotency-Key``, the same key and body replay the
     first answer, the same key with another body is 422, and a key still in flight is 409."""
     return _create(request, req, who, idempotency_key)
@@ -176,8 +237,11 @@ def _get_plan(request: Request, plan_id: str, who: Principal) -> Plan:
         return plan
 
 
-@router.get("/plans/{plan_id}", response_model=PlanOut,
-            responses={304: {"description": "unchanged (If-None-Match)"}})  # fmt: skip
+@router.get(
+    "/plans/{plan_id}",
+    response_model=PlanOut,
+    responses={304: {"description": "unchanged (If-None-Match)"}},
+)
 def get_plan(request: Request, plan_id: str, who: Principal = AS_READER):
     """Status, progress (phase, best J so far), steps, predicted metrics, LLM info, timings."""
     return cached_json(request, plan_out(_get_plan(request, plan_id, who)))
@@ -196,14 +260,18 @@ def _decode_cursor(c: str) -> tuple[datetime, str]:
         raise Problem(422, "Invalid request", "cursor: not a cursor from this API") from None
 
 
-@router.get("/plans", response_model=PlanPage,
-            responses={304: {"description": "unchanged (If-None-Match)"}})  # fmt: skip
-def list_plans(request: Request, who: Principal = AS_READER,
-               status: str | None = Query(None, pattern=STATUS_PATTERN),
-               platform: str | None = Query(None, pattern="^(auv|asv)$"),
-               vehicle: str | None = Query(None, pattern=VEHICLE_ID),
-               limit: int = Query(20, ge=1, le=100),
-               cursor: str | None = Query(None, max_length=400)):  # fmt: skip
+@router.get(
+    "/plans", response_model=PlanPage, responses={304: {"description": "unchanged (If-None-Match)"}}
+)
+def list_plans(
+    request: Request,
+    who: Principal = AS_READER,
+    status: str | None = Query(None, pattern=STATUS_PATTERN),
+    platform: str | None = Query(None, pattern="^(auv|asv)$"),
+    vehicle: str | None = Query(None, pattern=VEHICLE_ID),
+    limit: int = Query(20, ge=1, le=100),
+    cursor: str | None = Query(None, max_length=400),
+):
     """Newest first; pass ``next_cursor`` back as ``cursor`` for the next page."""
     q = select(Plan).order_by(Plan.created_at.desc(), Plan.id.desc()).limit(limit + 1)
     if status:
@@ -264,11 +332,19 @@ FOLLOW = Query(
 )
 
 
-@router.get("/plans/{plan_id}/events", response_class=StreamingResponse,
-            responses={200: {"content": {"text/event-stream": {}},
-                             "description": "a `plan` event per status/phase change"}})  # fmt: skip
-async def plan_events(request: Request, plan_id: str, who: Principal = AS_READER,
-                      follow: bool = FOLLOW):  # fmt: skip
+@router.get(
+    "/plans/{plan_id}/events",
+    response_class=StreamingResponse,
+    responses={
+        200: {
+            "content": {"text/event-stream": {}},
+            "description": "a `plan` event per status/phase change",
+        }
+    },
+)
+async def plan_events(
+    request: Request, plan_id: str, who: Principal = AS_READER, follow: bool = FOLLOW
+):
     """Server-sent events: the plan document on every change (``id`` is its version), ending
     after a final status (with ``follow``, after the execution). A reconnecting client's
     ``Last-Event-ID`` resumes after that version."""
@@ -294,5 +370,6 @@ async def plan_events(request: Request, plan_id: str, who: Principal = AS_READER
                 idle = 0.0
                 yield ": keep-alive\n\n"
 
-    return StreamingResponse(stream(), media_type="text/event-stream",
-                             headers={"Cache-Control": "no-cache"})  # fmt: skip
+    return StreamingResponse(
+        stream(), media_type="text/event-stream", headers={"Cache-Control": "no-cache"}
+    )

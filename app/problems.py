@@ -28,8 +28,14 @@ class ProblemDoc(BaseModel):
 class Problem(Exception):  # noqa: N818
     """Raise to answer with a problem document (``extra`` become members of it)."""
 
-    def __init__(self, status: int, title: str, detail: str = "",
-                 headers: dict[str, str] | None = None, **extra) -> None:  # fmt: skip
+    def __init__(
+        self,
+        status: int,
+        title: str,
+        detail: str = "",
+        headers: dict[str, str] | None = None,
+        **extra,
+    ) -> None:
         super().__init__(detail or title)
         self.status, self.title, self.detail, self.extra = status, title, detail, extra
         self.headers = headers
@@ -41,12 +47,19 @@ class AsciiJSONResponse(JSONResponse):
     never become a 500 itself."""
 
     def render(self, content) -> bytes:
-        return json.dumps(content, ensure_ascii=True, allow_nan=False,
-                          separators=(",", ":")).encode("ascii")  # fmt: skip
+        return json.dumps(
+            content, ensure_ascii=True, allow_nan=False, separators=(",", ":")
+        ).encode("ascii")
 
 
-def problem_response(status: int, title: str, detail: str = "", instance: str | None = None,
-                     headers: dict | None = None, **extra) -> JSONResponse:  # fmt: skip
+def problem_response(
+    status: int,
+    title: str,
+    detail: str = "",
+    instance: str | None = None,
+    headers: dict | None = None,
+    **extra,
+) -> JSONResponse:
     body = {"type": "about:blank", "title": title, "status": status, "detail": detail}
     if instance:
         body["instance"] = instance
@@ -75,8 +88,14 @@ def _field(loc: tuple | list) -> str:
 def install(app: FastAPI) -> None:
     @app.exception_handler(Problem)
     async def _problem(request: Request, exc: Problem):
-        return problem_response(exc.status, exc.title, exc.detail, str(request.url.path),
-                                headers=exc.headers, **exc.extra)  # fmt: skip
+        return problem_response(
+            exc.status,
+            exc.title,
+            exc.detail,
+            str(request.url.path),
+            headers=exc.headers,
+            **exc.extra,
+        )
 
     @app.exception_handler(RequestValidationError)
     async def _invalid(request: Request, exc: RequestValidationError):
@@ -88,21 +107,27 @@ def install(app: FastAPI) -> None:
             msg = str(e.get("msg", "invalid")).removeprefix("Value error, ")
             errors.append({"field": _field(e.get("loc", ())), "message": msg})
         detail = "; ".join(f"{e['field']}: {e['message']}" for e in errors[:5])
-        return problem_response(422, "Invalid request", detail, str(request.url.path),
-                                errors=errors)  # fmt: skip
+        return problem_response(
+            422, "Invalid request", detail, str(request.url.path), errors=errors
+        )
 
     @app.exception_handler(StarletteHTTPException)
     async def _http(request: Request, exc: StarletteHTTPException):
         titles = {404: "Not Found", 405: "Method Not Allowed", 401: "Unauthorized"}
-        return problem_response(exc.status_code, titles.get(exc.status_code, "Error"),
-                                str(exc.detail or ""), str(request.url.path),
-                                headers=getattr(exc, "headers", None))  # fmt: skip
+        return problem_response(
+            exc.status_code,
+            titles.get(exc.status_code, "Error"),
+            str(exc.detail or ""),
+            str(request.url.path),
+            headers=getattr(exc, "headers", None),
+        )
 
     @app.exception_handler(DataError)
     async def _unstorable(request: Request, exc: DataError):  # e.g. NUL in a text field
         first = str(exc.orig).splitlines()[0] if exc.orig else "invalid value"
-        return problem_response(422, "Invalid request", f"a value cannot be stored: {first}",
-                                str(request.url.path))  # fmt: skip
+        return problem_response(
+            422, "Invalid request", f"a value cannot be stored: {first}", str(request.url.path)
+        )
 
     @app.exception_handler(Exception)
     async def _crash(request: Request, exc: Exception):  # a bug, never client input
@@ -110,16 +135,24 @@ def install(app: FastAPI) -> None:
 
         logging.getLogger("wmplan.api").exception("unhandled error on %s", request.url.path)
         # Connection: close, so the client is told the connection ends with this answer.
-        return problem_response(500, "Internal Server Error",
-                                f"{type(exc).__name__}; see the server log",
-                                str(request.url.path),
-                                headers={"Connection": "close"})  # fmt: skip
+        return problem_response(
+            500,
+            "Internal Server Error",
+            f"{type(exc).__name__}; see the server log",
+            str(request.url.path),
+            headers={"Connection": "close"},
+        )
 
 
-ERRORS = {code: {"model": ProblemDoc, "content": {PROBLEM: {}}, "description": desc}
-          for code, desc in ((401, "missing or unknown API key"),
-                             (403, "the key's role does not allow this"),
-                             (404, "no such resource"), (409, "conflict with the current state"),
-                             (413, "the body is larger than this route accepts"),
-                             (422, "invalid request; `errors` names each field"),
-                             (429, "request rate limit reached; see Retry-After"))}  # fmt: skip
+ERRORS = {
+    code: {"model": ProblemDoc, "content": {PROBLEM: {}}, "description": desc}
+    for code, desc in (
+        (401, "missing or unknown API key"),
+        (403, "the key's role does not allow this"),
+        (404, "no such resource"),
+        (409, "conflict with the current state"),
+        (413, "the body is larger than this route accepts"),
+        (422, "invalid request; `errors` names each field"),
+        (429, "request rate limit reached; see Retry-After"),
+    )
+}

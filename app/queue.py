@@ -35,8 +35,9 @@ class TransientJobError(RuntimeError):
     """A failure worth retrying (the database or a dependency blinked)."""
 
 
-RETRY = RetryStrategy(max_attempts=4, exponential_wait=2,
-                      retry_exceptions={TransientJobError, OperationalError})  # fmt: skip
+RETRY = RetryStrategy(
+    max_attempts=4, exponential_wait=2, retry_exceptions={TransientJobError, OperationalError}
+)
 
 
 def plan_mission_task(context: procrastinate.JobContext, plan_id: str) -> None:
@@ -122,11 +123,12 @@ async def run_worker(rt, install_signal_handlers: bool = True) -> None:
         loop_task = asyncio.create_task(recovery_loop())
         try:
             await app.run_worker_async(
-                queues=[QUEUE, MAP_QUEUE], concurrency=st.worker_concurrency,
+                queues=[QUEUE, MAP_QUEUE],
+                concurrency=st.worker_concurrency,
                 update_heartbeat_interval=st.heartbeat_s,
                 stalled_worker_timeout=st.stalled_after_s,
                 additional_context={"runtime": rt},
                 install_signal_handlers=install_signal_handlers,
-            )  # fmt: skip
+            )
         finally:
             loop_task.cancel()

@@ -35,8 +35,9 @@ BODY_LIMITS = {"/v1/maps": MAX_MAP_BODY_BYTES}  # everything else: MAX_BODY_BYTE
 
 
 class RequestGuard:
-    def __init__(self, app, *, key_rate: float, key_burst: float, addr_rate: float,
-                 addr_burst: float) -> None:  # fmt: skip
+    def __init__(
+        self, app, *, key_rate: float, key_burst: float, addr_rate: float, addr_burst: float
+    ) -> None:
         self.app = app
         self.per_key = TokenBuckets(key_rate, key_burst)
         self.per_addr = TokenBuckets(addr_rate, addr_burst)  # requests without a valid key
@@ -103,13 +104,18 @@ class _Reply:
     """Answers a request from the guard (problem documents, ``Connection: close`` when the
     body is left unread)."""
 
-    def __init__(self, scope: Scope, receive: Receive, send: Send, path: str,
-                 close: bool) -> None:  # fmt: skip
+    def __init__(self, scope: Scope, receive: Receive, send: Send, path: str, close: bool) -> None:
         self.scope, self.receive, self.send, self.path, self.close = (
-            scope, receive, send, path, close)  # fmt: skip
+            scope,
+            receive,
+            send,
+            path,
+            close,
+        )
 
-    async def __call__(self, status: int, title: str, detail: str,
-                       headers: dict | None = None) -> None:  # fmt: skip
+    async def __call__(
+        self, status: int, title: str, detail: str, headers: dict | None = None
+    ) -> None:
         headers = dict(headers or {})
         if self.close:
             headers["Connection"] = "close"
@@ -122,8 +128,12 @@ class _Reply:
 
     async def rate_limited(self, wait_s: float) -> None:
         secs = max(1, math.ceil(wait_s))
-        await self(429, "Too Many Requests", f"request rate limit reached; retry in {secs} s",
-                   {"Retry-After": str(secs)})  # fmt: skip
+        await self(
+            429,
+            "Too Many Requests",
+            f"request rate limit reached; retry in {secs} s",
+            {"Retry-After": str(secs)},
+        )
 
 
 async def _read_body(receive: Receive, limit: int) -> bytes | None:

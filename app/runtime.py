@@ -23,8 +23,9 @@ def open_graph(st: Settings):
     from services.graph.store import GraphStore
 
     if st.neo4j_uri:
-        return GraphStore(st.neo4j_uri, st.neo4j_user, st.neo4j_password, st.neo4j_database,
-                          st.graph_timeout_s)  # fmt: skip
+        return GraphStore(
+            st.neo4j_uri, st.neo4j_user, st.neo4j_password, st.neo4j_database, st.graph_timeout_s
+        )
     from app.embedded_graph import start_graph
 
     g = start_graph(st.data_dir)
@@ -92,8 +93,12 @@ class Runtime:
                 for B in (3, 7):
                     x0 = model.vehicle.rest_state(torch.zeros(B, n_pose))
                     with torch.no_grad():
-                        model.rollout(x0, torch.zeros(B, 2, model.vehicle.action_dim),
-                                      torch.zeros(5), compiled=True)  # fmt: skip
+                        model.rollout(
+                            x0,
+                            torch.zeros(B, 2, model.vehicle.action_dim),
+                            torch.zeros(5),
+                            compiled=True,
+                        )
                 warm_up_compiled(model, p)
                 self._compiled.add(p)
                 log.info("compiled the %s rollouts in %.1f s", p, time.perf_counter() - t0)

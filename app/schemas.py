@@ -30,8 +30,9 @@ PlannerName = Literal["grad_mpc", "gradient", "gradient_robust", "uniform", "no_
 VEHICLE_ID = r"^[A-Za-z0-9._-]{1,64}$"
 
 
-def booleans_as_numbers(data: object, bool_fields: frozenset[str] = frozenset(),
-                        path: str = "") -> str | None:  # fmt: skip
+def booleans_as_numbers(
+    data: object, bool_fields: frozenset[str] = frozenset(), path: str = ""
+) -> str | None:
     """The path of the first JSON ``true``/``false`` standing where a number belongs (pydantic
     would read it as 1 / 0), or None. ``bool_fields``: the dotted paths that are booleans."""
     if isinstance(data, bool):
@@ -87,13 +88,22 @@ class Options(BaseModel):
 
 
 EXAMPLE_MISSION = {
-    "platform": "asv", "vehicle_id": "blueboat-01", "name": "survey-leg-3",
-    "start": [0.0, 0.0, 0.0], "goal": [12.0, 2.0],
+    "platform": "asv",
+    "vehicle_id": "blueboat-01",
+    "name": "survey-leg-3",
+    "start": [0.0, 0.0, 0.0],
+    "goal": [12.0, 2.0],
     "boxes": [{"center": [6.0, 0.5], "half": [1.2, 1.2], "label": "tower T07"}],
-    "environment": {"current_ned": [0.1, 0.05], "wind_speed": 4.0, "wind_from_deg": 270.0,
-                    "wave_hs": 0.4, "wave_tp": 4.0},
-    "planner": "gradient", "options": {"use_llm": True},
-}  # fmt: skip
+    "environment": {
+        "current_ned": [0.1, 0.05],
+        "wind_speed": 4.0,
+        "wind_from_deg": 270.0,
+        "wave_hs": 0.4,
+        "wave_tp": 4.0,
+    },
+    "planner": "gradient",
+    "options": {"use_llm": True},
+}
 
 
 class MissionRequest(RequestBody):
@@ -109,9 +119,12 @@ class MissionRequest(RequestBody):
     start: list[float] = Field(min_length=3, max_length=6)
     goal: list[float] = Field(min_length=2, max_length=3)
     boxes: list[Box] = Field(default_factory=list, max_length=MAX_OBSTACLES)
-    map_id: str | None = Field(None, pattern=r"^[0-9a-f]{32}$",
-                               description="an ingested map (POST /v1/maps) whose boxes and "
-                               "terrain summary replace ``boxes`` (ASV)")  # fmt: skip
+    map_id: str | None = Field(
+        None,
+        pattern=r"^[0-9a-f]{32}$",
+        description="an ingested map (POST /v1/maps) whose boxes and "
+        "terrain summary replace ``boxes`` (ASV)",
+    )
     environment: Environment = Field(default_factory=Environment)
     planner: PlannerName = "gradient"
     options: Options = Field(default_factory=Options)
@@ -135,19 +148,29 @@ class MissionRequest(RequestBody):
         """The mission on a map's result: its boxes and terrain summary; its environment unless
         the request gave one; the sea state never below the map's (the replan guard then uses
         0.7 when the map saw Hs > 1 m). Raises ValueError (e.g. the goal in a map box)."""
-        env = self.environment if "environment" in self.model_fields_set else Environment(
-            **result["environment"])  # fmt: skip
+        env = (
+            self.environment
+            if "environment" in self.model_fields_set
+            else Environment(**result["environment"])
+        )
         env = env.model_copy(update={"wave_hs": max(env.wave_hs, result["max_wave_hs"])})
         m = self._build([Box(**b) for b in result["boxes"]], env)
         return m.model_copy(update={"terrain_summary": result["summary"]})
 
     def _build(self, boxes: list[Box], env: Environment) -> Mission:
         try:
-            return Mission(name=self.name, platform=self.platform, start=list(self.start),
-                           goal=list(self.goal), boxes=boxes, environment=env)  # fmt: skip
+            return Mission(
+                name=self.name,
+                platform=self.platform,
+                start=list(self.start),
+                goal=list(self.goal),
+                boxes=boxes,
+                environment=env,
+            )
         except ValidationError as exc:
-            raise ValueError("; ".join(e["msg"].removeprefix("Value error, ")
-                                       for e in exc.errors())) from None  # fmt: skip
+            raise ValueError(
+                "; ".join(e["msg"].removeprefix("Value error, ") for e in exc.errors())
+            ) from None
 
 
 class StepOut(BaseModel):
@@ -174,15 +197,20 @@ class PlanOut(BaseModel):
     steps: list[StepOut] | None = Field(None, description="current plan (after replans)")
     predicted: dict | None = Field(None, description="J, goal distance, path, collision field")
     predicted_path: list[list[float]] | None = Field(None, description="1 Hz positions, m")
-    safety: dict | None = Field(None, description="``safe`` false, with ``warnings``, when "
-                                "the predicted path enters an obstacle box or ends more than "
-                                "``goal_tolerance_m`` from the goal; ``min_clearance_m`` "
-                                "between the hull and the nearest box")  # fmt: skip
+    safety: dict | None = Field(
+        None,
+        description="``safe`` false, with ``warnings``, when "
+        "the predicted path enters an obstacle box or ends more than "
+        "``goal_tolerance_m`` from the goal; ``min_clearance_m`` "
+        "between the hull and the nearest box",
+    )
     candidates: list[dict] | None = None
     phases: list[dict] | None = None
     llm: dict | None = None
-    map_check: dict | None = Field(None, description="missions on a map: does the predicted "
-                                   "path stay on cells the map classified")  # fmt: skip
+    map_check: dict | None = Field(
+        None,
+        description="missions on a map: does the predicted path stay on cells the map classified",
+    )
     error: str | None = None
     attempts: int
     version: int
@@ -194,8 +222,9 @@ class PlanOut(BaseModel):
         description="seconds from the job's start to "
         "the plan, the LLM wait included (= timings.total_s)",
     )
-    timings: dict | None = Field(None, description="llm_wait_s, optimize_s, total_s, and "
-                                 "whether the rollouts ran compiled")  # fmt: skip
+    timings: dict | None = Field(
+        None, description="llm_wait_s, optimize_s, total_s, and whether the rollouts ran compiled"
+    )
     links: dict[str, str]
 
 
@@ -216,10 +245,20 @@ class ReplanRequest(RequestBody):
     (``state_names`` of ``GET /v1/platforms``), when it was measured, the vessel's sequence
     number, and optionally the significant wave height it observes."""
 
-    model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [{
-        "step_index": 0, "seq": 1, "timestamp": "2026-12-13T12:00:05Z",
-        "state": [2.1, 0.3, 0.05, 0.6, 0.0, 0.01, 20.0, 20.0, 0.99, 0.0],
-        "wave_hs": 0.4}]})  # fmt: skip
+    model_config = ConfigDict(
+        extra="forbid",
+        json_schema_extra={
+            "examples": [
+                {
+                    "step_index": 0,
+                    "seq": 1,
+                    "timestamp": "2026-12-13T12:00:05Z",
+                    "state": [2.1, 0.3, 0.05, 0.6, 0.0, 0.01, 20.0, 20.0, 0.99, 0.0],
+                    "wave_hs": 0.4,
+                }
+            ]
+        },
+    )
     step_index: int = Field(ge=0, le=64)
     seq: int = Field(ge=0, le=2**31 - 1)
     timestamp: datetime
@@ -245,8 +284,10 @@ class ReplanOut(BaseModel):
     proposed_durations: list[float]
     predicted_d_goal_m: float | None
     measured_d_goal_m: float = Field(description="the reported position's distance to the goal")
-    goal_reached: bool = Field(description="the report is within 0.5 m of the goal: the "
-                               "remaining steps are skipped (durations 0)")  # fmt: skip
+    goal_reached: bool = Field(
+        description="the report is within 0.5 m of the goal: the "
+        "remaining steps are skipped (durations 0)"
+    )
     replayed: bool = False
 
 
@@ -275,8 +316,11 @@ class MapRequest(RequestBody):
     def _check(self) -> MapRequest:
         if (self.start is None) != (self.goal is None):
             raise ValueError("give both start and goal, or neither (the whole map is classified)")
-        route = [] if self.start is None else [_finite_list(self.start, "start"),
-                                               _finite_list(self.goal, "goal")]  # fmt: skip
+        route = (
+            []
+            if self.start is None
+            else [_finite_list(self.start, "start"), _finite_list(self.goal, "goal")]
+        )
         try:
             self._image = base64.b64decode(self.image_base64, validate=True)
         except (binascii.Error, ValueError):
@@ -287,8 +331,10 @@ class MapRequest(RequestBody):
             raise ValueError(str(exc)) from None
         cells = int(w * self.georef.m_per_px) * int(h * self.georef.m_per_px)
         if not route and cells > MAX_CELLS:
-            raise ValueError(f"without a route every cell is classified: {cells} cells is more "
-                             f"than {MAX_CELLS}; give start and goal")  # fmt: skip
+            raise ValueError(
+                f"without a route every cell is classified: {cells} cells is more "
+                f"than {MAX_CELLS}; give start and goal"
+            )
         return self
 
     def image(self) -> bytes:

@@ -17,8 +17,11 @@ log = logging.getLogger("wmplan")
 
 
 def _logging() -> None:
-    logging.basicConfig(level=logging.INFO, stream=sys.stderr,
-                        format="%(asctime)s %(levelname)s %(name)s: %(message)s")  # fmt: skip
+    logging.basicConfig(
+        level=logging.INFO,
+        stream=sys.stderr,
+        format="%(asctime)s %(levelname)s %(name)s: %(message)s",
+    )
     logging.getLogger("procrastinate").setLevel(logging.WARNING)
 
 
@@ -85,11 +88,13 @@ def serve(host: str, port: int, with_worker: bool = True) -> int:
         worker = _WorkerThread(rt)
         worker.start()
     where = f"embedded PostgreSQL under {st.data_dir}" if rt.embedded else "WMPLAN_DATABASE_URL"
-    print(f"wmplan: serving http://{host}:{port} (database: {where}; "
-          f"worker: {'in-process' if with_worker else 'none'})", flush=True)  # fmt: skip
+    print(
+        f"wmplan: serving http://{host}:{port} (database: {where}; "
+        f"worker: {'in-process' if with_worker else 'none'})",
+        flush=True,
+    )
     if rt.embedded:  # more workers on this host can join the same queue
-        print(f"wmplan: more workers: WMPLAN_DATABASE_URL='{rt.db.url}' wmplan worker",
-              flush=True)  # fmt: skip
+        print(f"wmplan: more workers: WMPLAN_DATABASE_URL='{rt.db.url}' wmplan worker", flush=True)
     try:
         uvicorn.run(create_app(rt), host=host, port=port, log_level="warning")
     finally:
@@ -120,9 +125,11 @@ def _admin_runtime() -> Runtime:
     ``WMPLAN_DATABASE_URL``, the embedded database under ``WMPLAN_DATA_DIR`` must exist."""
     st = Settings()
     if not st.database_url and not embedded_exists(st.data_dir):
-        raise SystemExit(f"wmplan: no wmplan database under {Path(st.data_dir).resolve()}; run "
-                         "this where `wmplan serve` runs, or set WMPLAN_DATA_DIR (or "
-                         "WMPLAN_DATABASE_URL) to the service's")  # fmt: skip
+        raise SystemExit(
+            f"wmplan: no wmplan database under {Path(st.data_dir).resolve()}; run "
+            "this where `wmplan serve` runs, or set WMPLAN_DATA_DIR (or "
+            "WMPLAN_DATABASE_URL) to the service's"
+        )
     return Runtime.start(st)
 
 
@@ -152,9 +159,11 @@ def keys_command(cmd: str, args) -> int:
             if args.json:
                 print(json.dumps(docs))
             for d in [] if args.json else docs:
-                print(f"{d['id']}  {d['prefix']}...  {d['role']:<8} {d['vehicle_id'] or '-':<16} "
-                      f"{d['state']:<8} created {d['created_at'][:19]}  "
-                      f"expires {(d['expires_at'] or 'never')[:19]}  {d['name']}")  # fmt: skip
+                print(
+                    f"{d['id']}  {d['prefix']}...  {d['role']:<8} {d['vehicle_id'] or '-':<16} "
+                    f"{d['state']:<8} created {d['created_at'][:19]}  "
+                    f"expires {(d['expires_at'] or 'never')[:19]}  {d['name']}"
+                )
             return 0
         doc = revoke_key(rt.db, args.id)
         if doc is None:

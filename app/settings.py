@@ -16,8 +16,11 @@ class Settings(BaseSettings):
 
     database_url: str | None = Field(None, description="PostgreSQL URL; unset: embedded")
     data_dir: Path = Field(Path("var"), description="embedded database and files")
-    neo4j_uri: str | None = Field(None, description="Bolt URI of the knowledge graph; unset: "
-                                  "embedded ArcadeDB (speaks Bolt) under data_dir")  # fmt: skip
+    neo4j_uri: str | None = Field(
+        None,
+        description="Bolt URI of the knowledge graph; unset: "
+        "embedded ArcadeDB (speaks Bolt) under data_dir",
+    )
     neo4j_user: str = "neo4j"
     neo4j_password: str = ""
     neo4j_database: str | None = Field(None, description="unset: the server's default")
@@ -34,12 +37,23 @@ class Settings(BaseSettings):
     copernicus_password: str | None = None
     ollama_host: str = DEFAULT_HOST
     llm_model: str = DEFAULT_MODEL
-    llm_timeout_s: float = Field(120.0, gt=0, description="per LLM call of the CLI (bench, "
-                                 "plan); the service's plans wait llm_deadline_s")  # fmt: skip
-    llm_deadline_s: float = Field(10.0, gt=0, le=600, description="a plan's wait for its LLM "
-                                  "skeleton; then it goes on with the geometric ones")  # fmt: skip
-    llm_breaker_failures: int = Field(3, ge=1, description="LLM failures in a row that open "
-                                      "the circuit breaker (plans skip the call)")  # fmt: skip
+    llm_timeout_s: float = Field(
+        120.0,
+        gt=0,
+        description="per LLM call of the CLI (bench, "
+        "plan); the service's plans wait llm_deadline_s",
+    )
+    llm_deadline_s: float = Field(
+        10.0,
+        gt=0,
+        le=600,
+        description="a plan's wait for its LLM skeleton; then it goes on with the geometric ones",
+    )
+    llm_breaker_failures: int = Field(
+        3,
+        ge=1,
+        description="LLM failures in a row that open the circuit breaker (plans skip the call)",
+    )
     llm_breaker_cooldown_s: float = Field(60.0, gt=0, description="how long it stays open")
     compile: bool = Field(
         True,
@@ -55,9 +69,13 @@ class Settings(BaseSettings):
     anon_rate_limit_burst: float = Field(30.0, ge=1)
     worker_concurrency: int = Field(1, ge=1, le=16)
     heartbeat_s: float = Field(5.0, gt=0, description="worker heartbeat interval")
-    stalled_after_s: float = Field(20.0, gt=0, description="a running job whose worker was "
-                                   "silent this long is retried (and /readyz counts workers "
-                                   "heard from within it)")  # fmt: skip
+    stalled_after_s: float = Field(
+        20.0,
+        gt=0,
+        description="a running job whose worker was "
+        "silent this long is retried (and /readyz counts workers "
+        "heard from within it)",
+    )
 
     @classmethod
     def from_env(cls) -> Settings:

@@ -38,8 +38,13 @@ def checkpoint_path(platform: str, variant: str = "", directory: Path | None = N
 def code_version() -> str:
     """Git commit of the working tree (``unknown`` outside a checkout)."""
     try:
-        out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
-                             text=True, cwd=Path(__file__).parent, timeout=5)  # fmt: skip
+        out = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"],
+            capture_output=True,
+            text=True,
+            cwd=Path(__file__).parent,
+            timeout=5,
+        )
         return out.stdout.strip() or "unknown"
     except (OSError, subprocess.SubprocessError):
         return "unknown"
@@ -67,7 +72,7 @@ def save(model: HybridSurrogate, path: Path, card: dict) -> None:
             "drift_steep": cfg.drift_steep,
             "in_dim": model.in_dim,
             "state_dim": model.vehicle.state_dim,
-        },  # fmt: skip
+        },
         "state_dict": {k: v for k, v in model.state_dict().items() if not k.startswith("vehicle.")},
     }
     torch.save(payload, path)
@@ -92,16 +97,21 @@ def load(platform: str, variant: str = "", path: Path | None = None) -> HybridSu
         raise CheckpointError(f"surrogate checkpoint {path} has an unknown format; {fix}")
     c = payload["config"]
     vehicle = make_vehicle(platform)
-    cfg = SurrogateConfig(platform=c["platform"], dt=c["dt"], hidden=tuple(c["hidden"]),
-                          dropout=c["dropout"], gated=c.get("gated", True),
-                          stage_inputs=c.get("stage_inputs", False),
-                          richardson=c.get("richardson", False),
-                          sea_state_inputs=c.get("sea_state_inputs", False),
-                          hull_forcing_inputs=c.get("hull_forcing_inputs", False),
-                          wave_drift=c.get("wave_drift", False),
-                          drift_forcing=c.get("drift_forcing", False),
-                          drift_sway=c.get("drift_sway", False),
-                          drift_steep=c.get("drift_steep", False))  # fmt: skip
+    cfg = SurrogateConfig(
+        platform=c["platform"],
+        dt=c["dt"],
+        hidden=tuple(c["hidden"]),
+        dropout=c["dropout"],
+        gated=c.get("gated", True),
+        stage_inputs=c.get("stage_inputs", False),
+        richardson=c.get("richardson", False),
+        sea_state_inputs=c.get("sea_state_inputs", False),
+        hull_forcing_inputs=c.get("hull_forcing_inputs", False),
+        wave_drift=c.get("wave_drift", False),
+        drift_forcing=c.get("drift_forcing", False),
+        drift_sway=c.get("drift_sway", False),
+        drift_steep=c.get("drift_steep", False),
+    )
     if c["platform"] != platform or c["state_dim"] != vehicle.state_dim:
         raise CheckpointError(
             f"surrogate checkpoint {path} is for {c['platform']!r} with state_dim "
@@ -116,12 +126,15 @@ def load(platform: str, variant: str = "", path: Path | None = None) -> HybridSu
     try:
         missing, unexpected = model.load_state_dict(payload["state_dict"], strict=False)
     except RuntimeError as exc:
-        raise CheckpointError(f"surrogate checkpoint {path} does not match the network: "
-                              f"{exc}; {fix}") from exc  # fmt: skip
+        raise CheckpointError(
+            f"surrogate checkpoint {path} does not match the network: {exc}; {fix}"
+        ) from exc
     missing = [k for k in missing if not k.startswith("vehicle.")]
     if missing or unexpected:
-        raise CheckpointError(f"surrogate checkpoint {path} does not match the network "
-                              f"(missing {missing}, unexpected {unexpected}); {fix}")  # fmt: skip
+        raise CheckpointError(
+            f"surrogate checkpoint {path} does not match the network "
+            f"(missing {missing}, unexpected {unexpected}); {fix}"
+        )
     card = read_card(path)
     model.max_step_s = validated_max_step(card)
     helps, gain = residual_helps(card), residual_gain_m(card)

@@ -46,9 +46,13 @@ def _uniform_steps(lo_hi: tuple[float, float], dt: float, g: torch.Generator) ->
 
 
 def macro_trajectories(
-    platform: str, n: int, seed: int, horizon_s: float = 60.0, dt: float = 0.1,
+    platform: str,
+    n: int,
+    seed: int,
+    horizon_s: float = 60.0,
+    dt: float = 0.1,
     shape: str = "random",
-) -> tuple[torch.Tensor, list[Environment], torch.Tensor]:  # fmt: skip
+) -> tuple[torch.Tensor, list[Environment], torch.Tensor]:
     """``n`` macro sequences ``(n, T, A)``, their environments, start states ``(n, S)``.
 
     ``shape``: ``"random"`` (the validation's: any macro, :data:`STEP_S` each) or ``"plan"``
@@ -81,11 +85,15 @@ def macro_trajectories(
         r = torch.rand(6, generator=g, dtype=F64)
         ang = 2 * math.pi * r[0].item()
         cur = 0.15 * r[1].item()
-        envs.append(Environment(
-            current_ned=(cur * math.cos(ang), cur * math.sin(ang), 0.0),
-            wind_speed=8.0 * r[2].item() if platform == "asv" else 0.0,
-            wind_from_deg=360.0 * r[3].item(), wave_hs=1.2 * r[4].item(),
-            wave_tp=4.0 + 3.0 * r[5].item()))  # fmt: skip
+        envs.append(
+            Environment(
+                current_ned=(cur * math.cos(ang), cur * math.sin(ang), 0.0),
+                wind_speed=8.0 * r[2].item() if platform == "asv" else 0.0,
+                wind_from_deg=360.0 * r[3].item(),
+                wave_hs=1.2 * r[4].item(),
+                wave_tp=4.0 + 3.0 * r[5].item(),
+            )
+        )
     veh = make_hifi_vehicle(platform).double()
     n_pose = 6 if platform == "auv" else 3
     pose = torch.zeros(n, n_pose, dtype=F64)
@@ -95,9 +103,15 @@ def macro_trajectories(
 
 
 def simulate_macro_trajectories(
-    platform: str, n: int, seed: int, horizon_s: float = 60.0, dt: float = 0.1,
-    shape: str = "random", worlds: int = 1, world_seed: int | None = None,
-) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:  # fmt: skip
+    platform: str,
+    n: int,
+    seed: int,
+    horizon_s: float = 60.0,
+    dt: float = 0.1,
+    shape: str = "random",
+    worlds: int = 1,
+    world_seed: int | None = None,
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """:func:`macro_trajectories` (of ``shape``) run in the hi-fi simulator, its world seeded
     ``world_seed`` (default ``seed + 1``).
 
@@ -106,8 +120,7 @@ def simulate_macro_trajectories(
     K worlds cost about one. Returns actions ``(worlds * n, T, A)``, the mean forcing
     ``(worlds * n, FORCING_DIM)`` (what the surrogate and the planner see) and the hi-fi states
     ``(worlds * n, T + 1, S)``."""
-    acts, envs, x0 = macro_trajectories(platform, n, seed, horizon_s=horizon_s, dt=dt,
-                                        shape=shape)  # fmt: skip
+    acts, envs, x0 = macro_trajectories(platform, n, seed, horizon_s=horizon_s, dt=dt, shape=shape)
     envs = envs * worlds
     acts, x0 = acts.repeat(worlds, 1, 1), x0.repeat(worlds, 1)
     veh = make_hifi_vehicle(platform).double()
@@ -142,9 +155,15 @@ def _world_ends(
     ``worlds`` more hi-fi worlds, in one batch (the step is op-bound, so ``worlds`` cost about
     one): final positions ``(worlds, n, P)`` (m). Kept per process like
     :func:`_reference_trajectories`."""
-    truth = simulate_macro_trajectories(platform, n, seed, horizon_s=horizon_s, dt=dt,
-                                        worlds=worlds,
-                                        world_seed=seed + FLOOR_WORLD_SEED_OFFSET)[2]  # fmt: skip
+    truth = simulate_macro_trajectories(
+        platform,
+        n,
+        seed,
+        horizon_s=horizon_s,
+        dt=dt,
+        worlds=worlds,
+        world_seed=seed + FLOOR_WORLD_SEED_OFFSET,
+    )[2]
     pos = list(make_hifi_vehicle(platform).pos_idx)
     return truth[:, -1, pos].reshape(worlds, n, -1)
 
@@ -175,9 +194,13 @@ def worlds_mean_report(
         ms = (end - mean).pow(2).sum(-1).mean().item() - spread2 / (worlds - 1)
         return max(ms, 0.0) ** 0.5
 
-    return {"worlds": worlds, "horizon_s": horizon_s, "spread_m": spread2**0.5,
-            "validation_world_m": from_mean(truth[:, -1, pi]),
-            "model_m": from_mean(pred[:, -1, pi])}  # fmt: skip
+    return {
+        "worlds": worlds,
+        "horizon_s": horizon_s,
+        "spread_m": spread2**0.5,
+        "validation_world_m": from_mean(truth[:, -1, pi]),
+        "model_m": from_mean(pred[:, -1, pi]),
+    }
 
 
 def validate_hifi(model: HybridSurrogate, n: int = 50, seed: int = 2000) -> dict:
@@ -191,6 +214,11 @@ def validate_hifi(model: HybridSurrogate, n: int = 50, seed: int = 2000) -> dict
         pred = m.rollout(x0, acts, forcing, use_residual=enabled)
         phys = m.rollout(x0, acts, forcing, use_residual=False)
     veh = m.vehicle  # the hi-fi vehicles share its state layout
-    return {"trajectories": n, "seed": seed, "family": "macro", "step_s": list(STEP_S),
-            "rmse": rmse_table(veh, pred, truth, m.dt),
-            "physics_only_rmse": rmse_table(veh, phys, truth, m.dt)}  # fmt: skip
+    return {
+        "trajectories": n,
+        "seed": seed,
+        "family": "macro",
+        "step_s": list(STEP_S),
+        "rmse": rmse_table(veh, pred, truth, m.dt),
+        "physics_only_rmse": rmse_table(veh, phys, truth, m.dt),
+    }

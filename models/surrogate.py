@@ -146,8 +146,14 @@ def sea_features(psi: Tensor, hs_n: Tensor, hs_e: Tensor, tp: Tensor) -> list[Te
     psi, hs_n, hs_e, tp = torch.broadcast_tensors(psi, hs_n, hs_e, tp)
     h_f, h_s = _to_hull(torch.cos(psi), torch.sin(psi), hs_n, hs_e)
     hs2 = hs_n * hs_n + hs_e * hs_e
-    return [h_f, h_s, h_f * h_f - h_s * h_s, 2.0 * h_f * h_s, hs2,
-            torch.sqrt(hs2) * (tp - TP_REF_S)]  # fmt: skip
+    return [
+        h_f,
+        h_s,
+        h_f * h_f - h_s * h_s,
+        2.0 * h_f * h_s,
+        hs2,
+        torch.sqrt(hs2) * (tp - TP_REF_S),
+    ]
 
 
 def wave_drift_features(psi: Tensor, u: Tensor, hs_n: Tensor, hs_e: Tensor, tp: Tensor) -> Tensor:
@@ -183,16 +189,18 @@ def drift_sway_features(psi: Tensor, v: Tensor, hs_n: Tensor, hs_e: Tensor, tp: 
     return q * v.unsqueeze(-1)
 
 
-def _encounter_harmonics(psi: Tensor, hs_n: Tensor, hs_e: Tensor,
-                         tp: Tensor) -> tuple[Tensor, Tensor]:  # fmt: skip
+def _encounter_harmonics(
+    psi: Tensor, hs_n: Tensor, hs_e: Tensor, tp: Tensor
+) -> tuple[Tensor, Tensor]:
     """Hs ``(...)`` (m) and the waves' encounter angle harmonics ``[1, cos b, sin b, cos 2b,
     sin 2b]`` ``(..., 5)``, from :func:`sea_features`' Hs vector in the hull's frame; the angle
     terms are 0 in a calm sea."""
     h_f, h_s, c2, s2, hs2, _ = sea_features(psi, hs_n, hs_e, tp)
     hs = torch.sqrt(hs2)
     inv = 1.0 / hs.clamp(min=1e-9)  # h_f, h_s, c2 and s2 are 0 where Hs is
-    ang = torch.stack((torch.ones_like(hs), h_f * inv, h_s * inv, c2 * inv * inv,
-                       s2 * inv * inv), -1)  # fmt: skip
+    ang = torch.stack(
+        (torch.ones_like(hs), h_f * inv, h_s * inv, c2 * inv * inv, s2 * inv * inv), -1
+    )
     return hs, ang
 
 
@@ -211,8 +219,9 @@ def drift_steep_features(psi: Tensor, hs_n: Tensor, hs_e: Tensor, tp: Tensor) ->
     steep than the first knot."""
     hs, ang = _encounter_harmonics(psi, hs_n, hs_e, tp)
     steep = 2.0 * torch.pi * hs / (GRAVITY * tp.clamp(min=1.0) ** 2)  # Tp is 0 in a calm sea
-    return torch.cat([ang * ((steep - k).clamp(min=0.0) / STEEP_UNIT).unsqueeze(-1)
-                      for k in STEEP_KNOTS], -1)  # fmt: skip
+    return torch.cat(
+        [ang * ((steep - k).clamp(min=0.0) / STEEP_UNIT).unsqueeze(-1) for k in STEEP_KNOTS], -1
+    )
 
 
 def _wave_harmonics(psi: Tensor, hs_n: Tensor, hs_e: Tensor, tp: Tensor) -> Tensor:
@@ -321,8 +330,9 @@ class HybridSurrogate(nn.Module):
         self.plain_idx = [i for i in range(S) if i not in pos and i not in ang]
         self.ang_idx = list(vehicle.angle_idx)
         self.thrust_idx = vehicle.thrust_idx
-        self.in_dim = (len(self.plain_idx) + 2 * len(self.ang_idx) + vehicle.action_dim
-                       + PHYSICS_FORCING_DIM)  # fmt: skip
+        self.in_dim = (
+            len(self.plain_idx) + 2 * len(self.ang_idx) + vehicle.action_dim + PHYSICS_FORCING_DIM
+        )
         if config.stage_inputs:
             self.in_dim += 3 * S
         if config.sea_state_inputs:
@@ -358,8 +368,9 @@ class HybridSurrogate(nn.Module):
         self.max_step_s: float | None = None
 
     # -- pieces -------------------------------------------------------------------------------
-    def features(self, x: Tensor, a: Tensor, forcing: Tensor,
-                 stages: tuple[Tensor, ...] | None = None) -> Tensor:  # fmt: skip
+    def features(
+        self, x: Tensor, a: Tensor, forcing: Tensor, stages: tuple[Tensor, ...] | None = None
+    ) -> Tensor:
         """Normalized residual inputs ``(..., in_dim)`` for state ``(..., S)``, command
         ``(..., A)`` and forcing ``(..., FORCING_DIM)`` (broadcast to the batch). ``stages``:
         the physics step's ``k1..k4`` (``integrate.rk4_stages``), computed here when not given
@@ -367,8 +378,13 @@ class HybridSurrogate(nn.Module):
         ang = x[..., self.ang_idx]
         self.check_forcing(forcing)
         forcing = forcing.expand(*x.shape[:-1], forcing.shape[-1])
-        parts = [x[..., self.plain_idx], torch.sin(ang), torch.cos(ang), a,
-                 forcing[..., :PHYSICS_FORCING_DIM]]  # fmt: skip
+        parts = [
+            x[..., self.plain_idx],
+            torch.sin(ang),
+            torch.cos(ang),
+            a,
+            forcing[..., :PHYSICS_FORCING_DIM],
+        ]
         if self.config.stage_inputs:
             if stages is None:
                 stages = rk4_stages(self.vehicle, x, a, forcing, self.dt)[1]
@@ -386,8 +402,10 @@ class HybridSurrogate(nn.Module):
         first PHYSICS_FORCING_DIM entries, and the sea state with ``config.sea_state_inputs``."""
         need = FORCING_DIM if self.config.sea_state_inputs else PHYSICS_FORCING_DIM
         if forcing.shape[-1] < need:
-            raise ValueError(f"forcing has {forcing.shape[-1]} entries, this surrogate reads "
-                             f"{need} (Environment.forcing gives them all)")  # fmt: skip
+            raise ValueError(
+                f"forcing has {forcing.shape[-1]} entries, this surrogate reads "
+                f"{need} (Environment.forcing gives them all)"
+            )
 
     def _stage_differences(self, k: tuple) -> list:
         """``dt (k2 - k1), dt (k3 - k2), dt (k4 - k3)``: tensors or component tuples alike."""
@@ -409,15 +427,17 @@ class HybridSurrogate(nn.Module):
         fine = rk4_step(v, rk4_step(v, x, a, forcing, h), a, forcing, h)
         return RICHARDSON * state_difference(v, fine, x_coarse)
 
-    def base_step(self, x: Tensor, a: Tensor, forcing: Tensor,
-                  x_coarse: Tensor | None = None) -> Tensor:  # fmt: skip
+    def base_step(
+        self, x: Tensor, a: Tensor, forcing: Tensor, x_coarse: Tensor | None = None
+    ) -> Tensor:
         """What the network corrects: the coarse step (``x_coarse`` when already computed), plus
         :meth:`correction` with ``config.richardson`` (unprojected), ``(..., S)``."""
         xp = self.physics_step(x, a, forcing) if x_coarse is None else x_coarse
         return xp + self.correction(x, a, forcing, xp) if self.config.richardson else xp
 
-    def residual(self, x: Tensor, a: Tensor, forcing: Tensor,
-                 stages: tuple[Tensor, ...] | None = None) -> Tensor:  # fmt: skip
+    def residual(
+        self, x: Tensor, a: Tensor, forcing: Tensor, stages: tuple[Tensor, ...] | None = None
+    ) -> Tensor:
         """The network's physical residual ``(..., S)`` (state units): the de-normalized network
         output, times the transient gate when ``config.gated``; :meth:`step` adds it to
         :meth:`base_step`. ``stages``: as in :meth:`features`."""
@@ -474,13 +494,18 @@ class HybridSurrogate(nn.Module):
         xp, stages = rk4_stages(self.vehicle, x, a, forcing, self.dt)
         xp = self.base_step(x, a, forcing, xp) + self.residual(x, a, forcing, stages)
         if self.config.wave_drift:
-            dv = self.wave_drift_step(x[..., self.vehicle.yaw_idx], x[..., self.surge_idx],
-                                      x[..., self.sway_idx], forcing.unbind(-1))  # fmt: skip
+            dv = self.wave_drift_step(
+                x[..., self.vehicle.yaw_idx],
+                x[..., self.surge_idx],
+                x[..., self.sway_idx],
+                forcing.unbind(-1),
+            )
             xp = xp.index_add(-1, self.drift_idx, dv.to(xp.dtype))
         return self.project(xp, x)
 
-    def step_components(self, x: cw.Comps, a: cw.Comps, f: cw.Comps,
-                        use_residual: bool = True) -> cw.Comps:  # fmt: skip
+    def step_components(
+        self, x: cw.Comps, a: cw.Comps, f: cw.Comps, use_residual: bool = True
+    ) -> cw.Comps:
         """:meth:`step` on components (``models.dynamics.componentwise``): ``x`` S tensors
         ``(B,)``, ``a`` A commands ``(B,)``, ``f`` FORCING_DIM forcing components ``(B,)``;
         returns the S next-state components. Needs ``vehicle.components_match_deriv``."""
@@ -495,8 +520,13 @@ class HybridSurrogate(nn.Module):
             d = [wrap_angle(di) if i in v.angle_idx else di for i, di in enumerate(d)]
             xp = tuple(p + RICHARDSON * di for p, di in zip(xp, d, strict=True))
         ang = [x[i] for i in self.ang_idx]
-        parts = [x[i] for i in self.plain_idx] + [torch.sin(t) for t in ang] \
-            + [torch.cos(t) for t in ang] + list(a) + list(f[:PHYSICS_FORCING_DIM])  # fmt: skip
+        parts = (
+            [x[i] for i in self.plain_idx]
+            + [torch.sin(t) for t in ang]
+            + [torch.cos(t) for t in ang]
+            + list(a)
+            + list(f[:PHYSICS_FORCING_DIM])
+        )
         if self.config.stage_inputs:
             parts += self._stage_differences(stages)
         if self.config.sea_state_inputs:
@@ -509,8 +539,9 @@ class HybridSurrogate(nn.Module):
         res = out * self.res_std.to(out.dtype) + self.res_mean.to(out.dtype)  # (B, S)
         if self.config.gated:
             thrusts = x[self.thrust_idx]
-            gap = sum((t - n) ** 2 for t, n in
-                      zip(v.thrust_target_components(x, a), thrusts, strict=True))  # fmt: skip
+            gap = sum(
+                (t - n) ** 2 for t, n in zip(v.thrust_target_components(x, a), thrusts, strict=True)
+            )
             res = torch.tanh(torch.sqrt(gap) / GATE_N).unsqueeze(-1) * res
         if self.config.wave_drift:
             dv = self.wave_drift_step(x[v.yaw_idx], x[self.surge_idx], x[self.sway_idx], f)
@@ -520,8 +551,9 @@ class HybridSurrogate(nn.Module):
         th = range(v.state_dim)[self.thrust_idx]
         return tuple(xi.clamp(lo, hi) if i in th else xi for i, xi in enumerate(xn))
 
-    def scan_rollout_fn(self, use_residual: bool, keep: tuple[int, ...] | None = None,
-                        compiled: bool = True):  # fmt: skip
+    def scan_rollout_fn(
+        self, use_residual: bool, keep: tuple[int, ...] | None = None, compiled: bool = True
+    ):
         """``run(x (S, B), acts (A, T, B), f (FORCING_DIM, B)) -> (x_T (S, B), ys (K, T, B))``:
         the last state and the ``keep`` components (default all ``S``) after each of ``T``
         ticks, one ``scan`` over :meth:`step_components`. Compiled (cached per
@@ -537,8 +569,11 @@ class HybridSurrogate(nn.Module):
                 xn = self.step_components(carry, a, fc, use_residual)
                 return xn, tuple(xn[i].clone() for i in idx)  # ys must not alias the carry
 
-            last, ys = scan(body, tuple(t.clone() for t in x.unbind(0)),
-                            tuple(t.clone() for t in acts.unbind(0)))  # fmt: skip
+            last, ys = scan(
+                body,
+                tuple(t.clone() for t in x.unbind(0)),
+                tuple(t.clone() for t in acts.unbind(0)),
+            )
             return torch.stack(last), torch.stack(ys)
 
         def loop(x: Tensor, acts: Tensor, f: Tensor) -> tuple[Tensor, Tensor]:
@@ -573,10 +608,16 @@ class HybridSurrogate(nn.Module):
             return False
         return not (torch.is_grad_enabled() and any(t.requires_grad for t in inputs))
 
-    def scan_rollout(self, x0: Tensor, actions: Tensor, forcing: Tensor,
-                     use_residual: bool = True, compiled: bool = True,
-                     keep: tuple[int, ...] | None = None,
-                     components: bool = False) -> tuple[Tensor, Tensor]:  # fmt: skip
+    def scan_rollout(
+        self,
+        x0: Tensor,
+        actions: Tensor,
+        forcing: Tensor,
+        use_residual: bool = True,
+        compiled: bool = True,
+        keep: tuple[int, ...] | None = None,
+        components: bool = False,
+    ) -> tuple[Tensor, Tensor]:
         """:meth:`rollout` through :meth:`scan_rollout_fn` (no gradient): returns the last
         state ``(B, S)`` and the ``keep`` components ``(B, T + 1, K)`` (default all), or
         ``(K, T + 1, B)`` with ``components`` (the scan's own layout: no copy)."""
@@ -587,8 +628,15 @@ class HybridSurrogate(nn.Module):
             return x0, traj.permute(2, 1, 0) if components else traj
         if B == 1:  # dynamo specializes size-1 dims: pad to two rows
             f2 = forcing.expand(2, -1) if forcing.dim() == 2 else forcing
-            last, traj = self.scan_rollout(x0.expand(2, -1), actions.expand(2, -1, -1), f2,
-                                           use_residual, compiled, keep, components)  # fmt: skip
+            last, traj = self.scan_rollout(
+                x0.expand(2, -1),
+                actions.expand(2, -1, -1),
+                f2,
+                use_residual,
+                compiled,
+                keep,
+                components,
+            )
             return last[:1], traj[..., :1] if components else traj[:1]
         self.check_forcing(forcing)
         x = x0.T.contiguous()
@@ -609,8 +657,7 @@ class HybridSurrogate(nn.Module):
             # call glue: together ~3-4x less per-step overhead at planning batch sizes (the step
             # itself is one fused kernel; see frames.matvec).
             torch._dynamo.config.specialize_float = True
-            self._compiled = torch.compile(self.step, dynamic=True,
-                                           options={"cpp_wrapper": True})  # fmt: skip
+            self._compiled = torch.compile(self.step, dynamic=True, options={"cpp_wrapper": True})
         return self._compiled
 
     def rollout(
@@ -636,8 +683,9 @@ class HybridSurrogate(nn.Module):
             :meth:`compiled_step` call per step.
         """
         if compiled and self.can_scan(x0, actions, forcing):
-            return self.scan_rollout(x0, actions, forcing, use_residual, keep=keep,
-                                     components=components)[1]  # fmt: skip
+            return self.scan_rollout(
+                x0, actions, forcing, use_residual, keep=keep, components=components
+            )[1]
         if compiled:
             traj = self._compiled_rollout(x0, actions, forcing, use_residual)
         else:
@@ -649,14 +697,16 @@ class HybridSurrogate(nn.Module):
             traj = torch.stack(out, 1)
         return _select(traj, keep, components)
 
-    def _compiled_rollout(self, x0: Tensor, actions: Tensor, forcing: Tensor,
-                          use_residual: bool) -> Tensor:  # fmt: skip
+    def _compiled_rollout(
+        self, x0: Tensor, actions: Tensor, forcing: Tensor, use_residual: bool
+    ) -> Tensor:
         """The compiled step sees one layout only (contiguous, batch >= 2, time-major actions),
         so one dynamic-batch graph serves every call instead of recompiling per shape."""
         B = x0.shape[0]
         if B == 1:  # dynamo specializes size-1 dims: pad to two rows, drop the copy after
-            return self._compiled_rollout(x0.expand(2, -1), actions.expand(2, -1, -1),
-                                          forcing, use_residual)[:1]  # fmt: skip
+            return self._compiled_rollout(
+                x0.expand(2, -1), actions.expand(2, -1, -1), forcing, use_residual
+            )[:1]
         step = self.compiled_step()
         x = x0.contiguous()
         acts = actions.transpose(0, 1).contiguous()  # (T, B, A)
@@ -669,10 +719,17 @@ class HybridSurrogate(nn.Module):
             out.append(x)
         return torch.stack(out, 1)
 
-    def rollout_shared(self, x0: Tensor, actions: Tensor, forcing: Tensor, base: Tensor,
-                       use_residual: bool = True, compiled: bool = False,
-                       keep: tuple[int, ...] | None = None,
-                       components: bool = False) -> Tensor:  # fmt: skip
+    def rollout_shared(
+        self,
+        x0: Tensor,
+        actions: Tensor,
+        forcing: Tensor,
+        base: Tensor,
+        use_residual: bool = True,
+        compiled: bool = False,
+        keep: tuple[int, ...] | None = None,
+        components: bool = False,
+    ) -> Tensor:
         """:meth:`rollout` of candidates that share command prefixes, each tick's prefix
         simulated once: candidate ``b`` takes the states of candidate ``base[b]`` up to the first
         tick where their commands differ, and is simulated from there on.
@@ -705,8 +762,18 @@ class HybridSurrogate(nn.Module):
         pos[order] = rows  # position of each candidate in the sorted batch
         s_start, s_base = start[order], pos[base[order]]
         if compiled and self.can_scan(x0, actions, forcing):
-            return self._scan_shared(x0, actions, forcing, order, pos, s_start, s_base,
-                                     use_residual, keep=keep, components=components)  # fmt: skip
+            return self._scan_shared(
+                x0,
+                actions,
+                forcing,
+                order,
+                pos,
+                s_start,
+                s_base,
+                use_residual,
+                keep=keep,
+                components=components,
+            )
         active = torch.searchsorted(s_start, torch.arange(T + 1), right=True).tolist()  # n_t
         step = self.compiled_step() if compiled else self.step
         acts = actions[order].transpose(0, 1).contiguous()  # (T, B, A)
@@ -723,8 +790,9 @@ class HybridSurrogate(nn.Module):
             a = acts[t, :n].clone()  # clone: a view's storage offset would be specialized
             if compiled and n == 1:  # dynamo specializes size-1 dims: pad to two rows
                 f2 = f.expand(2, -1).contiguous() if per_row else f
-                x = step(x.expand(2, -1).contiguous(), a.expand(2, -1).contiguous(), f2,
-                         use_residual)[:1]  # fmt: skip
+                x = step(
+                    x.expand(2, -1).contiguous(), a.expand(2, -1).contiguous(), f2, use_residual
+                )[:1]
             else:
                 x = step(x, a, f, use_residual)
             states.append(x)
@@ -737,10 +805,20 @@ class HybridSurrogate(nn.Module):
         traj = flat[idx[:, pos]].transpose(0, 1)  # (B, T + 1, S) in the caller's order
         return _select(traj, keep, components)
 
-    def _scan_shared(self, x0: Tensor, actions: Tensor, forcing: Tensor, order: Tensor,
-                     pos: Tensor, s_start: Tensor, s_base: Tensor, use_residual: bool,
-                     compiled: bool = True, keep: tuple[int, ...] | None = None,
-                     components: bool = False) -> Tensor:  # fmt: skip
+    def _scan_shared(
+        self,
+        x0: Tensor,
+        actions: Tensor,
+        forcing: Tensor,
+        order: Tensor,
+        pos: Tensor,
+        s_start: Tensor,
+        s_base: Tensor,
+        use_residual: bool,
+        compiled: bool = True,
+        keep: tuple[int, ...] | None = None,
+        components: bool = False,
+    ) -> Tensor:
         """:meth:`rollout_shared` as a few :meth:`scan_rollout` segments: the sorted batch
         (``order``, ``pos``; first own tick ``s_start`` and parent row ``s_base`` per sorted
         row) grows at segment starts only, at least :data:`JOIN_TICKS` apart; a candidate
@@ -764,8 +842,9 @@ class HybridSurrogate(nn.Module):
             if n > x.shape[0]:  # joiners start from their parent's state at tick t
                 x = torch.cat((x, x[s_base[x.shape[0] : n]]))
             f = f_all[:n] if f_all.dim() == 2 else f_all
-            x_end, traj = self.scan_rollout(x, acts[:n, t:t_end], f, use_residual, compiled,
-                                            keep, components=True)  # fmt: skip
+            x_end, traj = self.scan_rollout(
+                x, acts[:n, t:t_end], f, use_residual, compiled, keep, components=True
+            )
             out[:, t : t_end + 1, :n] = traj
             x = x_end
         # Up to its first own tick a candidate's states are its parent's.
@@ -799,24 +878,31 @@ def drift_columns(config: SurrogateConfig) -> list[tuple[str, int]]:
     them; empty without ``wave_drift``."""
     if not config.wave_drift:
         return []
-    groups = [("wave", WAVE_DRIFT_FEATURES, True),
-              ("forcing", DRIFT_FORCING_FEATURES, config.drift_forcing),
-              ("sway", DRIFT_SWAY_FEATURES, config.drift_sway),
-              ("steep", DRIFT_STEEP_FEATURES, config.drift_steep)]  # fmt: skip
+    groups = [
+        ("wave", WAVE_DRIFT_FEATURES, True),
+        ("forcing", DRIFT_FORCING_FEATURES, config.drift_forcing),
+        ("sway", DRIFT_SWAY_FEATURES, config.drift_sway),
+        ("steep", DRIFT_STEEP_FEATURES, config.drift_steep),
+    ]
     return [(name, n) for name, n, on in groups if on]
 
 
-def with_wave_drift(model: HybridSurrogate, forcing: bool = False, sway: bool = False,
-                    steep: bool = False) -> HybridSurrogate:  # fmt: skip
+def with_wave_drift(
+    model: HybridSurrogate, forcing: bool = False, sway: bool = False, steep: bool = False
+) -> HybridSurrogate:
     """A copy of ``model`` with the fitted mean wave drift (``SurrogateConfig.wave_drift``; with
     ``forcing``, also ``drift_forcing``; with ``sway``, also ``drift_sway``; with ``steep``, also
     ``drift_steep``; a model that has those terms keeps them). Coefficients ``model`` lacks
     start at zero and those it has are kept, so the copy predicts what ``model`` does until the
     drift is (re)fitted."""
     cfg = model.config
-    new_cfg = replace(cfg, wave_drift=True, drift_forcing=forcing or cfg.drift_forcing,
-                      drift_sway=sway or cfg.drift_sway,
-                      drift_steep=steep or cfg.drift_steep)  # fmt: skip
+    new_cfg = replace(
+        cfg,
+        wave_drift=True,
+        drift_forcing=forcing or cfg.drift_forcing,
+        drift_sway=sway or cfg.drift_sway,
+        drift_steep=steep or cfg.drift_steep,
+    )
     if new_cfg == cfg:
         return copy.deepcopy(model)
     out = HybridSurrogate(copy.deepcopy(model.vehicle), new_cfg)

@@ -37,9 +37,17 @@ def rmse_table(veh, pred: Tensor, truth: Tensor, dt: float) -> dict[str, dict[st
     return out
 
 
-AUV_MANEUVER = (("move_forward", 20), ("turn_right", 8), ("sway_left", 15), ("descend", 10),
-                ("move_forward", 20), ("ascend", 10), ("turn_left", 8), ("move_backward", 15),
-                ("stabilize", 14))  # fmt: skip
+AUV_MANEUVER = (
+    ("move_forward", 20),
+    ("turn_right", 8),
+    ("sway_left", 15),
+    ("descend", 10),
+    ("move_forward", 20),
+    ("ascend", 10),
+    ("turn_left", 8),
+    ("move_backward", 15),
+    ("stabilize", 14),
+)
 
 
 def without_network(model: HybridSurrogate) -> HybridSurrogate:
@@ -68,8 +76,12 @@ def _auv_maneuver(model: HybridSurrogate, dt: float) -> dict[str, float]:
     e_true = (truth[0, 0, veh.soc_idx] - truth[0, :, veh.soc_idx]) * cap
     e_pred = (pred[0, 0, veh.soc_idx] - pred[0, :, veh.soc_idx]) * cap
     r2 = 1 - ((e_pred - e_true) ** 2).sum() / ((e_true - e_true.mean()) ** 2).sum()
-    return {"duration_s": float(sum(s for _, s in AUV_MANEUVER)), "final_position_error_m": err,
-            "energy_used_j": e_true[-1].item(), "energy_r2": r2.item()}  # fmt: skip
+    return {
+        "duration_s": float(sum(s for _, s in AUV_MANEUVER)),
+        "final_position_error_m": err,
+        "energy_used_j": e_true[-1].item(),
+        "energy_r2": r2.item(),
+    }
 
 
 def validate_surrogate(model: HybridSurrogate, seed: int = 1000, n: int = 50) -> dict:

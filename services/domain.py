@@ -121,8 +121,9 @@ class Environment(BaseModel):
         return v + [0.0] * (3 - len(v))
 
     def dynamics(self) -> DynEnvironment:
-        return DynEnvironment(tuple(self.current_ned), self.wind_speed, self.wind_from_deg,
-                              self.wave_hs, self.wave_tp)  # fmt: skip
+        return DynEnvironment(
+            tuple(self.current_ned), self.wind_speed, self.wind_from_deg, self.wave_hs, self.wave_tp
+        )
 
 
 class Mission(BaseModel):
@@ -150,8 +151,10 @@ class Mission(BaseModel):
         _finite("goal", self.goal)
         pose_lens = (6, 4) if self.platform == "auv" else (3,)
         if len(self.start) not in pose_lens:
-            raise ValueError(f"start must have {' or '.join(map(str, pose_lens))} values for "
-                             f"{self.platform}, got {len(self.start)}")  # fmt: skip
+            raise ValueError(
+                f"start must have {' or '.join(map(str, pose_lens))} values for "
+                f"{self.platform}, got {len(self.start)}"
+            )
         if len(self.start) == 4:  # [x, y, z, psi] -> full pose
             self.start = [*self.start[:3], 0.0, 0.0, self.start[3]]
         if len(self.goal) != dim:
@@ -169,8 +172,9 @@ class Mission(BaseModel):
         angles = ((3, "roll", MAX_TILT_RAD), (4, "pitch", MAX_TILT_RAD), (5, "heading", TWO_PI))
         for k, what, bound in angles if dim == 3 else ((2, "heading", TWO_PI),):
             if abs(self.start[k]) > bound:
-                raise ValueError(f"start[{k}] ({what}) must be within +-{bound:.4f} rad, got "
-                                 f"{self.start[k]:.6g}")  # fmt: skip
+                raise ValueError(
+                    f"start[{k}] ({what}) must be within +-{bound:.4f} rad, got {self.start[k]:.6g}"
+                )
         for i, b in enumerate(self.boxes):
             for nm, p in (("start", self.start[:dim]), ("goal", self.goal)):
                 if b.contains(p):
@@ -201,8 +205,10 @@ class Skeleton(BaseModel):
         ms = macro_set(platform)
         for i, s in enumerate(self.steps):
             if s.macro not in ms:
-                raise ValueError(f"steps[{i}].macro {s.macro!r} is not a {platform} macro "
-                                 f"({', '.join(ms.names)})")  # fmt: skip
+                raise ValueError(
+                    f"steps[{i}].macro {s.macro!r} is not a {platform} macro "
+                    f"({', '.join(ms.names)})"
+                )
         return self
 
     @property

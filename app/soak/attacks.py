@@ -17,9 +17,15 @@ import httpx
 
 from app.soak.cluster import Service
 
-MISSION = {"platform": "asv", "vehicle_id": "bb1", "start": [0.0, 0.0, 0.0], "goal": [6.0, 1.0],
-           "boxes": [{"center": [3.0, -1.5], "half": [0.5, 0.5], "label": "buoy"}],
-           "planner": "uniform", "options": {"use_llm": False}}  # fmt: skip
+MISSION = {
+    "platform": "asv",
+    "vehicle_id": "bb1",
+    "start": [0.0, 0.0, 0.0],
+    "goal": [6.0, 1.0],
+    "boxes": [{"center": [3.0, -1.5], "half": [0.5, 0.5], "label": "buoy"}],
+    "planner": "uniform",
+    "options": {"use_llm": False},
+}
 STATE = [1.0, 0.1, 0.1, 0.5, 0.0, 0.0, 20.0, 20.0, 0.99, 0.0]
 JSON = {"content-type": "application/json"}
 
@@ -192,9 +198,12 @@ def run_bad_input(svc: Service, vessel_key: str, plan_id: str) -> dict:
                     codes[c.request(method, path, headers=headers, **kw).status_code] += 1
                 except httpx.HTTPError:
                     dropped += 1
-            out[name] = {"requests": len(reqs), "codes": dict(sorted(codes.items())),
-                         "5xx": sum(n for k, n in codes.items() if k >= 500),
-                         "dropped": dropped}  # fmt: skip
+            out[name] = {
+                "requests": len(reqs),
+                "codes": dict(sorted(codes.items())),
+                "5xx": sum(n for k, n in codes.items() if k >= 500),
+                "dropped": dropped,
+            }
     return out
 
 
@@ -212,8 +221,10 @@ def chunked_flood(port: int, key: str | None, server_pid: int, megabytes: int = 
         chunk = b"[" + b"1," * 32_767 + b"1"
         auth = f"Authorization: Bearer {key}\r\n" if key else ""
         with socket.create_connection(("127.0.0.1", port), timeout=10) as s:
-            s.sendall(f"POST /v1/missions HTTP/1.1\r\nHost: x\r\nTransfer-Encoding: chunked\r\n"
-                      f"Content-Type: application/json\r\n{auth}\r\n".encode())  # fmt: skip
+            s.sendall(
+                f"POST /v1/missions HTTP/1.1\r\nHost: x\r\nTransfer-Encoding: chunked\r\n"
+                f"Content-Type: application/json\r\n{auth}\r\n".encode()
+            )
             try:
                 while sent[0] < megabytes * 1024 * 1024:
                     s.sendall(f"{len(chunk):x}\r\n".encode() + chunk + b"\r\n")
@@ -232,30 +243,45 @@ def chunked_flood(port: int, key: str | None, server_pid: int, megabytes: int = 
             worst, probes = max(worst, time.perf_counter() - t0), probes + 1
             time.sleep(0.02)
     t.join()
-    return {"body_mb": megabytes, "with_key": key is not None,
-            "sent_mb": round(sent[0] / 2**20, 1),
-            "answer": answer[0].split(b"\r\n", 1)[0].decode(errors="replace"),
-            "connection_close": b"connection: close" in answer[0].lower(),
-            "healthz_worst_ms": round(worst * 1000, 1),
-            "rss_growth_mb": round((proc.memory_info().rss - rss0) / 2**20, 1)}  # fmt: skip
+    return {
+        "body_mb": megabytes,
+        "with_key": key is not None,
+        "sent_mb": round(sent[0] / 2**20, 1),
+        "answer": answer[0].split(b"\r\n", 1)[0].decode(errors="replace"),
+        "connection_close": b"connection: close" in answer[0].lower(),
+        "healthz_worst_ms": round(worst * 1000, 1),
+        "rss_growth_mb": round((proc.memory_info().rss - rss0) / 2**20, 1),
+    }
 
 
 def auth_cases(plan_id: str) -> list[tuple[str, str, str, int]]:
     """``(principal, method, path, expected status)``; ``plan_id`` is vehicle bb1's plan."""
     plan, rp = f"/v1/plans/{plan_id}", f"/v1/plans/{plan_id}/replan"
-    ops = [("GET", "/v1/plans"), ("GET", plan), ("POST", "/v1/missions"),
-           ("POST", plan + "/cancel"), ("POST", rp), ("GET", "/v1/keys"), ("POST", "/v1/maps"),
-           ("GET", "/v1/platforms")]  # fmt: skip
+    ops = [
+        ("GET", "/v1/plans"),
+        ("GET", plan),
+        ("POST", "/v1/missions"),
+        ("POST", plan + "/cancel"),
+        ("POST", rp),
+        ("GET", "/v1/keys"),
+        ("POST", "/v1/maps"),
+        ("GET", "/v1/platforms"),
+    ]
     expect = {  # principal -> the code of each op above (bodies are {}: a 422 passed auth)
-        "none": [401] * 8, "unknown key": [401] * 8, "revoked key": [401] * 8,
+        "none": [401] * 8,
+        "unknown key": [401] * 8,
+        "revoked key": [401] * 8,
         "expired key": [401] * 8,
         "viewer": [200, 200, 403, 403, 403, 403, 403, 200],
         "vessel bb1": [200, 200, 403, 403, 422, 403, 403, 200],
         "vessel bb2": [200, 404, 403, 403, 422, 403, 403, 200],  # {} fails before the lookup
         "operator": [200, 200, 422, 409, 403, 200, 422, 200],
-    }  # fmt: skip
-    return [(who, m, p, code) for who, codes in expect.items()
-            for (m, p), code in zip(ops, codes, strict=True)]  # fmt: skip
+    }
+    return [
+        (who, m, p, code)
+        for who, codes in expect.items()
+        for (m, p), code in zip(ops, codes, strict=True)
+    ]
 
 
 def run_auth(svc: Service, keys: dict[str, str | None], plan_id: str) -> dict:
@@ -269,8 +295,14 @@ def run_auth(svc: Service, keys: dict[str, str | None], plan_id: str) -> dict:
             if got.status_code == want:
                 ok += 1
             else:
-                wrong.append({"who": who, "request": f"{method} {path}", "want": want,
-                              "got": got.status_code})  # fmt: skip
+                wrong.append(
+                    {
+                        "who": who,
+                        "request": f"{method} {path}",
+                        "want": want,
+                        "got": got.status_code,
+                    }
+                )
     return {"cases": ok + len(wrong), "as_expected": ok, "unexpected": wrong}
 
 

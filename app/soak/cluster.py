@@ -31,15 +31,30 @@ class Service:
     """``wmplan serve`` in a subprocess on a free port; ``key`` is the operator key it prints on
     a fresh data directory, ``database_url`` the URL workers join (embedded PostgreSQL)."""
 
-    def __init__(self, workdir: Path, env: dict[str, str], *args: str,
-                 first_start: bool = True, timeout_s: float = 120.0) -> None:  # fmt: skip
+    def __init__(
+        self,
+        workdir: Path,
+        env: dict[str, str],
+        *args: str,
+        first_start: bool = True,
+        timeout_s: float = 120.0,
+    ) -> None:
         self.workdir, self.port = workdir, free_port()
-        self.env = {"WMPLAN_DATA_DIR": str(workdir / "var"), "PYTHONUNBUFFERED": "1",
-                    **os.environ, **env}  # fmt: skip
+        self.env = {
+            "WMPLAN_DATA_DIR": str(workdir / "var"),
+            "PYTHONUNBUFFERED": "1",
+            **os.environ,
+            **env,
+        }
         self.log = open(workdir / f"serve-{self.port}.log", "w")  # noqa: SIM115
-        self.proc = subprocess.Popen(wmplan("serve", "--port", str(self.port), *args), cwd=ROOT,
-                                     env=self.env, stdout=subprocess.PIPE, stderr=self.log,
-                                     text=True)  # fmt: skip
+        self.proc = subprocess.Popen(
+            wmplan("serve", "--port", str(self.port), *args),
+            cwd=ROOT,
+            env=self.env,
+            stdout=subprocess.PIPE,
+            stderr=self.log,
+            text=True,
+        )
         self.key: str | None = None
         self.database_url: str | None = None
         deadline = time.time() + timeout_s
@@ -55,8 +70,9 @@ class Service:
         if first_start and not self.key:
             raise RuntimeError("no operator key printed on a fresh data directory")
         self.url = f"http://127.0.0.1:{self.port}"
-        self.http = httpx.Client(base_url=self.url, timeout=30,
-                                 headers={"Authorization": f"Bearer {self.key}"})  # fmt: skip
+        self.http = httpx.Client(
+            base_url=self.url, timeout=30, headers={"Authorization": f"Bearer {self.key}"}
+        )
         for _ in range(200):
             try:
                 if self.http.get("/healthz").status_code == 200:
@@ -70,8 +86,9 @@ class Service:
 
     def cli(self, *args: str) -> str:
         """``wmplan ARGS`` against this service's database; its stdout."""
-        out = subprocess.run(wmplan(*args), cwd=ROOT, env=self.env, capture_output=True,
-                             text=True, check=True)  # fmt: skip
+        out = subprocess.run(
+            wmplan(*args), cwd=ROOT, env=self.env, capture_output=True, text=True, check=True
+        )
         return out.stdout
 
     def kill(self) -> None:
@@ -88,14 +105,14 @@ class Workers:
     """``wmplan worker`` processes on one service's queue."""
 
     def __init__(self, service: Service, env: dict[str, str] | None = None) -> None:
-        self.env = {**service.env, "WMPLAN_DATABASE_URL": service.database_url or "",
-                    **(env or {})}  # fmt: skip
+        self.env = {**service.env, "WMPLAN_DATABASE_URL": service.database_url or "", **(env or {})}
         self.log = open(service.workdir / "workers.log", "a")  # noqa: SIM115
         self.procs: list[subprocess.Popen] = []
 
     def start(self) -> subprocess.Popen:
-        p = subprocess.Popen(wmplan("worker"), cwd=ROOT, env=self.env, stdout=self.log,
-                             stderr=self.log)  # fmt: skip
+        p = subprocess.Popen(
+            wmplan("worker"), cwd=ROOT, env=self.env, stdout=self.log, stderr=self.log
+        )
         self.procs.append(p)
         return p
 

@@ -16,9 +16,13 @@ import httpx
 from app.soak.cluster import Service
 from app.soak.scale_out import ENV, post_all, wait_done
 
-MISSION = {"platform": "asv", "start": [0.0, 0.0, 0.0], "goal": [8.0, 2.0],
-           "boxes": [{"center": [4.0, -1.5], "half": [0.6, 0.6]}],
-           "options": {"use_llm": False, "budget": {"cd_rounds": 4, "adam_iters": 2}}}  # fmt: skip
+MISSION = {
+    "platform": "asv",
+    "start": [0.0, 0.0, 0.0],
+    "goal": [8.0, 2.0],
+    "boxes": [{"center": [4.0, -1.5], "half": [0.6, 0.6]}],
+    "options": {"use_llm": False, "budget": {"cd_rounds": 4, "adam_iters": 2}},
+}
 
 
 def _percentile(xs: list[float], q: float) -> float:
@@ -33,8 +37,11 @@ def replan_load(svc: Service, vessels: int, rate_hz: float, duration_s: float) -
     keys, pids = [], []
     for i in range(vessels):
         vid = f"load-{i}"
-        keys.append(json.loads(svc.cli("keys", "create", "--role", "vessel", "--vehicle", vid,
-                                       "--json"))["key"])  # fmt: skip
+        keys.append(
+            json.loads(svc.cli("keys", "create", "--role", "vessel", "--vehicle", vid, "--json"))[
+                "key"
+            ]
+        )
         pids += post_all(svc, [{**MISSION, "vehicle_id": vid}])
     docs = wait_done(svc, pids, 900)
     bad = [d for d in docs.values() if d["status"] != "succeeded"]
@@ -54,9 +61,23 @@ def replan_load(svc: Service, vessels: int, rate_hz: float, duration_s: float) -
                     time.sleep(nxt - now)
                 nxt += 1.0 / rate_hz
                 seq += 1
-                body = {"step_index": 0, "seq": seq, "timestamp": datetime.now(UTC).isoformat(),
-                        "state": [0.3 + 0.01 * (seq % 7), 0.05, 0.05, 0.5, 0.0, 0.0, 20.0, 20.0,
-                                  0.99, 0.0]}  # fmt: skip
+                body = {
+                    "step_index": 0,
+                    "seq": seq,
+                    "timestamp": datetime.now(UTC).isoformat(),
+                    "state": [
+                        0.3 + 0.01 * (seq % 7),
+                        0.05,
+                        0.05,
+                        0.5,
+                        0.0,
+                        0.0,
+                        20.0,
+                        20.0,
+                        0.99,
+                        0.0,
+                    ],
+                }
                 t0 = time.perf_counter()
                 try:
                     code = str(c.post(f"/v1/plans/{pids[k]}/replan", json=body).status_code)
@@ -76,16 +97,22 @@ def replan_load(svc: Service, vessels: int, rate_hz: float, duration_s: float) -
     for t in threads:
         t.join()
     wall = time.perf_counter() - t0
-    return {"vessels": vessels, "rate_hz_each": rate_hz, "offered_per_s": vessels * rate_hz,
-            "duration_s": duration_s, "answered": len(lat),
-            "answered_per_s": round(len(lat) / wall, 2),
-            "p50_ms": round(1000 * statistics.median(lat), 1) if lat else None,
-            "p99_ms": round(1000 * _percentile(lat, 0.99), 1) if lat else None,
-            "errors": errors}  # fmt: skip
+    return {
+        "vessels": vessels,
+        "rate_hz_each": rate_hz,
+        "offered_per_s": vessels * rate_hz,
+        "duration_s": duration_s,
+        "answered": len(lat),
+        "answered_per_s": round(len(lat) / wall, 2),
+        "p50_ms": round(1000 * statistics.median(lat), 1) if lat else None,
+        "p99_ms": round(1000 * _percentile(lat, 0.99), 1) if lat else None,
+        "errors": errors,
+    }
 
 
-def load_command(vessels: int, rate_hz: float, duration_s: float, compile_: bool,
-                 workdir: Path | None = None) -> dict:  # fmt: skip
+def load_command(
+    vessels: int, rate_hz: float, duration_s: float, compile_: bool, workdir: Path | None = None
+) -> dict:
     """``wmplan load-replan`` (and the soak's load section): a fresh ``wmplan serve`` under
     ``workdir`` (default a new temporary folder; compiled rollouts with ``compile_``, waited
     for), then :func:`replan_load` against it."""
@@ -96,7 +123,10 @@ def load_command(vessels: int, rate_hz: float, duration_s: float, compile_: bool
         while compile_ and svc.http.get("/readyz").json()["checks"]["models"]["status"] != "ok":
             time.sleep(2.0)
         warm = round(time.perf_counter() - t0, 1)
-        return {**replan_load(svc, vessels, rate_hz, duration_s), "compiled": compile_,
-                "warm_up_s": warm}  # fmt: skip
+        return {
+            **replan_load(svc, vessels, rate_hz, duration_s),
+            "compiled": compile_,
+            "warm_up_s": warm,
+        }
     finally:
         svc.close()

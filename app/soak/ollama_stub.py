@@ -27,8 +27,9 @@ class OllamaStub:
                 if self.path == "/api/version":
                     return self._json(200, {"version": "0.13.5"})
                 if self.path == "/api/tags":
-                    return self._json(200, {"models": [{"name": "gemma4:26b",
-                                                        "model": "gemma4:26b"}]})  # fmt: skip
+                    return self._json(
+                        200, {"models": [{"name": "gemma4:26b", "model": "gemma4:26b"}]}
+                    )
                 return self._json(404, {"error": "404 page not found"})
 
             def do_POST(self) -> None:  # noqa: N802
@@ -42,14 +43,22 @@ class OllamaStub:
                 if isinstance(beh, tuple) and beh[0] == "sleep":
                     time.sleep(beh[1])
                     beh = ""
-                self._json(200, {
-                    "model": body["model"], "created_at": "2026-12-13T12:00:00.000000Z",
-                    "message": {"role": "assistant", "content": beh},
-                    "done": True, "done_reason": "stop", "total_duration": 1_200_000_000,
-                    "load_duration": 10_000_000, "prompt_eval_count": 420,
-                    "prompt_eval_duration": 300_000_000, "eval_count": 64,
-                    "eval_duration": 850_000_000,
-                })  # fmt: skip
+                self._json(
+                    200,
+                    {
+                        "model": body["model"],
+                        "created_at": "2026-12-13T12:00:00.000000Z",
+                        "message": {"role": "assistant", "content": beh},
+                        "done": True,
+                        "done_reason": "stop",
+                        "total_duration": 1_200_000_000,
+                        "load_duration": 10_000_000,
+                        "prompt_eval_count": 420,
+                        "prompt_eval_duration": 300_000_000,
+                        "eval_count": 64,
+                        "eval_duration": 850_000_000,
+                    },
+                )
 
             def _json(self, code: int, doc: dict) -> None:
                 data = json.dumps(doc).encode()

@@ -24,10 +24,16 @@ PLANNER = "uniform"
 # limits have tests of their own). Heartbeats every second; a worker is judged dead after 10 s
 # of silence: at 4 s, a live worker starved of CPU (two workers, the API and a restarting
 # worker's imports on two cores) missed its heartbeats and its job ran twice (soak, 2026-12-24).
-ENV = {"WMPLAN_COMPILE": "0", "WMPLAN_HEARTBEAT_S": "1", "WMPLAN_STALLED_AFTER_S": "10",
-       "WMPLAN_OLLAMA_HOST": "http://127.0.0.1:9", "WMPLAN_RATE_LIMIT_PER_S": "1000",
-       "WMPLAN_RATE_LIMIT_BURST": "1000", "WMPLAN_ANON_RATE_LIMIT_PER_S": "1000",
-       "WMPLAN_ANON_RATE_LIMIT_BURST": "1000"}  # fmt: skip
+ENV = {
+    "WMPLAN_COMPILE": "0",
+    "WMPLAN_HEARTBEAT_S": "1",
+    "WMPLAN_STALLED_AFTER_S": "10",
+    "WMPLAN_OLLAMA_HOST": "http://127.0.0.1:9",
+    "WMPLAN_RATE_LIMIT_PER_S": "1000",
+    "WMPLAN_RATE_LIMIT_BURST": "1000",
+    "WMPLAN_ANON_RATE_LIMIT_PER_S": "1000",
+    "WMPLAN_ANON_RATE_LIMIT_BURST": "1000",
+}
 TERMINAL = ("succeeded", "failed", "cancelled")
 
 
@@ -35,11 +41,19 @@ def mission_bodies(n: int, seed: int) -> list[dict]:
     """``n`` generated ASV missions as API bodies (geometric skeletons, :data:`PLANNER`)."""
     out = []
     for i, m in enumerate(generated_missions("asv", n, seed)):
-        out.append({"platform": "asv", "vehicle_id": f"bb{i % 4}", "name": m.name,
-                    "start": m.start, "goal": m.goal,
-                    "boxes": [b.model_dump() for b in m.boxes],
-                    "environment": m.environment.model_dump(),
-                    "planner": PLANNER, "options": {"use_llm": False}})  # fmt: skip
+        out.append(
+            {
+                "platform": "asv",
+                "vehicle_id": f"bb{i % 4}",
+                "name": m.name,
+                "start": m.start,
+                "goal": m.goal,
+                "boxes": [b.model_dump() for b in m.boxes],
+                "environment": m.environment.model_dump(),
+                "planner": PLANNER,
+                "options": {"use_llm": False},
+            }
+        )
     return out
 
 
@@ -92,12 +106,18 @@ def throughput(svc: Service, workers: int, bodies: list[dict], timeout_s: float)
     finally:
         pool.close()
     done = sum(d["status"] == "succeeded" for d in docs.values())
-    return {"workers": workers, "plans": len(bodies), "succeeded": done,
-            "seconds": round(dt, 1), "plans_per_min": round(60.0 * done / dt, 1)}  # fmt: skip
+    return {
+        "workers": workers,
+        "plans": len(bodies),
+        "succeeded": done,
+        "seconds": round(dt, 1),
+        "plans_per_min": round(60.0 * done / dt, 1),
+    }
 
 
-def killed_run(svc: Service, workers: int, bodies: list[dict], kills: int, seed: int,
-               timeout_s: float) -> dict:  # fmt: skip
+def killed_run(
+    svc: Service, workers: int, bodies: list[dict], kills: int, seed: int, timeout_s: float
+) -> dict:
     """Post ``bodies``; ``kills`` times, SIGKILL the worker running a random running plan and
     start a new one; then count what finished, how often, and how fast after its kill."""
     rng = random.Random(seed)
@@ -112,8 +132,11 @@ def killed_run(svc: Service, workers: int, bodies: list[dict], kills: int, seed:
         kills_done = 0
         while kills_done < kills and time.time() < deadline:
             docs = plans_now(svc, ids)
-            running = [(pid, d["progress"].get("worker")) for pid, d in docs.items()
-                       if d["status"] == "running" and d["progress"].get("worker")]  # fmt: skip
+            running = [
+                (pid, d["progress"].get("worker"))
+                for pid, d in docs.items()
+                if d["status"] == "running" and d["progress"].get("worker")
+            ]
             if all(d["status"] in TERMINAL for d in docs.values()):
                 break
             if running:
@@ -137,34 +160,48 @@ def killed_run(svc: Service, workers: int, bodies: list[dict], kills: int, seed:
         docs = wait_done(svc, ids, max(30.0, deadline - time.time()))
     finally:
         pool.close()
-    recovery = [epoch_s(docs[pid].get("finished_at")) - ts[-1] for pid, ts in hits.items()
-                if docs[pid].get("finished_at")]  # fmt: skip
+    recovery = [
+        epoch_s(docs[pid].get("finished_at")) - ts[-1]
+        for pid, ts in hits.items()
+        if docs[pid].get("finished_at")
+    ]
     wrong = {
         pid: d["attempts"]
         for pid, d in docs.items()
         if d["status"] == "succeeded" and d["attempts"] != len(hits.get(pid, [])) + 1
     }
-    return {"workers": workers, "plans": len(ids), "kills": kills_done,
-            "plans_hit": len(hits),
-            "succeeded": sum(d["status"] == "succeeded" for d in docs.values()),
-            "failed": sum(d["status"] == "failed" for d in docs.values()),
-            "lost": sum(d["status"] not in TERMINAL for d in docs.values()),
-            "attempts_not_kills_plus_one": wrong,
-            "recovery_s_p50": round(statistics.median(recovery), 1) if recovery else None,
-            "recovery_s_max": round(max(recovery), 1) if recovery else None}  # fmt: skip
+    return {
+        "workers": workers,
+        "plans": len(ids),
+        "kills": kills_done,
+        "plans_hit": len(hits),
+        "succeeded": sum(d["status"] == "succeeded" for d in docs.values()),
+        "failed": sum(d["status"] == "failed" for d in docs.values()),
+        "lost": sum(d["status"] not in TERMINAL for d in docs.values()),
+        "attempts_not_kills_plus_one": wrong,
+        "recovery_s_p50": round(statistics.median(recovery), 1) if recovery else None,
+        "recovery_s_max": round(max(recovery), 1) if recovery else None,
+    }
 
 
-def scale_out(workdir: Path, missions: int = 40, kills: int = 10, workers: int = 2,
-              seed: int = 0, measure_throughput: bool = True) -> dict:  # fmt: skip
+def scale_out(
+    workdir: Path,
+    missions: int = 40,
+    kills: int = 10,
+    workers: int = 2,
+    seed: int = 0,
+    measure_throughput: bool = True,
+) -> dict:
     """The scale-out figures: throughput at 1 and ``workers`` workers, and the killed run."""
     svc = Service(workdir, ENV, "--no-worker")
     try:
         out: dict = {"missions": missions, "seed": seed, "planner": PLANNER}
         if measure_throughput:
-            out["throughput"] = [throughput(svc, n, mission_bodies(missions, seed + n), 600)
-                                 for n in sorted({1, workers})]  # fmt: skip
-        out["killed"] = killed_run(svc, workers, mission_bodies(missions, seed), kills, seed,
-                                   900)  # fmt: skip
+            out["throughput"] = [
+                throughput(svc, n, mission_bodies(missions, seed + n), 600)
+                for n in sorted({1, workers})
+            ]
+        out["killed"] = killed_run(svc, workers, mission_bodies(missions, seed), kills, seed, 900)
         return out
     finally:
         svc.close()

@@ -8,7 +8,22 @@ from models.dynamics.macros import PLATFORMS, Macro, MacroSet, macro_set, make_v
 from models.dynamics.vehicle import Vehicle
 
 __all__ = [
-    "Blueboat", "BlueboatParams", "BlueROV2Heavy", "BlueROV2Params", "Environment", "FORCING_DIM",
-    "calm", "CONTROL_DT", "TRUTH_DT", "rk4_step", "simulate", "simulate_truth", "PLATFORMS",
-    "Macro", "MacroSet", "macro_set", "make_vehicle", "Vehicle",
-]  # fmt: skip
+    "Blueboat",
+    "BlueboatParams",
+    "BlueROV2Heavy",
+    "BlueROV2Params",
+    "Environment",
+    "FORCING_DIM",
+    "calm",
+    "CONTROL_DT",
+    "TRUTH_DT",
+    "rk4_step",
+    "simulate",
+    "simulate_truth",
+    "PLATFORMS",
+    "Macro",
+    "MacroSet",
+    "macro_set",
+    "make_vehicle",
+    "Vehicle",
+]

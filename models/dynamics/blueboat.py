@@ -172,8 +172,9 @@ class Blueboat(Vehicle):
         limits: the command is clamped to [-1, 1]); :meth:`thrust_target` adds the autopilot."""
         return self.thruster_curve(a)
 
-    def autopilot(self, r: Tensor, e_psi: Tensor, a_p: Tensor,
-                  a_s: Tensor) -> tuple[Tensor, Tensor]:  # fmt: skip
+    def autopilot(
+        self, r: Tensor, e_psi: Tensor, a_p: Tensor, a_s: Tensor
+    ) -> tuple[Tensor, Tensor]:
         """The autopilot (module docstring) at yaw rate ``r``, heading error ``e_psi`` and
         commands ``a_p``, ``a_s``, all ``(...)``: its differential thrust ``dn`` (N, added to port
         and taken from starboard over ``c``) and the heading error's rate ``e_psi_dot`` (rad/s).
@@ -236,19 +237,28 @@ class Blueboat(Vehicle):
         c23 = self._m00 * ur
         C = (c13 * r, c23 * r, -c13 * ur - c23 * vr)
         D = self.damping_components(ur, vr, r)
-        rhs = (tp + ts + wx - C[0] - D[0], wy - C[1] - D[1],
-               0.5 * p.beam * (tp - ts) + wn_ - C[2] - D[2])  # fmt: skip
+        rhs = (
+            tp + ts + wx - C[0] - D[0],
+            wy - C[1] - D[1],
+            0.5 * p.beam * (tp - ts) + wn_ - C[2] - D[2],
+        )
         acc = cw.matvec(self._minv, rhs)
         dn, e_dot = self.autopilot(r, x[9], a[0], a[1])
         tgt = self._target_components(a, dn)
         rel = relative_power(n_p, p.battery) + relative_power(n_s, p.battery)
         power = p.battery.hotel_w + p.battery.thruster_max_power_w * rel
         return (
-            c * u - s * v, s * u + c * v, r,
-            acc[0] + r * vc, acc[1] - r * uc, acc[2],
-            (tgt[0] - n_p) / self.tau_a, (tgt[1] - n_s) / self.tau_a,
-            -power / p.battery.capacity_j, e_dot,
-        )  # fmt: skip
+            c * u - s * v,
+            s * u + c * v,
+            r,
+            acc[0] + r * vc,
+            acc[1] - r * uc,
+            acc[2],
+            (tgt[0] - n_p) / self.tau_a,
+            (tgt[1] - n_s) / self.tau_a,
+            -power / p.battery.capacity_j,
+            e_dot,
+        )
 
     def thrust_limits(self) -> tuple[float, float]:
         return (-self.params.t_max, self.params.t_max)
@@ -286,8 +296,9 @@ class Blueboat(Vehicle):
         Fossen's C_X = -c_x cos(g), C_Y = c_y sin(g), C_N = c_n sin(2g) with the angle of attack g
         written without atan2, so the force is smooth at zero relative wind.
         """
-        return torch.stack(self.wind_components(nu[..., 0] - wind_body[..., 0],
-                                                nu[..., 1] - wind_body[..., 1]), -1)  # fmt: skip
+        return torch.stack(
+            self.wind_components(nu[..., 0] - wind_body[..., 0], nu[..., 1] - wind_body[..., 1]), -1
+        )
 
     def wind_components(self, urw: Tensor, vrw: Tensor) -> cw.Comps:
         """:meth:`wind_force` of the body-frame velocity relative to the air ``(...)``."""

@@ -119,9 +119,28 @@ class BlueROV2Heavy(Vehicle):
 
     name = "auv"
     state_names = (
-        "x", "y", "z", "phi", "theta", "psi", "u", "v", "w", "p", "q", "r",
-        "f1", "f2", "f3", "f4", "f5", "f6", "f7", "f8", "soc",
-    )  # fmt: skip
+        "x",
+        "y",
+        "z",
+        "phi",
+        "theta",
+        "psi",
+        "u",
+        "v",
+        "w",
+        "p",
+        "q",
+        "r",
+        "f1",
+        "f2",
+        "f3",
+        "f4",
+        "f5",
+        "f6",
+        "f7",
+        "f8",
+        "soc",
+    )
     action_dim = 8
     angle_idx = (3, 4, 5)
     pos_idx = (0, 1, 2)
@@ -220,8 +239,9 @@ class BlueROV2Heavy(Vehicle):
         cf = cw.cross(nu_r[3:], m[:3])
         cm1, cm2 = cw.cross(nu_r[:3], m[:3]), cw.cross(nu_r[3:], m[3:])
         C = (*cf, cm1[0] + cm2[0], cm1[1] + cm2[1], cm1[2] + cm2[2])
-        D = [(dl + dq * n.abs()) * n
-             for dl, dq, n in zip(k["d_lin"], k["d_quad"], nu_r, strict=True)]  # fmt: skip
+        D = [
+            (dl + dq * n.abs()) * n for dl, dq, n in zip(k["d_lin"], k["d_quad"], nu_r, strict=True)
+        ]
         rhs = [t - c - d - gi for t, c, d, gi in zip(tau, C, D, g, strict=True)]
         acc = cw.matvec(k["Minv"], rhs)
         vc_dot = cw.cross(omega, vc)  # d/dt (R^T v_c) = -omega x nu_c
@@ -232,12 +252,16 @@ class BlueROV2Heavy(Vehicle):
         power = bat.hotel_w + bat.thruster_max_power_w * rel
         return (
             *(R[i][0] * nu[0] + R[i][1] * nu[1] + R[i][2] * nu[2] for i in range(3)),
-            p + sphi * tth * q + cphi * tth * r, cphi * q - sphi * r,  # frames.tzyx
+            p + sphi * tth * q + cphi * tth * r,
+            cphi * q - sphi * r,  # frames.tzyx
             sphi / cth * q + cphi / cth * r,
-            acc[0] - vc_dot[0], acc[1] - vc_dot[1], acc[2] - vc_dot[2], *acc[3:],
+            acc[0] - vc_dot[0],
+            acc[1] - vc_dot[1],
+            acc[2] - vc_dot[2],
+            *acc[3:],
             *((ti - fi) / self.tau_a for ti, fi in zip(tgt, thrust, strict=True)),
             -power / bat.capacity_j,
-        )  # fmt: skip
+        )
 
     def damping_force(self, nu_r: Tensor) -> Tensor:
         """D(nu_r) nu_r, ``(..., 6)``: diagonal linear + quadratic damping, always dissipative."""

@@ -73,9 +73,10 @@ def check_coriolis_skew(platform: str) -> CheckResult:
     fast = (coriolis_times(veh.M, nu) - (C @ nu.unsqueeze(-1)).squeeze(-1)).abs().max().item()
     ok = skew < 1e-9 and work < 1e-9 and fast < 1e-9
     return CheckResult(
-        "coriolis_skew_no_work", ok,
+        "coriolis_skew_no_work",
+        ok,
         f"max|C+C^T|={skew:.1e}, max|nu^T C nu|={work:.1e}, |C nu - fast|={fast:.1e}",
-    )  # fmt: skip
+    )
 
 
 def check_damping_dissipative(platform: str) -> CheckResult:
@@ -90,9 +91,10 @@ def check_damping_dissipative(platform: str) -> CheckResult:
     power = (nu * veh.damping_force(nu)).sum(-1)
     mn = power.min().item()
     return CheckResult(
-        "damping_dissipative", mn >= 0.0,
+        "damping_dissipative",
+        mn >= 0.0,
         f"min nu^T D(nu) nu = {mn:.3e} W over {nu.shape[0]} velocities in the envelope",
-    )  # fmt: skip
+    )
 
 
 def check_actuator_lag(platform: str) -> CheckResult:
@@ -107,9 +109,10 @@ def check_actuator_lag(platform: str) -> CheckResult:
     t63 = ((k - 1) + (1 - math.exp(-1) - lo) / (hi - lo)) * TRUTH_DT
     err = abs(t63 - veh.tau_a) / veh.tau_a
     return CheckResult(
-        "actuator_lag_time_constant", bool(err < 0.02),
+        "actuator_lag_time_constant",
+        bool(err < 0.02),
         f"63.2% rise at {t63:.4f} s, tau_a = {veh.tau_a} s (error {100 * err:.2f}%)",
-    )  # fmt: skip
+    )
 
 
 def check_battery_monotone(platform: str) -> CheckResult:
@@ -121,9 +124,10 @@ def check_battery_monotone(platform: str) -> CheckResult:
     rise = soc.diff(dim=1).max().item()
     used = (soc[:, 0] - soc[:, -1]).min().item()
     return CheckResult(
-        "battery_monotone", rise <= 0.0 and used > 0.0,
+        "battery_monotone",
+        rise <= 0.0 and used > 0.0,
         f"max soc increase per step {rise:.2e}; min charge used over 60 s {100 * used:.3f}%",
-    )  # fmt: skip
+    )
 
 
 def check_drift_under_current(platform: str) -> CheckResult:
@@ -137,10 +141,11 @@ def check_drift_under_current(platform: str) -> CheckResult:
     cur = math.hypot(0.3, 0.2)
     ok = abs(ang) < 5.0 and abs(speed - cur) / cur < 0.1
     return CheckResult(
-        "drift_under_current", ok,
+        "drift_under_current",
+        ok,
         f"drift direction off the current by {ang:.2f} deg; ground speed {speed:.3f} m/s "
         f"vs current {cur:.3f} m/s after 60 s",
-    )  # fmt: skip
+    )
 
 
 def check_passive_stability(platform: str) -> CheckResult:
@@ -151,9 +156,10 @@ def check_passive_stability(platform: str) -> CheckResult:
         traj = simulate(veh, _rest(veh), cmd.expand(1, 600, -1), calm(F64), substeps=2)
         dev = (traj[0, :, :8] - traj[0, :1, :8]).abs().max().item()
         return CheckResult(
-            "rest_equilibrium", dev < 1e-12,
+            "rest_equilibrium",
+            dev < 1e-12,
             f"max state change over 60 s at rest, thrusters off: {dev:.1e}",
-        )  # fmt: skip
+        )
     # AUV (CB above CG plus the autopilot roll/pitch hold of bluerov2.py): holding station in a
     # 0.36 m/s current, roll and pitch stay below 0.002 rad for 60 s,
     # and a 0.1 rad roll/pitch upset decays below 0.002 rad within 30 s (CB above CG).
@@ -167,10 +173,11 @@ def check_passive_stability(platform: str) -> CheckResult:
     upset_end = upset[0, -1, 3:5].abs().max().item()
     ok = level_max < 0.002 and upset_end < 0.002
     return CheckResult(
-        "passive_roll_pitch_stabilization", ok,
+        "passive_roll_pitch_stabilization",
+        ok,
         f"max |roll|,|pitch| holding 60 s in a 0.36 m/s current {level_max:.2e} rad; "
         f"0.1 rad upset after 30 s {upset_end:.2e} rad",
-    )  # fmt: skip
+    )
 
 
 def check_sensor_noise(platform: str) -> CheckResult:
@@ -188,10 +195,11 @@ def check_sensor_noise(platform: str) -> CheckResult:
     exact = err[:, ~noisy].abs().max().item() if (~noisy).any() else 0.0
     ok = std_rel < 0.03 and mean_z < 4.5 and exact == 0.0
     return CheckResult(
-        "sensor_noise_statistics", ok,
+        "sensor_noise_statistics",
+        ok,
         f"{sensor.name}: max |std/sigma - 1| = {std_rel:.4f}, max |mean| = {mean_z:.2f} "
         f"standard errors, unobserved components exact",
-    )  # fmt: skip
+    )
 
 
 def check_actuation_structure(platform: str) -> CheckResult:
@@ -204,9 +212,10 @@ def check_actuation_structure(platform: str) -> CheckResult:
         sway = [m for m in ms.names if "sway" in m]
         ok = lateral == 0.0 and not sway
         return CheckResult(
-            "no_lateral_force", ok,
+            "no_lateral_force",
+            ok,
             f"max |Y| over 10000 thrust pairs {lateral:.1e} N; sway macros: {sway or 'none'}",
-        )  # fmt: skip
+        )
     assert isinstance(veh, BlueROV2Heavy)
     rank = int(torch.linalg.matrix_rank(veh.Bmat))
     trim = torch.tensor([0, 0, -(veh.params.weight - veh.params.buoyancy), 0, 0, 0], dtype=F64)
@@ -217,9 +226,10 @@ def check_actuation_structure(platform: str) -> CheckResult:
     yaw_arm = veh.Bmat[5, 0].abs().item()
     ok = rank == 6 and worst < 1e-5 and abs(yaw_arm - 0.1888) < 5e-4
     return CheckResult(
-        "allocation_full_rank", ok,
+        "allocation_full_rank",
+        ok,
         f"rank B = {rank}; max macro wrench error {worst:.1e}; yaw arm {yaw_arm:.4f} m",
-    )  # fmt: skip
+    )
 
 
 def check_yaw_sign(platform: str) -> CheckResult:
@@ -230,10 +240,11 @@ def check_yaw_sign(platform: str) -> CheckResult:
     right, left = traj[0, -1, veh.yaw_idx].item(), traj[1, -1, veh.yaw_idx].item()
     ok = right > 0.05 and left < -0.05 and "turn_right" in ms
     return CheckResult(
-        "yaw_sign_convention", ok,
+        "yaw_sign_convention",
+        ok,
         f"after 3 s: turn_right psi = {right:+.3f} rad (clockwise from above, NED), "
         f"turn_left {left:+.3f} rad",
-    )  # fmt: skip
+    )
 
 
 def check_thrust_saturation(platform: str) -> CheckResult:
@@ -254,10 +265,11 @@ def check_thrust_saturation(platform: str) -> CheckResult:
         and f.min().item() >= lo - 1e-9
     )
     return CheckResult(
-        "thrust_saturation", ok,
+        "thrust_saturation",
+        ok,
         f"command +-5 -> target [{tgt[1].min().item():.2f}, {tgt[0].max().item():.2f}] N; "
         f"thrust state stayed in [{f.min().item():.2f}, {f.max().item():.2f}] N",
-    )  # fmt: skip
+    )
 
 
 def check_energy_conservation(platform: str) -> CheckResult:
@@ -286,9 +298,10 @@ def check_energy_conservation(platform: str) -> CheckResult:
     ke = 0.5 * torch.einsum("ti,ij,tj->t", nu, veh.M, nu)
     drift = ((ke - ke[0]).abs().max() / ke[0]).item()
     return CheckResult(
-        "energy_conservation_undamped", drift < 1e-6,
+        "energy_conservation_undamped",
+        drift < 1e-6,
         f"relative kinetic-energy drift over 20 s with D = 0, tau = 0, g = 0: {drift:.1e}",
-    )  # fmt: skip
+    )
 
 
 CHECKS: tuple[Callable[[str], CheckResult], ...] = (

@@ -51,8 +51,9 @@ def rk4(vehicle, x: Comps, a: Comps, f: Comps, dt: float) -> Comps:
     return rk4_stages(vehicle, x, a, f, dt)[0]
 
 
-def rk4_stages(vehicle, x: Comps, a: Comps, f: Comps,
-               dt: float) -> tuple[Comps, tuple[Comps, Comps, Comps, Comps]]:  # fmt: skip
+def rk4_stages(
+    vehicle, x: Comps, a: Comps, f: Comps, dt: float
+) -> tuple[Comps, tuple[Comps, Comps, Comps, Comps]]:
     """:func:`rk4` and its four stage derivatives ``k1..k4`` (S components each)."""
     d = vehicle.deriv_components
 
@@ -64,8 +65,10 @@ def rk4_stages(vehicle, x: Comps, a: Comps, f: Comps,
     k3 = d(shifted(k2, 0.5 * dt), a, f)
     k4 = d(shifted(k3, dt), a, f)
     h = dt / 6.0
-    out = [xi + h * (p + 2.0 * q + 2.0 * r + s)
-           for xi, p, q, r, s in zip(x, k1, k2, k3, k4, strict=True)]  # fmt: skip
+    out = [
+        xi + h * (p + 2.0 * q + 2.0 * r + s)
+        for xi, p, q, r, s in zip(x, k1, k2, k3, k4, strict=True)
+    ]
     return finish(vehicle, out, x), (k1, k2, k3, k4)
 
 

@@ -65,8 +65,9 @@ class Environment:
     ) -> Tensor:
         """Forcing vector, shape ``(FORCING_DIM,)``; broadcasts against any batch."""
         wn, we = self.wind_ned()
-        return torch.tensor([*self.current_ned, wn, we, *self.sea_vector()], dtype=dtype,
-                            device=device)  # fmt: skip
+        return torch.tensor(
+            [*self.current_ned, wn, we, *self.sea_vector()], dtype=dtype, device=device
+        )
 
     def sea_vector(self) -> tuple[float, float, float]:
         """``(Hs cos chi, Hs sin chi, Tp)``: Hs (m) along the waves' heading chi, the direction

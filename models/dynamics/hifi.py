@@ -61,10 +61,17 @@ class HifiParams:
 
 
 ASV_HIFI = HifiParams(tau_a=0.55, slew_n_per_s=60.0)
-AUV_HIFI = HifiParams(tau_a=0.30, slew_n_per_s=120.0, damping_scale=1.15,
-                      k_surge_from_sway=30.0, k_surge_sway_yaw=4.0, k_yaw_speed=0.8,
-                      current_sigma=0.008, wave_force_per_slope=132.0,
-                      depth_attenuation=True)  # fmt: skip
+AUV_HIFI = HifiParams(
+    tau_a=0.30,
+    slew_n_per_s=120.0,
+    damping_scale=1.15,
+    k_surge_from_sway=30.0,
+    k_surge_sway_yaw=4.0,
+    k_yaw_speed=0.8,
+    current_sigma=0.008,
+    wave_force_per_slope=132.0,
+    depth_attenuation=True,
+)
 
 
 def _hifi_thrust(base: Tensor, a: Tensor, hp: HifiParams) -> Tensor:
@@ -73,8 +80,9 @@ def _hifi_thrust(base: Tensor, a: Tensor, hp: HifiParams) -> Tensor:
     c = a.clamp(-1.0, 1.0).abs()
     live = ((c - hp.deadband).clamp(min=0.0) / (1.0 - hp.deadband)) / c.clamp(min=1e-6)
     shape = 1.0 - hp.convexity + hp.convexity * c
-    gain = torch.where(base >= 0, torch.full_like(base, hp.fwd_gain),
-                       torch.full_like(base, hp.rev_gain))  # fmt: skip
+    gain = torch.where(
+        base >= 0, torch.full_like(base, hp.fwd_gain), torch.full_like(base, hp.rev_gain)
+    )
     return base * live * shape * gain
 
 
@@ -109,11 +117,14 @@ class BlueboatHifi(Blueboat):
         u, v, r = x[..., 3], x[..., 4], x[..., 5]
         c, s = torch.cos(psi), torch.sin(psi)
         fx, fy, _ = _wave_force(forcing, x).unbind(-1)
-        extra = torch.stack((
-            -hp.k_surge_from_sway * v * v.abs() + hp.k_surge_sway_yaw * v * r + c * fx + s * fy,
-            -s * fx + c * fy,
-            -hp.k_yaw_speed * u.abs() * r,
-        ), -1)  # fmt: skip
+        extra = torch.stack(
+            (
+                -hp.k_surge_from_sway * v * v.abs() + hp.k_surge_sway_yaw * v * r + c * fx + s * fy,
+                -s * fx + c * fy,
+                -hp.k_yaw_speed * u.abs() * r,
+            ),
+            -1,
+        )
         nu_dot = d[..., 3:6] + extra @ self.Minv.T
         return torch.cat((d[..., :3], nu_dot, n_dot, d[..., 8:]), -1)
 
@@ -140,10 +151,19 @@ class BlueROV2Hifi(BlueROV2Heavy):
         R = rzyx(x[..., 3], x[..., 4], x[..., 5])
         wave_body = (R.transpose(-1, -2) @ wave.unsqueeze(-1)).squeeze(-1)
         z = torch.zeros_like(u)
-        extra = torch.stack((
-            -hp.k_surge_from_sway * v * v.abs() + hp.k_surge_sway_yaw * v * r + wave_body[..., 0],
-            wave_body[..., 1], wave_body[..., 2], z, z, -hp.k_yaw_speed * u.abs() * r,
-        ), -1)  # fmt: skip
+        extra = torch.stack(
+            (
+                -hp.k_surge_from_sway * v * v.abs()
+                + hp.k_surge_sway_yaw * v * r
+                + wave_body[..., 0],
+                wave_body[..., 1],
+                wave_body[..., 2],
+                z,
+                z,
+                -hp.k_yaw_speed * u.abs() * r,
+            ),
+            -1,
+        )
         nu_dot = d[..., 6:12] + extra @ self.Minv.T
         return torch.cat((d[..., :6], nu_dot, f_dot, d[..., 20:]), -1)
 
@@ -165,9 +185,14 @@ class HifiWorld:
     ``generator`` (seeded), ``mean_current`` ``(B, 3)`` overriding the envs' (trial perturbations).
     """
 
-    def __init__(self, envs: list[Environment], hp: HifiParams,
-                 generator: torch.Generator | None = None, mean_current: Tensor | None = None,
-                 dtype: torch.dtype = torch.float64) -> None:  # fmt: skip
+    def __init__(
+        self,
+        envs: list[Environment],
+        hp: HifiParams,
+        generator: torch.Generator | None = None,
+        mean_current: Tensor | None = None,
+        dtype: torch.dtype = torch.float64,
+    ) -> None:
         self.hp, self.g, self.dtype = hp, generator, dtype
         B, k = len(envs), hp.wave_components
         self.base = torch.stack([e.forcing(dtype) for e in envs])  # (B, FORCING_DIM)
@@ -189,8 +214,7 @@ class HifiWorld:
         self.phase = torch.rand(B, k, generator=generator, dtype=dtype) * 2 * math.pi
         ang = torch.tensor([math.radians(e.wind_from_deg) for e in envs], dtype=dtype)
         self.dir_to = torch.stack((-torch.cos(ang), -torch.sin(ang), torch.zeros_like(ang)), -1)
-        self.drift = torch.tensor([hp.wave_drift_per_hs2 * e.wave_hs**2 for e in envs],
-                                  dtype=dtype)  # fmt: skip
+        self.drift = torch.tensor([hp.wave_drift_per_hs2 * e.wave_hs**2 for e in envs], dtype=dtype)
 
     def step(self, dt: float) -> None:
         """Advance the current process by ``dt`` s (exact discretization of the OU process)."""
@@ -199,8 +223,9 @@ class HifiWorld:
         noise = torch.randn(self.current.shape, generator=self.g, dtype=self.dtype)
         noise[:, 2] *= 0.2  # vertical current is small
         mean = self.base[:, :3]
-        self.current = mean + a * (self.current - mean) + hp.current_sigma * math.sqrt(
-            1 - a * a) * noise  # fmt: skip
+        self.current = (
+            mean + a * (self.current - mean) + hp.current_sigma * math.sqrt(1 - a * a) * noise
+        )
         self.t += dt
 
     def forcing(self, depth: Tensor | None = None) -> Tensor:
@@ -219,8 +244,9 @@ class HifiWorld:
         return out
 
 
-def simulate_hifi(vehicle, x0: Tensor, actions: Tensor, world: HifiWorld, dt: float = 0.1,
-                  truth_dt: float = 0.01) -> Tensor:  # fmt: skip
+def simulate_hifi(
+    vehicle, x0: Tensor, actions: Tensor, world: HifiWorld, dt: float = 0.1, truth_dt: float = 0.01
+) -> Tensor:
     """Batched hi-fi rollout: ``x0`` ``(B, S)``, ``actions`` ``(B, T, A)`` held ``dt`` s each;
     the forcing is refreshed every ``dt``. Returns ``(B, T + 1, S)``."""
     from models.dynamics.integrate import rk4_step

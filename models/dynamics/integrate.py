@@ -28,8 +28,9 @@ def rk4_step(vehicle: Vehicle, x: Tensor, a: Tensor, forcing: Tensor, dt: float)
     return rk4_stages(vehicle, x, a, forcing, dt)[0]
 
 
-def rk4_stages(vehicle: Vehicle, x: Tensor, a: Tensor, forcing: Tensor,
-               dt: float) -> tuple[Tensor, tuple[Tensor, Tensor, Tensor, Tensor]]:  # fmt: skip
+def rk4_stages(
+    vehicle: Vehicle, x: Tensor, a: Tensor, forcing: Tensor, dt: float
+) -> tuple[Tensor, tuple[Tensor, Tensor, Tensor, Tensor]]:
     """:func:`rk4_step` and its four stage derivatives ``k1..k4`` (each ``(..., S)``, state
     units per second), which the surrogate's residual reads (``models.surrogate``)."""
     f = vehicle.deriv

@@ -70,34 +70,43 @@ class MacroSet:
 # 1.2 N m yaw ~0.45 rad/s (against the autopilot's rate loop) with the von Benzon damping:
 # moderate inspection speeds, well inside the T200 limits, leaving authority for disturbances.
 _AUV_SPEC = (
-    ("stabilize", "hold: trim thrust only (cancels the net weight), no motion demand",
-     (0, 0, 0, 0, 0, 0)),
+    (
+        "stabilize",
+        "hold: trim thrust only (cancels the net weight), no motion demand",
+        (0, 0, 0, 0, 0, 0),
+    ),
     ("move_forward", "surge ahead, 40 N (about 0.49 m/s steady)", (40, 0, 0, 0, 0, 0)),
     ("move_backward", "surge astern, 40 N (about 0.49 m/s steady)", (-40, 0, 0, 0, 0, 0)),
     ("sway_left", "strafe to port, 40 N (about 0.43 m/s steady)", (0, -40, 0, 0, 0, 0)),
     ("sway_right", "strafe to starboard, 40 N (about 0.43 m/s steady)", (0, 40, 0, 0, 0, 0)),
     ("ascend", "rise, 30 N upward (about 0.33 m/s steady)", (0, 0, -30, 0, 0, 0)),
     ("descend", "dive, 30 N downward (about 0.33 m/s steady)", (0, 0, 30, 0, 0, 0)),
-    ("turn_left", "yaw to port (counter-clockwise from above), 1.2 N m (about 0.45 rad/s)",
-     (0, 0, 0, 0, 0, -1.2)),
-    ("turn_right", "yaw to starboard (clockwise from above), 1.2 N m (about 0.45 rad/s)",
-     (0, 0, 0, 0, 0, 1.2)),
-)  # fmt: skip
+    (
+        "turn_left",
+        "yaw to port (counter-clockwise from above), 1.2 N m (about 0.45 rad/s)",
+        (0, 0, 0, 0, 0, -1.2),
+    ),
+    (
+        "turn_right",
+        "yaw to starboard (clockwise from above), 1.2 N m (about 0.45 rad/s)",
+        (0, 0, 0, 0, 0, 1.2),
+    ),
+)
 
 # ASV: 20 N surge gives ~0.8 m/s; turns are pivot turns (no surge demand) at the autopilot's set
 # rate, 0.35 rad/s for the 14 N m demand (blueboat.py); the published sway-yaw coupling makes
 # them sideslip. Every macro without a yaw demand holds the heading the last turn reached.
 _ASV_SPEC = (
-    ("stabilize", "no thrust demand: the boat drifts with wind and current, heading held",
-     (0, 0, 0)),
-    ("move_forward", "both thrusters ahead, 20 N surge, heading held (about 0.8 m/s)",
-     (20, 0, 0)),
+    (
+        "stabilize",
+        "no thrust demand: the boat drifts with wind and current, heading held",
+        (0, 0, 0),
+    ),
+    ("move_forward", "both thrusters ahead, 20 N surge, heading held (about 0.8 m/s)", (20, 0, 0)),
     ("move_backward", "both thrusters astern, 12 N, heading held (about 0.48 m/s)", (-12, 0, 0)),
-    ("turn_left", "pivot turn to port (counter-clockwise from above), 0.35 rad/s",
-     (0, 0, -14.0)),
-    ("turn_right", "pivot turn to starboard (clockwise from above), 0.35 rad/s",
-     (0, 0, 14.0)),
-)  # fmt: skip
+    ("turn_left", "pivot turn to port (counter-clockwise from above), 0.35 rad/s", (0, 0, -14.0)),
+    ("turn_right", "pivot turn to starboard (clockwise from above), 0.35 rad/s", (0, 0, 14.0)),
+)
 
 
 def _auv_macros(p: BlueROV2Params) -> MacroSet:

@@ -62,15 +62,17 @@ class Vehicle(nn.Module):
     #: changes ``deriv`` must set it False); the compiled rollout needs it.
     components_match_deriv: bool = False
 
-    def deriv_components(self, x: tuple[Tensor, ...], a: tuple[Tensor, ...],
-                         f: tuple[Tensor, ...]) -> tuple[Tensor, ...]:  # fmt: skip
+    def deriv_components(
+        self, x: tuple[Tensor, ...], a: tuple[Tensor, ...], f: tuple[Tensor, ...]
+    ) -> tuple[Tensor, ...]:
         """:meth:`deriv` on components (``models.dynamics.componentwise``): ``x`` S tensors,
         ``a`` A commands, ``f`` FORCING_DIM forcing components, all of one broadcast shape;
         returns S derivatives."""
         raise NotImplementedError
 
-    def thrust_target_components(self, x: tuple[Tensor, ...],
-                                 a: tuple[Tensor, ...]) -> tuple[Tensor, ...]:  # fmt: skip
+    def thrust_target_components(
+        self, x: tuple[Tensor, ...], a: tuple[Tensor, ...]
+    ) -> tuple[Tensor, ...]:
         """:meth:`thrust_target` on components: one tensor per thruster, N."""
         raise NotImplementedError
 

@@ -52,9 +52,10 @@ class TransitionData:
         parts = []
         for idx in (perm[n_val:], perm[:n_val]):
             parts.append(
-                TransitionData(self.states[idx], self.actions[idx], self.forcing[idx],
-                               self.kind[idx], self.dt)
-            )  # fmt: skip
+                TransitionData(
+                    self.states[idx], self.actions[idx], self.forcing[idx], self.kind[idx], self.dt
+                )
+            )
         return tuple(parts)
 
     @staticmethod
@@ -62,10 +63,13 @@ class TransitionData:
         """Trajectories of several data sets with the same horizon and step, in order."""
         if len({(d.actions.shape[1], d.dt) for d in parts}) != 1:
             raise ValueError("data sets differ in horizon or step")
-        return TransitionData(torch.cat([d.states for d in parts]),
-                              torch.cat([d.actions for d in parts]),
-                              torch.cat([d.forcing for d in parts]),
-                              torch.cat([d.kind for d in parts]), parts[0].dt)  # fmt: skip
+        return TransitionData(
+            torch.cat([d.states for d in parts]),
+            torch.cat([d.actions for d in parts]),
+            torch.cat([d.forcing for d in parts]),
+            torch.cat([d.kind for d in parts]),
+            parts[0].dt,
+        )
 
 
 def _random_initial(veh: Vehicle, n: int, near_eq: Tensor, g: torch.Generator) -> Tensor:
@@ -297,11 +301,14 @@ def simulate_macro_runs(
     n = max(1, math.ceil(n_transitions / steps))
     n_plan = round(n * plan_share)
     parts = []
-    for count, shape, s in ((n - n_plan, "random", seed),
-                            (n_plan, "plan", seed + PLAN_RUN_SEED_OFFSET)):  # fmt: skip
+    for count, shape, s in (
+        (n - n_plan, "random", seed),
+        (n_plan, "plan", seed + PLAN_RUN_SEED_OFFSET),
+    ):
         if count:
-            parts.append(simulate_macro_trajectories(platform, count, s, horizon_s=run_s, dt=dt,
-                                                     shape=shape))  # fmt: skip
+            parts.append(
+                simulate_macro_trajectories(platform, count, s, horizon_s=run_s, dt=dt, shape=shape)
+            )
     acts, forcing, states = (torch.cat(t) for t in zip(*parts, strict=True))
     return TransitionData(states, acts, forcing, torch.full((n,), 3, dtype=torch.long), dt)
 
@@ -312,8 +319,9 @@ def cut_runs(runs: TransitionData, horizon_s: float = 10.0) -> TransitionData:
     n, steps, S = runs.states.shape[0], runs.actions.shape[1], runs.states.shape[-1]
     chunk = round(horizon_s / runs.dt)
     per_run = steps // chunk
-    windows = torch.stack([runs.states[:, i * chunk : (i + 1) * chunk + 1]
-                           for i in range(per_run)], 1)  # fmt: skip
+    windows = torch.stack(
+        [runs.states[:, i * chunk : (i + 1) * chunk + 1] for i in range(per_run)], 1
+    )
     return TransitionData(
         windows.reshape(n * per_run, chunk + 1, S),
         runs.actions[:, : per_run * chunk].reshape(n * per_run, chunk, -1),
@@ -333,6 +341,7 @@ def generate_macro_runs(
     plan_share: float = 0.0,
 ) -> TransitionData:
     """:func:`simulate_macro_runs` cut into ``horizon_s`` trajectories (:func:`cut_runs`)."""
-    runs = simulate_macro_runs(platform, n_transitions, seed, dt=dt, run_s=run_s,
-                               plan_share=plan_share)  # fmt: skip
+    runs = simulate_macro_runs(
+        platform, n_transitions, seed, dt=dt, run_s=run_s, plan_share=plan_share
+    )
     return cut_runs(runs, horizon_s)

@@ -66,52 +66,89 @@ def split(
         return (*both.split(0.1, torch.Generator().manual_seed(seed + 1)), None)
     runs_tr, runs_va = runs.split(0.1, torch.Generator().manual_seed(seed + 2))
     tr, va = data.split(0.1, torch.Generator().manual_seed(seed + 1))
-    return (TransitionData.concat([tr, cut_runs(runs_tr)]),
-            TransitionData.concat([va, cut_runs(runs_va)]), runs_tr)  # fmt: skip
+    return (
+        TransitionData.concat([tr, cut_runs(runs_tr)]),
+        TransitionData.concat([va, cut_runs(runs_va)]),
+        runs_tr,
+    )
 
 
-def _fit(model: HybridSurrogate, n: int, seed: int, cfg: TrainConfig, progress: bool,
-         hifi: bool, run_fraction: float = 0.0, plan_share: float = 0.0) -> dict:  # fmt: skip
+def _fit(
+    model: HybridSurrogate,
+    n: int,
+    seed: int,
+    cfg: TrainConfig,
+    progress: bool,
+    hifi: bool,
+    run_fraction: float = 0.0,
+    plan_share: float = 0.0,
+) -> dict:
     """Generate ``n`` transitions (truth or hi-fi simulator; of them ``run_fraction`` from
     long hi-fi macro runs, ``plan_share`` of those plan-shaped), train ``model``'s residual
     network on them, and return the model card's common fields."""
     platform = model.vehicle.name
     sim = "hifi" if hifi else "truth"
     t0 = time.monotonic()
-    print(f"[wmplan train] {platform}: generating {n} {sim} transitions (seed {seed})",
-          file=sys.stderr, flush=True)  # fmt: skip
+    print(
+        f"[wmplan train] {platform}: generating {n} {sim} transitions (seed {seed})",
+        file=sys.stderr,
+        flush=True,
+    )
     n_runs = round(n * run_fraction)
     if cfg.long_rollout_len and (not n_runs or cfg.long_rollout_len > MACRO_RUN_S / model.dt):
         # before any data is generated: the term reads whole runs, at least its length
-        raise ValueError(f"the long-rollout term ({cfg.long_rollout_len} steps) needs macro runs "
-                         f"of at least that length (runs: {n_runs} transitions of "
-                         f"{MACRO_RUN_S:g} s)")  # fmt: skip
+        raise ValueError(
+            f"the long-rollout term ({cfg.long_rollout_len} steps) needs macro runs "
+            f"of at least that length (runs: {n_runs} transitions of "
+            f"{MACRO_RUN_S:g} s)"
+        )
     data = generate(make_vehicle(platform), n - n_runs, seed=seed, progress=progress, hifi=hifi)
     runs = None
     if n_runs:
-        runs = simulate_macro_runs(platform, n_runs, seed=seed + RUN_SEED_OFFSET, dt=model.dt,
-                                   run_s=MACRO_RUN_S, plan_share=plan_share)  # fmt: skip
+        runs = simulate_macro_runs(
+            platform,
+            n_runs,
+            seed=seed + RUN_SEED_OFFSET,
+            dt=model.dt,
+            run_s=MACRO_RUN_S,
+            plan_share=plan_share,
+        )
     tr, va, runs_tr = split(data, runs, seed, by_run=bool(cfg.long_rollout_len))
     gen_s = time.monotonic() - t0
     result = train(model, tr, va, cfg, progress=progress, runs=runs_tr)
     return {
-        "platform": platform, "variant": "hifi" if hifi else "analytical", "dt_s": model.dt,
-        "hidden": list(model.config.hidden), "gated": model.config.gated,
+        "platform": platform,
+        "variant": "hifi" if hifi else "analytical",
+        "dt_s": model.dt,
+        "hidden": list(model.config.hidden),
+        "gated": model.config.gated,
         "stage_inputs": model.config.stage_inputs,
         "richardson": model.config.richardson,
         "sea_state_inputs": model.config.sea_state_inputs,
-        "hull_forcing_inputs": model.config.hull_forcing_inputs, "in_dim": model.in_dim,
+        "hull_forcing_inputs": model.config.hull_forcing_inputs,
+        "in_dim": model.in_dim,
         "state_dim": model.vehicle.state_dim,
-        "data": {"simulator": sim, "transitions": tr.n_transitions + va.n_transitions,
-                 "trajectories": tr.states.shape[0] + va.states.shape[0],
-                 "horizon_steps": tr.actions.shape[1],
-                 "seed": seed, "val_fraction": 0.1,
-                 "macro_run_fraction": run_fraction, "plan_run_share": plan_share},
-        "train": {"epochs": result.epochs, "best_epoch": result.best_epoch,
-                  "stopped": result.stopped, "wall_s": round(result.wall_s, 1),
-                  "data_gen_s": round(gen_s, 1), "config": asdict(cfg)},
-        "final_losses": result.final_losses, "code_version": code_version(),
-    }  # fmt: skip
+        "data": {
+            "simulator": sim,
+            "transitions": tr.n_transitions + va.n_transitions,
+            "trajectories": tr.states.shape[0] + va.states.shape[0],
+            "horizon_steps": tr.actions.shape[1],
+            "seed": seed,
+            "val_fraction": 0.1,
+            "macro_run_fraction": run_fraction,
+            "plan_run_share": plan_share,
+        },
+        "train": {
+            "epochs": result.epochs,
+            "best_epoch": result.best_epoch,
+            "stopped": result.stopped,
+            "wall_s": round(result.wall_s, 1),
+            "data_gen_s": round(gen_s, 1),
+            "config": asdict(cfg),
+        },
+        "final_losses": result.final_losses,
+        "code_version": code_version(),
+    }
 
 
 def train_config(platform: str, seed: int = 0, **overrides) -> TrainConfig:
@@ -175,9 +212,13 @@ def finetune_config(platform: str, seed: int = 0, **overrides) -> TrainConfig:
     """The fine-tune's :class:`TrainConfig`: :data:`FINETUNE_MINUTES`, the platform's
     :data:`FINETUNE_LR_SCHEDULE`, :data:`FINETUNE_ROLLOUT` and :data:`FINETUNE_EQ_BATCH`,
     unless ``overrides`` (TrainConfig fields) say otherwise."""
-    base = {"max_minutes": FINETUNE_MINUTES, "lr_schedule": FINETUNE_LR_SCHEDULE[platform],
-            "weights": LossWeights(rollout=FINETUNE_ROLLOUT_WEIGHT),
-            "eq_batch": FINETUNE_EQ_BATCH, **FINETUNE_ROLLOUT}  # fmt: skip
+    base = {
+        "max_minutes": FINETUNE_MINUTES,
+        "lr_schedule": FINETUNE_LR_SCHEDULE[platform],
+        "weights": LossWeights(rollout=FINETUNE_ROLLOUT_WEIGHT),
+        "eq_batch": FINETUNE_EQ_BATCH,
+        **FINETUNE_ROLLOUT,
+    }
     return TrainConfig(seed=seed, **{**base, **overrides})
 
 
@@ -226,10 +267,14 @@ def run_finetune(
         run_fraction = MACRO_RUN_FRACTION[platform]
     if plan_share is None:
         plan_share = PLAN_RUN_SHARE[platform]
-    card = _fit(model, n, seed, cfg, progress, hifi=True, run_fraction=run_fraction,
-                plan_share=plan_share)  # fmt: skip
-    card.update(base="the shipped analytical checkpoint", before_finetune=before,
-                validation=validate_hifi(model))  # fmt: skip
+    card = _fit(
+        model, n, seed, cfg, progress, hifi=True, run_fraction=run_fraction, plan_share=plan_share
+    )
+    card.update(
+        base="the shipped analytical checkpoint",
+        before_finetune=before,
+        validation=validate_hifi(model),
+    )
     path = out or checkpoint_path(platform, "hifi")
     save(model, path, card)
     print(f"[wmplan train] wrote {path} and {path.with_suffix('.json')}", file=sys.stderr)
@@ -263,13 +308,23 @@ def run_fit_drift(
     path = src or checkpoint_path(platform, "hifi")
     model = load(platform, "hifi", path=path)
     card = read_card(path)
-    fitted, report = fit_wave_drift(model, runs=runs or DRIFT_RUNS,
-                                    seed=DRIFT_SEED if seed is None else seed,
-                                    iterations=iterations, progress=progress,
-                                    forcing=forcing, sway=sway,
-                                    plan_fraction=plan_fraction, steep=steep)  # fmt: skip
-    card.update(before_drift=card.get("validation"), wave_drift=report,
-                validation=validate_hifi(fitted), code_version=code_version())  # fmt: skip
+    fitted, report = fit_wave_drift(
+        model,
+        runs=runs or DRIFT_RUNS,
+        seed=DRIFT_SEED if seed is None else seed,
+        iterations=iterations,
+        progress=progress,
+        forcing=forcing,
+        sway=sway,
+        plan_fraction=plan_fraction,
+        steep=steep,
+    )
+    card.update(
+        before_drift=card.get("validation"),
+        wave_drift=report,
+        validation=validate_hifi(fitted),
+        code_version=code_version(),
+    )
     dest = out or checkpoint_path(platform, "hifi")
     save(fitted.float(), dest, card)  # float32 like the other checkpoints (the loader's dtype)
     print(f"[wmplan fit-drift] wrote {dest} and {dest.with_suffix('.json')}", file=sys.stderr)

@@ -143,9 +143,14 @@ def set_features(model: HybridSurrogate, prep: Prepared) -> None:
     :func:`fit_normalization`, for a set it did not see): a batch then runs the network only
     (per batch this was ~7 ms of the ASV fine-tune's ~90 ms on this 2-core CPU)."""
     with torch.no_grad():
-        prep.z = torch.cat([model.features(prep.x[i : i + PASS_ROWS], prep.a[i : i + PASS_ROWS],
-                                           prep.f[i : i + PASS_ROWS]).to(model.feat_mean.dtype)
-                            for i in range(0, prep.x.shape[0], PASS_ROWS)])  # fmt: skip
+        prep.z = torch.cat(
+            [
+                model.features(
+                    prep.x[i : i + PASS_ROWS], prep.a[i : i + PASS_ROWS], prep.f[i : i + PASS_ROWS]
+                ).to(model.feat_mean.dtype)
+                for i in range(0, prep.x.shape[0], PASS_ROWS)
+            ]
+        )
 
 
 def _equilibrium_batch(model: HybridSurrogate, n: int, g: torch.Generator) -> tuple[Tensor, ...]:
@@ -195,21 +200,28 @@ def composite_loss(
     d = state_difference(veh, x_hat, x_next) / res_std
     l2 = (d**2).mean()
     ang = list(veh.angle_idx)
-    sa = ((torch.sin(x_hat[:, ang]) - torch.sin(x_next[:, ang])) ** 2
-          + (torch.cos(x_hat[:, ang]) - torch.cos(x_next[:, ang])) ** 2)  # fmt: skip
+    sa = (torch.sin(x_hat[:, ang]) - torch.sin(x_next[:, ang])) ** 2 + (
+        torch.cos(x_hat[:, ang]) - torch.cos(x_next[:, ang])
+    ) ** 2
     l3 = (sa / res_std[ang] ** 2).mean()
     xe, ae, ze = eq
     l_eq = ((model.residual_from_features(ze, xe, ae) / res_std) ** 2).mean()
     l_res = ((r_hat / state_scale) ** 2).mean()
     total = w.one_step * l1 + w.absolute * l2 + w.angle * l3 + w.equilibrium * l_eq
     total = total + w.residual * l_res
-    parts = {"one_step": l1.item(), "absolute": l2.item(), "angle": l3.item(),
-             "equilibrium": l_eq.item(), "residual": l_res.item()}  # fmt: skip
+    parts = {
+        "one_step": l1.item(),
+        "absolute": l2.item(),
+        "angle": l3.item(),
+        "equilibrium": l_eq.item(),
+        "residual": l_res.item(),
+    }
     return total, parts
 
 
-def _windows(data: TransitionData, n: int, length: int,
-             g: torch.Generator) -> tuple[Tensor, Tensor, Tensor]:  # fmt: skip
+def _windows(
+    data: TransitionData, n: int, length: int, g: torch.Generator
+) -> tuple[Tensor, Tensor, Tensor]:
     """``n`` random ``length``-step windows of ``data``'s trajectories: truth states
     ``(n, length + 1, S)``, commands ``(n, length, A)`` and forcing ``(n, F)``."""
     N, T = data.actions.shape[:2]
@@ -221,9 +233,13 @@ def _windows(data: TransitionData, n: int, length: int,
 
 
 def rollout_loss(
-    model: HybridSurrogate, data: TransitionData, n: int, length: int, g: torch.Generator,
+    model: HybridSurrogate,
+    data: TransitionData,
+    n: int,
+    length: int,
+    g: torch.Generator,
     norm_steps: float | None = None,
-) -> Tensor:  # fmt: skip
+) -> Tensor:
     """Mean normalized squared state error along ``length``-step rollouts from ``n`` truth
     windows: step ``k``'s error over ``res_std x (k + 1)``, or over ``res_std x norm_steps`` at
     every step (:attr:`TrainConfig.rollout_norm_steps`)."""
@@ -298,8 +314,9 @@ def train(
     ``runs``: whole macro runs (training ones only) for the long-rollout term; needed when
     ``cfg.long_rollout_len`` is set."""
     if cfg.long_rollout_len and (runs is None or runs.actions.shape[1] < cfg.long_rollout_len):
-        raise ValueError(f"the long-rollout term needs runs of at least "
-                         f"{cfg.long_rollout_len} steps")  # fmt: skip
+        raise ValueError(
+            f"the long-rollout term needs runs of at least {cfg.long_rollout_len} steps"
+        )
     torch.manual_seed(cfg.seed)
     g = torch.Generator().manual_seed(cfg.seed)
     # physics in float64 throughout training (the residual is ~1e-6 m; float32 would hide it)
@@ -341,16 +358,32 @@ def train(
             if out_of_time():
                 break
             idx = perm[b * cfg.batch : (b + 1) * cfg.batch]
-            loss, parts = composite_loss(model, tr.x[idx], tr.a[idx], tr.z[idx], tr.x_next[idx],
-                                         tr.target[idx], cfg.weights, eq, state_scale)  # fmt: skip
+            loss, parts = composite_loss(
+                model,
+                tr.x[idx],
+                tr.a[idx],
+                tr.z[idx],
+                tr.x_next[idx],
+                tr.target[idx],
+                cfg.weights,
+                eq,
+                state_scale,
+            )
             if cfg.weights.rollout > 0 and b % cfg.rollout_every == 0:
-                lr_ = rollout_loss(model, train_data, cfg.rollout_batch, cfg.rollout_len, g,
-                                   cfg.rollout_norm_steps)  # fmt: skip
+                lr_ = rollout_loss(
+                    model, train_data, cfg.rollout_batch, cfg.rollout_len, g, cfg.rollout_norm_steps
+                )
                 loss = loss + cfg.weights.rollout * lr_
                 parts["rollout"] = lr_.item()
             if cfg.long_rollout_len and b % cfg.long_rollout_every == 0:
-                ll = long_rollout_loss(model, runs, cfg.long_rollout_batch,
-                                       cfg.long_rollout_len, g, cfg.long_rollout_yaw_m)  # fmt: skip
+                ll = long_rollout_loss(
+                    model,
+                    runs,
+                    cfg.long_rollout_batch,
+                    cfg.long_rollout_len,
+                    g,
+                    cfg.long_rollout_yaw_m,
+                )
                 loss = loss + cfg.weights.long_rollout * ll
                 parts["long_rollout"] = ll.item()
             opt.zero_grad(set_to_none=True)
@@ -368,8 +401,11 @@ def train(
         model.eval()
         with torch.no_grad():
             val = _validation_one_step(model, va)
-        rec = {"epoch": epoch, "val_one_step": val,
-               **{k: v / done for k, v in sums.items() if "rollout" not in k}}  # fmt: skip
+        rec = {
+            "epoch": epoch,
+            "val_one_step": val,
+            **{k: v / done for k, v in sums.items() if "rollout" not in k},
+        }
         if "rollout" in sums:
             rec["rollout"] = sums["rollout"] / math.ceil(done / cfg.rollout_every)
         if "long_rollout" in sums:
@@ -396,8 +432,7 @@ def train(
     model.vehicle.float()
     model.eval()
     final = dict(history[best_epoch - 1]) if history else {}
-    return TrainResult(len(history), best_epoch, stopped, final, history,
-                       time.monotonic() - t0)  # fmt: skip
+    return TrainResult(len(history), best_epoch, stopped, final, history, time.monotonic() - t0)
 
 
 def _validation_one_step(model: HybridSurrogate, va: Prepared) -> float:

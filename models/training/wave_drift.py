@@ -34,8 +34,14 @@ RIDGE = 1.0  # x runs: the normal equations' regularization, (m / (m/s^2))^2 per
 EPS = 0.01
 
 
-def _positions(model: HybridSurrogate, acts: torch.Tensor, forcing: torch.Tensor,
-               x0: torch.Tensor, w: torch.Tensor, every: int) -> torch.Tensor:  # fmt: skip
+def _positions(
+    model: HybridSurrogate,
+    acts: torch.Tensor,
+    forcing: torch.Tensor,
+    x0: torch.Tensor,
+    w: torch.Tensor,
+    every: int,
+) -> torch.Tensor:
     """Rollout positions ``(B, T // every, P)`` every ``every`` steps with drift ``w``
     ``(3, F)`` or one per row ``(B, 3, F)``."""
     model.drift_w = w
@@ -70,19 +76,30 @@ def fit_wave_drift(
     n_plan = round(runs * plan_fraction)
     acts, forcing, truth = simulate_macro_trajectories(m.vehicle.name, runs - n_plan, seed)
     if n_plan:
-        plan = simulate_macro_trajectories(m.vehicle.name, n_plan, seed + PLAN_SEED_OFFSET,
-                                           shape="plan")  # fmt: skip
+        plan = simulate_macro_trajectories(
+            m.vehicle.name, n_plan, seed + PLAN_SEED_OFFSET, shape="plan"
+        )
         both = zip((acts, forcing, truth), plan, strict=True)
         acts, forcing, truth = (torch.cat(p) for p in both)
     report = fit_to_runs(m, acts, forcing, truth, iterations, ridge, progress)
-    return m, {"runs": runs, "seed": seed, "plan_runs": n_plan, **report,
-               "seconds": time.monotonic() - t0}  # fmt: skip
+    return m, {
+        "runs": runs,
+        "seed": seed,
+        "plan_runs": n_plan,
+        **report,
+        "seconds": time.monotonic() - t0,
+    }
 
 
 def fit_to_runs(
-    m: HybridSurrogate, acts: torch.Tensor, forcing: torch.Tensor, truth: torch.Tensor,
-    iterations: int = 2, ridge: float = RIDGE, progress: bool = False,
-) -> dict:  # fmt: skip
+    m: HybridSurrogate,
+    acts: torch.Tensor,
+    forcing: torch.Tensor,
+    truth: torch.Tensor,
+    iterations: int = 2,
+    ridge: float = RIDGE,
+    progress: bool = False,
+) -> dict:
     """Fit ``m.drift_w`` in place (``m``: float64, in eval mode, with ``config.wave_drift``) to
     runs from their first state: actions ``(N, T, A)``, forcing ``(N, FORCING_DIM)``, states
     ``(N, T + 1, S)``, compared every :data:`SAMPLE_S`. Returns the report: the coefficients
@@ -98,8 +115,9 @@ def fit_to_runs(
     n_w = len(WAVE_DRIFT_STATES) * n_f
     states = truth[:, :-1]
     f = forcing[:, None].expand(-1, states.shape[1], -1).unbind(-1)
-    phi = m.drift_features(states[..., m.vehicle.yaw_idx], states[..., m.surge_idx],
-                           states[..., m.sway_idx], f)  # fmt: skip
+    phi = m.drift_features(
+        states[..., m.vehicle.yaw_idx], states[..., m.surge_idx], states[..., m.sway_idx], f
+    )
     eps = EPS / phi.pow(2).mean((0, 1)).sqrt().clamp(min=1.0)  # (F,)
     eps_p = eps.repeat(len(WAVE_DRIFT_STATES))  # (n_w,): coefficient p is row p // n_f
 
@@ -111,8 +129,14 @@ def fit_to_runs(
         ws = w.expand(n_w + 1, runs, *w.shape).clone()
         for p in range(n_w):  # copy p + 1 has coefficient p moved by its eps
             ws[p + 1, :, p // n_f, p % n_f] += eps_p[p]
-        pos = _positions(m, acts.repeat(n_w + 1, 1, 1), forcing.repeat(n_w + 1, 1),
-                         x0.repeat(n_w + 1, 1), ws.reshape(-1, *w.shape), every)  # fmt: skip
+        pos = _positions(
+            m,
+            acts.repeat(n_w + 1, 1, 1),
+            forcing.repeat(n_w + 1, 1),
+            x0.repeat(n_w + 1, 1),
+            ws.reshape(-1, *w.shape),
+            every,
+        )
         pos = pos.reshape(n_w + 1, runs, *target.shape[1:])
         if rms_before is None:
             rms_before = end_rms(pos[0])
@@ -122,13 +146,23 @@ def fit_to_runs(
         a = jac.T @ jac + ridge * runs * torch.eye(n_w, dtype=F64)
         w = w - torch.linalg.solve(a, jac.T @ r).reshape(w.shape)
         if progress:
-            print(f"[wmplan fit-drift] iteration {it + 1}/{iterations}: error at the runs' end"
-                  f" {end_rms(pos[0]):.3f} m before it ({time.monotonic() - t0:.0f} s)",
-                  file=sys.stderr, flush=True)  # fmt: skip
+            print(
+                f"[wmplan fit-drift] iteration {it + 1}/{iterations}: error at the runs' end"
+                f" {end_rms(pos[0]):.3f} m before it ({time.monotonic() - t0:.0f} s)",
+                file=sys.stderr,
+                flush=True,
+            )
     after = end_rms(_positions(m, acts, forcing, x0, w, every))
     m.drift_w = w
-    return {"iterations": iterations, "ridge": ridge, "eps": eps.tolist(), "sample_s": SAMPLE_S,
-            "states": list(WAVE_DRIFT_STATES), "forcing_terms": m.config.drift_forcing,
-            "sway_terms": m.config.drift_sway, "steep_terms": m.config.drift_steep,
-            "coefficients": w.tolist(),
-            "runs_end_rmse_m": {"before": rms_before, "after": after}}  # fmt: skip
+    return {
+        "iterations": iterations,
+        "ridge": ridge,
+        "eps": eps.tolist(),
+        "sample_s": SAMPLE_S,
+        "states": list(WAVE_DRIFT_STATES),
+        "forcing_terms": m.config.drift_forcing,
+        "sway_terms": m.config.drift_sway,
+        "steep_terms": m.config.drift_steep,
+        "coefficients": w.tolist(),
+        "runs_end_rmse_m": {"before": rms_before, "after": after},
+    }

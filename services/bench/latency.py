@@ -36,8 +36,9 @@ def _p50(xs: list[float]) -> float:
     return float(statistics.median(xs)) if xs else float("nan")
 
 
-def plan_and_replan_latency(models: dict[str, HybridSurrogate], compiled: bool, seed: int = 0,
-                            log: Log | None = None) -> dict:  # fmt: skip
+def plan_and_replan_latency(
+    models: dict[str, HybridSurrogate], compiled: bool, seed: int = 0, log: Log | None = None
+) -> dict:
     """``{"plan_latency_s": {"p50", "missions"}, "replan_latency_s": {...}}`` over every
     benchmark mission of the platforms in ``models``."""
     g = torch.Generator().manual_seed(seed)
@@ -47,8 +48,9 @@ def plan_and_replan_latency(models: dict[str, HybridSurrogate], compiled: bool, 
             warm_up_compiled(model, platform)
         for m in all_missions(platform):
             res = plan_mission(m, "gradient", model, compiled=compiled)
-            plans.append({"platform": platform, "mission": m.name, "s": res.plan_time_s,
-                          "J": res.J})  # fmt: skip
+            plans.append(
+                {"platform": platform, "mission": m.name, "s": res.plan_time_s, "J": res.J}
+            )
             steps = res.skeleton.steps
             if len(steps) < 2:
                 continue
@@ -61,22 +63,39 @@ def plan_and_replan_latency(models: dict[str, HybridSurrogate], compiled: bool, 
             x = traj[0, min(T, round(steps[0].duration / model.dt))].clone()
             x[:2] += 0.3 * torch.randn(2, generator=g, dtype=x.dtype)  # a navigation error
             t0 = time.perf_counter()
-            dec = replan(model, m, [s.macro for s in steps[1:]], [s.duration for s in steps[1:]],
-                         x, compiled=compiled)  # fmt: skip
-            replans.append({"platform": platform, "mission": m.name,
-                            "s": time.perf_counter() - t0, "accepted": dec.accepted})  # fmt: skip
+            dec = replan(
+                model,
+                m,
+                [s.macro for s in steps[1:]],
+                [s.duration for s in steps[1:]],
+                x,
+                compiled=compiled,
+            )
+            replans.append(
+                {
+                    "platform": platform,
+                    "mission": m.name,
+                    "s": time.perf_counter() - t0,
+                    "accepted": dec.accepted,
+                }
+            )
             if log:
-                log(f"{platform} {m.name}: plan {res.plan_time_s:.1f} s, replan "
-                    f"{replans[-1]['s']:.2f} s")  # fmt: skip
+                log(
+                    f"{platform} {m.name}: plan {res.plan_time_s:.1f} s, replan "
+                    f"{replans[-1]['s']:.2f} s"
+                )
     return {
         "plan_latency_s": {"p50": _p50([p["s"] for p in plans]), "missions": plans},
         "replan_latency_s": {"p50": _p50([r["s"] for r in replans]), "missions": replans},
     }
 
 
-def reference_comparison(models: dict[str, HybridSurrogate], missions: tuple[str, ...] =
-                         ("straight_line",), cd_rounds: int = 3,
-                         log: Log | None = None) -> dict:  # fmt: skip
+def reference_comparison(
+    models: dict[str, HybridSurrogate],
+    missions: tuple[str, ...] = ("straight_line",),
+    cd_rounds: int = 3,
+    log: Log | None = None,
+) -> dict:
     """Batched vs sequential optimizer (phases 1-2, ``cd_rounds`` rounds) on the same missions.
     Returns ``speedup_vs_reference`` (reference wall / batched wall, summed over missions) and
     ``j_ratio_vs_reference`` (the worst batched J / reference J)."""
@@ -95,25 +114,38 @@ def reference_comparison(models: dict[str, HybridSurrogate], missions: tuple[str
                 x0 = start_state(model, m)
                 ev = PlanEvaluator(model, m, x0)
                 t0 = time.perf_counter()
-                res = optimizer.optimize(ev, pad(idx, nominal, ev.dtype), [len(i) for i in idx],
-                                         phases=2)  # fmt: skip
+                res = optimizer.optimize(
+                    ev, pad(idx, nominal, ev.dtype), [len(i) for i in idx], phases=2
+                )
                 t_batched = time.perf_counter() - t0
                 ev_ref = PlanEvaluator(model, m, x0)
                 t0 = time.perf_counter()
                 _, _, J_ref = optimize_reference(ev_ref, idx, nominal, phases=2)
                 t_ref = time.perf_counter() - t0
-                rows.append({"platform": platform, "mission": m.name, "batched_s": t_batched,
-                             "reference_s": t_ref, "J_batched": res.best_J, "J_reference": J_ref,
-                             "rollouts_batched": ev.n_rollouts,
-                             "rescored_batched": ev.n_rescored,
-                             "rollouts_reference": ev_ref.n_rollouts})  # fmt: skip
+                rows.append(
+                    {
+                        "platform": platform,
+                        "mission": m.name,
+                        "batched_s": t_batched,
+                        "reference_s": t_ref,
+                        "J_batched": res.best_J,
+                        "J_reference": J_ref,
+                        "rollouts_batched": ev.n_rollouts,
+                        "rescored_batched": ev.n_rescored,
+                        "rollouts_reference": ev_ref.n_rollouts,
+                    }
+                )
                 if log:
-                    log(f"{platform} {m.name}: batched {t_batched:.1f} s vs reference "
-                        f"{t_ref:.1f} s, J {res.best_J:.4f} vs {J_ref:.4f}")  # fmt: skip
+                    log(
+                        f"{platform} {m.name}: batched {t_batched:.1f} s vs reference "
+                        f"{t_ref:.1f} s, J {res.best_J:.4f} vs {J_ref:.4f}"
+                    )
     finally:
         optimizer.MAX_CD_ROUNDS = saved
-    return {"speedup_vs_reference": sum(r["reference_s"] for r in rows)
-            / max(1e-9, sum(r["batched_s"] for r in rows)),
-            "j_ratio_vs_reference": max(r["J_batched"] / r["J_reference"] for r in rows),
-            "reference_budget": {"phases": 2, "cd_rounds": cd_rounds},
-            "reference_missions": rows}  # fmt: skip
+    return {
+        "speedup_vs_reference": sum(r["reference_s"] for r in rows)
+        / max(1e-9, sum(r["batched_s"] for r in rows)),
+        "j_ratio_vs_reference": max(r["J_batched"] / r["J_reference"] for r in rows),
+        "reference_budget": {"phases": 2, "cd_rounds": cd_rounds},
+        "reference_missions": rows,
+    }

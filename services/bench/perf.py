@@ -52,8 +52,9 @@ def rollout_throughput(
         model.residual_enabled = enabled
 
 
-def _throughput(model: HybridSurrogate, batch: int, steps: int, compiled: bool,
-                repeats: int) -> dict:  # fmt: skip
+def _throughput(
+    model: HybridSurrogate, batch: int, steps: int, compiled: bool, repeats: int
+) -> dict:
     veh = model.vehicle
     n_pose = len(veh.pos_idx) + len(model.ang_idx)
     x0 = veh.rest_state(torch.zeros(batch, n_pose))
@@ -68,19 +69,36 @@ def _throughput(model: HybridSurrogate, batch: int, steps: int, compiled: bool,
             model.rollout(x0, acts, f, compiled=compiled)
             best = min(best, time.perf_counter() - t0)
     flops = step_flops(model, batch) * steps
-    return {"batch": batch, "steps": steps, "compiled": compiled, "seconds": best,
-            "candidate_steps_per_s": batch * steps / best, "ms_per_step": 1e3 * best / steps,
-            "gflops": flops / best / 1e9}  # fmt: skip
+    return {
+        "batch": batch,
+        "steps": steps,
+        "compiled": compiled,
+        "seconds": best,
+        "candidate_steps_per_s": batch * steps / best,
+        "ms_per_step": 1e3 * best / steps,
+        "gflops": flops / best / 1e9,
+    }
 
 
-def rollout_report(model: HybridSurrogate, batches=(1, 16, 128, 512), compiled: bool = False,
-                   threads: int | None = None) -> dict:  # fmt: skip
+def rollout_report(
+    model: HybridSurrogate,
+    batches=(1, 16, 128, 512),
+    compiled: bool = False,
+    threads: int | None = None,
+) -> dict:
     if threads:
         torch.set_num_threads(threads)
     peak = matmul_peak_gflops()
-    rows = [rollout_throughput(model, b, compiled=compiled, residual=res)
-            for res in (True, False) for b in batches]  # fmt: skip
+    rows = [
+        rollout_throughput(model, b, compiled=compiled, residual=res)
+        for res in (True, False)
+        for b in batches
+    ]
     for r in rows:
         r["fraction_of_peak"] = r["gflops"] / peak
-    return {"platform": model.vehicle.name, "threads": torch.get_num_threads(),
-            "matmul_peak_gflops": peak, "rollout": rows}  # fmt: skip
+    return {
+        "platform": model.vehicle.name,
+        "threads": torch.get_num_threads(),
+        "matmul_peak_gflops": peak,
+        "rollout": rows,
+    }

@@ -68,36 +68,65 @@ def run_bench(
                 mpc = planner in MPC
                 guard = mpc and use_guard and planner != NO_GUARD
                 seeds = [base_seed + t for t in range(trials)]
-                results = execute_trials(m, res.skeleton, seeds, model=model, mpc=mpc,
-                                         compiled=compiled, sim=sim, use_guard=guard,
-                                         disturbances=disturbances,
-                                         replan_search=replan_search)  # fmt: skip
+                results = execute_trials(
+                    m,
+                    res.skeleton,
+                    seeds,
+                    model=model,
+                    mpc=mpc,
+                    compiled=compiled,
+                    sim=sim,
+                    use_guard=guard,
+                    disturbances=disturbances,
+                    replan_search=replan_search,
+                )
                 trials_out = []
                 for seed, tr in zip(seeds, results, strict=True):
-                    trials_out.append({"seed": seed, "d_goal_m": tr.d_goal_m,
-                                       "reached": tr.reached, "collisions": tr.collisions,
-                                       "path_m": tr.path_m, "energy_j": tr.energy_j,
-                                       "replans": len(tr.replans),
-                                       "replans_rejected": sum(not r["accepted"]
-                                                               for r in tr.replans),
-                                       "replans_collapsed": sum(r["collapsed"]
-                                                                for r in tr.replans),
-                                       "replan_min_ratio": _min_ratio(tr.replans),
-                                       "executed": tr.executed, "end": tr.end})  # fmt: skip
-                    log(f"[bench] {platform} {m.name} {planner} seed {seed}: "
-                        f"d_goal {tr.d_goal_m:.3f} m, collisions {tr.collisions}")  # fmt: skip
-                mission_rows.append({
-                    "platform": platform, "mission": m.name, "planner": planner,
-                    "guard": guard, "goal": list(m.goal),
-                    "plan_time_s": res.plan_time_s, "llm_status": res.llm["status"],
-                    "durations_source": res.durations_source,
-                    "steps": [s.model_dump() for s in res.skeleton.steps],
-                    "predicted_path": res.predicted_path, "trials": trials_out,
-                })  # fmt: skip
-    return {"sim": sim, "guard": use_guard, "replan_search": replan_search,
-            "disturbances": list(disturbances), "trials": trials,
-            "seeds": [base_seed + t for t in range(trials)],
-            "rows": aggregate(mission_rows), "missions": mission_rows}  # fmt: skip
+                    trials_out.append(
+                        {
+                            "seed": seed,
+                            "d_goal_m": tr.d_goal_m,
+                            "reached": tr.reached,
+                            "collisions": tr.collisions,
+                            "path_m": tr.path_m,
+                            "energy_j": tr.energy_j,
+                            "replans": len(tr.replans),
+                            "replans_rejected": sum(not r["accepted"] for r in tr.replans),
+                            "replans_collapsed": sum(r["collapsed"] for r in tr.replans),
+                            "replan_min_ratio": _min_ratio(tr.replans),
+                            "executed": tr.executed,
+                            "end": tr.end,
+                        }
+                    )
+                    log(
+                        f"[bench] {platform} {m.name} {planner} seed {seed}: "
+                        f"d_goal {tr.d_goal_m:.3f} m, collisions {tr.collisions}"
+                    )
+                mission_rows.append(
+                    {
+                        "platform": platform,
+                        "mission": m.name,
+                        "planner": planner,
+                        "guard": guard,
+                        "goal": list(m.goal),
+                        "plan_time_s": res.plan_time_s,
+                        "llm_status": res.llm["status"],
+                        "durations_source": res.durations_source,
+                        "steps": [s.model_dump() for s in res.skeleton.steps],
+                        "predicted_path": res.predicted_path,
+                        "trials": trials_out,
+                    }
+                )
+    return {
+        "sim": sim,
+        "guard": use_guard,
+        "replan_search": replan_search,
+        "disturbances": list(disturbances),
+        "trials": trials,
+        "seeds": [base_seed + t for t in range(trials)],
+        "rows": aggregate(mission_rows),
+        "missions": mission_rows,
+    }
 
 
 def _min_ratio(replans: list[dict]) -> float | None:
@@ -144,14 +173,18 @@ def aggregate(mission_rows: list[dict]) -> list[dict]:
         mine = [r for r in mission_rows if (r["platform"], r["planner"]) == (platform, planner)]
         ts = [t for r in mine for t in r["trials"]]
         d = [t["d_goal_m"] for t in ts]
-        rows.append({
-            "platform": platform, "planner": planner,
-            "collision_free": sum(t["collisions"] == 0 for t in ts) / len(ts),
-            "goal_reach": sum(t["reached"] for t in ts) / len(ts),
-            "dist_m": statistics.fmean(d), "dist_std_m": statistics.pstdev(d),
-            "collisions": statistics.fmean(t["collisions"] for t in ts),
-            **bias_and_spread(mine),
-        })  # fmt: skip
+        rows.append(
+            {
+                "platform": platform,
+                "planner": planner,
+                "collision_free": sum(t["collisions"] == 0 for t in ts) / len(ts),
+                "goal_reach": sum(t["reached"] for t in ts) / len(ts),
+                "dist_m": statistics.fmean(d),
+                "dist_std_m": statistics.pstdev(d),
+                "collisions": statistics.fmean(t["collisions"] for t in ts),
+                **bias_and_spread(mine),
+            }
+        )
     return rows
 
 
@@ -162,16 +195,21 @@ def table_md(doc: dict) -> str:
     sim = SIM_TITLE.get(doc["sim"], doc["sim"])
     dist = ", ".join(doc.get("disturbances", DISTURBANCES)) or "none"
     search = doc.get("replan_search", "local")
-    lines = [f"{sim} planning results (N = {doc['trials']} trials/mission, "
-             f"seeds {doc['seeds']}, disturbances: {dist}, replan search: {search})", "",
-             "| Platform | Planner | Coll.-Free | Goal Reach | Dist. [m] | Coll. "
-             "| Bias [m] | Spread [m] | Reach if unbiased |",
-             "|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    lines = [
+        f"{sim} planning results (N = {doc['trials']} trials/mission, "
+        f"seeds {doc['seeds']}, disturbances: {dist}, replan search: {search})",
+        "",
+        "| Platform | Planner | Coll.-Free | Goal Reach | Dist. [m] | Coll. "
+        "| Bias [m] | Spread [m] | Reach if unbiased |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
     for r in doc["rows"]:
         split = " | ".join(_num(r.get(k)) for k in SPLIT_KEYS)
-        lines.append(f"| {r['platform']} | {r['planner']} | {r['collision_free']:.2f} | "
-                     f"{r['goal_reach']:.2f} | {r['dist_m']:.2f} +- {r['dist_std_m']:.2f} | "
-                     f"{r['collisions']:.1f} | {split} |")  # fmt: skip
+        lines.append(
+            f"| {r['platform']} | {r['planner']} | {r['collision_free']:.2f} | "
+            f"{r['goal_reach']:.2f} | {r['dist_m']:.2f} +- {r['dist_std_m']:.2f} | "
+            f"{r['collisions']:.1f} | {split} |"
+        )
     return "\n".join(lines) + "\n" + SPLIT_NOTE
 
 

@@ -39,8 +39,9 @@ class ForecastPoint:
 class ForecastProvider(Protocol):
     name: str
 
-    def at(self, lat: float | None, lon: float | None, north: float, east: float,
-           when: datetime) -> ForecastPoint:  # fmt: skip
+    def at(
+        self, lat: float | None, lon: float | None, north: float, east: float, when: datetime
+    ) -> ForecastPoint:
         """Conditions at a point: geographic (``lat``, ``lon`` deg; None when the map has no
         geographic reference) and local NED (``north``, ``east`` m), at UTC time ``when``."""
         ...

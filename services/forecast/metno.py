@@ -53,11 +53,18 @@ class MetNoForecast:
 
     name = "metno"
 
-    def __init__(self, user_agent: str, base_url: str = BASE_URL, cache_dir: Path | None = None,
-                 ocean_fallback: ForecastProvider | None = None, max_retries: int = 3,
-                 backoff_s: float = 1.0, timeout_s: float = 10.0,
-                 sleep: Callable[[float], None] = time.sleep,
-                 clock: Callable[[], float] = time.time) -> None:  # fmt: skip
+    def __init__(
+        self,
+        user_agent: str,
+        base_url: str = BASE_URL,
+        cache_dir: Path | None = None,
+        ocean_fallback: ForecastProvider | None = None,
+        max_retries: int = 3,
+        backoff_s: float = 1.0,
+        timeout_s: float = 10.0,
+        sleep: Callable[[float], None] = time.sleep,
+        clock: Callable[[], float] = time.time,
+    ) -> None:
         ua = (user_agent or "").strip()
         if not ua or any(g in ua.lower() for g in GENERIC_AGENTS):
             raise ValueError(
@@ -149,11 +156,17 @@ class MetNoForecast:
                 try:
                     body = r.json()
                 except ValueError:
-                    raise ForecastUnavailable(f"MET Norway {product} sent a body that is not "
-                                              "JSON") from None  # fmt: skip
-                self._store(key, {"body": body, "last_modified": r.headers.get("Last-Modified"),
-                                  "expires": _parse_http_date(r.headers.get("Expires"))
-                                  or self.clock() + 600})  # fmt: skip
+                    raise ForecastUnavailable(
+                        f"MET Norway {product} sent a body that is not JSON"
+                    ) from None
+                self._store(
+                    key,
+                    {
+                        "body": body,
+                        "last_modified": r.headers.get("Last-Modified"),
+                        "expires": _parse_http_date(r.headers.get("Expires")) or self.clock() + 600,
+                    },
+                )
                 return body
             if r.status_code == 422:
                 raise OutsideCoverage(f"{product} does not cover lat {query} (HTTP 422)")
@@ -188,11 +201,14 @@ class MetNoForecast:
         self.sleep(min(wait, 60.0))
 
     # --- the interface -----------------------------------------------------------------
-    def at(self, lat: float | None, lon: float | None, north: float, east: float,
-           when: datetime) -> ForecastPoint:  # fmt: skip
+    def at(
+        self, lat: float | None, lon: float | None, north: float, east: float, when: datetime
+    ) -> ForecastPoint:
         if lat is None or lon is None:
-            raise ForecastUnavailable("the map has no geographic reference (origin_latlon or "
-                                      "top_left_latlon); MET Norway needs lat/lon")  # fmt: skip
+            raise ForecastUnavailable(
+                "the map has no geographic reference (origin_latlon or "
+                "top_left_latlon); MET Norway needs lat/lon"
+            )
         loc = _nearest_step(self.get("locationforecast/2.0/complete", lat, lon), when)
         inst = loc["data"].get("instant", {}).get("details", {})
         notes = [ATTRIBUTION]
@@ -208,16 +224,25 @@ class MetNoForecast:
                 raise
             fb = self.ocean_fallback.at(lat, lon, north, east, when)
             notes.append(f"{exc}; current and waves from {fb.source}")
-            current_ms, current_dir, hs, tp = (fb.current_ms, fb.current_dir_deg,
-                                               fb.wave_height_m, fb.wave_period_s)  # fmt: skip
+            current_ms, current_dir, hs, tp = (
+                fb.current_ms,
+                fb.current_dir_deg,
+                fb.wave_height_m,
+                fb.wave_period_s,
+            )
         notes += self.warnings
         return ForecastPoint(
             wind_ms=float(inst.get("wind_speed", 0.0)),
             wind_dir_deg=float(inst.get("wind_from_direction", 0.0)),
-            gust_ms=inst.get("wind_speed_of_gust"), current_ms=current_ms,
-            current_dir_deg=current_dir, wave_height_m=hs, wave_period_s=tp,
-            source=self.name, valid_time=loc["time"], notes=notes,
-        )  # fmt: skip
+            gust_ms=inst.get("wind_speed_of_gust"),
+            current_ms=current_ms,
+            current_dir_deg=current_dir,
+            wave_height_m=hs,
+            wave_period_s=tp,
+            source=self.name,
+            valid_time=loc["time"],
+            notes=notes,
+        )
 
 
 def _nearest_step(doc: dict, when: datetime) -> dict:

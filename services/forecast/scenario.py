@@ -21,13 +21,17 @@ class ScenarioForecast:
         self.env = env
         self.tidal_state = tidal_state
 
-    def at(self, lat: float | None, lon: float | None, north: float, east: float,
-           when: datetime) -> ForecastPoint:  # fmt: skip
+    def at(
+        self, lat: float | None, lon: float | None, north: float, east: float, when: datetime
+    ) -> ForecastPoint:
         cn, ce = self.env.current_ned[0], self.env.current_ned[1]
         return ForecastPoint(
-            wind_ms=self.env.wind_speed, wind_dir_deg=self.env.wind_from_deg,
+            wind_ms=self.env.wind_speed,
+            wind_dir_deg=self.env.wind_from_deg,
             current_ms=math.hypot(cn, ce),
             current_dir_deg=math.degrees(math.atan2(ce, cn)) % 360.0,
-            wave_height_m=self.env.wave_hs, wave_period_s=self.env.wave_tp or None,
-            tidal_state=self.tidal_state, source=self.name,
-        )  # fmt: skip
+            wave_height_m=self.env.wave_hs,
+            wave_period_s=self.env.wave_tp or None,
+            tidal_state=self.tidal_state,
+            source=self.name,
+        )

@@ -38,16 +38,25 @@ class GraphStore:
     """Args: Bolt ``uri`` (``bolt://`` or ``neo4j://``), ``user``, ``password``, ``database``
     (None: the server's default)."""
 
-    def __init__(self, uri: str, user: str, password: str, database: str | None = None,
-                 timeout_s: float = 10.0) -> None:  # fmt: skip
+    def __init__(
+        self,
+        uri: str,
+        user: str,
+        password: str,
+        database: str | None = None,
+        timeout_s: float = 10.0,
+    ) -> None:
         self.uri = uri
         self.database = database
         # the driver retries transient failures for max_transaction_retry_time (default 30 s);
         # bounded here so a job or a readiness probe learns of an outage in seconds
-        self._driver = GraphDatabase.driver(uri, auth=(user, password),
-                                            connection_timeout=timeout_s,
-                                            connection_acquisition_timeout=timeout_s,
-                                            max_transaction_retry_time=timeout_s)  # fmt: skip
+        self._driver = GraphDatabase.driver(
+            uri,
+            auth=(user, password),
+            connection_timeout=timeout_s,
+            connection_acquisition_timeout=timeout_s,
+            max_transaction_retry_time=timeout_s,
+        )
         self._schema_done = False
 
     def close(self) -> None:
@@ -59,8 +68,9 @@ class GraphStore:
         except (neo4j.exceptions.ServiceUnavailable, neo4j.exceptions.AuthError, OSError) as exc:
             raise GraphUnavailable(f"graph database at {self.uri}: {exc}") from exc
         except neo4j.exceptions.Neo4jError as exc:
-            raise GraphUnavailable(f"graph database at {self.uri} refused a query: "
-                                   f"{exc.code}: {exc.message}") from exc  # fmt: skip
+            raise GraphUnavailable(
+                f"graph database at {self.uri} refused a query: {exc.code}: {exc.message}"
+            ) from exc
         return [r.data() for r in records]
 
     def ping(self) -> str:
@@ -77,8 +87,7 @@ class GraphStore:
                 self._run(q)
             self._schema_done = True
 
-    def write_map(self, map_id: str, props: dict, cells: list[dict],
-                  obstacles: list[dict]) -> dict:  # fmt: skip
+    def write_map(self, map_id: str, props: dict, cells: list[dict], obstacles: list[dict]) -> dict:
         """Upsert one map. ``cells``: records with ``cell_id``, ``row``, ``col`` and scalar
         properties; ``obstacles``: ``{obstacle_id, center, half, label, cells: [cell_id]}``.
         Returns counts written."""
@@ -86,12 +95,19 @@ class GraphStore:
         self._run("MERGE (m:Map {map_id: $map_id}) SET m += $props", map_id=map_id, props=props)
         rows = [{**c, "map_id": map_id} for c in cells]
         for b in _batches(rows):
-            self._run("UNWIND $rows AS r MERGE (c:Cell {cell_id: r.cell_id}) SET c += r "
-                      "WITH c MATCH (m:Map {map_id: $map_id}) MERGE (c)-[:IN_MAP]->(m)",
-                      rows=b, map_id=map_id)  # fmt: skip
+            self._run(
+                "UNWIND $rows AS r MERGE (c:Cell {cell_id: r.cell_id}) SET c += r "
+                "WITH c MATCH (m:Map {map_id: $map_id}) MERGE (c)-[:IN_MAP]->(m)",
+                rows=b,
+                map_id=map_id,
+            )
         index = {(c["row"], c["col"]): c["cell_id"] for c in cells}
-        pairs = [[cid, index[(r + dr, c + dc)]] for (r, c), cid in index.items()
-                 for dr, dc in ((0, 1), (1, 0)) if (r + dr, c + dc) in index]  # fmt: skip
+        pairs = [
+            [cid, index[(r + dr, c + dc)]]
+            for (r, c), cid in index.items()
+            for dr, dc in ((0, 1), (1, 0))
+            if (r + dr, c + dc) in index
+        ]
         for b in _batches(pairs):
             self._run(
                 "UNWIND $pairs AS p MATCH (a:Cell {cell_id: p[0]}) "
@@ -100,36 +116,60 @@ class GraphStore:
             )
         # obstacles are re-derived on every ingest: replace them
         self._run("MATCH (o:Obstacle {map_id: $map_id}) DETACH DELETE o", map_id=map_id)
-        obs = [{"obstacle_id": o["obstacle_id"], "center": o["center"], "half": o["half"],
-                "label": o["label"], "map_id": map_id} for o in obstacles]  # fmt: skip
+        obs = [
+            {
+                "obstacle_id": o["obstacle_id"],
+                "center": o["center"],
+                "half": o["half"],
+                "label": o["label"],
+                "map_id": map_id,
+            }
+            for o in obstacles
+        ]
         for b in _batches(obs):
-            self._run("UNWIND $rows AS r CREATE (o:Obstacle) SET o = r "
-                      "WITH o MATCH (m:Map {map_id: $map_id}) MERGE (o)-[:IN_MAP]->(m)",
-                      rows=b, map_id=map_id)  # fmt: skip
+            self._run(
+                "UNWIND $rows AS r CREATE (o:Obstacle) SET o = r "
+                "WITH o MATCH (m:Map {map_id: $map_id}) MERGE (o)-[:IN_MAP]->(m)",
+                rows=b,
+                map_id=map_id,
+            )
         parts = [[cid, o["obstacle_id"]] for o in obstacles for cid in o["cells"]]
         for b in _batches(parts):
-            self._run("UNWIND $parts AS p MATCH (c:Cell {cell_id: p[0]}) "
-                      "MATCH (o:Obstacle {obstacle_id: p[1]}) MERGE (c)-[:PART_OF]->(o)",
-                      parts=b)  # fmt: skip
-        return {"cells": len(rows), "adjacent": len(pairs), "obstacles": len(obs),
-                "part_of": len(parts)}  # fmt: skip
+            self._run(
+                "UNWIND $parts AS p MATCH (c:Cell {cell_id: p[0]}) "
+                "MATCH (o:Obstacle {obstacle_id: p[1]}) MERGE (c)-[:PART_OF]->(o)",
+                parts=b,
+            )
+        return {
+            "cells": len(rows),
+            "adjacent": len(pairs),
+            "obstacles": len(obs),
+            "part_of": len(parts),
+        }
 
     def class_counts(self, map_id: str) -> dict[str, int]:
-        rows = self._run("MATCH (c:Cell {map_id: $map_id}) RETURN c.terrain_class AS cls, "
-                         "count(c) AS n", map_id=map_id)  # fmt: skip
+        rows = self._run(
+            "MATCH (c:Cell {map_id: $map_id}) RETURN c.terrain_class AS cls, count(c) AS n",
+            map_id=map_id,
+        )
         return {r["cls"]: r["n"] for r in rows}
 
     def obstacles(self, map_id: str) -> list[dict]:
         """Obstacles of a map with the number of cells merged into each."""
-        return self._run("MATCH (o:Obstacle {map_id: $map_id}) "
-                         "OPTIONAL MATCH (c:Cell)-[:PART_OF]->(o) "
-                         "RETURN o.obstacle_id AS obstacle_id, o.center AS center, "
-                         "o.half AS half, o.label AS label, count(c) AS cells "
-                         "ORDER BY obstacle_id", map_id=map_id)  # fmt: skip
+        return self._run(
+            "MATCH (o:Obstacle {map_id: $map_id}) "
+            "OPTIONAL MATCH (c:Cell)-[:PART_OF]->(o) "
+            "RETURN o.obstacle_id AS obstacle_id, o.center AS center, "
+            "o.half AS half, o.label AS label, count(c) AS cells "
+            "ORDER BY obstacle_id",
+            map_id=map_id,
+        )
 
     def neighbours(self, cell_id: str) -> list[str]:
-        rows = self._run("MATCH (c:Cell {cell_id: $id})-[:ADJACENT]-(d:Cell) "
-                         "RETURN d.cell_id AS id ORDER BY id", id=cell_id)  # fmt: skip
+        rows = self._run(
+            "MATCH (c:Cell {cell_id: $id})-[:ADJACENT]-(d:Cell) RETURN d.cell_id AS id ORDER BY id",
+            id=cell_id,
+        )
         return [r["id"] for r in rows]
 
     def counts(self, map_id: str) -> dict[str, int]:

@@ -14,8 +14,12 @@ from collections.abc import Callable
 
 
 class CircuitBreaker:
-    def __init__(self, failures: int = 3, cooldown_s: float = 60.0,
-                 clock: Callable[[], float] = time.monotonic) -> None:  # fmt: skip
+    def __init__(
+        self,
+        failures: int = 3,
+        cooldown_s: float = 60.0,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
         if failures < 1 or cooldown_s <= 0:
             raise ValueError("failures must be >= 1 and cooldown_s > 0")
         self.threshold, self.cooldown_s, self.clock = failures, cooldown_s, clock
@@ -57,6 +61,5 @@ class CircuitBreaker:
                 return {"state": "closed", "failures": self._failures}
             left = self._open_until - self.clock()
             if left > 0:
-                return {"state": "open", "failures": self._failures,
-                        "retry_in_s": round(left, 1)}  # fmt: skip
+                return {"state": "open", "failures": self._failures, "retry_in_s": round(left, 1)}
             return {"state": "half_open", "failures": self._failures}

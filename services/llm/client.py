@@ -41,8 +41,13 @@ def prompt_hash(messages: list[dict], schema: dict | None) -> str:
 class LLMClient:
     """Args: host (``http://host:port``), model name, timeout in seconds, temperature."""
 
-    def __init__(self, host: str = DEFAULT_HOST, model: str = DEFAULT_MODEL,
-                 timeout_s: float = 120.0, temperature: float = TEMPERATURE) -> None:  # fmt: skip
+    def __init__(
+        self,
+        host: str = DEFAULT_HOST,
+        model: str = DEFAULT_MODEL,
+        timeout_s: float = 120.0,
+        temperature: float = TEMPERATURE,
+    ) -> None:
         self.host = host
         self.model = model
         self.timeout_s = timeout_s
@@ -51,8 +56,9 @@ class LLMClient:
         self.calls = 0  # requests sent (tests assert "exactly one per mission")
         self._calls_lock = threading.Lock()  # the VLM classifier calls from worker threads
 
-    def chat_json(self, system: str, user: str, schema: dict,
-                  images: list[bytes] | None = None) -> LLMReply:  # fmt: skip
+    def chat_json(
+        self, system: str, user: str, schema: dict, images: list[bytes] | None = None
+    ) -> LLMReply:
         """One chat request; returns the raw assistant content (a JSON string, unparsed).
         ``images`` (PNG/JPEG bytes) go with the user message (vision models)."""
         messages = [{"role": "system", "content": system}, {"role": "user", "content": user}]
@@ -70,8 +76,9 @@ class LLMClient:
             hint = (
                 " (pull it with `ollama pull " + self.model + "`)" if exc.status_code == 404 else ""
             )
-            raise LLMUnavailable(f"ollama at {self.host} answered HTTP {exc.status_code}: "
-                                 f"{exc.error}{hint}") from exc  # fmt: skip
+            raise LLMUnavailable(
+                f"ollama at {self.host} answered HTTP {exc.status_code}: {exc.error}{hint}"
+            ) from exc
         except httpx.TimeoutException as exc:
             raise LLMUnavailable(
                 f"ollama at {self.host} timed out after {self.timeout_s} s"
@@ -82,5 +89,4 @@ class LLMClient:
         hashed = [{k: v for k, v in m.items() if k != "images"} for m in messages]
         if images:  # hash the image bytes, not the client's wrapper objects
             hashed[1]["images"] = [hashlib.sha256(b).hexdigest() for b in images]
-        return LLMReply(content, self.model, time.perf_counter() - t0,
-                        prompt_hash(hashed, schema))  # fmt: skip
+        return LLMReply(content, self.model, time.perf_counter() - t0, prompt_hash(hashed, schema))

@@ -60,8 +60,7 @@ def _run_lengths(mask: np.ndarray) -> np.ndarray:
     return out
 
 
-def _rock_centre_in_core(ink: np.ndarray, core_box: tuple[int, int, int, int],
-                         arm_px: int) -> bool:  # fmt: skip
+def _rock_centre_in_core(ink: np.ndarray, core_box: tuple[int, int, int, int], arm_px: int) -> bool:
     """A long horizontal and a long vertical ink stroke cross inside the core cell."""
     h_len, v_len = _run_lengths(ink), _run_lengths(ink.T).T
     longest = int(arm_px * ROCK_MAX_M / ROCK_ARM_M)  # longer strokes are edges of solid ink

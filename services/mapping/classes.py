@@ -5,8 +5,14 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field
 from typing import Literal, Protocol
 
-TerrainClass = Literal["open_water", "shallow_water", "submerged_rock", "surface_obstacle",
-                       "navigable_channel", "restricted_zone"]  # fmt: skip
+TerrainClass = Literal[
+    "open_water",
+    "shallow_water",
+    "submerged_rock",
+    "surface_obstacle",
+    "navigable_channel",
+    "restricted_zone",
+]
 TERRAIN_CLASSES: tuple[str, ...] = (
     "open_water",
     "shallow_water",

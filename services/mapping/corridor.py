@@ -42,8 +42,9 @@ def corridor_cells(
     return {(int(r), int(c)) for r, c in zip(*np.nonzero(near), strict=True)}
 
 
-def growth(raster: GeoRaster, blocked: set[tuple[int, int]],
-           known: set[tuple[int, int]]) -> set[tuple[int, int]]:  # fmt: skip
+def growth(
+    raster: GeoRaster, blocked: set[tuple[int, int]], known: set[tuple[int, int]]
+) -> set[tuple[int, int]]:
     """Unclassified 8-neighbours (inside the raster) of the ``blocked`` cells."""
     out = set()
     for r, c in blocked:

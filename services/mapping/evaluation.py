@@ -47,8 +47,11 @@ def build_evalset(out: Path = EVALSET_DIR) -> dict:
         raster = render(scene, seed=EVAL_SEED)
         routes = [[tuple(m.start[:2]), tuple(m.goal)], *geometric_routes(m)]
         cells = corridor_cells(raster, routes)
-        every = {(r, c): truth(scene, raster, r, c) for r in range(raster.rows)
-                 for c in range(raster.cols)}  # fmt: skip
+        every = {
+            (r, c): truth(scene, raster, r, c)
+            for r in range(raster.rows)
+            for c in range(raster.cols)
+        }
         for cls in TERRAIN_CLASSES:
             pool = sorted(rc for rc, (t, _) in every.items() if t == cls and rc not in cells)
             for k in rng.permutation(len(pool))[:PER_CLASS_EXTRA]:
@@ -71,17 +74,21 @@ def build_evalset(out: Path = EVALSET_DIR) -> dict:
                 ],
             }
         )
-    doc = {"description": "wmplan map evaluation set: chart renderings with per-cell labels "
-                          "from the scene geometry (services/mapping/evaluation.py)",
-           "maps": maps}  # fmt: skip
+    doc = {
+        "description": "wmplan map evaluation set: chart renderings with per-cell labels "
+        "from the scene geometry (services/mapping/evaluation.py)",
+        "maps": maps,
+    }
     (out / "labels.json").write_text(json.dumps(doc, indent=1) + "\n")
     return doc
 
 
 def load_evalset(root: Path = EVALSET_DIR) -> list[tuple[dict, GeoRaster]]:
     doc = json.loads((root / "labels.json").read_text())
-    return [(mp, load_raster((root / mp["image"]).read_bytes(), Georef(**mp["georef"])))
-            for mp in doc["maps"]]  # fmt: skip
+    return [
+        (mp, load_raster((root / mp["image"]).read_bytes(), Georef(**mp["georef"])))
+        for mp in doc["maps"]
+    ]
 
 
 def evaluate(classifier: CellClassifier, root: Path = EVALSET_DIR) -> dict:
@@ -106,8 +113,14 @@ def evaluate(classifier: CellClassifier, root: Path = EVALSET_DIR) -> dict:
             oknav += navigable(a.terrain_class) == navigable(c["terrain_class"])
             low_conf += a.confidence < 0.7
         m: Mission = load_mission("asv", mp["mission"])
-        res = ingest(raster, m.start, m.goal, classifier, ScenarioForecast(m.environment),
-                     map_id=mp["mission"])  # fmt: skip
+        res = ingest(
+            raster,
+            m.start,
+            m.goal,
+            classifier,
+            ScenarioForecast(m.environment),
+            map_id=mp["mission"],
+        )
         errs = []
         for b in m.boxes:
             e = box_error_m(b, res.boxes)
@@ -115,22 +128,31 @@ def evaluate(classifier: CellClassifier, root: Path = EVALSET_DIR) -> dict:
                 missed.append(f"{mp['mission']}: {b.label}")
             else:
                 errs.append(e)
-        matched = sum(1 for b in res.boxes if any(
-            box_error_m(h, [b]) is not None for h in m.boxes))  # fmt: skip
+        matched = sum(1 for b in res.boxes if any(box_error_m(h, [b]) is not None for h in m.boxes))
         extra_boxes += len(res.boxes) - matched
         box_errors += errs
-        maps_out.append({"mission": mp["mission"], "cells": len(cells),
-                         "boxes": len(res.boxes), "box_errors_m": [round(e, 3) for e in errs],
-                         "corridor_cells": len(res.cells)})  # fmt: skip
+        maps_out.append(
+            {
+                "mission": mp["mission"],
+                "cells": len(cells),
+                "boxes": len(res.boxes),
+                "box_errors_m": [round(e, 3) for e in errs],
+                "corridor_cells": len(res.cells),
+            }
+        )
     return {
-        "cells": n, "navigable_accuracy": round(oknav / n, 4),
+        "cells": n,
+        "navigable_accuracy": round(oknav / n, 4),
         "six_class_accuracy": round(ok6 / n, 4),
         "box_max_error_m": round(max(box_errors), 3) if box_errors else math.nan,
         "classifier": classifier.name,
         "per_class_accuracy": {k: round(per_class_ok[k] / per_class[k], 3) for k in per_class},
-        "per_class_cells": dict(per_class), "low_confidence_share": round(low_conf / n, 3),
-        "boxes_missed": missed, "boxes_beyond_hand_specified": extra_boxes, "maps": maps_out,
-    }  # fmt: skip
+        "per_class_cells": dict(per_class),
+        "low_confidence_share": round(low_conf / n, 3),
+        "boxes_missed": missed,
+        "boxes_beyond_hand_specified": extra_boxes,
+        "maps": maps_out,
+    }
 
 
 def png_bytes(raster: GeoRaster) -> bytes:
@@ -139,9 +161,14 @@ def png_bytes(raster: GeoRaster) -> bytes:
     return buf.getvalue()
 
 
-def map_derived(m: Mission, classifier: CellClassifier, seed: int = EVAL_SEED,
-                planner: Callable[[Mission], list[list[float]]] | None = None,
-                verify_rounds: int = 2, extras: bool = False) -> tuple[Mission, dict]:  # fmt: skip
+def map_derived(
+    m: Mission,
+    classifier: CellClassifier,
+    seed: int = EVAL_SEED,
+    planner: Callable[[Mission], list[list[float]]] | None = None,
+    verify_rounds: int = 2,
+    extras: bool = False,
+) -> tuple[Mission, dict]:
     """The paper's drop-in: ``m`` with its hand-specified boxes replaced by the boxes the
     pipeline extracts from a chart rendering of its scene (true geometry unchanged, so
     collisions are still counted against the real towers). By default the chart shows only the
@@ -158,8 +185,15 @@ def map_derived(m: Mission, classifier: CellClassifier, seed: int = EVAL_SEED,
     extra: list[list[tuple[float, float]]] = []
     info = {"rounds": 0, "unmapped_points": []}
     while True:
-        res = ingest(raster, m.start, m.goal, classifier, ScenarioForecast(m.environment),
-                     map_id=m.name, extra_routes=extra)  # fmt: skip
+        res = ingest(
+            raster,
+            m.start,
+            m.goal,
+            classifier,
+            ScenarioForecast(m.environment),
+            map_id=m.name,
+            extra_routes=extra,
+        )
         mm = m.model_copy(update={"boxes": res.boxes, "terrain_summary": res.summary})
         info["cells"], info["boxes"] = len(res.cells), len(res.boxes)
         if planner is None or info["rounds"] >= verify_rounds:

@@ -33,13 +33,20 @@ class KartverketCharts:
     """Args: ``user_agent`` (identify the service), ``cache_dir`` (tiles), ``base_url``, ``layer``,
     ``timeout_s`` per tile."""
 
-    def __init__(self, user_agent: str, cache_dir: Path, base_url: str = BASE_URL,
-                 layer: str = LAYER, timeout_s: float = 20.0) -> None:  # fmt: skip
+    def __init__(
+        self,
+        user_agent: str,
+        cache_dir: Path,
+        base_url: str = BASE_URL,
+        layer: str = LAYER,
+        timeout_s: float = 20.0,
+    ) -> None:
         self.cache_dir = Path(cache_dir)
         self.base_url, self.layer = base_url.rstrip("/"), layer
         self.requests = 0
-        self._http = httpx.Client(timeout=timeout_s, follow_redirects=True,
-                                  headers={"User-Agent": user_agent})  # fmt: skip
+        self._http = httpx.Client(
+            timeout=timeout_s, follow_redirects=True, headers={"User-Agent": user_agent}
+        )
 
     def close(self) -> None:
         self._http.close()
@@ -57,8 +64,9 @@ class KartverketCharts:
                     f"Kartverket tile {z}/{y}/{x} could not be fetched: {exc}"
                 ) from None
             if r.status_code != 200:
-                raise MapInputError(f"Kartverket answered HTTP {r.status_code} for tile "
-                                    f"{z}/{y}/{x} ({url})")  # fmt: skip
+                raise MapInputError(
+                    f"Kartverket answered HTTP {r.status_code} for tile {z}/{y}/{x} ({url})"
+                )
             path.parent.mkdir(parents=True, exist_ok=True)
             tmp = path.with_suffix(".tmp")
             tmp.write_bytes(r.content)
@@ -69,9 +77,14 @@ class KartverketCharts:
             path.unlink(missing_ok=True)
             raise MapInputError(f"Kartverket tile {z}/{y}/{x} is not an image: {exc}") from None
 
-    def chart(self, origin_latlon: tuple[float, float], north_range: tuple[float, float],
-              east_range: tuple[float, float], zoom: int = 18,
-              m_per_px: float = 0.1) -> GeoRaster:  # fmt: skip
+    def chart(
+        self,
+        origin_latlon: tuple[float, float],
+        north_range: tuple[float, float],
+        east_range: tuple[float, float],
+        zoom: int = 18,
+        m_per_px: float = 0.1,
+    ) -> GeoRaster:
         """The chart over ``north_range`` x ``east_range`` (m, NED of the mission frame whose
         origin is ``origin_latlon``), resampled north-up at ``m_per_px`` (nearest pixel)."""
         (n0, n1), (e0, e1) = north_range, east_range
@@ -90,8 +103,10 @@ class KartverketCharts:
         tx0, tx1 = int(px.min() // TILE_PX), int(px.max() // TILE_PX)
         ty0, ty1 = int(py.min() // TILE_PX), int(py.max() // TILE_PX)
         if (tx1 - tx0 + 1) * (ty1 - ty0 + 1) > MAX_TILES:
-            raise MapInputError(f"the chart needs more than {MAX_TILES} tiles at zoom {zoom}; "
-                                "lower the zoom or the extent")  # fmt: skip
+            raise MapInputError(
+                f"the chart needs more than {MAX_TILES} tiles at zoom {zoom}; "
+                "lower the zoom or the extent"
+            )
         mosaic = np.zeros(((ty1 - ty0 + 1) * TILE_PX, (tx1 - tx0 + 1) * TILE_PX, 3), np.uint8)
         for ty in range(ty0, ty1 + 1):
             for tx in range(tx0, tx1 + 1):
@@ -100,5 +115,6 @@ class KartverketCharts:
         rows = np.clip((py - ty0 * TILE_PX).astype(int), 0, mosaic.shape[0] - 1)
         cols = np.clip((px - tx0 * TILE_PX).astype(int), 0, mosaic.shape[1] - 1)
         pixels = mosaic[rows[:, None], cols[None, :]]
-        return GeoRaster(pixels, Georef(m_per_px=m_per_px, top_left_ned=[n1, e0],
-                                        origin_latlon=[lat0, lon0]))  # fmt: skip
+        return GeoRaster(
+            pixels, Georef(m_per_px=m_per_px, top_left_ned=[n1, e0], origin_latlon=[lat0, lon0])
+        )

@@ -29,8 +29,9 @@ class CellRect:
         return (self.r1 - self.r0) * (self.c1 - self.c0)
 
     def union(self, o: CellRect) -> CellRect:
-        return CellRect(min(self.r0, o.r0), max(self.r1, o.r1),
-                        min(self.c0, o.c0), max(self.c1, o.c1))  # fmt: skip
+        return CellRect(
+            min(self.r0, o.r0), max(self.r1, o.r1), min(self.c0, o.c0), max(self.c1, o.c1)
+        )
 
 
 def rectangle_cover(cells: set[tuple[int, int]]) -> list[CellRect]:
@@ -53,8 +54,9 @@ def rectangle_cover(cells: set[tuple[int, int]]) -> list[CellRect]:
     return out
 
 
-def limit_boxes(rects: list[CellRect], cells: set[tuple[int, int]],
-                max_boxes: int = MAX_OBSTACLES) -> list[CellRect]:  # fmt: skip
+def limit_boxes(
+    rects: list[CellRect], cells: set[tuple[int, int]], max_boxes: int = MAX_OBSTACLES
+) -> list[CellRect]:
     """Merge rectangles (least added free-cell area first) until at most ``max_boxes``."""
     rects = list(rects)
     while len(rects) > max_boxes:
@@ -72,16 +74,21 @@ def limit_boxes(rects: list[CellRect], cells: set[tuple[int, int]],
     return rects
 
 
-def to_boxes(raster: GeoRaster, rects: list[CellRect], r_inflate: float,
-             labels: list[str] | None = None) -> list[Box]:  # fmt: skip
+def to_boxes(
+    raster: GeoRaster, rects: list[CellRect], r_inflate: float, labels: list[str] | None = None
+) -> list[Box]:
     """NED boxes ([north, east] centre and half extents) of the rectangles, inflated."""
     out = []
     for k, rc in enumerate(rects):
         n_lo, _, e_lo, _ = raster.cell_bounds(rc.r1 - 1, rc.c0)
         _, n_hi, _, e_hi = raster.cell_bounds(rc.r0, rc.c1 - 1)
-        out.append(Box(center=[0.5 * (n_lo + n_hi), 0.5 * (e_lo + e_hi)],
-                       half=[0.5 * (n_hi - n_lo) + r_inflate, 0.5 * (e_hi - e_lo) + r_inflate],
-                       label=labels[k] if labels else ""))  # fmt: skip
+        out.append(
+            Box(
+                center=[0.5 * (n_lo + n_hi), 0.5 * (e_lo + e_hi)],
+                half=[0.5 * (n_hi - n_lo) + r_inflate, 0.5 * (e_hi - e_lo) + r_inflate],
+                label=labels[k] if labels else "",
+            )
+        )
     return out
 
 
@@ -96,6 +103,9 @@ def box_error_m(reference: Box, derived: list[Box]) -> float | None:
     for k in range(len(reference.center)):
         lo = min(b.center[k] - b.half[k] for b in hits)
         hi = max(b.center[k] + b.half[k] for b in hits)
-        err = max(err, abs(lo - (reference.center[k] - reference.half[k])),
-                  abs(hi - (reference.center[k] + reference.half[k])))  # fmt: skip
+        err = max(
+            err,
+            abs(lo - (reference.center[k] - reference.half[k])),
+            abs(hi - (reference.center[k] + reference.half[k])),
+        )
     return err

@@ -74,21 +74,31 @@ class MapResult:
 
     def grid(self) -> dict:
         """The raster's cell grid and the cells classified (for :func:`unmapped_points`)."""
-        return {"rows": self.rows, "cols": self.cols,
-                "classified": [[c.row, c.col] for c in self.cells]}  # fmt: skip
+        return {
+            "rows": self.rows,
+            "cols": self.cols,
+            "classified": [[c.row, c.col] for c in self.cells],
+        }
 
     def to_json(self) -> dict:
         """The stored/served form (cells omitted: they live in the graph)."""
         return {
-            "boxes": [b.model_dump() for b in self.boxes], "summary": self.summary,
-            "class_counts": self.class_counts, "review": self.review,
-            "classifier": self.classifier, "classifier_notes": self.classifier_notes,
-            "forecast_source": self.forecast_source, "forecast_notes": self.forecast_notes,
-            "max_wave_hs": self.max_wave_hs, "environment": self.environment.model_dump(),
-            "cells": len(self.cells), "rounds": self.rounds, "stats": self.stats,
+            "boxes": [b.model_dump() for b in self.boxes],
+            "summary": self.summary,
+            "class_counts": self.class_counts,
+            "review": self.review,
+            "classifier": self.classifier,
+            "classifier_notes": self.classifier_notes,
+            "forecast_source": self.forecast_source,
+            "forecast_notes": self.forecast_notes,
+            "max_wave_hs": self.max_wave_hs,
+            "environment": self.environment.model_dump(),
+            "cells": len(self.cells),
+            "rounds": self.rounds,
+            "stats": self.stats,
             "guard_ratio": 0.7 if self.max_wave_hs > ROUGH_HS_M else 0.5,
             "grid": self.grid(),
-        }  # fmt: skip
+        }
 
 
 def _label(classes: list[CellClass]) -> str:
@@ -97,20 +107,29 @@ def _label(classes: list[CellClass]) -> str:
     return Counter(c.terrain_class for c in classes).most_common(1)[0][0].replace("_", " ")
 
 
-def ingest(raster: GeoRaster, start: list[float] | None, goal: list[float] | None,
-           classifier: CellClassifier,
-           forecast: ForecastProvider, fallback_forecast: ForecastProvider | None = None,
-           when: datetime | None = None, map_id: str = "map", platform: str = "asv",
-           progress: Callable[[str], None] | None = None,
-           extra_routes: list[list[tuple[float, float]]] | None = None) -> MapResult:  # fmt: skip
+def ingest(
+    raster: GeoRaster,
+    start: list[float] | None,
+    goal: list[float] | None,
+    classifier: CellClassifier,
+    forecast: ForecastProvider,
+    fallback_forecast: ForecastProvider | None = None,
+    when: datetime | None = None,
+    map_id: str = "map",
+    platform: str = "asv",
+    progress: Callable[[str], None] | None = None,
+    extra_routes: list[list[tuple[float, float]]] | None = None,
+) -> MapResult:
     """Run the pipeline for a route from ``start`` ([north, east, psi] or [north, east]) to
     ``goal`` ([north, east]) over ``raster``; ``extra_routes`` (NED waypoint lists, e.g. a
     plan's predicted path) get a corridor too. Without a route (both None) every cell of the
     map is classified (at most MAX_CELLS). Raises :class:`MapInputError` when the route is off
     the map or the goal is blocked."""
     if platform != "asv":
-        raise MapInputError("map ingest produces 2-D boxes for the ASV; AUV obstacles come "
-                            "from structural drawings (send boxes)")  # fmt: skip
+        raise MapInputError(
+            "map ingest produces 2-D boxes for the ASV; AUV obstacles come "
+            "from structural drawings (send boxes)"
+        )
     when = when or datetime.now(UTC)
     if (start is None) != (goal is None):
         raise MapInputError("give both start and goal, or neither (the whole map)")
@@ -133,12 +152,15 @@ def ingest(raster: GeoRaster, start: list[float] | None, goal: list[float] | Non
             break
         while todo:
             if len(known) + len(todo) > MAX_CELLS:
-                raise MapInputError(f"more than {MAX_CELLS} cells to classify; check the "
-                                    "georeference (m_per_px) and the route")  # fmt: skip
+                raise MapInputError(
+                    f"more than {MAX_CELLS} cells to classify; check the "
+                    "georeference (m_per_px) and the route"
+                )
             order = sorted(todo)
             say(f"round {rounds}: classifying {len(order)} cells ({len(known)} done)")
-            for rc, ans in zip(order, classifier.classify([raster.patch(*rc) for rc in order]),
-                               strict=True):  # fmt: skip
+            for rc, ans in zip(
+                order, classifier.classify([raster.patch(*rc) for rc in order]), strict=True
+            ):
                 known[rc] = ans
             blocked = {rc for rc in order if known[rc].traversability < TRAVERSABLE_MIN}
             todo = growth(raster, blocked, known.keys())
@@ -151,14 +173,28 @@ def ingest(raster: GeoRaster, start: list[float] | None, goal: list[float] | Non
         n, e = raster.cell_center(r, c)
         f = fc.at(n, e)
         ll = raster.latlon(n, e)
-        cells.append(CellRecord(
-            cell_id=f"{map_id}:{r}:{c}", row=r, col=c, north=n, east=e,
-            terrain_class=a.terrain_class, wind_turbine=a.wind_turbine,
-            traversability=a.traversability, confidence=a.confidence, classifier=a.source,
-            wind_ms=f.wind_ms, wind_dir_deg=f.wind_dir_deg, current_ms=f.current_ms,
-            current_dir_deg=f.current_dir_deg, wave_height_m=f.wave_height_m,
-            tidal_state=f.tidal_state, lat=ll[0] if ll else None, lon=ll[1] if ll else None,
-        ))  # fmt: skip
+        cells.append(
+            CellRecord(
+                cell_id=f"{map_id}:{r}:{c}",
+                row=r,
+                col=c,
+                north=n,
+                east=e,
+                terrain_class=a.terrain_class,
+                wind_turbine=a.wind_turbine,
+                traversability=a.traversability,
+                confidence=a.confidence,
+                classifier=a.source,
+                wind_ms=f.wind_ms,
+                wind_dir_deg=f.wind_dir_deg,
+                current_ms=f.current_ms,
+                current_dir_deg=f.current_dir_deg,
+                wave_height_m=f.wave_height_m,
+                tidal_state=f.tidal_state,
+                lat=ll[0] if ll else None,
+                lon=ll[1] if ll else None,
+            )
+        )
     points = list(fc.cache.values())
     max_hs = max(p.wave_height_m for p in points)
     # v_c: the strongest current on the route (conservative), as used by the last round
@@ -166,24 +202,52 @@ def ingest(raster: GeoRaster, start: list[float] | None, goal: list[float] | Non
     env = _mean_environment(points)
     counts = Counter(cl.terrain_class for cl in cells)
     review = [cl.cell_id for cl in cells if cl.confidence < REVIEW_BELOW]
-    summary = terrain_summary(counts, boxes, labels, env.wind_speed, env.wind_from_deg,
-                              math.hypot(*env.current_ned[:2]),
-                              math.degrees(math.atan2(env.current_ned[1], env.current_ned[0]))
-                              % 360.0, max_hs, len(review))  # fmt: skip
+    summary = terrain_summary(
+        counts,
+        boxes,
+        labels,
+        env.wind_speed,
+        env.wind_from_deg,
+        math.hypot(*env.current_ned[:2]),
+        math.degrees(math.atan2(env.current_ned[1], env.current_ned[0])) % 360.0,
+        max_hs,
+        len(review),
+    )
     stats = dict(getattr(getattr(classifier, "stats", None), "__dict__", {}))
-    notes = [] if converged else [f"corridor still growing after {MAX_ROUNDS} rounds: the "
-                                  "last routes' cells are not all classified"]  # fmt: skip
+    notes = (
+        []
+        if converged
+        else [
+            f"corridor still growing after {MAX_ROUNDS} rounds: the "
+            "last routes' cells are not all classified"
+        ]
+    )
     if stats.get("gave_up"):
         notes.append(stats["gave_up"])
     if stats.get("fallback_cells"):
-        notes.append(f"{stats['fallback_cells']} of {len(cells)} cells classified by the chart "
-                     "classifier (VLM failed or answered invalidly)")  # fmt: skip
+        notes.append(
+            f"{stats['fallback_cells']} of {len(cells)} cells classified by the chart "
+            "classifier (VLM failed or answered invalidly)"
+        )
     used = classifier.name if not stats.get("gave_up") or stats.get("answered") else "chart"
-    return MapResult(cells=cells, boxes=boxes, box_cells=members, summary=summary,
-                     class_counts=dict(counts), review=review, classifier=used,
-                     classifier_notes=notes, forecast_source=fc.source, forecast_notes=fc.notes,
-                     max_wave_hs=max_hs, environment=env, rounds=rounds, rows=raster.rows,
-                     cols=raster.cols, stats=stats)  # fmt: skip
+    return MapResult(
+        cells=cells,
+        boxes=boxes,
+        box_cells=members,
+        summary=summary,
+        class_counts=dict(counts),
+        review=review,
+        classifier=used,
+        classifier_notes=notes,
+        forecast_source=fc.source,
+        forecast_notes=fc.notes,
+        max_wave_hs=max_hs,
+        environment=env,
+        rounds=rounds,
+        rows=raster.rows,
+        cols=raster.cols,
+        stats=stats,
+    )
 
 
 def unmapped_points(georef: Georef, grid: dict, path: list[list[float]]) -> int:
@@ -210,22 +274,30 @@ def _wanted(
     if start is None:
         return {(r, c) for r in range(raster.rows) for c in range(raster.cols)}
     try:
-        m = Mission(platform="asv", start=[start[0], start[1], 0.0], goal=list(goal[:2]),
-                    boxes=boxes)  # fmt: skip
+        m = Mission(
+            platform="asv", start=[start[0], start[1], 0.0], goal=list(goal[:2]), boxes=boxes
+        )
     except ValidationError as exc:
-        raise MapInputError("the route's goal lies on or next to a non-traversable cell: "
-                            + exc.errors()[0]["msg"]) from None  # fmt: skip
+        raise MapInputError(
+            "the route's goal lies on or next to a non-traversable cell: " + exc.errors()[0]["msg"]
+        ) from None
     routes = [[(start[0], start[1]), (goal[0], goal[1])], *geometric_routes(m), *extra]
     return corridor_cells(raster, routes)
 
 
-def _boxes(raster: GeoRaster, known: dict[tuple[int, int], CellClass], r_inflate: float,
-           map_id: str = "map") -> tuple[list[Box], list[list[str]], list[str]]:  # fmt: skip
+def _boxes(
+    raster: GeoRaster,
+    known: dict[tuple[int, int], CellClass],
+    r_inflate: float,
+    map_id: str = "map",
+) -> tuple[list[Box], list[list[str]], list[str]]:
     """Rectangle cover of the non-traversable cells: boxes, member cell ids, labels."""
     blocked = {rc for rc, a in known.items() if a.traversability < TRAVERSABLE_MIN}
     rects: list[CellRect] = limit_boxes(rectangle_cover(blocked), blocked)
-    cover = [[(r, c) for r in range(rc.r0, rc.r1) for c in range(rc.c0, rc.c1)
-              if (r, c) in blocked] for rc in rects]  # fmt: skip
+    cover = [
+        [(r, c) for r in range(rc.r0, rc.r1) for c in range(rc.c0, rc.c1) if (r, c) in blocked]
+        for rc in rects
+    ]
     labels = [_label([known[rc] for rc in cs]) for cs in cover]
     members = [[f"{map_id}:{r}:{c}" for r, c in cs] for cs in cover]
     return to_boxes(raster, rects, r_inflate, labels), members, labels
@@ -235,8 +307,13 @@ class _Forecasts:
     """Forecast lookups, one per distinct ~100 m point (the models' grids are 0.8-4 km), with
     the fallback provider used -- and noted -- when the chosen one has no answer."""
 
-    def __init__(self, raster: GeoRaster, provider: ForecastProvider,
-                 fallback: ForecastProvider | None, when: datetime) -> None:  # fmt: skip
+    def __init__(
+        self,
+        raster: GeoRaster,
+        provider: ForecastProvider,
+        fallback: ForecastProvider | None,
+        when: datetime,
+    ) -> None:
         self.raster, self.provider, self.fallback, self.when = raster, provider, fallback, when
         self.cache: dict[tuple, ForecastPoint] = {}
         self.notes: list[str] = []
@@ -268,7 +345,10 @@ def _mean_environment(points: list[ForecastPoint]) -> Environment:
     wx = sum(p.wind_ms * math.cos(math.radians(p.wind_dir_deg)) for p in points) / k
     wy = sum(p.wind_ms * math.sin(math.radians(p.wind_dir_deg)) for p in points) / k
     tp = [p.wave_period_s for p in points if p.wave_period_s]
-    return Environment(current_ned=[cn, ce, 0.0], wind_speed=min(math.hypot(wx, wy), 40.0),
-                       wind_from_deg=math.degrees(math.atan2(wy, wx)) % 360.0,
-                       wave_hs=min(max(p.wave_height_m for p in points), 15.0),
-                       wave_tp=min(max(tp), 30.0) if tp else 0.0)  # fmt: skip
+    return Environment(
+        current_ned=[cn, ce, 0.0],
+        wind_speed=min(math.hypot(wx, wy), 40.0),
+        wind_from_deg=math.degrees(math.atan2(wy, wx)) % 360.0,
+        wave_hs=min(max(p.wave_height_m for p in points), 15.0),
+        wave_tp=min(max(tp), 30.0) if tp else 0.0,
+    )

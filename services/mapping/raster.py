@@ -75,8 +75,10 @@ class Georef(BaseModel):
             n, e = latlon_offset_m(*self.origin_latlon, *self.top_left_latlon)
             err = math.hypot(n - self.top_left_ned[0], e - self.top_left_ned[1])
             if err > CONSISTENT_M:
-                raise ValueError(f"inconsistent georeference: top_left_latlon is {err:.1f} m "
-                                 "from top_left_ned (given origin_latlon)")  # fmt: skip
+                raise ValueError(
+                    f"inconsistent georeference: top_left_latlon is {err:.1f} m "
+                    "from top_left_ned (given origin_latlon)"
+                )
         return self
 
     def top_left(self) -> tuple[float, float]:
@@ -163,16 +165,20 @@ def probe_image(data: bytes, georef: Georef, points: list[list[float]]) -> tuple
     if img.format not in ("PNG", "JPEG"):
         raise MapInputError(f"image format {img.format} is not supported (PNG or JPEG)")
     if img.width * img.height > MAX_PIXELS:
-        raise MapInputError(f"raster {img.width}x{img.height} px is too large (at most "
-                            f"{MAX_PIXELS} px); crop it to the mission area")  # fmt: skip
+        raise MapInputError(
+            f"raster {img.width}x{img.height} px is too large (at most "
+            f"{MAX_PIXELS} px); crop it to the mission area"
+        )
     n0, e0 = georef.top_left()
     h_m, w_m = img.height * georef.m_per_px, img.width * georef.m_per_px
     if h_m < CELL_M or w_m < CELL_M:
         raise MapInputError("the raster covers less than one 1 m cell; check m_per_px")
     for p in points:
         if not (n0 - h_m <= p[0] <= n0 and e0 <= p[1] <= e0 + w_m):
-            raise MapInputError(f"point {p[:2]} lies outside the map (north {n0 - h_m:.1f}.."
-                                f"{n0:.1f}, east {e0:.1f}..{e0 + w_m:.1f} m)")  # fmt: skip
+            raise MapInputError(
+                f"point {p[:2]} lies outside the map (north {n0 - h_m:.1f}.."
+                f"{n0:.1f}, east {e0:.1f}..{e0 + w_m:.1f} m)"
+            )
     return img.width, img.height
 
 
@@ -183,8 +189,10 @@ def load_raster(data: bytes, georef: Georef) -> GeoRaster:
         if img.format not in ("PNG", "JPEG"):
             raise MapInputError(f"image format {img.format} is not supported (PNG or JPEG)")
         if img.width * img.height > MAX_PIXELS:
-            raise MapInputError(f"raster {img.width}x{img.height} px is too large (at most "
-                                f"{MAX_PIXELS} px); crop it to the mission area")  # fmt: skip
+            raise MapInputError(
+                f"raster {img.width}x{img.height} px is too large (at most "
+                f"{MAX_PIXELS} px); crop it to the mission area"
+            )
         pixels = np.asarray(img.convert("RGB"))
     except (UnidentifiedImageError, OSError, Image.DecompressionBombError) as exc:
         raise MapInputError(f"the image cannot be read: {exc}") from None

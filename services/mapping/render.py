@@ -98,13 +98,28 @@ class Scene:
 
 
 # index -> class name used by Scene.classes_at
-TRUTH_ORDER = ("open_water", "shallow_water", "submerged_rock", "surface_obstacle",
-               "navigable_channel", "restricted_zone")  # fmt: skip
+TRUTH_ORDER = (
+    "open_water",
+    "shallow_water",
+    "submerged_rock",
+    "surface_obstacle",
+    "navigable_channel",
+    "restricted_zone",
+)
 
 # 3x5 bitmaps of the digits drawn as soundings
-_DIGITS = ["111101101101111", "010110010010111", "111001111100111", "111001111001111",
-           "101101111001001", "111100111001111", "111100111101111", "111001001001001",
-           "111101111101111", "111101111001111"]  # fmt: skip
+_DIGITS = [
+    "111101101101111",
+    "010110010010111",
+    "111001111100111",
+    "111001111001111",
+    "101101111001001",
+    "111100111001111",
+    "111100111101111",
+    "111001001001001",
+    "111101111101111",
+    "111101111001111",
+]
 
 
 def _grid(scene: Scene, k: int) -> tuple[np.ndarray, np.ndarray]:
@@ -135,13 +150,15 @@ def render(scene: Scene, seed: int = 0) -> GeoRaster:
         inside = (r.n0 <= N) & (r.n1 >= N) & (r.e0 <= E) & (r.e1 >= E)
         hatch = np.abs(((N + E) / 0.7) % 1.0 - 0.5) < 0.09
         img[inside & hatch] = MAGENTA
-        edge = inside & ((np.minimum(N - r.n0, r.n1 - N) <= 0.08)
-                         | (np.minimum(E - r.e0, r.e1 - E) <= 0.08))  # fmt: skip
+        edge = inside & (
+            (np.minimum(N - r.n0, r.n1 - N) <= 0.08) | (np.minimum(E - r.e0, r.e1 - E) <= 0.08)
+        )
         img[edge] = MAGENTA
     for rn, re_ in scene.rocks:  # INT 1 K13-style cross with dots: ~0.9 m across
         dn, de = N - rn, E - re_
         arm = ((np.abs(dn) <= 0.08) & (np.abs(de) <= 0.45)) | (
-            (np.abs(de) <= 0.08) & (np.abs(dn) <= 0.45))  # fmt: skip
+            (np.abs(de) <= 0.08) & (np.abs(dn) <= 0.45)
+        )
         dots = np.zeros_like(arm)
         for sn, se in ((1, 1), (1, -1), (-1, 1), (-1, -1)):
             dots |= (dn - sn * 0.25) ** 2 + (de - se * 0.25) ** 2 <= 0.08**2
@@ -170,8 +187,9 @@ def render(scene: Scene, seed: int = 0) -> GeoRaster:
     return GeoRaster(pixels, scene.georef())
 
 
-def _soundings(scene: Scene, img: np.ndarray, N: np.ndarray, E: np.ndarray, k: int,
-               rng: np.random.Generator) -> None:  # fmt: skip
+def _soundings(
+    scene: Scene, img: np.ndarray, N: np.ndarray, E: np.ndarray, k: int, rng: np.random.Generator
+) -> None:
     """Scatter depth figures (2 digits, 0.1 m strokes) over open and shallow water."""
     n0, n1, e0, e1 = scene.bounds
     count = int((n1 - n0) * (e1 - e0) * scene.soundings_per_m2)
@@ -250,14 +268,24 @@ def scene_for(m: Mission, extras: bool = True) -> Scene:
     features of SCENE_EXTRAS unless ``extras`` is False (then the chart shows exactly the
     obstacles the hand-specified boxes stand for)."""
     extras = SCENE_EXTRAS.get(m.name, {}) if extras else {}
-    structures = [Disc(c.center[0], c.center[1], c.radius, True, c.label)
-                  for c in m.cylinders_true]  # fmt: skip
-    hulls = [Rect(b.center[0] - b.half[0], b.center[0] + b.half[0], b.center[1] - b.half[1],
-                  b.center[1] + b.half[1]) for b in m.boxes_true]  # fmt: skip
+    structures = [Disc(c.center[0], c.center[1], c.radius, True, c.label) for c in m.cylinders_true]
+    hulls = [
+        Rect(
+            b.center[0] - b.half[0],
+            b.center[0] + b.half[0],
+            b.center[1] - b.half[1],
+            b.center[1] + b.half[1],
+        )
+        for b in m.boxes_true
+    ]
     pts = [m.start[:2], m.goal[:2]] + [[d.north, d.east] for d in structures]
     for r in extras.get("channels", []) + extras.get("restricted", []) + hulls:
         pts += [[r.n0, r.e0], [r.n1, r.e1]]
     ns, es = [p[0] for p in pts], [p[1] for p in pts]
-    bounds = (math.floor(min(ns) - MARGIN_M), math.ceil(max(ns) + MARGIN_M),
-              math.floor(min(es) - MARGIN_M), math.ceil(max(es) + MARGIN_M))  # fmt: skip
+    bounds = (
+        math.floor(min(ns) - MARGIN_M),
+        math.ceil(max(ns) + MARGIN_M),
+        math.floor(min(es) - MARGIN_M),
+        math.ceil(max(es) + MARGIN_M),
+    )
     return Scene(name=m.name, bounds=bounds, structures=structures, hulls=hulls, **extras)

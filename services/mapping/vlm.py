@@ -37,7 +37,7 @@ SCHEMA = {
         "confidence": {"type": "number"},
     },
     "required": ["terrain_class", "wind_turbine", "traversability", "confidence"],
-}  # fmt: skip
+}
 SYSTEM = (
     "You classify 1 m x 1 m cells of a nautical chart for an uncrewed surface vessel. The image "
     "shows the cell in the middle with one cell of context around it. Chart conventions: white "
@@ -104,8 +104,13 @@ class VLMStats:
 class VLMClassifier:
     name = "vlm"
 
-    def __init__(self, client: LLMClient, fallback: CellClassifier, concurrency: int = 4,
-                 max_consecutive_failures: int = 3) -> None:  # fmt: skip
+    def __init__(
+        self,
+        client: LLMClient,
+        fallback: CellClassifier,
+        concurrency: int = 4,
+        max_consecutive_failures: int = 3,
+    ) -> None:
         self.client = client
         self.fallback = fallback
         self.concurrency = concurrency

@@ -25,8 +25,9 @@ def collision_field(p: Tensor, centers: Tensor, halves: Tensor, alpha: float = A
     return collision_field_components(p.movedim(-1, 0), centers, halves, alpha)
 
 
-def collision_field_components(p: Tensor, centers: Tensor, halves: Tensor,
-                               alpha: float = ALPHA) -> Tensor:  # fmt: skip
+def collision_field_components(
+    p: Tensor, centers: Tensor, halves: Tensor, alpha: float = ALPHA
+) -> Tensor:
     """:func:`collision_field` of component-major positions ``p`` ``(D, ...)``: returns
     ``(...)``. The planner's layout: each axis is a contiguous block, so a compiled kernel
     vectorizes across candidates (6x faster than ``(..., D)`` at 543 x 810 ASV positions)."""

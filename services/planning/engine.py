@@ -54,8 +54,14 @@ class PlanEvaluator:
             cost (:func:`_compiled`).
     """
 
-    def __init__(self, model: HybridSurrogate, mission: Mission, x0: Tensor,
-                 settle_s: float = SETTLE_S, compiled: bool = False) -> None:  # fmt: skip
+    def __init__(
+        self,
+        model: HybridSurrogate,
+        mission: Mission,
+        x0: Tensor,
+        settle_s: float = SETTLE_S,
+        compiled: bool = False,
+    ) -> None:
         self.model = model
         self.mission = mission
         self.dtype = model.feat_mean.dtype
@@ -86,19 +92,31 @@ class PlanEvaluator:
     def actions(self, batch: Batch, T: int) -> Tensor:
         """Command sequence ``(B, T, A)`` for the batch's (differentiable) durations."""
         if self._fast(batch.durations.shape[0]):  # fresh tensors: views would be guarded on
-            return _compiled(tick_commands_of)(self.commands, self.hold, batch.macro_idx.clone(),
-                                               batch.durations.clone(), T, self.dt)  # fmt: skip
-        return tick_commands_of(self.commands, self.hold, batch.macro_idx, batch.durations, T,
-                                self.dt)  # fmt: skip
+            return _compiled(tick_commands_of)(
+                self.commands,
+                self.hold,
+                batch.macro_idx.clone(),
+                batch.durations.clone(),
+                T,
+                self.dt,
+            )
+        return tick_commands_of(
+            self.commands, self.hold, batch.macro_idx, batch.durations, T, self.dt
+        )
 
     def horizon(self, batch: Batch) -> int:
         total = batch.durations.detach().clamp(min=0.0).sum(-1).max().item()
         return max(1, math.ceil((total + self.settle_s) / self.dt) + 1)
 
-    def rollout(self, batch: Batch, base: Tensor | None = None,
-                keep: tuple[int, ...] | None = None, components: bool = False,
-                x0: Tensor | None = None,
-                forcing: Tensor | None = None) -> tuple[Tensor, int]:  # fmt: skip
+    def rollout(
+        self,
+        batch: Batch,
+        base: Tensor | None = None,
+        keep: tuple[int, ...] | None = None,
+        components: bool = False,
+        x0: Tensor | None = None,
+        forcing: Tensor | None = None,
+    ) -> tuple[Tensor, int]:
         """Predicted states ``(B, T + 1, S)`` (or the ``keep`` components; ``(K, T + 1, B)``
         with ``components``) and ``T``. With ``base`` ``(B,)`` (each candidate's parent, a root
         with ``base[r] == r`` and the same start and forcing), ticks a candidate shares with its
@@ -112,11 +130,13 @@ class PlanEvaluator:
         forcing = self.forcing if forcing is None else forcing
         self.n_rollouts += B
         if base is not None:
-            traj = self.model.rollout_shared(x0, acts, forcing, base, compiled=self.compiled,
-                                             keep=keep, components=components)  # fmt: skip
+            traj = self.model.rollout_shared(
+                x0, acts, forcing, base, compiled=self.compiled, keep=keep, components=components
+            )
             return traj, T
-        traj = self.model.rollout(x0, acts, forcing, compiled=self.compiled, keep=keep,
-                                  components=components)  # fmt: skip
+        traj = self.model.rollout(
+            x0, acts, forcing, compiled=self.compiled, keep=keep, components=components
+        )
         return traj, T
 
     def evaluate(self, batch: Batch, base: Tensor | None = None) -> CostTerms:
@@ -131,15 +151,21 @@ class PlanEvaluator:
         (component-major, as :meth:`rollout` gives them with ``components``)."""
         t_eval = (batch.durations.clamp(min=0.0).sum(-1) + self.settle_s) / self.dt  # (B,)
         if self._fast(P.shape[2]):  # contiguous: the compiled graph is guarded on strides
-            terms = _compiled(score_positions)(P.contiguous(), t_eval, self.goal, self.centers,
-                                               self.halves)  # fmt: skip
+            terms = _compiled(score_positions)(
+                P.contiguous(), t_eval, self.goal, self.centers, self.halves
+            )
         else:
             terms = score_positions(P, t_eval, self.goal, self.centers, self.halves)
         return plan_cost(*terms)
 
 
-def score_positions(P: Tensor, t_eval: Tensor, goal: Tensor, centers: Tensor, halves: Tensor,
-                    ) -> tuple[Tensor, Tensor, Tensor, Tensor]:  # fmt: skip
+def score_positions(
+    P: Tensor,
+    t_eval: Tensor,
+    goal: Tensor,
+    centers: Tensor,
+    halves: Tensor,
+) -> tuple[Tensor, Tensor, Tensor, Tensor]:
     """The cost terms of predicted positions ``P`` ``(D, T + 1, B)`` (component-major, as
     ``HybridSurrogate.rollout(..., components=True)`` gives them) read at tick ``t_eval``
     ``(B,)`` (fractional, interpolated; the path and the collision sum stop there): goal
@@ -181,9 +207,13 @@ def warm_up_cost(dim: int, dtype: torch.dtype) -> None:
     with torch.no_grad():
         for boxes in (dim + 2, 0, 1):
             for T in (300, _ACC_CHUNK + 100):
-                f(torch.zeros(dim, T + 1, B, dtype=dtype), torch.full((B,), T / 2, dtype=dtype),
-                  torch.zeros(dim, dtype=dtype), torch.zeros(boxes, dim, dtype=dtype),
-                  torch.ones(boxes, dim, dtype=dtype))  # fmt: skip
+                f(
+                    torch.zeros(dim, T + 1, B, dtype=dtype),
+                    torch.full((B,), T / 2, dtype=dtype),
+                    torch.zeros(dim, dtype=dtype),
+                    torch.zeros(boxes, dim, dtype=dtype),
+                    torch.ones(boxes, dim, dtype=dtype),
+                )
 
 
 # Graphs of the compiled cost a process may hold: per position dimension (2 for the ASV, 3 for
@@ -223,8 +253,9 @@ def tick_commands(commands: Tensor, hold: Tensor, batch: Batch, T: int, dt: floa
     return tick_commands_of(commands, hold, batch.macro_idx, batch.durations, T, dt)
 
 
-def tick_commands_of(commands: Tensor, hold: Tensor, macro_idx: Tensor, durations: Tensor,
-                     T: int, dt: float) -> Tensor:  # fmt: skip
+def tick_commands_of(
+    commands: Tensor, hold: Tensor, macro_idx: Tensor, durations: Tensor, T: int, dt: float
+) -> Tensor:
     """:func:`tick_commands` on the batch's tensors (``macro_idx``, ``durations`` ``(B, K)``).
 
     A tick inside one step holds that step's command (one row lookup per tick); only the ticks

@@ -152,8 +152,9 @@ def execute(
     replan_search: str = "local",
 ) -> TrialResult:
     """One trial of :func:`execute_trials`."""
-    return execute_trials(mission, skeleton, [seed], model, mpc, use_guard, compiled, sim,
-                          disturbances, replan_search)[0]  # fmt: skip
+    return execute_trials(
+        mission, skeleton, [seed], model, mpc, use_guard, compiled, sim, disturbances, replan_search
+    )[0]
 
 
 def execute_trials(
@@ -201,21 +202,25 @@ def execute_trials(
         return tick_commands(cmds, hold, b, math.ceil(sum(ds) / dt) + 1, dt)[0]
 
     runs, poses, forcings = [], [], []
-    seq0, ends0 = ticks(skeleton.macros, list(skeleton.durations)), list(
-        itertools.accumulate(skeleton.durations))  # fmt: skip
+    seq0, ends0 = (
+        ticks(skeleton.macros, list(skeleton.durations)),
+        list(itertools.accumulate(skeleton.durations)),
+    )
     for seed in seeds:
         pose, env, g = trial_conditions(mission, seed, disturbances)
         world = None
         if sim == "hifi":
             world = HifiWorld([env], veh.hp, generator=torch.Generator().manual_seed(10_000 + seed))
-        runs.append(_Run(g, world, list(skeleton.macros), list(skeleton.durations), seq0,
-                         list(ends0)))  # fmt: skip
+        runs.append(
+            _Run(g, world, list(skeleton.macros), list(skeleton.durations), seq0, list(ends0))
+        )
         poses.append(pose)
         forcings.append(env.forcing(F64))
     x = veh.rest_state(torch.stack(poses))  # (N, S)
     # (N, FORCING_DIM); hi-fi: (N, HIFI_FORCING_DIM), refreshed at the start of every tick
-    forcing = torch.stack(forcings) if sim != "hifi" else torch.cat(
-        [r.world.forcing(None) for r in runs])  # fmt: skip
+    forcing = (
+        torch.stack(forcings) if sim != "hifi" else torch.cat([r.world.forcing(None) for r in runs])
+    )
     soc0 = x[:, veh.soc_idx].clone()
     pos = veh.position(x)
     path = torch.zeros(len(runs), dtype=F64)
@@ -231,8 +236,16 @@ def execute_trials(
             rest = remaining(r.ends, done, t)
             measured = sensor.measure(x[j], generator=r.sensor_g).to(torch.float32)
             t0 = time.perf_counter()
-            dec = replan(model, mission, r.macros[done:], rest, measured, use_guard=use_guard,
-                         compiled=compiled, search=replan_search)  # fmt: skip
+            dec = replan(
+                model,
+                mission,
+                r.macros[done:],
+                rest,
+                measured,
+                use_guard=use_guard,
+                compiled=compiled,
+                search=replan_search,
+            )
             rec = dec.as_dict()
             rec["step"], rec["latency_s"] = r.base + done - 1, time.perf_counter() - t0
             r.replans.append(rec)
@@ -283,6 +296,16 @@ def execute_trials(
         final = pos[j].tolist()
         d_goal = math.dist(final, mission.goal)
         coll = sum(collided(mission, s) for s in r.samples)
-        out.append(TrialResult(d_goal, d_goal < GOAL_RADIUS_M, coll, float(path[j]),
-                               float(energy[j]), r.replans, r.samples, final))  # fmt: skip
+        out.append(
+            TrialResult(
+                d_goal,
+                d_goal < GOAL_RADIUS_M,
+                coll,
+                float(path[j]),
+                float(energy[j]),
+                r.replans,
+                r.samples,
+                final,
+            )
+        )
     return out

@@ -57,8 +57,9 @@ def _boxes_2d(m: Mission) -> list[tuple[float, float, float, float]]:
     return out
 
 
-def _seg_hits_box(p: tuple[float, float], q: tuple[float, float],
-                  box: tuple[float, float, float, float]) -> bool:  # fmt: skip
+def _seg_hits_box(
+    p: tuple[float, float], q: tuple[float, float], box: tuple[float, float, float, float]
+) -> bool:
     """Segment p-q intersects the open box (Liang-Barsky clipping)."""
     x0, x1, y0, y1 = box
     eps = 1e-9
@@ -156,8 +157,14 @@ def _turn_forward(platform: str, route, psi0: float, corrections: bool = False) 
     return steps
 
 
-def leg_steps(platform: str, turn: Step | None, forward_s: float, dist: float, last: bool,
-              corrections: bool = True) -> list[Step]:  # fmt: skip
+def leg_steps(
+    platform: str,
+    turn: Step | None,
+    forward_s: float,
+    dist: float,
+    last: bool,
+    corrections: bool = True,
+) -> list[Step]:
     """One route leg of ``dist`` m as steps: the ``turn`` (if any), then ``forward_s`` s of
     ``move_forward``. With ``corrections`` a leg over 4 m is split into equal segments (two, or
     more of at most :data:`SEGMENT_M`; the route's ``last`` leg ends with one of
@@ -249,6 +256,7 @@ def geometric_candidates(m: Mission) -> list[Skeleton]:
         out.append(Skeleton(steps=steps + final_fix("auv"), source="geometric"))
         trans = _merge(_translate(rt, psi0))
         if trans:
-            out.append(Skeleton(steps=depth + trans + final_fix("auv"),
-                                source="geometric_holonomic"))  # fmt: skip
+            out.append(
+                Skeleton(steps=depth + trans + final_fix("auv"), source="geometric_holonomic")
+            )
     return out

@@ -40,7 +40,7 @@ def schema(platform: str) -> dict:
             }
         },
         "required": ["steps"],
-    }  # fmt: skip
+    }
 
 
 def build_prompt(m: Mission, terrain_summary: str = "") -> tuple[str, str]:
@@ -58,18 +58,27 @@ def build_prompt(m: Mission, terrain_summary: str = "") -> tuple[str, str]:
             "\nThe Blueboat cannot move sideways (no sway macro exists: it has no lateral "
             "thrust). Reach lateral offsets with turn-forward-turn sequences."
         )
-    system = (f"You plan missions for a {vehicle} working near offshore wind turbines. "
-              "Answer only with JSON: an ordered list of steps, each a macro from the "
-              "vocabulary and a duration in seconds. A world model refines the durations "
-              f"later, so focus on the order of macros.\nMacros:\n{vocab}{rules}")  # fmt: skip
-    boxes = "\n".join(f"- {b.label or 'obstacle'}: center {b.center} m, half extents {b.half} m"
-                      for b in m.boxes) or "- none"  # fmt: skip
+    system = (
+        f"You plan missions for a {vehicle} working near offshore wind turbines. "
+        "Answer only with JSON: an ordered list of steps, each a macro from the "
+        "vocabulary and a duration in seconds. A world model refines the durations "
+        f"later, so focus on the order of macros.\nMacros:\n{vocab}{rules}"
+    )
+    boxes = (
+        "\n".join(
+            f"- {b.label or 'obstacle'}: center {b.center} m, half extents {b.half} m"
+            for b in m.boxes
+        )
+        or "- none"
+    )
     env = m.environment
-    user = (f"Start pose {m.start} (x, y{', z' if m.dim == 3 else ''}, angles in rad; heading 0 "
-            f"= north = +x, positive = clockwise). Goal position {m.goal} m.\n"
-            f"Obstacles (axis-aligned boxes, already inflated for safety):\n{boxes}\n"
-            f"Environment: current {env.current_ned} m/s (NED, toward), wind {env.wind_speed} m/s"
-            f" from {env.wind_from_deg} deg, significant wave height {env.wave_hs} m.")  # fmt: skip
+    user = (
+        f"Start pose {m.start} (x, y{', z' if m.dim == 3 else ''}, angles in rad; heading 0 "
+        f"= north = +x, positive = clockwise). Goal position {m.goal} m.\n"
+        f"Obstacles (axis-aligned boxes, already inflated for safety):\n{boxes}\n"
+        f"Environment: current {env.current_ned} m/s (NED, toward), wind {env.wind_speed} m/s"
+        f" from {env.wind_from_deg} deg, significant wave height {env.wave_hs} m."
+    )
     terrain_summary = terrain_summary or m.terrain_summary
     if terrain_summary:
         user += f"\nTerrain: {terrain_summary}"
@@ -110,17 +119,26 @@ def llm_skeleton(m: Mission, client: LLMClient, terrain_summary: str = "") -> LL
         reply = client.chat_json(system, user, schema(m.platform))
     except LLMUnavailable as exc:
         return LLMOutcome("unavailable", None, {"model": client.model, "reason": str(exc)})
-    detail = {"model": reply.model, "prompt_hash": reply.prompt_hash, "raw": reply.content,
-              "latency_s": reply.latency_s}  # fmt: skip
+    detail = {
+        "model": reply.model,
+        "prompt_hash": reply.prompt_hash,
+        "raw": reply.content,
+        "latency_s": reply.latency_s,
+    }
     try:
         return LLMOutcome("ok", parse_skeleton(reply.content, m.platform), detail)
     except SkeletonRejected as exc:
         return LLMOutcome("rejected", None, {**detail, "reason": str(exc)})
 
 
-def llm_skeleton_within(m: Mission, client: LLMClient, deadline_s: float,
-                        breaker: CircuitBreaker, poll: Callable[[], None] = lambda: None,
-                        poll_s: float = 0.25) -> LLMOutcome:  # fmt: skip
+def llm_skeleton_within(
+    m: Mission,
+    client: LLMClient,
+    deadline_s: float,
+    breaker: CircuitBreaker,
+    poll: Callable[[], None] = lambda: None,
+    poll_s: float = 0.25,
+) -> LLMOutcome:
     """:func:`llm_skeleton`, bounded: the answer within ``deadline_s`` or a ``timeout``
     outcome; ``skipped`` without a call while ``breaker`` is open. ``poll`` runs every
     ``poll_s`` while waiting and may raise to abandon the wait (a cancelled plan). The outcome's
@@ -129,13 +147,20 @@ def llm_skeleton_within(m: Mission, client: LLMClient, deadline_s: float,
     t0 = time.perf_counter()
     if not breaker.allow():
         st = breaker.status()
-        return LLMOutcome("skipped", None, {
-            "model": client.model, "wait_s": 0.0,
-            "reason": f"the LLM failed {st['failures']} times in a row; not asked again for "
-                      f"{st.get('retry_in_s', 0)} s (circuit breaker open)"})  # fmt: skip
+        return LLMOutcome(
+            "skipped",
+            None,
+            {
+                "model": client.model,
+                "wait_s": 0.0,
+                "reason": f"the LLM failed {st['failures']} times in a row; not asked again for "
+                f"{st.get('retry_in_s', 0)} s (circuit breaker open)",
+            },
+        )
     box: list[LLMOutcome] = []
-    worker = threading.Thread(target=lambda: box.append(llm_skeleton(m, client)),
-                              name="wmplan-llm-call", daemon=True)  # fmt: skip
+    worker = threading.Thread(
+        target=lambda: box.append(llm_skeleton(m, client)), name="wmplan-llm-call", daemon=True
+    )
     worker.start()
     try:
         while worker.is_alive() and time.perf_counter() - t0 < deadline_s:
@@ -147,9 +172,15 @@ def llm_skeleton_within(m: Mission, client: LLMClient, deadline_s: float,
     wait = round(time.perf_counter() - t0, 3)
     if not box:  # the thread ends by itself: the client's own timeout is the deadline too
         breaker.record(False)
-        return LLMOutcome("timeout", None, {
-            "model": client.model, "wait_s": wait,
-            "reason": f"no answer within the plan's LLM deadline of {deadline_s:g} s"})  # fmt: skip
+        return LLMOutcome(
+            "timeout",
+            None,
+            {
+                "model": client.model,
+                "wait_s": wait,
+                "reason": f"no answer within the plan's LLM deadline of {deadline_s:g} s",
+            },
+        )
     out = box[0]
     breaker.record(out.status != "unavailable")
     return LLMOutcome(out.status, out.skeleton, {**out.detail, "wait_s": wait})

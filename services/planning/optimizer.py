@@ -142,9 +142,15 @@ def phase1(ev: PlanEvaluator, nominal: Batch, ceiling: Tensor) -> tuple[Tensor, 
     return dur.reshape(N, len(SCALES), -1)[torch.arange(N), best], J[torch.arange(N), best]
 
 
-def phase2(ev: PlanEvaluator, macro_idx: Tensor, dur: Tensor, J: Tensor, lengths: list[int],
-           ceiling: Tensor, max_rounds: int | None = None,
-           ) -> tuple[Tensor, Tensor, int, list[int]]:  # fmt: skip
+def phase2(
+    ev: PlanEvaluator,
+    macro_idx: Tensor,
+    dur: Tensor,
+    J: Tensor,
+    lengths: list[int],
+    ceiling: Tensor,
+    max_rounds: int | None = None,
+) -> tuple[Tensor, Tensor, int, list[int]]:
     """Adaptive coordinate descent within ``ceiling`` ``(N, K)``; returns durations, J, the
     number of batched rounds and the skeletons still kept (:func:`prune` is applied before
     every round and at the end).
@@ -180,8 +186,9 @@ def phase2(ev: PlanEvaluator, macro_idx: Tensor, dur: Tensor, J: Tensor, lengths
         cand = torch.cat(cands)  # (M, K)
         ev.n_rescored += len(act)
         with torch.no_grad():
-            Jc = ev.evaluate(Batch(macro_idx[torch.tensor(owners)], cand),
-                             base=torch.tensor(roots)).J  # (M,)  # fmt: skip
+            Jc = ev.evaluate(
+                Batch(macro_idx[torch.tensor(owners)], cand), base=torch.tensor(roots)
+            ).J  # (M,)
         start = 0
         for i, count in zip(act, counts, strict=True):
             best = int(Jc[start + 1 : start + count].argmin()) + start + 1
@@ -193,9 +200,14 @@ def phase2(ev: PlanEvaluator, macro_idx: Tensor, dur: Tensor, J: Tensor, lengths
     return dur, J, rounds, kept(J, alive)
 
 
-def central_gradient(ev: PlanEvaluator, macro_idx: Tensor, dur: Tensor, mask: Tensor,
-                     ceiling: Tensor | None = None,
-                     eps: float = FD_EPS) -> tuple[Tensor, Tensor]:  # fmt: skip
+def central_gradient(
+    ev: PlanEvaluator,
+    macro_idx: Tensor,
+    dur: Tensor,
+    mask: Tensor,
+    ceiling: Tensor | None = None,
+    eps: float = FD_EPS,
+) -> tuple[Tensor, Tensor]:
     """J ``(N,)`` at ``dur`` ``(N, K)`` and its gradient ``(N, K)`` (s^-1 units of J), by central
     differences of every real step (one-sided at 0 and at ``ceiling`` ``(N, K)``), all in one
     batched no-grad rollout of ``N (2K + 1)``."""
@@ -214,10 +226,18 @@ def central_gradient(ev: PlanEvaluator, macro_idx: Tensor, dur: Tensor, mask: Te
     return Jc[:, 0], grad * mask
 
 
-def phase3(ev: PlanEvaluator, macro_idx: Tensor, dur: Tensor, J: Tensor, lengths: list[int],
-           ceiling: Tensor | None = None, iters: int | None = None, lr: float = ADAM_LR,
-           grad: str = "central", patience: int | None = None,
-           ) -> tuple[Tensor, Tensor, int]:  # fmt: skip
+def phase3(
+    ev: PlanEvaluator,
+    macro_idx: Tensor,
+    dur: Tensor,
+    J: Tensor,
+    lengths: list[int],
+    ceiling: Tensor | None = None,
+    iters: int | None = None,
+    lr: float = ADAM_LR,
+    grad: str = "central",
+    patience: int | None = None,
+) -> tuple[Tensor, Tensor, int]:
     """Adam on all durations (projected into ``[0, ceiling]``, ``(N, K)``, default unbounded)
     through the surrogate; keeps each skeleton's best iterate. Returns durations ``(N, K)``, J
     ``(N,)`` and the number of batched passes run.
@@ -270,10 +290,16 @@ def phase3(ev: PlanEvaluator, macro_idx: Tensor, dur: Tensor, J: Tensor, lengths
     return best_d, best_J, iters + 1
 
 
-def optimize(ev: PlanEvaluator, nominal: Batch, lengths: list[int], phases: int = 3,
-             progress: Progress | None = None, cd_rounds: int | None = None,
-             adam_iters: int | None = None,
-             adam_patience: int | None = None) -> OptimizeResult:  # fmt: skip
+def optimize(
+    ev: PlanEvaluator,
+    nominal: Batch,
+    lengths: list[int],
+    phases: int = 3,
+    progress: Progress | None = None,
+    cd_rounds: int | None = None,
+    adam_iters: int | None = None,
+    adam_patience: int | None = None,
+) -> OptimizeResult:
     """Run phases 1..``phases`` on every skeleton of ``nominal`` at once. ``cd_rounds`` and
     ``adam_iters`` cap phases 2 and 3 (defaults :data:`MAX_CD_ROUNDS`, :data:`ADAM_ITERS`);
     ``adam_patience`` stops phase 3 early (default :data:`ADAM_PATIENCE`)."""
@@ -281,8 +307,9 @@ def optimize(ev: PlanEvaluator, nominal: Batch, lengths: list[int], phases: int 
     info: list[PhaseInfo] = []
 
     def record(name: str, J: Tensor, n: int, n_eval: int, t0: float, r0: int) -> None:
-        info.append(PhaseInfo(name, float(J.min()), n, n_eval, ev.n_rollouts - r0,
-                              time.perf_counter() - t0))  # fmt: skip
+        info.append(
+            PhaseInfo(name, float(J.min()), n, n_eval, ev.n_rollouts - r0, time.perf_counter() - t0)
+        )
         if progress:
             progress(name, float(J.min()))
 
@@ -295,8 +322,15 @@ def optimize(ev: PlanEvaluator, nominal: Batch, lengths: list[int], phases: int 
     if phases >= 2:
         t0, r0 = time.perf_counter(), ev.n_rollouts
         lens = [lengths[i] for i in keep.tolist()]
-        d, j, rounds, alive = phase2(ev, nominal.macro_idx[keep], dur[keep], J[keep], lens,
-                                     ceiling[keep], max_rounds=cd_rounds)  # fmt: skip
+        d, j, rounds, alive = phase2(
+            ev,
+            nominal.macro_idx[keep],
+            dur[keep],
+            J[keep],
+            lens,
+            ceiling[keep],
+            max_rounds=cd_rounds,
+        )
         dur[keep], J[keep] = d, j
         record("coordinate_descent", J, len(keep), rounds, t0, r0)
         keep = keep[alive]
@@ -304,8 +338,16 @@ def optimize(ev: PlanEvaluator, nominal: Batch, lengths: list[int], phases: int 
         t0, r0 = time.perf_counter(), ev.n_rollouts
         keep = torch.tensor(refined(J, keep.tolist()), dtype=torch.long)
         lens = [lengths[i] for i in keep.tolist()]
-        d, j, passes = phase3(ev, nominal.macro_idx[keep], dur[keep], J[keep], lens,
-                              ceiling[keep], iters=adam_iters, patience=adam_patience)  # fmt: skip
+        d, j, passes = phase3(
+            ev,
+            nominal.macro_idx[keep],
+            dur[keep],
+            J[keep],
+            lens,
+            ceiling[keep],
+            iters=adam_iters,
+            patience=adam_patience,
+        )
         dur[keep], J[keep] = d, j
         record("adam", J, len(keep), passes, t0, r0)
     return OptimizeResult(dur.detach(), J.detach(), int(J.argmin()), info)

@@ -56,8 +56,9 @@ class LLMOutcome:
     @classmethod
     def from_json(cls, doc: dict) -> LLMOutcome:
         sk = doc.get("skeleton")
-        return cls(doc["status"], Skeleton.model_validate(sk) if sk else None,
-                   doc.get("detail", {}))  # fmt: skip
+        return cls(
+            doc["status"], Skeleton.model_validate(sk) if sk else None, doc.get("detail", {})
+        )
 
 
 @dataclass
@@ -82,14 +83,18 @@ class PlanResult:
             "steps": [s.model_dump() for s in self.skeleton.steps],
             "skeleton_source": self.skeleton.source,
             "durations_source": self.durations_source,
-            "predicted": {"J": self.J, "d_goal_m": self.d_goal_m, "path_m": self.path_m,
-                          "collision": self.collision},
+            "predicted": {
+                "J": self.J,
+                "d_goal_m": self.d_goal_m,
+                "path_m": self.path_m,
+                "collision": self.collision,
+            },
             "candidates": self.candidates,
             "phases": self.phases,
             "llm": self.llm,
             "plan_time_s": self.plan_time_s,
             "safety": self.safety,
-        }  # fmt: skip
+        }
 
 
 def start_state(model: HybridSurrogate, mission: Mission) -> Tensor:
@@ -136,8 +141,15 @@ def plan_mission(
         all_J = [float(terms.J[0])] + [float("nan")] * (len(skeletons) - 1)
         src = "llm" if llm.skeleton is not None else "naive_kinematics"
     else:
-        res = optimize(ev, nominal, lengths, phases=1 if planner == "uniform" else 3,
-                       progress=progress, cd_rounds=cd_rounds, adam_iters=adam_iters)  # fmt: skip
+        res = optimize(
+            ev,
+            nominal,
+            lengths,
+            phases=1 if planner == "uniform" else 3,
+            progress=progress,
+            cd_rounds=cd_rounds,
+            adam_iters=adam_iters,
+        )
         best, durations = res.best, res.durations[res.best]
         phases = [vars(p) for p in res.phases]
         all_J = res.J.tolist()
@@ -154,13 +166,27 @@ def plan_mission(
         pos = model.vehicle.position(traj[0])  # (T + 1, D)
         terms = ev.score(pos.T[:, :, None], b)  # component-major (D, T + 1, 1)
     path = pos[::10].tolist()  # 1 Hz predicted path
-    cands = [{"source": sk.source, "macros": sk.macros, "J": j}
-             for sk, j in zip(skeletons, all_J, strict=True)]  # fmt: skip
+    cands = [
+        {"source": sk.source, "macros": sk.macros, "J": j}
+        for sk, j in zip(skeletons, all_J, strict=True)
+    ]
     llm_info = {"status": llm.status, **llm.detail}
     d_goal = float(terms.d_goal[0])
-    return PlanResult(planner, final, float(terms.J[0]), d_goal, float(terms.path[0]),
-                      float(terms.coll[0]), path, cands, phases, llm_info, src,
-                      time.perf_counter() - t0, assess(mission, pos, d_goal))  # fmt: skip
+    return PlanResult(
+        planner,
+        final,
+        float(terms.J[0]),
+        d_goal,
+        float(terms.path[0]),
+        float(terms.coll[0]),
+        path,
+        cands,
+        phases,
+        llm_info,
+        src,
+        time.perf_counter() - t0,
+        assess(mission, pos, d_goal),
+    )
 
 
 def warm_up_compiled(model: HybridSurrogate, platform: str) -> None:

@@ -34,8 +34,9 @@ def uniform_one(ev: PlanEvaluator, idx: list[int], nominal: list[float]) -> tupl
     return best_d, best_J
 
 
-def cd_round(ev: PlanEvaluator, idx: list[int], best_d: list[float], best_J: float,
-             top: list[float]) -> tuple[list[float], float, bool]:  # fmt: skip
+def cd_round(
+    ev: PlanEvaluator, idx: list[int], best_d: list[float], best_J: float, top: list[float]
+) -> tuple[list[float], float, bool]:
     """One phase-2 round for one skeleton: the best single +-delta change over every delta,
     each step within ``[0, top]``; returns the new durations, J and whether it improved."""
     round_d, round_J = None, best_J - 1e-4
@@ -52,8 +53,9 @@ def cd_round(ev: PlanEvaluator, idx: list[int], best_d: list[float], best_J: flo
     return round_d, round_J, True
 
 
-def adam_one(ev: PlanEvaluator, idx: list[int], best_d: list[float], best_J: float,
-             top: list[float]) -> tuple[list[float], float]:  # fmt: skip
+def adam_one(
+    ev: PlanEvaluator, idx: list[int], best_d: list[float], best_J: float, top: list[float]
+) -> tuple[list[float], float]:
     """Phase 3 for one skeleton: Adam through the surrogate by reverse-mode autograd,
     projected into ``[0, top]``."""
     p = torch.tensor([best_d], dtype=ev.dtype, requires_grad=True)

@@ -87,14 +87,28 @@ def guard(warm_total: float, new_total: float, wave_hs: float) -> tuple[bool, st
     """The trust-region test alone: (accepted, reason, threshold ratio)."""
     thr = guard_threshold(wave_hs)
     if new_total < thr * warm_total:
-        return False, (f"remaining duration collapsed to {new_total:.2f} s, below "
-                       f"{thr:.1f} x the warm start {warm_total:.2f} s"), thr  # fmt: skip
+        return (
+            False,
+            (
+                f"remaining duration collapsed to {new_total:.2f} s, below "
+                f"{thr:.1f} x the warm start {warm_total:.2f} s"
+            ),
+            thr,
+        )
     return True, f"remaining duration {new_total:.2f} s within the trust region", thr
 
 
-def replan(model: HybridSurrogate, mission: Mission, macros: list[str], warm: list[float],
-           measured: Tensor, wave_hs: float | None = None, use_guard: bool = True,
-           compiled: bool = False, search: str = "local") -> ReplanDecision:  # fmt: skip
+def replan(
+    model: HybridSurrogate,
+    mission: Mission,
+    macros: list[str],
+    warm: list[float],
+    measured: Tensor,
+    wave_hs: float | None = None,
+    use_guard: bool = True,
+    compiled: bool = False,
+    search: str = "local",
+) -> ReplanDecision:
     """Re-optimize the remaining ``macros`` from the ``measured`` state ``(S,)``.
 
     Args:
@@ -127,12 +141,23 @@ def replan(model: HybridSurrogate, mission: Mission, macros: list[str], warm: li
     chosen = proposed if ok else list(warm)
     if not ok:  # report the prediction of the plan actually kept
         terms = warm_terms
-    return ReplanDecision(ok, reason, thr, collapsed, warm_total, new_total, chosen, proposed,
-                          terms["d_goal"], terms["J"])  # fmt: skip
+    return ReplanDecision(
+        ok,
+        reason,
+        thr,
+        collapsed,
+        warm_total,
+        new_total,
+        chosen,
+        proposed,
+        terms["d_goal"],
+        terms["J"],
+    )
 
 
-def _local_search(ev: PlanEvaluator, macros: list[str], idx: list[int],
-                  d: Tensor) -> tuple[Tensor, Terms, Terms]:  # fmt: skip
+def _local_search(
+    ev: PlanEvaluator, macros: list[str], idx: list[int], d: Tensor
+) -> tuple[Tensor, Terms, Terms]:
     """The bounded search from the warm durations ``d`` ``(K,)`` of ``macros`` (``idx`` their
     macro indices): (best durations, their J and goal distance, the warm start's)."""
     ceiling = ceilings(d, ev.max_step_s)  # from the warm start: max(validated, 2 x warm)
@@ -173,8 +198,14 @@ def _candidates(d: Tensor, ceiling: Tensor, macros: list[str]) -> Tensor:
     step moved by every +-delta (phase 2's moves), then the whole plan rescaled, then the ``M``
     joint moves of :func:`approach_moves` (all clipped into [0, ``ceiling``])."""
     scales = torch.tensor(REPLAN_SCALES, dtype=d.dtype)[:, None] * d[None]
-    return torch.cat((d[None], single_step_moves(d, d.shape[0], ceiling), bound(scales, ceiling),
-                      approach_moves(d, macros, ceiling)))  # fmt: skip
+    return torch.cat(
+        (
+            d[None],
+            single_step_moves(d, d.shape[0], ceiling),
+            bound(scales, ceiling),
+            approach_moves(d, macros, ceiling),
+        )
+    )
 
 
 def approach_moves(d: Tensor, macros: list[str], ceiling: Tensor) -> Tensor:
@@ -195,8 +226,15 @@ def approach_moves(d: Tensor, macros: list[str], ceiling: Tensor) -> Tensor:
         return d.new_zeros((0, K))
     eye = torch.eye(K, dtype=d.dtype)
     # a heading step of zero length only lengthens (shortened, it would repeat a one-step move)
-    turn = torch.stack([sign * dt * eye[i] for i in turns for dt in APPROACH_TURN_DELTAS
-                        for sign in (1.0, -1.0) if sign > 0 or d[i] > 0])  # fmt: skip
+    turn = torch.stack(
+        [
+            sign * dt * eye[i]
+            for i in turns
+            for dt in APPROACH_TURN_DELTAS
+            for sign in (1.0, -1.0)
+            if sign > 0 or d[i] > 0
+        ]
+    )
     f_del = torch.tensor(APPROACH_FORWARD_DELTAS, dtype=d.dtype)
     move = torch.cat((f_del, -f_del))[:, None] * eye[fwd][None]  # (2 nF, K)
     moved = bound(d + (turn[:, None] + move[None]).reshape(-1, K), ceiling)

@@ -35,8 +35,11 @@ from services.planning.evaluate import CURRENT_ROT_DEG, CURRENT_SCALE, START_YAW
 N_UNCERTAIN = 3
 
 
-def sigma_scenarios(model: HybridSurrogate, mission: Mission, x0: Tensor,
-                    ) -> tuple[Tensor, Tensor]:  # fmt: skip
+def sigma_scenarios(
+    model: HybridSurrogate,
+    mission: Mission,
+    x0: Tensor,
+) -> tuple[Tensor, Tensor]:
     """The ``2 n`` scenarios (n = :data:`N_UNCERTAIN`): start states ``(2n, S)`` from ``x0``
     ``(S,)`` and forcings ``(2n, FORCING_DIM)`` from the mission's forecast, in ``x0``'s
     dtype. Order: current speed +-, current direction +-, start heading +-."""
@@ -62,8 +65,14 @@ class ScenarioPlanEvaluator(PlanEvaluator):
     terms over the scenarios of :func:`sigma_scenarios`. :meth:`rollout` (the planned path that
     is reported) stays nominal. Each evaluation rolls ``B x 2n`` candidates out in one batch."""
 
-    def __init__(self, model: HybridSurrogate, mission: Mission, x0: Tensor,
-                 settle_s: float = SETTLE_S, compiled: bool = False) -> None:  # fmt: skip
+    def __init__(
+        self,
+        model: HybridSurrogate,
+        mission: Mission,
+        x0: Tensor,
+        settle_s: float = SETTLE_S,
+        compiled: bool = False,
+    ) -> None:
         super().__init__(model, mission, x0, settle_s, compiled)
         self.starts, self.forcings = sigma_scenarios(model, mission, self.x0)  # (M, S), (M, F)
 
@@ -90,5 +99,4 @@ class ScenarioPlanEvaluator(PlanEvaluator):
         def mean(v: Tensor) -> Tensor:
             return v.reshape(B, M, *v.shape[1:]).mean(1)
 
-        return CostTerms(mean(t.J), mean(t.d_goal), mean(t.path), mean(t.coll),
-                         mean(t.final_pos))  # fmt: skip
+        return CostTerms(mean(t.J), mean(t.d_goal), mean(t.path), mean(t.coll), mean(t.final_pos))

@@ -41,6 +41,8 @@ def assess(mission: Mission, positions: Tensor, d_goal_m: float) -> dict:
         out["min_clearance_m"] = round(float(per_box[k]) - VEHICLE_RADIUS_M[mission.platform], 3)
         out["closest_box"] = k
     if d_goal_m > GOAL_TOLERANCE_M:
-        warnings.append(f"the predicted path ends {d_goal_m:.2f} m from the goal (more than "
-                        f"{GOAL_TOLERANCE_M} m)")  # fmt: skip
+        warnings.append(
+            f"the predicted path ends {d_goal_m:.2f} m from the goal (more than "
+            f"{GOAL_TOLERANCE_M} m)"
+        )
     return {"safe": not warnings, "warnings": warnings, **out}

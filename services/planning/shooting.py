@@ -77,8 +77,9 @@ def shot_candidates(ev: PlanEvaluator, mission: Mission) -> list[Skeleton]:
         steps = list(head)
         for k, (turn, turn_s, forward_s) in enumerate(legs):
             dist = math.dist(rt[k], rt[k + 1])
-            steps += leg_steps(platform, Step(macro=turn, duration=turn_s), forward_s, dist,
-                               k == len(legs) - 1)  # fmt: skip
+            steps += leg_steps(
+                platform, Step(macro=turn, duration=turn_s), forward_s, dist, k == len(legs) - 1
+            )
         out.append(Skeleton(steps=steps + final_fix(platform), source="shot"))
     if platform == "auv":
         out += geometric_candidates(mission)
@@ -105,8 +106,9 @@ def shoot_depth(ev: PlanEvaluator) -> tuple[list[Step], Tensor]:
     return [Step(macro=macro, duration=float(durs[j]))], traj[j, end].clone()
 
 
-def shoot_routes(ev: PlanEvaluator, rts: list[list[tuple[float, float]]],
-                 x0: Tensor | None = None) -> list[list[tuple[str, float, float]]]:  # fmt: skip
+def shoot_routes(
+    ev: PlanEvaluator, rts: list[list[tuple[float, float]]], x0: Tensor | None = None
+) -> list[list[tuple[str, float, float]]]:
     """Per route (waypoints, m, start first), per leg: ``(turn macro, turn s, forward s)``
     from shooting through ``ev``'s model from ``x0`` ``(S,)`` (default ``ev.x0``; module
     docstring). Each pass of :data:`SHOOT_PASSES` over leg ``k`` of every route that has one
@@ -133,9 +135,15 @@ def shoot_routes(ev: PlanEvaluator, rts: list[list[tuple[float, float]]],
     return legs
 
 
-def _shoot_pass(ev: PlanEvaluator, starts: list[Tensor], targets: list[tuple[float, float]],
-                centre: list[float], hold: list[float], span: float,
-                n: int) -> list[tuple[float, float, float, Tensor]]:  # fmt: skip
+def _shoot_pass(
+    ev: PlanEvaluator,
+    starts: list[Tensor],
+    targets: list[tuple[float, float]],
+    centre: list[float],
+    hold: list[float],
+    span: float,
+    n: int,
+) -> list[tuple[float, float, float, Tensor]]:
     """One pass over one leg of several routes: ``n`` turn angles ``centre +- span`` (rad, +
     to starboard) per route, each then ``hold`` s of move_forward, from ``starts`` ``(S,)``
     toward ``targets``. Per route, the candidate passing closest: ``(angle rad, turn s,
@@ -145,8 +153,9 @@ def _shoot_pass(ev: PlanEvaluator, starts: list[Tensor], targets: list[tuple[flo
     left, right, forward = (names.index(m) for m in ("turn_left", "turn_right", "move_forward"))
     offsets = torch.linspace(-span, span, n, dtype=torch.float64)
     ang = torch.cat([c + offsets for c in centre])  # (B,), B = routes x n
-    turn_s = torch.tensor([nominal_duration(platform, "turn_right", abs(a)) for a in ang.tolist()],
-                          dtype=ev.dtype)  # fmt: skip
+    turn_s = torch.tensor(
+        [nominal_duration(platform, "turn_right", abs(a)) for a in ang.tolist()], dtype=ev.dtype
+    )
     turn = torch.where(ang > 0, right, left)
     idx = torch.stack((turn, torch.full_like(turn, forward)), 1)
     durs = torch.stack((turn_s, torch.tensor(hold, dtype=ev.dtype).repeat_interleave(n)), 1)
@@ -160,8 +169,9 @@ def _shoot_pass(ev: PlanEvaluator, starts: list[Tensor], targets: list[tuple[flo
         j = i * n + int(miss[i * n : (i + 1) * n].argmin())
         t_end = int(tick[j])
         state = traj[j, t_end].clone()  # a copy, not a view that keeps the batch alive
-        out.append((float(ang[j]), float(turn_s[j]), max(0.0, t_end * ev.dt - float(turn_s[j])),
-                    state))  # fmt: skip
+        out.append(
+            (float(ang[j]), float(turn_s[j]), max(0.0, t_end * ev.dt - float(turn_s[j])), state)
+        )
     return out
 
 

@@ -29,8 +29,13 @@ def inflation_m(platform: str, current_speed: float) -> float:
     return VEHICLE_RADIUS_M[platform] + SAFETY_M[platform] + current_speed * T_STEP_S
 
 
-def inflate(platform: str, cylinders: list[Cylinder], boxes: list[Box], current_speed: float,
-            workspace_z: tuple[float, float] = (0.0, 30.0)) -> list[Box]:  # fmt: skip
+def inflate(
+    platform: str,
+    cylinders: list[Cylinder],
+    boxes: list[Box],
+    current_speed: float,
+    workspace_z: tuple[float, float] = (0.0, 30.0),
+) -> list[Box]:
     """Planner boxes: each true obstacle's bounding box grown by ``r_inflate``."""
     r = inflation_m(platform, current_speed)
     out = []
@@ -40,8 +45,13 @@ def inflate(platform: str, cylinders: list[Cylinder], boxes: list[Box], current_
             out.append(Box(center=list(c.center), half=[h, h], label=c.label))
         else:
             z0, z1 = max(c.z[0], workspace_z[0]), min(c.z[1], workspace_z[1])
-            out.append(Box(center=[*c.center, 0.5 * (z0 + z1)], half=[h, h, 0.5 * (z1 - z0) + r],
-                           label=c.label))  # fmt: skip
+            out.append(
+                Box(
+                    center=[*c.center, 0.5 * (z0 + z1)],
+                    half=[h, h, 0.5 * (z1 - z0) + r],
+                    label=c.label,
+                )
+            )
     for b in boxes:
         out.append(Box(center=list(b.center), half=[x + r for x in b.half], label=b.label))
     return out

@@ -41,7 +41,7 @@ def generated_mission(platform: str, rng: random.Random, name: str = "generated"
                 and all(math.dist(c, t.center) > r + t.radius + 3.0 for t in towers)
             ):
                 towers.append(Cylinder(center=list(c), radius=r, label=f"T{k + 1}"))
-                break  # fmt: skip
+                break
     if platform == "asv":
         start, goal = [*start_xy, heading], list(goal_xy)
     else:
@@ -49,9 +49,16 @@ def generated_mission(platform: str, rng: random.Random, name: str = "generated"
         start, goal = [*start_xy, z0, 0.0, 0.0, heading], [*goal_xy, z1]
         current.append(0.0)
     boxes = inflate(platform, towers, [], cur_speed)
-    return Mission(name=name, platform=platform, start=start, goal=goal, boxes=boxes,
-                   cylinders_true=towers, environment=Environment(current_ned=current),
-                   description="generated: 1-4 towers near a 15-40 m route")  # fmt: skip
+    return Mission(
+        name=name,
+        platform=platform,
+        start=start,
+        goal=goal,
+        boxes=boxes,
+        cylinders_true=towers,
+        environment=Environment(current_ned=current),
+        description="generated: 1-4 towers near a 15-40 m route",
+    )
 
 
 def generated_missions(platform: str, n: int, seed: int = 0) -> list[Mission]:

@@ -18,13 +18,17 @@ from app.soak.ollama_stub import OllamaStub
 from tests.conftest import stop_embedded
 
 MISSION = {
-    "platform": "asv", "vehicle_id": "bb1", "name": "e2e-leg",
-    "start": [0.0, 0.0, 0.0], "goal": [6.0, 1.5],
+    "platform": "asv",
+    "vehicle_id": "bb1",
+    "name": "e2e-leg",
+    "start": [0.0, 0.0, 0.0],
+    "goal": [6.0, 1.5],
     "boxes": [{"center": [3.0, -1.5], "half": [0.6, 0.6], "label": "buoy"}],
     "options": {"use_llm": True, "budget": {"cd_rounds": 3, "adam_iters": 2}},
-}  # fmt: skip
-SKELETON = json.dumps({"steps": [{"macro": "turn_left", "duration": 0.4},
-                                 {"macro": "move_forward", "duration": 6.0}]})  # fmt: skip
+}
+SKELETON = json.dumps(
+    {"steps": [{"macro": "turn_left", "duration": 0.4}, {"macro": "move_forward", "duration": 6.0}]}
+)
 
 
 def _now() -> str:
@@ -32,8 +36,12 @@ def _now() -> str:
 
 
 def _service(tmp: Path, ollama: str, *args: str, first_start: bool = True) -> Service:
-    env = {"WMPLAN_OLLAMA_HOST": ollama, "WMPLAN_HEARTBEAT_S": "1",
-           "WMPLAN_STALLED_AFTER_S": "4", "WMPLAN_COMPILE": "0"}  # fmt: skip
+    env = {
+        "WMPLAN_OLLAMA_HOST": ollama,
+        "WMPLAN_HEARTBEAT_S": "1",
+        "WMPLAN_STALLED_AFTER_S": "4",
+        "WMPLAN_COMPILE": "0",
+    }
     return Service(tmp, env, *args, first_start=first_start)
 
 
@@ -43,8 +51,9 @@ def _close(svc: Service) -> None:
 
 
 def _cli_key(svc: Service, role: str, vehicle: str) -> str:
-    return json.loads(svc.cli("keys", "create", "--role", role, "--vehicle", vehicle,
-                              "--json"))["key"]  # fmt: skip
+    return json.loads(svc.cli("keys", "create", "--role", role, "--vehicle", vehicle, "--json"))[
+        "key"
+    ]
 
 
 @pytest.fixture
@@ -90,8 +99,7 @@ def test_mission_to_replans_over_http(tmp_path: Path, ollama: OllamaStub) -> Non
         state = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0]
         for i in range(len(plan["steps"])):
             state = [state[0] + 2.0, state[1] + 0.5, *state[2:]]
-            rep = {"step_index": i, "seq": i + 1, "timestamp": _now(),
-                   "state": state}  # fmt: skip
+            rep = {"step_index": i, "seq": i + 1, "timestamp": _now(), "state": state}
             d = http.post(f"/v1/plans/{pid}/replan", json=rep, headers=vh)
             assert d.status_code == 200, d.text
             d = d.json()
@@ -113,8 +121,10 @@ def test_sigkilled_worker_job_is_recovered(tmp_path: Path, ollama: OllamaStub) -
     svc = _service(tmp_path, ollama.url, "--no-worker")
     pool = Workers(svc)
     try:
-        slow = {**MISSION, "options": {"use_llm": True,
-                                       "budget": {"cd_rounds": 12, "adam_iters": 6}}}  # fmt: skip
+        slow = {
+            **MISSION,
+            "options": {"use_llm": True, "budget": {"cd_rounds": 12, "adam_iters": 6}},
+        }
         pid = svc.http.post("/v1/missions", json=slow).json()["id"]
         ready = svc.http.get("/readyz")  # --no-worker: nobody would plan it
         assert ready.status_code == 503 and ready.json()["checks"]["workers"]["alive"] == 0

@@ -10,10 +10,16 @@ from services.llm import LLMClient
 from services.planning.llm_skeleton import build_prompt, llm_skeleton, schema
 from services.scenarios import load_mission
 
-GOOD_ASV = json.dumps({"steps": [{"macro": "turn_left", "duration": 2},
-                                 {"macro": "move_forward", "duration": 20},
-                                 {"macro": "turn_right", "duration": 2},
-                                 {"macro": "move_forward", "duration": 15}]})  # fmt: skip
+GOOD_ASV = json.dumps(
+    {
+        "steps": [
+            {"macro": "turn_left", "duration": 2},
+            {"macro": "move_forward", "duration": 20},
+            {"macro": "turn_right", "duration": 2},
+            {"macro": "move_forward", "duration": 15},
+        ]
+    }
+)
 
 
 def test_one_call_returns_a_validated_skeleton() -> None:
@@ -31,14 +37,20 @@ def test_one_call_returns_a_validated_skeleton() -> None:
     assert out.detail["raw"] == GOOD_ASV and len(out.detail["prompt_hash"]) == 64
 
 
-@pytest.mark.parametrize(("answer", "reason"), [
-    ("not json {", "answer is not JSON"),
-    (json.dumps({"steps": [{"macro": "sway_left", "duration": 3}]}), "sway, which the ASV cannot"),
-    (json.dumps({"steps": [{"macro": "barrel", "duration": 3}]}), "unknown macro 'barrel"),
-    (json.dumps({"steps": [{"macro": "move_forward", "duration": -1}]}), "duration -1 outside"),
-    (json.dumps({"steps": [{"macro": "move_forward", "duration": 1e6}]}), "outside (0, 120"),
-    (json.dumps({"plan": []}), "no non-empty 'steps'"),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    ("answer", "reason"),
+    [
+        ("not json {", "answer is not JSON"),
+        (
+            json.dumps({"steps": [{"macro": "sway_left", "duration": 3}]}),
+            "sway, which the ASV cannot",
+        ),
+        (json.dumps({"steps": [{"macro": "barrel", "duration": 3}]}), "unknown macro 'barrel"),
+        (json.dumps({"steps": [{"macro": "move_forward", "duration": -1}]}), "duration -1 outside"),
+        (json.dumps({"steps": [{"macro": "move_forward", "duration": 1e6}]}), "outside (0, 120"),
+        (json.dumps({"plan": []}), "no non-empty 'steps'"),
+    ],
+)
 def test_bad_answers_are_rejected_with_a_reason(answer: str, reason: str) -> None:
     with OllamaStub() as srv:
         srv.answers = [answer]

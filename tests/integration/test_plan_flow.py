@@ -21,11 +21,18 @@ def test_one_llm_call_per_mission_and_none_on_replan(monkeypatch) -> None:
     monkeypatch.setattr(optimizer, "ADAM_ITERS", 3)
     monkeypatch.setattr(replan, "REPLAN_ROUNDS", 1)
     torch.manual_seed(0)
-    m = Mission.model_validate({"name": "short", "platform": "asv", "start": [0, 0, 0],
-                                "goal": [6, 1]})  # fmt: skip
+    m = Mission.model_validate(
+        {"name": "short", "platform": "asv", "start": [0, 0, 0], "goal": [6, 1]}
+    )
     model = physics_only_model("asv")
-    answer = json.dumps({"steps": [{"macro": "turn_right", "duration": 0.5},
-                                   {"macro": "move_forward", "duration": 7}]})  # fmt: skip
+    answer = json.dumps(
+        {
+            "steps": [
+                {"macro": "turn_right", "duration": 0.5},
+                {"macro": "move_forward", "duration": 7},
+            ]
+        }
+    )
     with OllamaStub() as srv:
         client = LLMClient(host=srv.url, timeout_s=5)
         srv.answers = [answer]

@@ -17,8 +17,9 @@ from tests.integration.mapping.fake_metno import LAST_MODIFIED, FakeMetNo
 
 UA = "wmplan-tests/0.1 ops@example.com"
 WHEN = datetime(2026, 12, 13, 13, 10, tzinfo=UTC)
-ENV = Environment(current_ned=[0.1, 0.1], wind_speed=5.0, wind_from_deg=200.0, wave_hs=0.4,
-                  wave_tp=4.0)  # fmt: skip
+ENV = Environment(
+    current_ned=[0.1, 0.1], wind_speed=5.0, wind_from_deg=200.0, wave_hs=0.4, wave_tp=4.0
+)
 
 
 class Clock:
@@ -30,8 +31,15 @@ class Clock:
 
 
 def _client(srv: FakeMetNo, clock: Clock, sleeps: list, **kw) -> MetNoForecast:
-    return MetNoForecast(UA, srv.url, clock=clock, sleep=sleeps.append, backoff_s=0.5,
-                         ocean_fallback=ScenarioForecast(ENV), **kw)  # fmt: skip
+    return MetNoForecast(
+        UA,
+        srv.url,
+        clock=clock,
+        sleep=sleeps.append,
+        backoff_s=0.5,
+        ocean_fallback=ScenarioForecast(ENV),
+        **kw,
+    )
 
 
 def test_user_agent_is_required_and_not_generic():
@@ -91,8 +99,13 @@ def test_429_backs_off_using_retry_after_then_succeeds():
 def test_5xx_exhausted_serves_the_stale_copy_and_says_so():
     sleeps: list[float] = []
     with FakeMetNo() as srv:
-        srv.script["locationforecast/2.0/complete"] = [200, (503, {}), (503, {}), (503, {}),
-                                                       (503, {})]  # fmt: skip
+        srv.script["locationforecast/2.0/complete"] = [
+            200,
+            (503, {}),
+            (503, {}),
+            (503, {}),
+            (503, {}),
+        ]
         clock = Clock(0.0)
         fc = _client(srv, clock, sleeps, max_retries=3)
         fc.get("locationforecast/2.0/complete", 59.1, 5.1)

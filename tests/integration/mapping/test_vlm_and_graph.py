@@ -24,15 +24,15 @@ def _patches(n: int):
 
 
 def _answer(cls: str, conf: float = 0.9, trav: float = 1.0) -> str:
-    return json.dumps({"terrain_class": cls, "wind_turbine": False, "traversability": trav,
-                       "confidence": conf})  # fmt: skip
+    return json.dumps(
+        {"terrain_class": cls, "wind_turbine": False, "traversability": trav, "confidence": conf}
+    )
 
 
 def test_vlm_answers_are_used_and_each_request_carries_the_patch_image():
     with OllamaStub() as srv:
         srv.answers = [_answer("shallow_water", 0.8, 0.7), _answer("open_water")]
-        clf = VLMClassifier(LLMClient(srv.url, timeout_s=5), ChartColourClassifier(),
-                            concurrency=1)  # fmt: skip
+        clf = VLMClassifier(LLMClient(srv.url, timeout_s=5), ChartColourClassifier(), concurrency=1)
         out = clf.classify(_patches(2))
         chats = [r["body"] for r in srv.requests if r["path"] == "/api/chat"]
     assert [o.terrain_class for o in out] == ["shallow_water", "open_water"]
@@ -48,10 +48,13 @@ def test_vlm_answers_are_used_and_each_request_carries_the_patch_image():
 
 def test_malformed_answers_fall_back_per_cell_and_are_counted():
     with OllamaStub() as srv:
-        srv.answers = ["not json", _answer("lava"), _answer("open_water", conf=1.7),
-                       _answer("open_water")]  # fmt: skip
-        clf = VLMClassifier(LLMClient(srv.url, timeout_s=5), ChartColourClassifier(),
-                            concurrency=1)  # fmt: skip
+        srv.answers = [
+            "not json",
+            _answer("lava"),
+            _answer("open_water", conf=1.7),
+            _answer("open_water"),
+        ]
+        clf = VLMClassifier(LLMClient(srv.url, timeout_s=5), ChartColourClassifier(), concurrency=1)
         out = clf.classify(_patches(4))
     assert [o.source for o in out] == ["chart", "chart", "chart", "vlm"]
     assert clf.stats.rejected == 3 and clf.stats.fallback_cells == 3
@@ -59,8 +62,12 @@ def test_malformed_answers_fall_back_per_cell_and_are_counted():
 
 
 def test_an_unreachable_vlm_stops_being_asked_and_says_why():
-    clf = VLMClassifier(LLMClient("http://127.0.0.1:9", timeout_s=2), ChartColourClassifier(),
-                        concurrency=1, max_consecutive_failures=3)  # fmt: skip
+    clf = VLMClassifier(
+        LLMClient("http://127.0.0.1:9", timeout_s=2),
+        ChartColourClassifier(),
+        concurrency=1,
+        max_consecutive_failures=3,
+    )
     out = clf.classify(_patches(6))
     assert all(o.source == "chart" for o in out)
     assert clf.stats.asked == 3 and clf.stats.fallback_cells == 6
@@ -70,8 +77,9 @@ def test_an_unreachable_vlm_stops_being_asked_and_says_why():
 def test_a_slow_vlm_times_out_per_cell():
     with OllamaStub() as srv:
         srv.answers = [("sleep", 2.0), _answer("open_water")]
-        clf = VLMClassifier(LLMClient(srv.url, timeout_s=0.5), ChartColourClassifier(),
-                            concurrency=1)  # fmt: skip
+        clf = VLMClassifier(
+            LLMClient(srv.url, timeout_s=0.5), ChartColourClassifier(), concurrency=1
+        )
         out = clf.classify(_patches(2))
     assert [o.source for o in out] == ["chart", "vlm"]
     assert clf.stats.failed == 1 and any("timed out" in r for r in clf.stats.reasons)
@@ -84,19 +92,35 @@ def test_contradicting_traversability_is_clamped_to_the_class():
 
 @pytest.fixture
 def store(graph_server):
-    s = GraphStore(graph_server.uri, graph_server.user, graph_server.password,
-                   graph_server.database)  # fmt: skip
+    s = GraphStore(
+        graph_server.uri, graph_server.user, graph_server.password, graph_server.database
+    )
     yield s
     s.close()
 
 
 def _grid(map_id: str) -> tuple[list[dict], list[dict]]:
-    cells = [{"cell_id": f"{map_id}:{r}:{c}", "row": r, "col": c, "terrain_class":
-              "submerged_rock" if (r, c) in ((1, 1), (1, 2)) else "open_water",
-              "traversability": 0.0 if (r, c) in ((1, 1), (1, 2)) else 1.0, "lat": None}
-             for r in range(3) for c in range(4)]  # fmt: skip
-    obs = [{"obstacle_id": f"{map_id}:o0", "center": [1.5, 2.0], "half": [1.5, 2.0],
-            "label": "submerged rock", "cells": [f"{map_id}:1:1", f"{map_id}:1:2"]}]  # fmt: skip
+    cells = [
+        {
+            "cell_id": f"{map_id}:{r}:{c}",
+            "row": r,
+            "col": c,
+            "terrain_class": "submerged_rock" if (r, c) in ((1, 1), (1, 2)) else "open_water",
+            "traversability": 0.0 if (r, c) in ((1, 1), (1, 2)) else 1.0,
+            "lat": None,
+        }
+        for r in range(3)
+        for c in range(4)
+    ]
+    obs = [
+        {
+            "obstacle_id": f"{map_id}:o0",
+            "center": [1.5, 2.0],
+            "half": [1.5, 2.0],
+            "label": "submerged rock",
+            "cells": [f"{map_id}:1:1", f"{map_id}:1:2"],
+        }
+    ]
     return cells, obs
 
 

@@ -16,11 +16,14 @@ from app.runtime import Runtime
 from app.settings import Settings
 
 ASV_MISSION = {
-    "platform": "asv", "vehicle_id": "bb1", "name": "short-leg",
-    "start": [0.0, 0.0, 0.0], "goal": [5.0, 1.0],
+    "platform": "asv",
+    "vehicle_id": "bb1",
+    "name": "short-leg",
+    "start": [0.0, 0.0, 0.0],
+    "goal": [5.0, 1.0],
     "boxes": [{"center": [2.5, -2.0], "half": [0.5, 0.5], "label": "buoy"}],
     "options": {"use_llm": False, "budget": {"cd_rounds": 2, "adam_iters": 1}},
-}  # fmt: skip
+}
 
 
 def worker_heartbeat(rt: Runtime) -> None:
@@ -42,12 +45,20 @@ class Api:
 @pytest.fixture
 def api(db_url: str) -> Api:
     upgrade(db_url)
-    st = Settings(database_url=db_url, ollama_host="http://127.0.0.1:9", compile=False,
-                  rate_limit_per_s=1000.0, rate_limit_burst=1000,
-                  anon_rate_limit_per_s=1000.0, anon_rate_limit_burst=1000)  # fmt: skip
+    st = Settings(
+        database_url=db_url,
+        ollama_host="http://127.0.0.1:9",
+        compile=False,
+        rate_limit_per_s=1000.0,
+        rate_limit_burst=1000,
+        anon_rate_limit_per_s=1000.0,
+        anon_rate_limit_burst=1000,
+    )
     rt = Runtime(st, Database(db_url))
-    keys = {r: create_key(rt.db, r, "bb1" if r == "vessel" else None)[1]
-            for r in ("operator", "viewer", "vessel")}  # fmt: skip
+    keys = {
+        r: create_key(rt.db, r, "bb1" if r == "vessel" else None)[1]
+        for r in ("operator", "viewer", "vessel")
+    }
     keys["other_vessel"] = create_key(rt.db, "vessel", "bb2")[1]
     with TestClient(create_app(rt)) as client:
         yield Api(client, rt, keys)

@@ -19,9 +19,11 @@ def _now() -> str:
 
 def _post(api: Api, body=None, role: str = "operator", **headers):
     # json.dumps writes NaN / Infinity literals, as a careless client would
-    return api.client.post("/v1/missions", content=json.dumps(body or ASV_MISSION),
-                           headers={**api.h(role), "content-type": "application/json",
-                                    **headers})  # fmt: skip
+    return api.client.post(
+        "/v1/missions",
+        content=json.dumps(body or ASV_MISSION),
+        headers={**api.h(role), "content-type": "application/json", **headers},
+    )
 
 
 def test_auth_matrix(api: Api) -> None:
@@ -31,8 +33,10 @@ def test_auth_matrix(api: Api) -> None:
     r = c.get("/v1/plans", headers={"X-API-Key": api.keys["viewer"]})
     assert r.status_code == 200
     expect = {  # role -> (create mission, list plans, cancel)
-        "operator": (202, 200), "viewer": (403, 200), "vessel": (403, 200),
-    }  # fmt: skip
+        "operator": (202, 200),
+        "viewer": (403, 200),
+        "vessel": (403, 200),
+    }
     for role, (create, read) in expect.items():
         assert _post(api, role=role).status_code == create, role
         assert c.get("/v1/plans", headers=api.h(role)).status_code == read, role
@@ -40,28 +44,36 @@ def test_auth_matrix(api: Api) -> None:
     assert c.post(f"/v1/plans/{pid}/cancel", headers=api.h("viewer")).status_code == 403
     assert c.post(f"/v1/plans/{pid}/cancel", headers=api.h("vessel")).status_code == 403
     replan = {"step_index": 0, "seq": 1, "timestamp": _now(), "state": [0.0] * 10}
-    assert c.post(f"/v1/plans/{pid}/replan", json=replan,
-                  headers=api.h("operator")).status_code == 403  # fmt: skip
+    assert (
+        c.post(f"/v1/plans/{pid}/replan", json=replan, headers=api.h("operator")).status_code == 403
+    )
     # a vessel sees only its own vehicle's plans
-    assert c.get(f"/v1/plans/{pid}", headers={"Authorization":
-                 f"Bearer {api.keys['other_vessel']}"}).status_code == 404  # fmt: skip
+    assert (
+        c.get(
+            f"/v1/plans/{pid}", headers={"Authorization": f"Bearer {api.keys['other_vessel']}"}
+        ).status_code
+        == 404
+    )
     assert c.get(f"/v1/plans/{pid}", headers=api.h("vessel")).status_code == 200
     r = c.post(f"/v1/plans/{pid}/cancel", headers=api.h("operator"))
     assert r.status_code == 200 and r.json()["status"] == "cancelled"
     assert c.post(f"/v1/plans/{pid}/cancel", headers=api.h("operator")).status_code == 409
 
 
-@pytest.mark.parametrize(("patch", "field"), [
-    ({"platform": "rov"}, "platform"),
-    ({"goal": [2.5, -2.0]}, "goal is inside obstacle box 0"),
-    ({"start": [0.0, 0.0]}, "start"),
-    ({"goal": [float("nan"), 0.0]}, "goal"),
-    ({"goal": [1e9, 0.0]}, "outside the workspace"),
-    ({"boxes": [{"center": [9, 9], "half": [1, 1]}] * 65}, "boxes"),
-    ({"vehicle_id": "bad id!"}, "vehicle_id"),
-    ({"planner": "magic"}, "planner"),
-    ({"options": {"budget": {"cd_rounds": 99}}}, "options.budget.cd_rounds"),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    ("patch", "field"),
+    [
+        ({"platform": "rov"}, "platform"),
+        ({"goal": [2.5, -2.0]}, "goal is inside obstacle box 0"),
+        ({"start": [0.0, 0.0]}, "start"),
+        ({"goal": [float("nan"), 0.0]}, "goal"),
+        ({"goal": [1e9, 0.0]}, "outside the workspace"),
+        ({"boxes": [{"center": [9, 9], "half": [1, 1]}] * 65}, "boxes"),
+        ({"vehicle_id": "bad id!"}, "vehicle_id"),
+        ({"planner": "magic"}, "planner"),
+        ({"options": {"budget": {"cd_rounds": 99}}}, "options.budget.cd_rounds"),
+    ],
+)
 def test_bad_missions_are_4xx_naming_the_field(api: Api, patch: dict, field: str) -> None:
     body = {**copy.deepcopy(ASV_MISSION), **patch}
     r = _post(api, body)
@@ -88,8 +100,9 @@ def test_idempotency_key(api: Api) -> None:
     with api.rt.db.session() as s:  # a claim still in flight
         from app.db import IdempotencyRecord
 
-        s.add(IdempotencyRecord(principal=_principal(api), key="k-2",
-                                request_hash=_hash(ASV_MISSION)))  # fmt: skip
+        s.add(
+            IdempotencyRecord(principal=_principal(api), key="k-2", request_hash=_hash(ASV_MISSION))
+        )
     assert _post(api, **{"Idempotency-Key": "k-2"}).status_code == 409
     ids = {p["id"] for p in api.client.get("/v1/plans", headers=api.h("viewer")).json()["items"]}
     assert len(ids) == 1  # nothing created twice
@@ -114,8 +127,13 @@ def _hash(body: dict) -> str:
 def test_list_filters_cursor_and_etag(api: Api) -> None:
     for g in ([5.0, 1.0], [6.0, 1.0], [7.0, 1.0]):
         assert _post(api, {**ASV_MISSION, "goal": g}).status_code == 202
-    auv = {"platform": "auv", "vehicle_id": "rov1", "start": [0, 0, 5, 0], "goal": [4, 0, 5],
-           "options": {"use_llm": False}}  # fmt: skip
+    auv = {
+        "platform": "auv",
+        "vehicle_id": "rov1",
+        "start": [0, 0, 5, 0],
+        "goal": [4, 0, 5],
+        "options": {"use_llm": False},
+    }
     assert _post(api, auv).status_code == 202
     c, h = api.client, api.h("viewer")
     page1 = c.get("/v1/plans?limit=2", headers=h)
@@ -123,8 +141,9 @@ def test_list_filters_cursor_and_etag(api: Api) -> None:
     page2 = c.get(f"/v1/plans?limit=2&cursor={page1.json()['next_cursor']}", headers=h).json()
     seen = [p["id"] for p in page1.json()["items"] + page2["items"]]
     assert len(set(seen)) == 4 and page2["next_cursor"] is None
-    assert {p["platform"] for p in c.get("/v1/plans?platform=auv", headers=h).json()["items"]} \
-        == {"auv"}  # fmt: skip
+    assert {p["platform"] for p in c.get("/v1/plans?platform=auv", headers=h).json()["items"]} == {
+        "auv"
+    }
     assert c.get("/v1/plans?vehicle=rov1", headers=h).json()["items"][0]["vehicle_id"] == "rov1"
     assert c.get("/v1/plans?cursor=garbage", headers=h).status_code == 422
     tag = page1.headers["ETag"]
@@ -165,8 +184,12 @@ def test_replan_guard_duplicates_and_order(api: Api) -> None:
     bad = {**rep, "seq": 7, "step_index": 1, "state": [0.0] * 5}
     r = c.post(f"/v1/plans/{pid}/replan", json=bad, headers=h)
     assert r.status_code == 422 and "state" in r.json()["detail"]
-    assert c.post(f"/v1/plans/{pid}/replan", json={**rep, "seq": 8, "step_index": 40},
-                  headers=h).status_code == 422  # fmt: skip
+    assert (
+        c.post(
+            f"/v1/plans/{pid}/replan", json={**rep, "seq": 8, "step_index": 40}, headers=h
+        ).status_code
+        == 422
+    )
     with api.rt.db.session() as s:
         assert s.get(Plan, pid).execution["last_seq"] == 6
 

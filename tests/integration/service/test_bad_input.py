@@ -25,8 +25,12 @@ def _png_header_only(w: int, h: int) -> bytes:
         )
 
     ihdr = struct.pack(">IIBBBBB", w, h, 1, 0, 0, 0, 0)
-    return (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IDAT", zlib.compress(b"\0"))
-            + chunk(b"IEND", b""))  # fmt: skip
+    return (
+        b"\x89PNG\r\n\x1a\n"
+        + chunk(b"IHDR", ihdr)
+        + chunk(b"IDAT", zlib.compress(b"\0"))
+        + chunk(b"IEND", b"")
+    )
 
 
 def _post(api: Api, body: dict):
@@ -37,16 +41,25 @@ def _post(api: Api, body: dict):
     )
 
 
-@pytest.mark.parametrize(("patch", "field"), [
-    ({"boxes": [{"center": [0.5, 0.0], "half": [1.0, 1.0], "label": "T1"}]},
-     "start is inside obstacle box 0 (T1)"),
-    ({"start": [0.0, 0.0, 1e300]}, "start[2] (heading)"),
-    ({"boxes": [{"center": [3.0, -2.0], "half": [0.5, 0.5], "label": "\udfff"}]},
-     "boxes.0.label"),
-    ({"boxes": [{"center": [3.0, -2.0], "half": [0.5, 0.5], "label": "x" * 500}]},
-     "boxes.0.label"),
-    ({"name": "a\u0000b"}, "name"),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    ("patch", "field"),
+    [
+        (
+            {"boxes": [{"center": [0.5, 0.0], "half": [1.0, 1.0], "label": "T1"}]},
+            "start is inside obstacle box 0 (T1)",
+        ),
+        ({"start": [0.0, 0.0, 1e300]}, "start[2] (heading)"),
+        (
+            {"boxes": [{"center": [3.0, -2.0], "half": [0.5, 0.5], "label": "\udfff"}]},
+            "boxes.0.label",
+        ),
+        (
+            {"boxes": [{"center": [3.0, -2.0], "half": [0.5, 0.5], "label": "x" * 500}]},
+            "boxes.0.label",
+        ),
+        ({"name": "a\u0000b"}, "name"),
+    ],
+)
 def test_missions_refused_at_the_door(api: Api, patch: dict, field: str) -> None:
     r = _post(api, {**copy.deepcopy(ASV_MISSION), **patch})
     assert r.status_code == 422, r.text
@@ -62,8 +75,10 @@ def test_a_lone_surrogate_anywhere_is_a_4xx_never_a_500(api: Api) -> None:
 
 def test_a_decompression_bomb_map_is_422(api: Api) -> None:
     bomb = _png_header_only(30000, 30000)
-    body = {"image_base64": base64.b64encode(bomb).decode(),
-            "georef": {"top_left_ned": [0.0, 0.0], "m_per_px": 0.1}}  # fmt: skip
+    body = {
+        "image_base64": base64.b64encode(bomb).decode(),
+        "georef": {"top_left_ned": [0.0, 0.0], "m_per_px": 0.1},
+    }
     r = api.client.post("/v1/maps", json=body, headers=api.h("operator"))
     assert r.status_code == 422, r.text
     assert "cannot be read" in r.json()["detail"], r.text
@@ -96,13 +111,16 @@ def _now(**delta: float) -> str:
 STATE = [1.0, 0.1, 0.1, 0.5, 0.0, 0.0, 20.0, 20.0, 0.99, 0.0]
 
 
-@pytest.mark.parametrize(("patch", "field"), [
-    ({"state": [1.0, 0.1, 0.1, 1e4, 0, 0, 20, 20, 0.99, 0]}, "state[3]"),  # u = 10 km/s
-    ({"state": [1.0, 0.1, 0.1, 0.5, 0, 0, 20, 20, 1.5, 0]}, "state[8]"),  # soc 150 %
-    ({"state": [1.0, 0.1, 0.1, 0.5, 0, 0, 900, 20, 0.99, 0]}, "state[6]"),  # 900 N thrust
-    ({"timestamp": "1970-01-01T00:00:00Z"}, "timestamp"),
-    ({"timestamp": "2099-01-01T00:00:00Z"}, "timestamp"),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    ("patch", "field"),
+    [
+        ({"state": [1.0, 0.1, 0.1, 1e4, 0, 0, 20, 20, 0.99, 0]}, "state[3]"),  # u = 10 km/s
+        ({"state": [1.0, 0.1, 0.1, 0.5, 0, 0, 20, 20, 1.5, 0]}, "state[8]"),  # soc 150 %
+        ({"state": [1.0, 0.1, 0.1, 0.5, 0, 0, 900, 20, 0.99, 0]}, "state[6]"),  # 900 N thrust
+        ({"timestamp": "1970-01-01T00:00:00Z"}, "timestamp"),
+        ({"timestamp": "2099-01-01T00:00:00Z"}, "timestamp"),
+    ],
+)
 def test_implausible_reports_are_422_and_leave_the_plan(api: Api, patch: dict, field: str) -> None:
     pid, steps = _planned(api)
     rep = {"step_index": 0, "seq": 1, "timestamp": _now(), "state": STATE, **patch}

@@ -19,8 +19,11 @@ def test_list_create_revoke_over_the_api(api: Api) -> None:
     assert c.get("/v1/keys", headers=api.h("viewer")).status_code == 403
     keys = c.get("/v1/keys", headers=h).json()
     assert len(keys) == 4 and all(k["key"] is None and k["state"] == "active" for k in keys)
-    r = c.post("/v1/keys", json={"role": "vessel", "vehicle_id": "bb9", "name": "boat 9",
-                                 "expires_in_days": 30}, headers=h)  # fmt: skip
+    r = c.post(
+        "/v1/keys",
+        json={"role": "vessel", "vehicle_id": "bb9", "name": "boat 9", "expires_in_days": 30},
+        headers=h,
+    )
     assert r.status_code == 201, r.text
     new = r.json()
     assert new["key"].startswith("wmp_") and new["expires_at"] is not None
@@ -34,8 +37,9 @@ def test_list_create_revoke_over_the_api(api: Api) -> None:
     assert r.status_code == 401 and r.json()["detail"] == "this API key was revoked"
     assert len(c.get("/v1/keys", headers=h).json()) == 4
     assert len(c.get("/v1/keys?all=true", headers=h).json()) == 5
-    me = next(k for k in c.get("/v1/keys", headers=h).json()
-              if k["prefix"] == api.keys["operator"][:10])  # fmt: skip
+    me = next(
+        k for k in c.get("/v1/keys", headers=h).json() if k["prefix"] == api.keys["operator"][:10]
+    )
     assert c.post(f"/v1/keys/{me['id']}/revoke", headers=h).status_code == 409
     assert c.post("/v1/keys/nope/revoke", headers=h).status_code == 404
 
@@ -51,8 +55,9 @@ def test_an_expired_key_is_refused(api: Api) -> None:
         create_key(api.rt.db, "viewer", expires_at=utcnow() - timedelta(days=1))
 
 
-def test_keys_cli_finds_the_service_database_or_refuses(api: Api, monkeypatch, tmp_path,
-                                                        capsys) -> None:  # fmt: skip
+def test_keys_cli_finds_the_service_database_or_refuses(
+    api: Api, monkeypatch, tmp_path, capsys
+) -> None:
     monkeypatch.delenv("WMPLAN_DATABASE_URL", raising=False)
     monkeypatch.chdir(tmp_path)  # no var/ here: a new database must not be made
     with pytest.raises(SystemExit, match="no wmplan database under"):
@@ -73,8 +78,12 @@ def test_openapi_security_and_offline_docs(api: Api) -> None:
     spec = api.client.get("/openapi.json").json()
     schemes = spec["components"]["securitySchemes"]
     assert schemes["HTTPBearer"]["scheme"] == "bearer"
-    assert schemes["APIKeyHeader"] == {"type": "apiKey", "in": "header", "name": "X-API-Key",
-                                       "description": "the same key"}  # fmt: skip
+    assert schemes["APIKeyHeader"] == {
+        "type": "apiKey",
+        "in": "header",
+        "name": "X-API-Key",
+        "description": "the same key",
+    }
     op = spec["paths"]["/v1/missions"]["post"]
     assert {"HTTPBearer": []} in op["security"]
     page = api.client.get("/docs").text

@@ -25,17 +25,26 @@ from tests.integration.service.conftest import Api, worker_heartbeat
 
 
 def _settings(db_url: str, graph, **kw) -> Settings:
-    return Settings(database_url=db_url, ollama_host="http://127.0.0.1:9", compile=False,
-                    neo4j_uri=graph.uri, neo4j_user=graph.user, neo4j_password=graph.password,
-                    neo4j_database=graph.database, **kw)  # fmt: skip
+    return Settings(
+        database_url=db_url,
+        ollama_host="http://127.0.0.1:9",
+        compile=False,
+        neo4j_uri=graph.uri,
+        neo4j_user=graph.user,
+        neo4j_password=graph.password,
+        neo4j_database=graph.database,
+        **kw,
+    )
 
 
 @pytest.fixture
 def mapi(db_url: str, graph_server) -> Api:
     upgrade(db_url)
     rt = Runtime(_settings(db_url, graph_server), Database(db_url))
-    keys = {r: create_key(rt.db, r, "bb1" if r == "vessel" else None)[1]
-            for r in ("operator", "viewer", "vessel")}  # fmt: skip
+    keys = {
+        r: create_key(rt.db, r, "bb1" if r == "vessel" else None)[1]
+        for r in ("operator", "viewer", "vessel")
+    }
     with TestClient(create_app(rt)) as client:
         yield Api(client, rt, keys)
     rt.db.dispose()
@@ -45,10 +54,15 @@ def mapi(db_url: str, graph_server) -> Api:
 def slalom_upload() -> dict:
     m = load_mission("asv", "slalom")
     r = render(scene_for(m), seed=9)
-    return {"name": "slalom chart", "image_base64": base64.b64encode(png_bytes(r)).decode(),
-            "georef": r.georef.model_dump(exclude_none=True), "start": m.start,
-            "goal": m.goal, "classifier": "auto",
-            "environment": m.environment.model_dump()}  # fmt: skip
+    return {
+        "name": "slalom chart",
+        "image_base64": base64.b64encode(png_bytes(r)).decode(),
+        "georef": r.georef.model_dump(exclude_none=True),
+        "start": m.start,
+        "goal": m.goal,
+        "classifier": "auto",
+        "environment": m.environment.model_dump(),
+    }
 
 
 def test_map_ingest_end_to_end_and_a_mission_on_it(mapi: Api, slalom_upload: dict) -> None:
@@ -113,18 +127,36 @@ def test_rough_sea_on_the_map_raises_the_guard_threshold(mapi: Api, slalom_uploa
     assert "conservative replanning" in doc["summary"]
 
 
-@pytest.mark.parametrize("patch, field, msg", [
-    ({"image_base64": "!!!!not-base64!!!!"}, "body", "not valid base64"),
-    ({"image_base64": base64.b64encode(b"GIF89a" + b"\0" * 40).decode()}, "body", "cannot be read"),
-    ({"goal": [400.0, 0.0]}, "body", "outside the map"),
-    ({"georef": {"m_per_px": 0.1}}, "georef", "top_left_ned or top_left_latlon"),
-    ({"georef": {"m_per_px": 0.1, "top_left_ned": [44, -15], "top_left_latlon": [59, 5],
-                 "origin_latlon": [59, 5]}}, "georef", "inconsistent georeference"),
-    ({"classifier": "magic"}, "classifier", "'auto' or 'chart'"),
-    ({"platform": "auv"}, "platform", "'asv'"),
-])  # fmt: skip
-def test_bad_uploads_are_422_naming_the_problem(mapi: Api, slalom_upload: dict, patch, field,
-                                                msg) -> None:  # fmt: skip
+@pytest.mark.parametrize(
+    "patch, field, msg",
+    [
+        ({"image_base64": "!!!!not-base64!!!!"}, "body", "not valid base64"),
+        (
+            {"image_base64": base64.b64encode(b"GIF89a" + b"\0" * 40).decode()},
+            "body",
+            "cannot be read",
+        ),
+        ({"goal": [400.0, 0.0]}, "body", "outside the map"),
+        ({"georef": {"m_per_px": 0.1}}, "georef", "top_left_ned or top_left_latlon"),
+        (
+            {
+                "georef": {
+                    "m_per_px": 0.1,
+                    "top_left_ned": [44, -15],
+                    "top_left_latlon": [59, 5],
+                    "origin_latlon": [59, 5],
+                }
+            },
+            "georef",
+            "inconsistent georeference",
+        ),
+        ({"classifier": "magic"}, "classifier", "'auto' or 'chart'"),
+        ({"platform": "auv"}, "platform", "'asv'"),
+    ],
+)
+def test_bad_uploads_are_422_naming_the_problem(
+    mapi: Api, slalom_upload: dict, patch, field, msg
+) -> None:
     r = mapi.client.post("/v1/maps", json={**slalom_upload, **patch}, headers=mapi.h("operator"))
     assert r.status_code == 422, r.text
     doc = r.json()
@@ -144,14 +176,23 @@ def test_maps_auth_and_missions_with_bad_map_ids(mapi: Api, slalom_upload: dict)
     both = {**base, "map_id": "0" * 32, "boxes": [{"center": [2, 2], "half": [1, 1]}]}
     r = c.post("/v1/missions", json=both, headers=mapi.h("operator"))
     assert r.status_code == 422 and "not both" in r.text
-    r = c.post("/v1/missions", json={**base, "platform": "auv", "start": [0, 0, 1, 0],
-                                     "goal": [5, 0, 1], "map_id": "0" * 32},
-               headers=mapi.h("operator"))  # fmt: skip
+    r = c.post(
+        "/v1/missions",
+        json={
+            **base,
+            "platform": "auv",
+            "start": [0, 0, 1, 0],
+            "goal": [5, 0, 1],
+            "map_id": "0" * 32,
+        },
+        headers=mapi.h("operator"),
+    )
     assert r.status_code == 422 and "for the ASV" in r.text
 
 
-def test_graph_down_retries_then_fails_with_a_reason(db_url: str, graph_server,
-                                                     slalom_upload: dict) -> None:  # fmt: skip
+def test_graph_down_retries_then_fails_with_a_reason(
+    db_url: str, graph_server, slalom_upload: dict
+) -> None:
     upgrade(db_url)
     st = _settings(db_url, graph_server).model_copy(
         update={"neo4j_uri": "bolt://127.0.0.1:9", "graph_timeout_s": 1.0}
@@ -160,8 +201,9 @@ def test_graph_down_retries_then_fails_with_a_reason(db_url: str, graph_server,
     op = create_key(rt.db, "operator", None)[1]
     with TestClient(create_app(rt)) as client:
         up = {**slalom_upload, "classifier": "chart"}
-        map_id = client.post("/v1/maps", json=up,
-                             headers={"Authorization": f"Bearer {op}"}).json()["id"]  # fmt: skip
+        map_id = client.post("/v1/maps", json=up, headers={"Authorization": f"Bearer {op}"}).json()[
+            "id"
+        ]
         with pytest.raises(TransientJobError):
             run_map(rt, map_id, attempt=0, max_attempts=2)  # Procrastinate retries this
         with rt.db.session() as s:

@@ -22,15 +22,21 @@ def test_no_server_errors_and_schema_conformance(api: Api, capsys) -> None:
         headers = api.h("vessel" if op.path.endswith("/replan") else "operator")
 
         @given(case=op.as_strategy())
-        @settings(max_examples=EXAMPLES, deadline=None, database=None,
-                  suppress_health_check=list(HealthCheck))  # fmt: skip
+        @settings(
+            max_examples=EXAMPLES,
+            deadline=None,
+            database=None,
+            suppress_health_check=list(HealthCheck),
+        )
         def run(case) -> None:
             nonlocal total
             total += 1
             # Schema-valid is not always mission-valid (goal inside an obstacle, start outside
             # the workspace): those get a 422 on purpose, so "positive data accepted" is off.
-            case.call_and_validate(headers=headers,  # noqa: B023 (run() is called at once)
-                                   excluded_checks=[positive_data_acceptance])  # fmt: skip
+            case.call_and_validate(
+                headers=headers,  # noqa: B023 (run() is called at once)
+                excluded_checks=[positive_data_acceptance],
+            )
 
         run()
     with capsys.disabled():  # shown in CI's log whatever pytest's capture

@@ -76,9 +76,14 @@ def test_401_challenges_and_unread_bodies_close(api: Api) -> None:
 def test_rate_limits_answer_429_with_retry_after(api: Api) -> None:
     from app.settings import Settings
 
-    st = Settings(database_url=api.rt.db.url, compile=False, rate_limit_per_s=1.0,
-                  rate_limit_burst=3, anon_rate_limit_per_s=1.0,
-                  anon_rate_limit_burst=2)  # fmt: skip
+    st = Settings(
+        database_url=api.rt.db.url,
+        compile=False,
+        rate_limit_per_s=1.0,
+        rate_limit_burst=3,
+        anon_rate_limit_per_s=1.0,
+        anon_rate_limit_burst=2,
+    )
     api.rt.settings = st
     from fastapi.testclient import TestClient
 
@@ -88,8 +93,7 @@ def test_rate_limits_answer_429_with_retry_after(api: Api) -> None:
         r = c.get("/v1/plans", headers=api.h("viewer"))
         assert r.status_code == 429 and int(r.headers["retry-after"]) >= 1
         assert c.get("/v1/plans", headers=api.h("operator")).status_code == 200  # its own
-        bad = [c.get("/v1/plans", headers={"X-API-Key": "guess"}).status_code
-               for _ in range(4)]  # fmt: skip
+        bad = [c.get("/v1/plans", headers={"X-API-Key": "guess"}).status_code for _ in range(4)]
         assert bad[:2] == [401, 401] and bad[2:] == [429, 429], bad
         # the guesser's address is limited, not the known keys sent from it
         assert c.get("/v1/plans", headers=api.h("operator")).status_code == 200

@@ -69,16 +69,54 @@ def test_map_render_ingest_and_eval(tmp_path, capsys, monkeypatch) -> None:
     png = str(tmp_path / "slalom.png")
     assert main(["map", "render", "--mission", "slalom", "--out", png, "--json"]) == 0
     g = json.loads(capsys.readouterr().out)["georef"]
-    rc = main(["map", "ingest", "--image", png, "--m-per-px", str(g["m_per_px"]),
-               "--top-left-ned", *map(str, g["top_left_ned"]), "--start", "0", "0",
-               "--goal", "36", "0", "--json"])  # fmt: skip
+    rc = main(
+        [
+            "map",
+            "ingest",
+            "--image",
+            png,
+            "--m-per-px",
+            str(g["m_per_px"]),
+            "--top-left-ned",
+            *map(str, g["top_left_ned"]),
+            "--start",
+            "0",
+            "0",
+            "--goal",
+            "36",
+            "0",
+            "--json",
+        ]
+    )
     doc = json.loads(capsys.readouterr().out)
     assert rc == 0 and doc["classifier"] == "chart" and len(doc["boxes"]) >= 2
     assert "VLM unavailable" in doc["classifier_notes"][0]
-    rc = main(["map", "ingest", "--image", png, "--m-per-px", "0.1", "--top-left-ned", "0", "0",
-               "--start", "0", "0", "--goal", "36", "0"])  # fmt: skip
+    rc = main(
+        [
+            "map",
+            "ingest",
+            "--image",
+            png,
+            "--m-per-px",
+            "0.1",
+            "--top-left-ned",
+            "0",
+            "0",
+            "--start",
+            "0",
+            "0",
+            "--goal",
+            "36",
+            "0",
+        ]
+    )
     assert rc == 2 and "outside the map" in capsys.readouterr().err
     assert main(["map", "eval", "--json"]) == 0
     ev = json.loads(capsys.readouterr().out)
-    assert {"cells", "navigable_accuracy", "six_class_accuracy", "box_max_error_m",
-            "classifier"} <= set(ev)  # fmt: skip
+    assert {
+        "cells",
+        "navigable_accuracy",
+        "six_class_accuracy",
+        "box_max_error_m",
+        "classifier",
+    } <= set(ev)

@@ -11,8 +11,9 @@ ROOT = Path(__file__).resolve().parents[3]
 
 
 def _compose_vars() -> set[str]:
-    return set(re.findall(r"^\s+(WMPLAN_[A-Z0-9_]+):", (ROOT / "docker-compose.yml").read_text(),
-                          re.M))  # fmt: skip
+    return set(
+        re.findall(r"^\s+(WMPLAN_[A-Z0-9_]+):", (ROOT / "docker-compose.yml").read_text(), re.M)
+    )
 
 
 def test_every_compose_variable_is_a_real_setting() -> None:

@@ -30,11 +30,22 @@ ENV = Environment((0.1, 0.05, 0.0), 6.0, 240.0, 0.8, 5.0)
 
 
 def _neutral(hp, tau_a):
-    return dataclasses.replace(hp, tau_a=tau_a, slew_n_per_s=1e9, deadband=0.0, fwd_gain=1.0,
-                               rev_gain=1.0, convexity=0.0, damping_scale=1.0,
-                               k_surge_from_sway=0.0, k_surge_sway_yaw=0.0, k_yaw_speed=0.0,
-                               current_sigma=0.0, wave_force_per_slope=0.0,
-                               wave_drift_per_hs2=0.0)  # fmt: skip
+    return dataclasses.replace(
+        hp,
+        tau_a=tau_a,
+        slew_n_per_s=1e9,
+        deadband=0.0,
+        fwd_gain=1.0,
+        rev_gain=1.0,
+        convexity=0.0,
+        damping_scale=1.0,
+        k_surge_from_sway=0.0,
+        k_surge_sway_yaw=0.0,
+        k_yaw_speed=0.0,
+        current_sigma=0.0,
+        wave_force_per_slope=0.0,
+        wave_drift_per_hs2=0.0,
+    )
 
 
 def _forward(platform: str, seconds: float = 10.0):
@@ -45,8 +56,11 @@ def _forward(platform: str, seconds: float = 10.0):
 @pytest.mark.parametrize("platform", ["asv", "auv"])
 def test_same_interfaces_and_the_gap_is_in_the_documented_terms(platform):
     hv, av = make_hifi_vehicle(platform).double(), make_vehicle(platform).double()
-    assert (hv.state_names, hv.action_dim, hv.pos_idx) == (av.state_names, av.action_dim,
-                                                          av.pos_idx)  # fmt: skip
+    assert (hv.state_names, hv.action_dim, hv.pos_idx) == (
+        av.state_names,
+        av.action_dim,
+        av.pos_idx,
+    )
     n_pose = 6 if platform == "auv" else 3
     x0 = av.rest_state(torch.zeros(1, n_pose, dtype=F64))
     acts = _forward(platform)  # 1000 steps of 0.01 s per simulator
@@ -124,9 +138,13 @@ def test_trials_run_in_lockstep_give_each_trial_its_own_result():
 
     m = load_mission("asv", "straight_line")
     m = m.model_copy(update={"goal": [5.0, 0.5]})  # close, so each trial's replans differ
-    sk = Skeleton(steps=[Step(macro="move_forward", duration=3.0),
-                         Step(macro="turn_left", duration=0.4),
-                         Step(macro="move_forward", duration=2.0)])  # fmt: skip
+    sk = Skeleton(
+        steps=[
+            Step(macro="move_forward", duration=3.0),
+            Step(macro="turn_left", duration=0.4),
+            Step(macro="move_forward", duration=2.0),
+        ]
+    )
     model = load("asv")
     together = execute_trials(m, sk, [0, 1], model=model, mpc=True, sim="hifi")
     alone = [execute(m, sk, seed=s, model=model, mpc=True, sim="hifi") for s in (0, 1)]

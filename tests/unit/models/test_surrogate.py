@@ -86,8 +86,13 @@ def test_the_richardson_correction_extrapolates_two_half_steps(platform: str) ->
     with torch.no_grad():
         got = m.step(x, a, calm(F64))
     assert torch.allclose(got, m.project((16 * fine - coarse) / 15, x), atol=1e-12)
-    acts = torch.cat([ms.commands(F64)[ms.index(k)].expand(1, 40, -1)
-                      for k in ("move_forward", "turn_left", "move_forward")], 1)  # fmt: skip
+    acts = torch.cat(
+        [
+            ms.commands(F64)[ms.index(k)].expand(1, 40, -1)
+            for k in ("move_forward", "turn_left", "move_forward")
+        ],
+        1,
+    )
     x0 = veh.rest_state(torch.zeros(1, N_POSE[platform], dtype=F64))
     truth = simulate_truth(veh, x0, acts, calm(F64), dt=m.dt)[0, -1, :2]
     with torch.no_grad():
@@ -130,8 +135,9 @@ def test_rollout_gradient_matches_finite_differences(platform: str) -> None:
         return veh.position(m.rollout(x0, a, forcing)[:, -1])
 
     # fast mode: one random projection of the Jacobian instead of one rollout pair per input
-    assert torch.autograd.gradcheck(final_position, (acts,), eps=1e-6, atol=1e-6, rtol=1e-4,
-                                    fast_mode=True)  # fmt: skip
+    assert torch.autograd.gradcheck(
+        final_position, (acts,), eps=1e-6, atol=1e-6, rtol=1e-4, fast_mode=True
+    )
 
 
 @pytest.mark.parametrize("platform", PLATFORMS)
@@ -398,12 +404,33 @@ def test_segmented_shared_rollout_equals_rollout(platform: str, monkeypatch) -> 
         pos = torch.empty_like(order)
         pos[order] = rows
         for keep in (None, veh.pos_idx):
-            out = m._scan_shared(x0, acts, forcing, order, pos, start[order], pos[base[order]],
-                                 True, compiled=False, keep=keep)  # fmt: skip
+            out = m._scan_shared(
+                x0,
+                acts,
+                forcing,
+                order,
+                pos,
+                start[order],
+                pos[base[order]],
+                True,
+                compiled=False,
+                keep=keep,
+            )
             ref = full if keep is None else full[..., list(keep)]
             assert torch.allclose(out, ref, atol=1e-9)
-            comp = m._scan_shared(x0, acts, forcing, order, pos, start[order], pos[base[order]],
-                                  True, compiled=False, keep=keep, components=True)  # fmt: skip
+            comp = m._scan_shared(
+                x0,
+                acts,
+                forcing,
+                order,
+                pos,
+                start[order],
+                pos[base[order]],
+                True,
+                compiled=False,
+                keep=keep,
+                components=True,
+            )
             assert comp.shape == (ref.shape[2], T + 1, len(base))
             assert torch.equal(comp, out.permute(2, 1, 0))
 
@@ -431,8 +458,9 @@ def test_hull_forcing_inputs_turn_with_the_boat_and_start_from_the_given_network
     east = torch.tensor([math.pi / 2], dtype=F64)
     one, zero = torch.ones(1, dtype=F64), torch.zeros(1, dtype=F64)
     fwd, stbd, wf, ws = hull_features(east, one, zero, zero, 2 * one)  # current N, wind E
-    assert torch.allclose(torch.cat((fwd, stbd, wf, ws)),
-                          torch.tensor([0.0, -1.0, 2.0, 0.0], dtype=F64), atol=1e-12)  # fmt: skip
+    assert torch.allclose(
+        torch.cat((fwd, stbd, wf, ws)), torch.tensor([0.0, -1.0, 2.0, 0.0], dtype=F64), atol=1e-12
+    )
     m = _model("asv").double()
     m.config = SurrogateConfig("asv", gated=False)
     w = with_hull_forcing_inputs(with_sea_state_inputs(m))
@@ -481,8 +509,9 @@ def test_the_wave_drift_adds_its_accelerations_to_surge_sway_and_yaw(tmp_path) -
     assert back.config.wave_drift and torch.allclose(back.drift_w.double(), w.drift_w, atol=1e-7)
 
 
-def _with_a_fitted_wave_drift(seed: int) -> tuple[HybridSurrogate, HybridSurrogate,
-                                                  torch.Generator]:  # fmt: skip
+def _with_a_fitted_wave_drift(
+    seed: int,
+) -> tuple[HybridSurrogate, HybridSurrogate, torch.Generator]:
     """An ungated ASV model, its copy with a random wave drift, and the generator that drew it
     (``seed``), for the drift terms' tests."""
     m = _model("asv").double()
@@ -585,8 +614,9 @@ def test_the_steep_sea_terms_are_hinges_in_the_wave_steepness(tmp_path) -> None:
     assert phi[1:3].abs().max() == 0  # steepness 0.0039 (below both knots); a calm sea
     for row, hs, b in ((0, 0.8, 0.0 - -1.33), (3, 1.0, -math.pi / 2 - 2.0)):
         steep = 2 * math.pi * hs / (9.81 * tp[row].item() ** 2)  # 0.032 and 0.0256
-        ang = torch.tensor([1.0, math.cos(b), math.sin(b), math.cos(2 * b), math.sin(2 * b)],
-                           dtype=F64)  # fmt: skip
+        ang = torch.tensor(
+            [1.0, math.cos(b), math.sin(b), math.cos(2 * b), math.sin(2 * b)], dtype=F64
+        )
         want = torch.cat([ang * max(0.0, steep - k) / 0.01 for k in (0.01, 0.02)])
         assert torch.allclose(phi[row], want, atol=1e-12)
     m, wave, g = _with_a_fitted_wave_drift(7)
@@ -617,8 +647,9 @@ def test_the_steep_sea_terms_are_hinges_in_the_wave_steepness(tmp_path) -> None:
     assert back.config.drift_steep and torch.allclose(back.drift_w.double(), w.drift_w, atol=1e-7)
 
 
-def _scan_agrees_and_round_trips(w: HybridSurrogate, x: Tensor, a: Tensor, f: Tensor,
-                                 path) -> HybridSurrogate:  # fmt: skip
+def _scan_agrees_and_round_trips(
+    w: HybridSurrogate, x: Tensor, a: Tensor, f: Tensor, path
+) -> HybridSurrogate:
     """Checks that ``w``'s scan (the compiled path's components) rolls out like its tensor step
     for 20 steps of the commands ``a`` ``(4, 2)``, and that it saves and loads to the same step;
     returns the loaded model."""

@@ -7,9 +7,16 @@ from services.bench.tables import aggregate, table_md
 
 
 def test_aggregate_counts_like_the_paper() -> None:
-    rows = [{"platform": "asv", "planner": "gradient", "trials": [
-        {"d_goal_m": 0.2, "reached": True, "collisions": 0},
-        {"d_goal_m": 1.4, "reached": False, "collisions": 2}]}]  # fmt: skip
+    rows = [
+        {
+            "platform": "asv",
+            "planner": "gradient",
+            "trials": [
+                {"d_goal_m": 0.2, "reached": True, "collisions": 0},
+                {"d_goal_m": 1.4, "reached": False, "collisions": 2},
+            ],
+        }
+    ]
     (r,) = aggregate(rows)
     assert r["collision_free"] == 0.5 and r["goal_reach"] == 0.5
     assert abs(r["dist_m"] - 0.8) < 1e-12 and abs(r["dist_std_m"] - 0.6) < 1e-12
@@ -24,13 +31,25 @@ def test_bias_and_spread_split_a_rows_misses() -> None:
     # so neither reached the goal but both would have with the bias removed. Mission b: ends
     # at the goal and 3 m north of it: mean 1.5 m north, spreads 1.5 each.
     rows = [
-        {"platform": "asv", "planner": "gradient", "goal": [10.0, 0.0], "trials": [
-            {"d_goal_m": 2.1, "reached": False, "collisions": 0, "end": [12.0, 0.6]},
-            {"d_goal_m": 2.1, "reached": False, "collisions": 0, "end": [12.0, -0.6]}]},
-        {"platform": "asv", "planner": "gradient", "goal": [0.0, 5.0], "trials": [
-            {"d_goal_m": 0.0, "reached": True, "collisions": 0, "end": [0.0, 5.0]},
-            {"d_goal_m": 3.0, "reached": False, "collisions": 0, "end": [0.0, 8.0]}]},
-    ]  # fmt: skip
+        {
+            "platform": "asv",
+            "planner": "gradient",
+            "goal": [10.0, 0.0],
+            "trials": [
+                {"d_goal_m": 2.1, "reached": False, "collisions": 0, "end": [12.0, 0.6]},
+                {"d_goal_m": 2.1, "reached": False, "collisions": 0, "end": [12.0, -0.6]},
+            ],
+        },
+        {
+            "platform": "asv",
+            "planner": "gradient",
+            "goal": [0.0, 5.0],
+            "trials": [
+                {"d_goal_m": 0.0, "reached": True, "collisions": 0, "end": [0.0, 5.0]},
+                {"d_goal_m": 3.0, "reached": False, "collisions": 0, "end": [0.0, 8.0]},
+            ],
+        },
+    ]
     (r,) = aggregate(rows)
     assert abs(r["bias_m"] - (2.0 + 1.5) / 2) < 1e-12
     assert abs(r["spread_m"] - (0.6 + 0.6 + 1.5 + 1.5) / 4) < 1e-12
@@ -44,9 +63,14 @@ def test_bench_cli_one_mission(tmp_path, capsys, monkeypatch) -> None:
     from services.planning import optimizer
 
     real = scenarios.all_missions  # straight_line shortened 30 -> 8 m: the executions' cost
-    monkeypatch.setattr(scenarios, "all_missions", lambda p: [
-        m.model_copy(update={"goal": [8.0, 0.0]}) if m.name == "straight_line" else m
-        for m in real(p)])  # fmt: skip
+    monkeypatch.setattr(
+        scenarios,
+        "all_missions",
+        lambda p: [
+            m.model_copy(update={"goal": [8.0, 0.0]}) if m.name == "straight_line" else m
+            for m in real(p)
+        ],
+    )
     monkeypatch.setattr(optimizer, "MAX_CD_ROUNDS", 2)
     monkeypatch.setattr(optimizer, "ADAM_ITERS", 1)
     args = [
@@ -72,9 +96,18 @@ def test_bench_cli_one_mission(tmp_path, capsys, monkeypatch) -> None:
     assert {r["planner"] for r in doc["rows"]} == {"uniform", "no_wm"}
     ends = [t["executed"][-1][0] for m in doc["missions"] for t in m["trials"]]
     assert len(ends) == 2 and max(ends) < 15.0  # the shortened mission ran (8 m, not 30)
-    assert set(doc["rows"][0]) == {"platform", "planner", "collision_free", "goal_reach",
-                                   "dist_m", "dist_std_m", "collisions", "bias_m", "spread_m",
-                                   "reach_if_unbiased"}  # fmt: skip
+    assert set(doc["rows"][0]) == {
+        "platform",
+        "planner",
+        "collision_free",
+        "goal_reach",
+        "dist_m",
+        "dist_std_m",
+        "collisions",
+        "bias_m",
+        "spread_m",
+        "reach_if_unbiased",
+    }
     for r in doc["rows"]:  # one trial per mission: it is its own mean, the miss all bias
         assert abs(r["bias_m"] - r["dist_m"]) < 1e-9 and r["spread_m"] == 0.0
     no_wm = next(m for m in doc["missions"] if m["planner"] == "no_wm")
@@ -103,17 +136,24 @@ def test_guard_ablation_rows_side_by_side(monkeypatch) -> None:
     monkeypatch.setattr(optimizer, "MAX_CD_ROUNDS", 2)
     monkeypatch.setattr(optimizer, "ADAM_ITERS", 1)
     monkeypatch.setattr(replan, "REPLAN_ROUNDS", 1)
-    m = Mission.model_validate({"name": "short", "platform": "asv", "start": [0, 0, 0],
-                                "goal": [6, 1]})  # fmt: skip
+    m = Mission.model_validate(
+        {"name": "short", "platform": "asv", "start": [0, 0, 0], "goal": [6, 1]}
+    )
     from services.bench import tables
 
     planned = []
     real_plan = tables.plan_mission
-    monkeypatch.setattr(tables, "plan_mission",
-                        lambda *a, **k: planned.append(a[1]) or real_plan(*a, **k))  # fmt: skip
+    monkeypatch.setattr(
+        tables, "plan_mission", lambda *a, **k: planned.append(a[1]) or real_plan(*a, **k)
+    )
     model = physics_only_model("asv")
-    doc = run_bench({"asv": model}, {"asv": [m]}, ["grad_mpc", "grad_mpc_noguard", "gradient"],
-                    trials=1, log=lambda _: None)  # fmt: skip
+    doc = run_bench(
+        {"asv": model},
+        {"asv": [m]},
+        ["grad_mpc", "grad_mpc_noguard", "gradient"],
+        trials=1,
+        log=lambda _: None,
+    )
     on, off, grad = doc["missions"]
     assert (on["planner"], off["planner"]) == ("grad_mpc", "grad_mpc_noguard")
     assert planned == ["gradient"]  # grad_mpc starts from the gradient plan: planned once
@@ -141,8 +181,7 @@ def test_disturbances_option_names_every_trial_perturbation() -> None:
     assert _disturbances("none") == () and _disturbances("current") == ("current",)
     with pytest.raises(SystemExit, match="unknown disturbance.*'wind'"):
         _disturbances("start,wind")
-    md = table_md({"sim": "analytical", "trials": 1, "seeds": [0], "rows": [],
-                   "disturbances": []})  # fmt: skip
+    md = table_md({"sim": "analytical", "trials": 1, "seeds": [0], "rows": [], "disturbances": []})
     assert "disturbances: none" in md.splitlines()[0]
 
 
@@ -153,6 +192,14 @@ def test_replan_option_offers_every_replan_search() -> None:
     assert cli.REPLAN_SEARCHES == replan.REPLAN_SEARCHES
     assert cli.build_parser().parse_args(["bench", "--replan", "full"]).replan == "full"
     assert cli.build_parser().parse_args(["bench"]).replan == "local"
-    md = table_md({"sim": "hifi", "trials": 1, "seeds": [0], "rows": [], "disturbances": [],
-                   "replan_search": "full"})  # fmt: skip
+    md = table_md(
+        {
+            "sim": "hifi",
+            "trials": 1,
+            "seeds": [0],
+            "rows": [],
+            "disturbances": [],
+            "replan_search": "full",
+        }
+    )
     assert "replan search: full" in md.splitlines()[0]

@@ -10,8 +10,10 @@ from services.domain import Mission, Skeleton, Step
 from services.planning.evaluate import collided
 from services.scenarios import MISSION_NAMES, all_missions, load_mission
 
-OBSTACLE_MISSIONS = {"auv": ("avoid_turbine", "slalom", "obstacle_field"),
-                     "asv": ("avoid_tower", "slalom", "obstacle_field")}  # fmt: skip
+OBSTACLE_MISSIONS = {
+    "auv": ("avoid_turbine", "slalom", "obstacle_field"),
+    "asv": ("avoid_tower", "slalom", "obstacle_field"),
+}
 
 
 @pytest.mark.parametrize("platform", ["auv", "asv"])
@@ -26,8 +28,9 @@ def test_straight_line_collides_on_obstacle_missions(platform: str) -> None:
         m = load_mission(platform, name)
         d = m.dim
         a, b = m.start[:d], m.goal
-        hits = sum(collided(m, [a[k] + (b[k] - a[k]) * i / 200 for k in range(d)])
-                   for i in range(201))  # fmt: skip
+        hits = sum(
+            collided(m, [a[k] + (b[k] - a[k]) * i / 200 for k in range(d)]) for i in range(201)
+        )
         assert hits > 0, f"{platform} {name}: the straight line must collide"
 
 
@@ -35,8 +38,9 @@ def test_straight_line_collides_on_obstacle_missions(platform: str) -> None:
 def test_planner_boxes_cover_the_true_obstacles(platform: str) -> None:
     for m in all_missions(platform):
         for c in m.cylinders_true:
-            assert any(b.contains([*c.center, *(b.center[2:] if m.dim == 3 else [])])
-                       for b in m.boxes)  # fmt: skip
+            assert any(
+                b.contains([*c.center, *(b.center[2:] if m.dim == 3 else [])]) for b in m.boxes
+            )
 
 
 def _asv(**kw) -> dict:

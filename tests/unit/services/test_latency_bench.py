@@ -6,8 +6,9 @@ from services.bench import latency
 from services.domain import Mission
 from services.planning import optimizer
 
-SHORT = Mission.model_validate({"name": "straight_line", "platform": "asv", "start": [0, 0, 0],
-                                "goal": [4, 1]})  # fmt: skip
+SHORT = Mission.model_validate(
+    {"name": "straight_line", "platform": "asv", "start": [0, 0, 0], "goal": [4, 1]}
+)
 
 
 def test_latency_and_reference_comparison(monkeypatch) -> None:

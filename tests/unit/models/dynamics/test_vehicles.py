@@ -108,8 +108,12 @@ def test_thruster_power_follows_momentum_theory() -> None:
 
 def test_asv_has_no_sway_macro_and_auv_has_nine() -> None:
     assert macro_set("asv").names == (
-        "stabilize", "move_forward", "move_backward", "turn_left", "turn_right",
-    )  # fmt: skip
+        "stabilize",
+        "move_forward",
+        "move_backward",
+        "turn_left",
+        "turn_right",
+    )
     assert len(macro_set("auv").names) == 9
     assert {"sway_left", "sway_right", "ascend", "descend"} <= set(macro_set("auv").names)
     with pytest.raises(KeyError, match="unknown macro 'sway_left' for asv"):
@@ -143,7 +147,8 @@ def test_the_response_table_ends_steady_and_extrapolates_at_its_rate(platform: s
     assert speed == pytest.approx(steady_rates(platform)["move_forward"][0], rel=1e-6)
     t_end = (n - 1) * CONTROL_DT  # 10 s past the table's end is 10 s at the steady speed
     assert nominal_duration(platform, "move_forward", d[-1] + 10 * speed) == pytest.approx(
-        t_end + 10.0, abs=1e-9)  # fmt: skip
+        t_end + 10.0, abs=1e-9
+    )
 
 
 def test_asv_wind_pushes_downwind() -> None:
@@ -165,8 +170,13 @@ def test_asv_heading_hold_keeps_the_heading_a_turn_leaves() -> None:
 
     ms = macro_set("asv")
     cmd = ms.commands(F64)
-    acts = torch.cat((cmd[ms.index("turn_left")].expand(1, 20, -1),
-                      cmd[ms.index("move_forward")].expand(1, 300, -1)), 1)  # fmt: skip
+    acts = torch.cat(
+        (
+            cmd[ms.index("turn_left")].expand(1, 20, -1),
+            cmd[ms.index("move_forward")].expand(1, 300, -1),
+        ),
+        1,
+    )
     env = Environment(wind_speed=8.0, wind_from_deg=0.0)  # from the north: abeam after the turn
     runs = {}
     for gain in (0.0, BlueboatParams().heading_hold_gain):
@@ -199,11 +209,18 @@ def test_asv_turns_end_on_the_set_heading_with_the_hifi_thrusters_too() -> None:
     ms = macro_set("asv")
     cmd = ms.commands(F64)
     for turn_ticks in (20, 40):
-        acts = torch.cat((cmd[ms.index("turn_left")].expand(1, turn_ticks, -1),
-                          cmd[ms.index("move_forward")].expand(1, 60, -1)), 1)  # fmt: skip
+        acts = torch.cat(
+            (
+                cmd[ms.index("turn_left")].expand(1, turn_ticks, -1),
+                cmd[ms.index("move_forward")].expand(1, 60, -1),
+            ),
+            1,
+        )
         heading = []
-        for veh, dim in ((make_vehicle("asv").double(), None),
-                         (make_hifi_vehicle("asv").double(), HIFI_FORCING_DIM)):  # fmt: skip
+        for veh, dim in (
+            (make_vehicle("asv").double(), None),
+            (make_hifi_vehicle("asv").double(), HIFI_FORCING_DIM),
+        ):
             forcing = calm(F64) if dim is None else torch.zeros(dim, dtype=F64)
             x0 = veh.rest_state(torch.zeros(1, 3, dtype=F64))
             heading.append(simulate(veh, x0, acts, forcing, substeps=5)[0, -1, 2].item())

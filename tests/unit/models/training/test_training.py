@@ -123,8 +123,21 @@ def test_the_cosine_schedule_anneals_over_the_budget() -> None:
 
 def test_train_cli_smoke(tmp_path, capsys) -> None:
     out = tmp_path / "asv.pt"
-    rc = main(["train", "--platform", "asv", "--transitions", "3000", "--max-epochs", "2",
-               "--out", str(out), "--no-validate", "--json"])  # fmt: skip
+    rc = main(
+        [
+            "train",
+            "--platform",
+            "asv",
+            "--transitions",
+            "3000",
+            "--max-epochs",
+            "2",
+            "--out",
+            str(out),
+            "--no-validate",
+            "--json",
+        ]
+    )
     card = json.loads(capsys.readouterr().out)
     assert rc == 0 and card["data"]["transitions"] == 3000 and card["train"]["epochs"] == 2
     cfg = card["train"]["config"]
@@ -153,15 +166,42 @@ def test_hifi_data_and_finetune_smoke(tmp_path, capsys, monkeypatch) -> None:
     assert 0.9 < hs.max() <= 1.2 and tp.min() >= 4.0 and tp.max() <= 7.0  # _environments'
     assert (hifi.states[:, -1, :2] - plain.states[:, -1, :2]).norm(dim=-1).mean() > 0.01
     out = tmp_path / "asv-hifi.pt"
-    rc = main(["train", "--platform", "asv", "--hifi", "--transitions", "3000", "--max-epochs",
-               "2", "--macro-run-fraction", "0.4", "--lr-schedule", "cosine", "--out", str(out),
-               "--rollout-norm-steps", "5", "--sea-state", "--long-rollout", "50",
-               "--long-rollout-yaw", "10", "--plan-runs", "0.5", "--hull-forcing",
-               "--json"])  # fmt: skip
+    rc = main(
+        [
+            "train",
+            "--platform",
+            "asv",
+            "--hifi",
+            "--transitions",
+            "3000",
+            "--max-epochs",
+            "2",
+            "--macro-run-fraction",
+            "0.4",
+            "--lr-schedule",
+            "cosine",
+            "--out",
+            str(out),
+            "--rollout-norm-steps",
+            "5",
+            "--sea-state",
+            "--long-rollout",
+            "50",
+            "--long-rollout-yaw",
+            "10",
+            "--plan-runs",
+            "0.5",
+            "--hull-forcing",
+            "--json",
+        ]
+    )
     card = json.loads(capsys.readouterr().out)
     assert rc == 0 and card["variant"] == "hifi" and card["data"]["simulator"] == "hifi"
-    assert set(card["before_finetune"]["rmse"]) == set(card["validation"]["rmse"]) == {
-        "10", "30", "60"}  # fmt: skip
+    assert (
+        set(card["before_finetune"]["rmse"])
+        == set(card["validation"]["rmse"])
+        == {"10", "30", "60"}
+    )
     assert load("asv", path=out).in_dim == card["in_dim"]
     assert card["data"]["macro_run_fraction"] == 0.4 and card["data"]["transitions"] == 3000
     assert card["data"]["plan_run_share"] == 0.5  # --plan-runs reaches the runs
@@ -194,8 +234,18 @@ def test_hifi_data_and_finetune_smoke(tmp_path, capsys, monkeypatch) -> None:
     with pytest.raises(SystemExit, match="--long-rollout-yaw needs --long-rollout"):
         main(["train", "--platform", "asv", "--hifi", "--long-rollout-yaw", "10"])
     with pytest.raises(SystemExit):
-        main(["train", "--platform", "asv", "--hifi", "--long-rollout", "50",
-              "--long-rollout-yaw", "-1"])  # fmt: skip
+        main(
+            [
+                "train",
+                "--platform",
+                "asv",
+                "--hifi",
+                "--long-rollout",
+                "50",
+                "--long-rollout-yaw",
+                "-1",
+            ]
+        )
     assert "below 0" in capsys.readouterr().err
     with pytest.raises(SystemExit, match="--plan-runs needs --hifi"):
         main(["train", "--platform", "asv", "--plan-runs", "0.5"])
@@ -209,10 +259,18 @@ def _long_rollout_term_learns_the_runs_drift(runs: TransitionData) -> None:
     from the hi-fi runs closer; it needs whole runs at least its length."""
     m = HybridSurrogate(make_vehicle("asv"), SurrogateConfig("asv", gated=False, richardson=False))
     windows = cut_runs(runs)
-    off = LossWeights(one_step=0, absolute=0, angle=0, rollout=0, equilibrium=0, residual=0,
-                      long_rollout=1.0)  # fmt: skip
-    cfg = TrainConfig(max_epochs=1, batch=120, lr=3e-3, long_rollout_len=50,
-                      long_rollout_batch=12, long_rollout_every=1, weights=off)  # fmt: skip
+    off = LossWeights(
+        one_step=0, absolute=0, angle=0, rollout=0, equilibrium=0, residual=0, long_rollout=1.0
+    )
+    cfg = TrainConfig(
+        max_epochs=1,
+        batch=120,
+        lr=3e-3,
+        long_rollout_len=50,
+        long_rollout_batch=12,
+        long_rollout_every=1,
+        weights=off,
+    )
     with pytest.raises(ValueError, match="runs of at least 50 steps"):
         train(m, windows, windows, cfg, progress=False)
 
@@ -235,8 +293,9 @@ def _long_rollout_heading_share_is_wrapped(m: HybridSurrogate, runs: TransitionD
 
     def loss(r: TransitionData, yaw_m: float) -> float:
         with torch.no_grad():
-            return long_rollout_loss(m, r, 24, 50, torch.Generator().manual_seed(1),
-                                     yaw_m=yaw_m).item()  # fmt: skip
+            return long_rollout_loss(
+                m, r, 24, 50, torch.Generator().manual_seed(1), yaw_m=yaw_m
+            ).item()
 
     turned = runs.states.clone()  # every other state a full turn round: starts and targets
     turned[:, 1::2, m.vehicle.yaw_idx] += 2 * torch.pi
@@ -290,8 +349,10 @@ def test_plan_shaped_sequences_alternate_brief_manoeuvres_and_forward_legs(platf
     assert len(seen) >= 3  # several kinds of manoeuvre, not one turn
     assert len(envs) == 8
     # without a shape, the sequences are the validation's random ones
-    assert torch.equal(macro_trajectories(platform, 4, seed=3)[0],
-                       macro_trajectories(platform, 4, seed=3, shape="random")[0])  # fmt: skip
+    assert torch.equal(
+        macro_trajectories(platform, 4, seed=3)[0],
+        macro_trajectories(platform, 4, seed=3, shape="random")[0],
+    )
     with pytest.raises(ValueError, match="unknown sequence shape 'zigzag'"):
         macro_trajectories(platform, 1, seed=3, shape="zigzag")
 
@@ -342,8 +403,10 @@ def test_validate_hifi_floor_measures_from_the_worlds_mean(capsys, monkeypatch) 
         return torch.stack([own + step, own - step])
 
     monkeypatch.setattr(hv, "_world_ends", two_worlds_around_the_validation)
-    assert main(["validate", "--platform", "asv", "--sim", "hifi", "--floor-worlds", "2",
-                 "--json"]) == 0  # fmt: skip
+    assert (
+        main(["validate", "--platform", "asv", "--sim", "hifi", "--floor-worlds", "2", "--json"])
+        == 0
+    )
     rep = json.loads(capsys.readouterr().out)["hifi"]
     fl = rep["floor"]
     assert fl["worlds"] == 2 and fl["spread_m"] == pytest.approx(0.5)
@@ -364,9 +427,12 @@ def test_the_drift_fit_recovers_a_known_drift(forcing: bool) -> None:
     from models.training.wave_drift import fit_to_runs
 
     hifi = load("asv", "hifi")  # the shipped network, its drift left out
-    base = HybridSurrogate(hifi.vehicle, replace(hifi.config, wave_drift=False,
-                                                 drift_forcing=False, drift_sway=False,
-                                                 drift_steep=False)).eval()  # fmt: skip
+    base = HybridSurrogate(
+        hifi.vehicle,
+        replace(
+            hifi.config, wave_drift=False, drift_forcing=False, drift_sway=False, drift_steep=False
+        ),
+    ).eval()
     base.load_state_dict({k: v for k, v in hifi.state_dict().items() if k != "drift_w"})
     known = with_wave_drift(base, forcing).double()
     with torch.no_grad():
@@ -397,9 +463,27 @@ def test_fit_drift_writes_a_checkpoint_with_its_card(tmp_path, monkeypatch, caps
 
     monkeypatch.setattr(wave_drift, "simulate_macro_trajectories", short_runs)
     out = tmp_path / "asv-hifi.pt"
-    assert main(["fit-drift", "--platform", "asv", "--runs", "3", "--out", str(out), "--forcing",
-                 "--iterations", "1", "--plan-fraction", "0.34", "--steep",
-                 "--json"]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "fit-drift",
+                "--platform",
+                "asv",
+                "--runs",
+                "3",
+                "--out",
+                str(out),
+                "--forcing",
+                "--iterations",
+                "1",
+                "--plan-fraction",
+                "0.34",
+                "--steep",
+                "--json",
+            ]
+        )
+        == 0
+    )
     card = json.loads(capsys.readouterr().out)
     assert made == [(2, 7777, "random"), (1, 7777 + wave_drift.PLAN_SEED_OFFSET, "plan")]
     assert card["wave_drift"]["runs"] == 3 and card["wave_drift"]["seed"] == 7777
@@ -464,9 +548,13 @@ def test_the_long_rollout_split_keeps_each_run_on_one_side() -> None:
     # x reads 1e6 + run id x 1000 + tick: far from generate()'s positions (its own macro
     # trajectories are kind 3 too)
     states[..., 0] = 1e6 + torch.arange(n)[:, None] * 1000.0 + torch.arange(T + 1)
-    runs = TransitionData(states, torch.zeros(n, T, 2, dtype=torch.float64),
-                          torch.zeros(n, data.forcing.shape[1], dtype=torch.float64),
-                          torch.full((n,), 3), 0.1)  # fmt: skip
+    runs = TransitionData(
+        states,
+        torch.zeros(n, T, 2, dtype=torch.float64),
+        torch.zeros(n, data.forcing.shape[1], dtype=torch.float64),
+        torch.full((n,), 3),
+        0.1,
+    )
 
     def run_ids(d: TransitionData) -> set[int]:
         x = d.states[:, 0, 0]

@@ -31,15 +31,27 @@ def _png(w: int, h: int, fmt: str = "PNG") -> bytes:
     return buf.getvalue()
 
 
-@pytest.mark.parametrize("kwargs, msg", [
-    ({"m_per_px": 0.1}, "needs top_left_ned or top_left_latlon"),
-    ({"m_per_px": 0.5, "top_left_ned": [0, 0]}, "less than or equal to 0.25"),
-    ({"m_per_px": 0.1, "top_left_latlon": [95.0, 5.0]}, "[lat, lon]"),
-    ({"m_per_px": 0.1, "top_left_ned": [0, 0], "top_left_latlon": [59.0, 5.0]},
-     "needs origin_latlon"),
-    ({"m_per_px": 0.1, "top_left_ned": [0, 0], "top_left_latlon": [59.001, 5.0],
-      "origin_latlon": [59.0, 5.0]}, "inconsistent georeference"),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    "kwargs, msg",
+    [
+        ({"m_per_px": 0.1}, "needs top_left_ned or top_left_latlon"),
+        ({"m_per_px": 0.5, "top_left_ned": [0, 0]}, "less than or equal to 0.25"),
+        ({"m_per_px": 0.1, "top_left_latlon": [95.0, 5.0]}, "[lat, lon]"),
+        (
+            {"m_per_px": 0.1, "top_left_ned": [0, 0], "top_left_latlon": [59.0, 5.0]},
+            "needs origin_latlon",
+        ),
+        (
+            {
+                "m_per_px": 0.1,
+                "top_left_ned": [0, 0],
+                "top_left_latlon": [59.001, 5.0],
+                "origin_latlon": [59.0, 5.0],
+            },
+            "inconsistent georeference",
+        ),
+    ],
+)
 def test_georef_errors_name_the_problem(kwargs, msg):
     with pytest.raises(ValidationError, match=msg.replace("[", r"\[").replace("]", r"\]")):
         Georef(**kwargs)
@@ -80,9 +92,14 @@ def test_probe_rejects_a_route_off_the_map():
 def test_chart_classifier_meets_the_targets_on_the_held_out_set():
     doc = evaluate(ChartColourClassifier())
     assert doc["cells"] >= 180
-    assert set(doc["per_class_cells"]) == {"open_water", "shallow_water", "submerged_rock",
-                                           "surface_obstacle", "navigable_channel",
-                                           "restricted_zone"}  # fmt: skip
+    assert set(doc["per_class_cells"]) == {
+        "open_water",
+        "shallow_water",
+        "submerged_rock",
+        "surface_obstacle",
+        "navigable_channel",
+        "restricted_zone",
+    }
     assert doc["navigable_accuracy"] >= 0.96
     assert doc["six_class_accuracy"] >= 0.87
     assert doc["box_max_error_m"] <= 0.75
@@ -131,8 +148,9 @@ def test_pipeline_boxes_match_the_towers_and_stay_exact():
     m = load_mission("asv", "slalom")
     scene = scene_for(m)
     r = render(scene, seed=5)
-    res = ingest(r, m.start, m.goal, ChartColourClassifier(), ScenarioForecast(m.environment),
-                 map_id="t")  # fmt: skip
+    res = ingest(
+        r, m.start, m.goal, ChartColourClassifier(), ScenarioForecast(m.environment), map_id="t"
+    )
     for hand in m.boxes:
         assert box_error_m(hand, res.boxes) <= 0.75
     assert len(res.boxes) == len(res.box_cells) and all(res.box_cells)

@@ -82,8 +82,13 @@ def test_after_warm_up_the_compiled_cost_never_recompiles_in_a_plan() -> None:
     g = torch.Generator().manual_seed(5)
     with torch.no_grad(), torch._dynamo.config.patch(error_on_recompile=True):
         for dim in (2, 3):
-            for boxes, T, B in ((dim, 200, 5), (0, 50, 2), (3, 5000, 9), (0, 4500, 3),
-                                (1, 700, 64)):  # fmt: skip
+            for boxes, T, B in (
+                (dim, 200, 5),
+                (0, 50, 2),
+                (3, 5000, 9),
+                (0, 4500, 3),
+                (1, 700, 64),
+            ):
                 P = (torch.randn(dim, T + 1, B, generator=g) * 0.3).cumsum(1)
                 t_eval = torch.rand(B, generator=g) * T
                 centers = torch.randn(boxes, dim, generator=g)
@@ -93,10 +98,16 @@ def test_after_warm_up_the_compiled_cost_never_recompiles_in_a_plan() -> None:
                     assert torch.allclose(got, want, rtol=1e-5, atol=1e-4)
 
 
-@pytest.mark.parametrize(("warm", "new", "hs", "ok"), [
-    (10.0, 5.0, 0.5, True), (10.0, 4.99, 0.5, False),
-    (10.0, 7.0, 1.2, True), (10.0, 6.99, 1.2, False), (10.0, 6.0, 1.0, True),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    ("warm", "new", "hs", "ok"),
+    [
+        (10.0, 5.0, 0.5, True),
+        (10.0, 4.99, 0.5, False),
+        (10.0, 7.0, 1.2, True),
+        (10.0, 6.99, 1.2, False),
+        (10.0, 6.0, 1.0, True),
+    ],
+)
 def test_guard_thresholds(warm: float, new: float, hs: float, ok: bool) -> None:
     accepted, reason, thr = guard(warm, new, hs)
     assert accepted is ok
@@ -221,8 +232,9 @@ def test_a_validated_step_range_bounds_every_phase_and_the_replan(monkeypatch) -
 def _forward_and_backward_into_a_box() -> tuple[PlanEvaluator, Batch]:
     """An ASV evaluator and two one-step skeletons: forward to the goal, backward into a box."""
     box = {"center": [-4.0, 0.0], "half": [3.0, 1.5]}
-    m = Mission.model_validate({"platform": "asv", "start": [0, 0, 0], "goal": [5, 0],
-                                "boxes": [box]})  # fmt: skip
+    m = Mission.model_validate(
+        {"platform": "asv", "start": [0, 0, 0], "goal": [5, 0], "boxes": [box]}
+    )
     model = physics_only_model("asv")
     ev = PlanEvaluator(model, m, model.vehicle.rest_state(torch.zeros(1, 3))[0], settle_s=1.0)
     return ev, pad([[1], [2]], [[4.0], [8.0]], torch.float32)
@@ -257,21 +269,26 @@ class _Bowl:
         return SimpleNamespace(J=((batch.durations - 3.0) ** 2).sum(-1))
 
 
-@pytest.mark.parametrize(("start", "passes"), [
-    (3.0, 1 + 3),  # at the minimum: the start point, then 3 iterates that improve nothing
-    (6.0, 15 + 1),  # far from it every iterate improves: all 15 and the final scoring
-])  # fmt: skip
+@pytest.mark.parametrize(
+    ("start", "passes"),
+    [
+        (3.0, 1 + 3),  # at the minimum: the start point, then 3 iterates that improve nothing
+        (6.0, 15 + 1),  # far from it every iterate improves: all 15 and the final scoring
+    ],
+)
 def test_phase_3_stops_after_patience_iterates_without_a_gain(start: float, passes: int) -> None:
     dur = torch.full((1, 2), start)
     J0 = _Bowl().evaluate(Batch(torch.zeros(1, 2, dtype=torch.long), dur)).J
-    _, J, n = phase3(_Bowl(), torch.zeros(1, 2, dtype=torch.long), dur, J0, [2], iters=15,
-                     patience=3)  # fmt: skip
+    _, J, n = phase3(
+        _Bowl(), torch.zeros(1, 2, dtype=torch.long), dur, J0, [2], iters=15, patience=3
+    )
     assert n == passes
     assert float(J[0]) <= float(J0[0])
     if start == 6.0:  # Adam at lr 0.2 walked 15 x 0.2 s towards 3
         assert float(J[0]) < 0.1 * float(J0[0])
-    _, _, n_all = phase3(_Bowl(), torch.zeros(1, 2, dtype=torch.long), dur, J0, [2], iters=15,
-                         patience=15)  # fmt: skip
+    _, _, n_all = phase3(
+        _Bowl(), torch.zeros(1, 2, dtype=torch.long), dur, J0, [2], iters=15, patience=15
+    )
     assert n_all == 16
 
 
@@ -303,8 +320,13 @@ def test_nominal_execution_lands_where_the_plan_predicted() -> None:
 
     m = Mission.model_validate({"platform": "auv", "start": [0, 0, 5, 0, 0, 0], "goal": [6, 1, 5]})
     model = physics_only_model("auv")
-    steps = [("move_forward", 3.37), ("sway_right", 0.05), ("turn_right", 0.43),
-             ("sway_right", 0.12), ("move_forward", 2.21)]  # fmt: skip
+    steps = [
+        ("move_forward", 3.37),
+        ("sway_right", 0.05),
+        ("turn_right", 0.43),
+        ("sway_right", 0.12),
+        ("move_forward", 2.21),
+    ]
     sk = Skeleton(steps=[Step(macro=a, duration=d) for a, d in steps], source="test")
     ms = macro_set("auv")
     ev = PlanEvaluator(model.double(), m, start_state(model, m).double())
@@ -334,8 +356,10 @@ def test_a_zero_length_correction_due_now_stays_for_the_replan() -> None:
 
 
 def test_skeletons_end_with_a_zero_length_final_fix() -> None:
-    fix = {"auv": ["descend", "ascend", "sway_left", "sway_right"],
-           "asv": ["turn_left", "turn_right", "move_forward"]}  # fmt: skip
+    fix = {
+        "auv": ["descend", "ascend", "sway_left", "sway_right"],
+        "asv": ["turn_left", "turn_right", "move_forward"],
+    }
     for platform, macros in fix.items():
         for m in all_missions(platform):
             for sk in geometric_candidates(m):

@@ -13,8 +13,12 @@ from services.planning.robust import START_YAW_SIGMA_RAD, ScenarioPlanEvaluator,
 
 
 def _mission(**extra) -> Mission:
-    doc = {"platform": "asv", "start": [0, 0, 0], "goal": [8, 0],
-           "environment": {"current_ned": [0.1, 0.3, 0.0]}}  # fmt: skip
+    doc = {
+        "platform": "asv",
+        "start": [0, 0, 0],
+        "goal": [8, 0],
+        "environment": {"current_ned": [0.1, 0.3, 0.0]},
+    }
     return Mission.model_validate({**doc, **extra})
 
 

@@ -16,8 +16,12 @@ def test_box_distances_outside_inside_and_corner() -> None:
 
 
 def test_a_path_through_a_box_or_short_of_the_goal_is_unsafe() -> None:
-    m = Mission(platform="asv", start=[0, 0, 0], goal=[10, 0],
-                boxes=[Box(center=[5.0, 0.0], half=[1.0, 1.0], label="tower")])  # fmt: skip
+    m = Mission(
+        platform="asv",
+        start=[0, 0, 0],
+        goal=[10, 0],
+        boxes=[Box(center=[5.0, 0.0], half=[1.0, 1.0], label="tower")],
+    )
     through = torch.stack([torch.linspace(0, 10, 101), torch.zeros(101)], dim=1)
     v = assess(m, through, d_goal_m=0.2)
     assert not v["safe"] and v["warnings"] == ["the predicted path enters obstacle box 0 (tower)"]

@@ -31,8 +31,14 @@ def _ends(model, m: Mission, skeletons) -> torch.Tensor:
 
 
 def test_shooting_crabs_into_a_cross_current_and_ends_at_the_goal() -> None:
-    m = Mission.model_validate({"platform": "asv", "start": [0, 0, 0], "goal": [20, 0],
-                                "environment": {"current_ned": [0.0, 0.15, 0.0]}})  # fmt: skip
+    m = Mission.model_validate(
+        {
+            "platform": "asv",
+            "start": [0, 0, 0],
+            "goal": [20, 0],
+            "environment": {"current_ned": [0.0, 0.15, 0.0]},
+        }
+    )
     model = physics_only_model("asv")
     shot = shot_candidates(PlanEvaluator(model, m, start_state(model, m)), m)
     assert len(shot) == 1 and shot[0].source == "shot"
@@ -55,9 +61,15 @@ def test_shooting_passes_every_waypoint_of_a_route_around_a_box() -> None:
     from services.planning.geometric import routes
     from services.planning.shooting import shoot_routes
 
-    m = Mission.model_validate({"platform": "asv", "start": [0, 0, 0], "goal": [24, 0],
-                                "boxes": [{"center": [12, 0], "half": [2, 2]}],
-                                "environment": {"current_ned": [0.05, 0.1, 0.0]}})  # fmt: skip
+    m = Mission.model_validate(
+        {
+            "platform": "asv",
+            "start": [0, 0, 0],
+            "goal": [24, 0],
+            "boxes": [{"center": [12, 0], "half": [2, 2]}],
+            "environment": {"current_ned": [0.05, 0.1, 0.0]},
+        }
+    )
     model = physics_only_model("asv")
     ev = PlanEvaluator(model, m, start_state(model, m))
     rts = routes(m)
@@ -76,8 +88,14 @@ def test_shooting_passes_every_waypoint_of_a_route_around_a_box() -> None:
 
 
 def test_optimizing_planners_start_from_shot_skeletons_and_the_ablations_do_not() -> None:
-    m = Mission.model_validate({"platform": "asv", "start": [0, 0, 0], "goal": [12, 0],
-                                "environment": {"current_ned": [0.0, 0.1, 0.0]}})  # fmt: skip
+    m = Mission.model_validate(
+        {
+            "platform": "asv",
+            "start": [0, 0, 0],
+            "goal": [12, 0],
+            "environment": {"current_ned": [0.0, 0.1, 0.0]},
+        }
+    )
     model = physics_only_model("asv")
     shot = plan_mission(m, "gradient", model, cd_rounds=1, adam_iters=1)
     assert [c["source"] for c in shot.candidates] == ["shot"]
@@ -88,9 +106,14 @@ def test_optimizing_planners_start_from_shot_skeletons_and_the_ablations_do_not(
 
 
 def test_auv_shooting_changes_depth_first_and_crabs_into_a_cross_current() -> None:
-    m = Mission.model_validate({"platform": "auv", "start": [0, 0, 2, 0, 0, 0],
-                                "goal": [16, 0, 6],
-                                "environment": {"current_ned": [0.0, 0.1, 0.0]}})  # fmt: skip
+    m = Mission.model_validate(
+        {
+            "platform": "auv",
+            "start": [0, 0, 2, 0, 0, 0],
+            "goal": [16, 0, 6],
+            "environment": {"current_ned": [0.0, 0.1, 0.0]},
+        }
+    )
     model = physics_only_model("auv")
     ev = PlanEvaluator(model, m, start_state(model, m))
     shot = shot_candidates(ev, m)
