@@ -22,6 +22,7 @@ from sqlalchemy.exc import OperationalError
 from sqlalchemy.orm import Session
 
 from app.db import libpq_url
+from app.job_errors import TransientJobError
 
 log = logging.getLogger("wmplan.queue")
 QUEUE = "plans"
@@ -29,10 +30,6 @@ MAP_QUEUE = "maps"
 PLAN_TASK = "wmplan.plan_mission"
 MAP_TASK = "wmplan.ingest_map"
 RECOVERY_LOCK = 0x776D706C616E  # pg advisory lock key of stalled-job recovery ("wmplan")
-
-
-class TransientJobError(RuntimeError):
-    """A failure worth retrying (the database or a dependency blinked)."""
 
 
 RETRY = RetryStrategy(

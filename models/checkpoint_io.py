@@ -4,6 +4,7 @@ and the command that fixes it."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import subprocess
 import warnings
@@ -53,26 +54,10 @@ def code_version() -> str:
 def save(model: HybridSurrogate, path: Path, card: dict) -> None:
     """Write ``path`` (weights + config) and ``path.with_suffix('.json')`` (the model card)."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    cfg = model.config
+    config = {**dataclasses.asdict(model.config), "hidden": list(model.config.hidden)}
     payload = {
         "format": FORMAT_VERSION,
-        "config": {
-            "platform": cfg.platform,
-            "dt": cfg.dt,
-            "hidden": list(cfg.hidden),
-            "dropout": cfg.dropout,
-            "gated": cfg.gated,
-            "stage_inputs": cfg.stage_inputs,
-            "richardson": cfg.richardson,
-            "sea_state_inputs": cfg.sea_state_inputs,
-            "hull_forcing_inputs": cfg.hull_forcing_inputs,
-            "wave_drift": cfg.wave_drift,
-            "drift_forcing": cfg.drift_forcing,
-            "drift_sway": cfg.drift_sway,
-            "drift_steep": cfg.drift_steep,
-            "in_dim": model.in_dim,
-            "state_dim": model.vehicle.state_dim,
-        },
+        "config": {**config, "in_dim": model.in_dim, "state_dim": model.vehicle.state_dim},
         "state_dict": {k: v for k, v in model.state_dict().items() if not k.startswith("vehicle.")},
     }
     torch.save(payload, path)
@@ -97,21 +82,13 @@ def load(platform: str, variant: str = "", path: Path | None = None) -> HybridSu
         raise CheckpointError(f"surrogate checkpoint {path} has an unknown format; {fix}")
     c = payload["config"]
     vehicle = make_vehicle(platform)
-    cfg = SurrogateConfig(
-        platform=c["platform"],
-        dt=c["dt"],
-        hidden=tuple(c["hidden"]),
-        dropout=c["dropout"],
-        gated=c.get("gated", True),
-        stage_inputs=c.get("stage_inputs", False),
-        richardson=c.get("richardson", False),
-        sea_state_inputs=c.get("sea_state_inputs", False),
-        hull_forcing_inputs=c.get("hull_forcing_inputs", False),
-        wave_drift=c.get("wave_drift", False),
-        drift_forcing=c.get("drift_forcing", False),
-        drift_sway=c.get("drift_sway", False),
-        drift_steep=c.get("drift_steep", False),
-    )
+    names = {f.name for f in dataclasses.fields(SurrogateConfig)}
+    if set(c) != names | {"in_dim", "state_dim"}:
+        raise CheckpointError(
+            f"surrogate checkpoint {path} has config keys {sorted(c)}, this code reads "
+            f"{sorted(names | {'in_dim', 'state_dim'})}; {fix}"
+        )
+    cfg = SurrogateConfig(**{k: tuple(c[k]) if k == "hidden" else c[k] for k in names})
     if c["platform"] != platform or c["state_dim"] != vehicle.state_dim:
         raise CheckpointError(
             f"surrogate checkpoint {path} is for {c['platform']!r} with state_dim "

@@ -15,120 +15,13 @@ from __future__ import annotations
 
 import copy
 import functools
-import math
 
 import torch
 
-from models.dynamics.environment import Environment
-from models.dynamics.hifi import HifiWorld, make_hifi_vehicle, simulate_hifi
-from models.dynamics.macros import macro_set
+from models.dynamics.hifi import make_hifi_vehicle
+from models.macro_runs import STEP_S, simulate_macro_trajectories
 from models.surrogate import HybridSurrogate
 from models.validation import rmse_table
-
-F64 = torch.float64
-# Duration range (s) of each macro step of the validation trajectories. The card records it
-# (``validation.step_s``) and the planner keeps a ``*-hifi`` model's steps within it.
-STEP_S = (2.0, 10.0)
-
-
-# Plan-shaped sequences (``shape="plan"``): what the planner's skeletons look like -- legs of
-# ``move_forward`` (PLAN_LEG_S, s) each after one other macro held briefly (PLAN_MANOEUVRE_S, s:
-# the plans' turns run 0.3-8 s, shorter than STEP_S allows). The fine-tune can train on them
-# (`train --hifi --plan-runs`); so far that made its errors worse (README, "Transfer").
-PLAN_LEG_S = (3.0, 20.0)
-PLAN_MANOEUVRE_S = (0.3, 6.0)
-SHAPES = ("random", "plan")
-
-
-def _uniform_steps(lo_hi: tuple[float, float], dt: float, g: torch.Generator) -> int:
-    lo, hi = round(lo_hi[0] / dt), round(lo_hi[1] / dt)
-    return int(torch.randint(lo, hi + 1, (1,), generator=g))
-
-
-def macro_trajectories(
-    platform: str,
-    n: int,
-    seed: int,
-    horizon_s: float = 60.0,
-    dt: float = 0.1,
-    shape: str = "random",
-) -> tuple[torch.Tensor, list[Environment], torch.Tensor]:
-    """``n`` macro sequences ``(n, T, A)``, their environments, start states ``(n, S)``.
-
-    ``shape``: ``"random"`` (the validation's: any macro, :data:`STEP_S` each) or ``"plan"``
-    (alternating a brief manoeuvre and a forward leg, :data:`PLAN_MANOEUVRE_S` /
-    :data:`PLAN_LEG_S`)."""
-    if shape not in SHAPES:
-        raise ValueError(f"unknown sequence shape {shape!r}; known: {', '.join(SHAPES)}")
-    g = torch.Generator().manual_seed(seed)
-    ms = macro_set(platform)
-    cmds = ms.commands(F64)
-    forward = ms.index("move_forward")
-    others = [k for k in range(len(ms.names)) if k != forward]
-    T = round(horizon_s / dt)
-    acts = torch.empty(n, T, cmds.shape[1], dtype=F64)
-    envs = []
-    for i in range(n):
-        t, leg = 0, False
-        while t < T:
-            if shape == "random":
-                k = int(torch.randint(len(ms.names), (1,), generator=g))
-                steps = _uniform_steps(STEP_S, dt, g)
-            elif leg:
-                k, steps = forward, _uniform_steps(PLAN_LEG_S, dt, g)
-            else:
-                k = others[int(torch.randint(len(others), (1,), generator=g))]
-                steps = _uniform_steps(PLAN_MANOEUVRE_S, dt, g)
-            leg = not leg
-            acts[i, t : t + steps] = cmds[k]
-            t += steps
-        r = torch.rand(6, generator=g, dtype=F64)
-        ang = 2 * math.pi * r[0].item()
-        cur = 0.15 * r[1].item()
-        envs.append(
-            Environment(
-                current_ned=(cur * math.cos(ang), cur * math.sin(ang), 0.0),
-                wind_speed=8.0 * r[2].item() if platform == "asv" else 0.0,
-                wind_from_deg=360.0 * r[3].item(),
-                wave_hs=1.2 * r[4].item(),
-                wave_tp=4.0 + 3.0 * r[5].item(),
-            )
-        )
-    veh = make_hifi_vehicle(platform).double()
-    n_pose = 6 if platform == "auv" else 3
-    pose = torch.zeros(n, n_pose, dtype=F64)
-    if platform == "auv":
-        pose[:, 2] = 5.0  # working depth
-    return acts, envs, veh.rest_state(pose)
-
-
-def simulate_macro_trajectories(
-    platform: str,
-    n: int,
-    seed: int,
-    horizon_s: float = 60.0,
-    dt: float = 0.1,
-    shape: str = "random",
-    worlds: int = 1,
-    world_seed: int | None = None,
-) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """:func:`macro_trajectories` (of ``shape``) run in the hi-fi simulator, its world seeded
-    ``world_seed`` (default ``seed + 1``).
-
-    With ``worlds`` > 1 the same ``n`` command sequences run in that many worlds in one batch
-    (world-major: row ``w * n + i`` is sequence ``i`` in world ``w``); the step is op-bound, so
-    K worlds cost about one. Returns actions ``(worlds * n, T, A)``, the mean forcing
-    ``(worlds * n, FORCING_DIM)`` (what the surrogate and the planner see) and the hi-fi states
-    ``(worlds * n, T + 1, S)``."""
-    acts, envs, x0 = macro_trajectories(platform, n, seed, horizon_s=horizon_s, dt=dt, shape=shape)
-    envs = envs * worlds
-    acts, x0 = acts.repeat(worlds, 1, 1), x0.repeat(worlds, 1)
-    veh = make_hifi_vehicle(platform).double()
-    seed_w = seed + 1 if world_seed is None else world_seed
-    world = HifiWorld(envs, veh.hp, torch.Generator().manual_seed(seed_w))
-    with torch.no_grad():
-        truth = simulate_hifi(veh, x0, acts, world, dt=dt)
-    return acts, torch.stack([e.forcing(F64) for e in envs]), truth
 
 
 @functools.lru_cache(maxsize=4)
@@ -222,3 +115,35 @@ def validate_hifi(model: HybridSurrogate, n: int = 50, seed: int = 2000) -> dict
         "rmse": rmse_table(veh, pred, truth, m.dt),
         "physics_only_rmse": rmse_table(veh, phys, truth, m.dt),
     }
+
+
+def hifi_report(platform: str, model: HybridSurrogate, floor_worlds: int = 0) -> dict:
+    """``wmplan validate --sim hifi``: ``model`` (the shipped surrogate) and, when it exists,
+    the fine-tuned ``P-hifi`` checkpoint on the same hi-fi trajectories, and the 60 s RMSE
+    reduction. With ``floor_worlds`` (K >= 2), also the validation's floor against the mean of
+    K more worlds (:func:`worlds_mean_report`) and each model's distance from that mean."""
+    from models.checkpoint_io import checkpoint_path, load
+
+    before = validate_hifi(model)
+    after_model = load(platform, "hifi") if checkpoint_path(platform, "hifi").exists() else None
+    rep: dict = {"before_finetune": before, "after_finetune": None}
+    if after_model is None:
+        rep["note"] = (
+            f"no {platform}-hifi checkpoint: run `wmplan train --platform {platform} --hifi`"
+        )
+    else:
+        rep["after_finetune"] = validate_hifi(after_model)
+        b = before["rmse"]["60"]["position_m"]
+        a = rep["after_finetune"]["rmse"]["60"]["position_m"]
+        rep["reduction_60s"] = 1.0 - a / b if b > 0 else None
+    if floor_worlds:
+        fl = worlds_mean_report(model, floor_worlds)
+        fl["best_reduction_60s"] = (
+            1.0 - fl["validation_world_m"] / before["rmse"]["60"]["position_m"]
+        )
+        fl["before_finetune_m"] = fl.pop("model_m")
+        fl["after_finetune_m"] = None
+        if after_model is not None:
+            fl["after_finetune_m"] = worlds_mean_report(after_model, floor_worlds)["model_m"]
+        rep["floor"] = fl
+    return rep

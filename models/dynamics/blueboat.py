@@ -53,7 +53,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from models.dynamics import componentwise as cw
+import models.dynamics.componentwise as cw
 from models.dynamics.frames import coriolis_times, matvec
 from models.dynamics.thrusters import (
     BATTERY_PACK_J,

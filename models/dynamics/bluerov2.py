@@ -19,7 +19,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from models.dynamics import componentwise as cw
+import models.dynamics.componentwise as cw
 from models.dynamics.frames import (
     coriolis_times,
     matvec,

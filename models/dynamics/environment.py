@@ -7,8 +7,8 @@ PHYSICS_FORCING_DIM are velocities in m/s, NED, the direction the water / air mo
 the analytical model reads. The sea state follows: significant wave height Hs (m) times the unit
 vector the waves travel toward (a wind sea, travelling with the wind, as the hi-fi simulator's
 waves do), and the peak period Tp (s; 0 in a calm sea). The analytical model has no waves; the
-sea state feeds the replan guard, the hi-fi simulator's wave forcing and a surrogate trained
-with ``SurrogateConfig.sea_state_inputs``.
+sea state feeds the replan guard, the hi-fi simulator's wave forcing and a surrogate
+with a fitted mean drift (``SurrogateConfig.wave_drift``).
 """
 
 from __future__ import annotations

@@ -20,6 +20,7 @@ from models.dynamics.integrate import TRUTH_DT, rk4_step
 from models.dynamics.macros import macro_set
 from models.dynamics.thrusters import t200_command
 from models.dynamics.vehicle import Vehicle
+from models.macro_runs import simulate_macro_trajectories
 
 F64 = torch.float64
 
@@ -271,45 +272,24 @@ def _environments(forcing: Tensor, g: torch.Generator) -> list:
     return out
 
 
-# Seed offset of the plan-shaped runs, so that adding them leaves the random runs as they were.
-PLAN_RUN_SEED_OFFSET = 104_729
-
-
 def simulate_macro_runs(
     platform: str,
     n_transitions: int,
     seed: int,
     dt: float = 0.1,
     run_s: float = 60.0,
-    plan_share: float = 0.0,
 ) -> TransitionData:
     """Whole hi-fi macro runs as the planner executes them, about ``n_transitions`` in all.
 
     Each run starts at rest and holds random macros for 2-10 s each over ``run_s`` in its own
-    mean conditions and sea state (:func:`models.hifi_validation.simulate_macro_trajectories`, a
+    mean conditions and sea state (:func:`models.macro_runs.simulate_macro_trajectories`, a
     different seed from the validation's). The short trajectories of :func:`generate` start
     from random states and never reach the steady states of long runs (a Blueboat weathervaning
     in the wind after 30 s of ``move_forward``); these do. ``forcing`` is the mean, as in
-    :func:`generate`. ``plan_share`` of the runs are plan-shaped instead (forward legs after
-    brief turns, ``shape="plan"``), drawn from their own seed.
+    :func:`generate`.
     """
-    from models.hifi_validation import simulate_macro_trajectories
-
-    if not 0.0 <= plan_share <= 1.0:
-        raise ValueError(f"plan_share must be within [0, 1], got {plan_share}")
-    steps = round(run_s / dt)
-    n = max(1, math.ceil(n_transitions / steps))
-    n_plan = round(n * plan_share)
-    parts = []
-    for count, shape, s in (
-        (n - n_plan, "random", seed),
-        (n_plan, "plan", seed + PLAN_RUN_SEED_OFFSET),
-    ):
-        if count:
-            parts.append(
-                simulate_macro_trajectories(platform, count, s, horizon_s=run_s, dt=dt, shape=shape)
-            )
-    acts, forcing, states = (torch.cat(t) for t in zip(*parts, strict=True))
+    n = max(1, math.ceil(n_transitions / round(run_s / dt)))
+    acts, forcing, states = simulate_macro_trajectories(platform, n, seed, horizon_s=run_s, dt=dt)
     return TransitionData(states, acts, forcing, torch.full((n,), 3, dtype=torch.long), dt)
 
 
@@ -338,10 +318,7 @@ def generate_macro_runs(
     dt: float = 0.1,
     run_s: float = 60.0,
     horizon_s: float = 10.0,
-    plan_share: float = 0.0,
 ) -> TransitionData:
     """:func:`simulate_macro_runs` cut into ``horizon_s`` trajectories (:func:`cut_runs`)."""
-    runs = simulate_macro_runs(
-        platform, n_transitions, seed, dt=dt, run_s=run_s, plan_share=plan_share
-    )
+    runs = simulate_macro_runs(platform, n_transitions, seed, dt=dt, run_s=run_s)
     return cut_runs(runs, horizon_s)

@@ -11,12 +11,7 @@ import torch
 
 from models.checkpoint_io import checkpoint_path, code_version, save
 from models.dynamics.macros import make_vehicle
-from models.surrogate import (
-    HybridSurrogate,
-    SurrogateConfig,
-    with_hull_forcing_inputs,
-    with_sea_state_inputs,
-)
+from models.surrogate import HybridSurrogate, SurrogateConfig
 from models.training.data import TransitionData, cut_runs, generate, simulate_macro_runs
 from models.training.train import LossWeights, TrainConfig, train
 
@@ -35,42 +30,16 @@ MACRO_RUN_FRACTION = {"auv": 0.4, "asv": 0.4}
 # Length of one fine-tune macro run (s): a mission's length, long enough for the steady states
 # (weathervaning, wave drift) the short trajectories never reach; cut into 10 s windows.
 MACRO_RUN_S = 60.0
-# Whether the fine-tune's network reads the sea state (surrogate.sea_features), per platform.
-# Off: no shipped checkpoint reads it. The waves are most of the ASV model's 60 s error; with
-# these inputs and the long-rollout term (`train --hifi --sea-state --long-rollout 200`) the ASV
-# fine-tune reaches 1.40 m (68.1 %) against the shipped 2.05 m, but its open-loop plans were
-# worse in the mission environments (README, "Transfer"), as the raw inputs' were before.
-SEA_STATE_INPUTS = {"auv": False, "asv": False}
-# Share of the macro runs that are plan-shaped (forward legs after brief turns,
-# ``hifi_validation.macro_trajectories(shape="plan")``), per platform. None: a third of the
-# ASV runs plan-shaped gave 3.29 m at 60 s and worse end points on the missions' plans too
-# (README, "Open-loop plans, traced").
-PLAN_RUN_SHARE = {"auv": 0.0, "asv": 0.0}
 RUN_SEED_OFFSET = 7919  # keeps the runs' stream apart from generate()'s and the validation's
 
 
 def split(
-    data: TransitionData, runs: TransitionData | None, seed: int, by_run: bool = False
-) -> tuple[TransitionData, TransitionData, TransitionData | None]:
+    data: TransitionData, runs: TransitionData | None, seed: int
+) -> tuple[TransitionData, TransitionData]:
     """Training and validation trajectories (1 in 10 validates) of ``data`` and the macro
-    ``runs`` (whole, or None), cut into 10 s windows; and the training runs, whole, with
-    ``by_run`` (the long-rollout term reads them), else None.
-
-    With ``by_run`` the runs are split by run, so that no window of a validation run is trained
-    on; without, the windows are split with ``data``'s trajectories, as the shipped recipes
-    were."""
-    if runs is None:
-        return (*data.split(0.1, torch.Generator().manual_seed(seed + 1)), None)
-    if not by_run:
-        both = TransitionData.concat([data, cut_runs(runs)])
-        return (*both.split(0.1, torch.Generator().manual_seed(seed + 1)), None)
-    runs_tr, runs_va = runs.split(0.1, torch.Generator().manual_seed(seed + 2))
-    tr, va = data.split(0.1, torch.Generator().manual_seed(seed + 1))
-    return (
-        TransitionData.concat([tr, cut_runs(runs_tr)]),
-        TransitionData.concat([va, cut_runs(runs_va)]),
-        runs_tr,
-    )
+    ``runs`` (whole, or None) cut into 10 s windows, split together."""
+    both = data if runs is None else TransitionData.concat([data, cut_runs(runs)])
+    return both.split(0.1, torch.Generator().manual_seed(seed + 1))
 
 
 def _fit(
@@ -81,11 +50,10 @@ def _fit(
     progress: bool,
     hifi: bool,
     run_fraction: float = 0.0,
-    plan_share: float = 0.0,
 ) -> dict:
     """Generate ``n`` transitions (truth or hi-fi simulator; of them ``run_fraction`` from
-    long hi-fi macro runs, ``plan_share`` of those plan-shaped), train ``model``'s residual
-    network on them, and return the model card's common fields."""
+    long hi-fi macro runs), train ``model``'s residual network on them, and return the model
+    card's common fields."""
     platform = model.vehicle.name
     sim = "hifi" if hifi else "truth"
     t0 = time.monotonic()
@@ -95,13 +63,6 @@ def _fit(
         flush=True,
     )
     n_runs = round(n * run_fraction)
-    if cfg.long_rollout_len and (not n_runs or cfg.long_rollout_len > MACRO_RUN_S / model.dt):
-        # before any data is generated: the term reads whole runs, at least its length
-        raise ValueError(
-            f"the long-rollout term ({cfg.long_rollout_len} steps) needs macro runs "
-            f"of at least that length (runs: {n_runs} transitions of "
-            f"{MACRO_RUN_S:g} s)"
-        )
     data = generate(make_vehicle(platform), n - n_runs, seed=seed, progress=progress, hifi=hifi)
     runs = None
     if n_runs:
@@ -111,11 +72,10 @@ def _fit(
             seed=seed + RUN_SEED_OFFSET,
             dt=model.dt,
             run_s=MACRO_RUN_S,
-            plan_share=plan_share,
         )
-    tr, va, runs_tr = split(data, runs, seed, by_run=bool(cfg.long_rollout_len))
+    tr, va = split(data, runs, seed)
     gen_s = time.monotonic() - t0
-    result = train(model, tr, va, cfg, progress=progress, runs=runs_tr)
+    result = train(model, tr, va, cfg, progress=progress)
     return {
         "platform": platform,
         "variant": "hifi" if hifi else "analytical",
@@ -124,8 +84,6 @@ def _fit(
         "gated": model.config.gated,
         "stage_inputs": model.config.stage_inputs,
         "richardson": model.config.richardson,
-        "sea_state_inputs": model.config.sea_state_inputs,
-        "hull_forcing_inputs": model.config.hull_forcing_inputs,
         "in_dim": model.in_dim,
         "state_dim": model.vehicle.state_dim,
         "data": {
@@ -136,7 +94,6 @@ def _fit(
             "seed": seed,
             "val_fraction": 0.1,
             "macro_run_fraction": run_fraction,
-            "plan_run_share": plan_share,
         },
         "train": {
             "epochs": result.epochs,
@@ -222,6 +179,13 @@ def finetune_config(platform: str, seed: int = 0, **overrides) -> TrainConfig:
     return TrainConfig(seed=seed, **{**base, **overrides})
 
 
+# The fitted mean drift the fine-tune's last stage adds, per platform: None (no drift), or
+# whether it has the current and wind terms besides the wave terms (``SurrogateConfig``). ASV:
+# 60 s hi-fi RMSE 1.004 m after the network alone, 0.936 m with the wave terms, 0.903 m with
+# both; the AUV's network alone meets its target.
+DRIFT_TERMS: dict[str, bool | None] = {"auv": None, "asv": True}
+
+
 def run_finetune(
     platform: str,
     n_transitions: int | None = None,
@@ -231,22 +195,17 @@ def run_finetune(
     progress: bool = True,
     run_fraction: float | None = None,
     gated: bool = False,
-    sea_state: bool | None = None,
-    plan_share: float | None = None,
-    hull_forcing: bool = False,
 ) -> dict:
     """Fine-tune the shipped surrogate's residual network on hi-fi transitions (the analytical
-    step is not trainable: only the MLP learns) and write the ``{platform}-hifi`` checkpoint.
+    step is not trainable: only the MLP learns), then fit the platform's mean drift
+    (:data:`DRIFT_TERMS`), and write the ``{platform}-hifi`` checkpoint.
 
     ``run_fraction``: share of the data from 60 s macro runs (None: the platform's
     :data:`MACRO_RUN_FRACTION`). ``gated``: keep the residual's transient gate (False by default:
-    the hi-fi gap acts in steady state, see ``models.surrogate``). ``sea_state``: give the network
-    the sea state (``SurrogateConfig.sea_state_inputs``; None: :data:`SEA_STATE_INPUTS`).
-    ``plan_share``: share of the macro runs that are plan-shaped (None: :data:`PLAN_RUN_SHARE`).
-    ``hull_forcing``: give the network the current and wind in the hull's frame
-    (``SurrogateConfig.hull_forcing_inputs``). The card's ``validation`` is the open-loop table
-    against the hi-fi simulator (so the loader's "does the residual help" rule judges it there);
-    ``before_finetune`` is the shipped model on the same trajectories."""
+    the hi-fi gap acts in steady state, see ``models.surrogate``). The card's ``validation`` is
+    the open-loop table against the hi-fi simulator (so the loader's "does the residual help"
+    rule judges it there); ``before_finetune`` is the shipped model on the same trajectories,
+    ``before_drift`` the network alone."""
     from models.checkpoint_io import load
     from models.hifi_validation import validate_hifi
 
@@ -256,25 +215,25 @@ def run_finetune(
     before = validate_hifi(model)
     model.residual_enabled = True
     # Without the Richardson correction: against the hi-fi simulator its millimetres are noise
-    # beside a metre-scale gap, and it triples the physics per step of the rollout term (so of
-    # the fine-tune: 15 epochs in 15 min with it, 22 without; 60 s RMSE 1.95 vs 1.86 m, ASV).
+    # beside a metre-scale gap, and it triples the physics per step of the rollout term.
     model.config = replace(model.config, gated=gated, richardson=False)
-    if SEA_STATE_INPUTS[platform] if sea_state is None else sea_state:
-        model = with_sea_state_inputs(model)
-    if hull_forcing:
-        model = with_hull_forcing_inputs(model)
     if run_fraction is None:
         run_fraction = MACRO_RUN_FRACTION[platform]
-    if plan_share is None:
-        plan_share = PLAN_RUN_SHARE[platform]
-    card = _fit(
-        model, n, seed, cfg, progress, hifi=True, run_fraction=run_fraction, plan_share=plan_share
-    )
+    card = _fit(model, n, seed, cfg, progress, hifi=True, run_fraction=run_fraction)
     card.update(
         base="the shipped analytical checkpoint",
         before_finetune=before,
         validation=validate_hifi(model),
     )
+    if DRIFT_TERMS[platform] is not None:
+        from models.training.wave_drift import DRIFT_RUNS, DRIFT_SEED, fit_wave_drift
+
+        model, report = fit_wave_drift(
+            model, DRIFT_RUNS, DRIFT_SEED, forcing=DRIFT_TERMS[platform], progress=progress
+        )
+        model = model.float()  # the loader's dtype
+        card.update(before_drift=card["validation"], wave_drift=report)
+        card["validation"] = validate_hifi(model)
     path = out or checkpoint_path(platform, "hifi")
     save(model, path, card)
     print(f"[wmplan train] wrote {path} and {path.with_suffix('.json')}", file=sys.stderr)
@@ -288,23 +247,19 @@ def run_fit_drift(
     src: Path | None = None,
     out: Path | None = None,
     progress: bool = True,
-    forcing: bool = False,
     iterations: int = 2,
-    sway: bool = False,
-    plan_fraction: float = 0.0,
-    steep: bool = False,
 ) -> dict:
-    """Fit the mean wave drift (``models.training.wave_drift``; with ``forcing``, also its
-    current and wind terms; with ``sway``, its sway damping terms; with ``steep``, its
-    steep-sea terms; ``plan_fraction`` of the runs plan-shaped) of the ``{platform}-hifi``
-    checkpoint (or ``src``), ``iterations`` Gauss-Newton steps from the drift it has, and write
-    it to ``out`` (default: the hi-fi checkpoint). The card keeps everything it had, moves its
-    ``validation`` to ``before_drift`` and gains ``wave_drift`` (the fit's report) and the new
-    ``validation`` on the same trajectories."""
+    """The fine-tune's last stage alone: refit the mean drift (:data:`DRIFT_TERMS`) of the
+    ``{platform}-hifi`` checkpoint (or ``src``), ``iterations`` Gauss-Newton steps from the drift
+    it has, and write it to ``out`` (default: the hi-fi checkpoint). The card keeps everything
+    it had, moves its ``validation`` to ``before_drift`` and gains ``wave_drift`` (the fit's
+    report) and the new ``validation`` on the same trajectories."""
     from models.checkpoint_io import load, read_card
     from models.hifi_validation import validate_hifi
     from models.training.wave_drift import DRIFT_RUNS, DRIFT_SEED, fit_wave_drift
 
+    if DRIFT_TERMS[platform] is None:
+        raise ValueError(f"the {platform} recipe fits no drift (pipeline.DRIFT_TERMS)")
     path = src or checkpoint_path(platform, "hifi")
     model = load(platform, "hifi", path=path)
     card = read_card(path)
@@ -314,10 +269,7 @@ def run_fit_drift(
         seed=DRIFT_SEED if seed is None else seed,
         iterations=iterations,
         progress=progress,
-        forcing=forcing,
-        sway=sway,
-        plan_fraction=plan_fraction,
-        steep=steep,
+        forcing=DRIFT_TERMS[platform],
     )
     card.update(
         before_drift=card.get("validation"),

@@ -2,9 +2,7 @@
 
 Terms (all on normalized quantities, see :func:`composite_loss`): one-step residual (w1),
 absolute next state after the invariant projection (w2), angle-aware sin/cos (w3), 50-step
-rollout (w4), equilibrium (w_eq), residual magnitude (w_res); for a hi-fi fine-tune optionally
-a long-rollout term on positions in metres along whole macro runs (not in the paper, see
-:attr:`TrainConfig.long_rollout_len`). Adam, lr 1e-3, batch 512, early
+rollout (w4), equilibrium (w_eq), residual magnitude (w_res). Adam, lr 1e-3, batch 512, early
 stopping on the validation one-step loss (patience 15 epochs) or a wall-clock budget, checked
 before every batch (an epoch cut short is still validated and kept if it is the best).
 """
@@ -35,9 +33,6 @@ class LossWeights:
     rollout: float = 0.5  # w4
     equilibrium: float = 1.0  # w_eq
     residual: float = 0.1  # w_res
-    # The long-rollout term's weight (TrainConfig.long_rollout_len); not in the paper. ASV hi-fi,
-    # 200 steps: weight 1 -> 60 s RMSE 1.58 m, 3 -> 1.40 m, 6 -> 1.55 m (README, "Transfer")
-    long_rollout: float = 3.0
 
 
 @dataclass
@@ -51,21 +46,6 @@ class TrainConfig:
     rollout_batch: int = 32
     rollout_every: int = 8  # batches between rollout-loss evaluations (cost: 50 serial steps)
     eq_batch: int = 256  # equilibrium states in every batch's w_eq term
-    # The rollout term's normalization: None, step k's error over res_std x (k + 1), each step
-    # against its own horizon (the default of both trainings); a number n (`train
-    # --rollout-norm-steps`), over res_std x n at every step, so the late steps, where a steady
-    # bias has grown, count in full (README, "Transfer")
-    rollout_norm_steps: float | None = None
-    # The long-rollout term (off at 0): positions along ``long_rollout_len``-step rollouts from
-    # whole macro runs (train's ``runs``), in metres, so the network learns the mean effect of
-    # what it cannot see step by step (the hi-fi waves' second-order drift and speed loss, which
-    # a one-step target attributes to the wave-induced motion the surrogate never reproduces).
-    long_rollout_len: int = 0
-    long_rollout_batch: int = 128
-    long_rollout_every: int = 60  # batches between its evaluations (cost: the serial steps)
-    # The heading's share of that term: its error (rad, wrapped) times this lever arm (m) is
-    # added to the position error, as the miss it would cause over that many metres; 0: off.
-    long_rollout_yaw_m: float = 0.0
     seed: int = 0
     # "constant" (the paper's Adam lr 1e-3) or "cosine": lr decays to LR_FLOOR x lr over the
     # budget (the time budget or max_epochs, whichever runs out first), see :func:`lr_factor`
@@ -238,49 +218,17 @@ def rollout_loss(
     n: int,
     length: int,
     g: torch.Generator,
-    norm_steps: float | None = None,
 ) -> Tensor:
     """Mean normalized squared state error along ``length``-step rollouts from ``n`` truth
-    windows: step ``k``'s error over ``res_std x (k + 1)``, or over ``res_std x norm_steps`` at
-    every step (:attr:`TrainConfig.rollout_norm_steps`)."""
+    windows: step ``k``'s error over ``res_std x (k + 1)``, each step against its own horizon."""
     states, acts, forcing = _windows(data, n, length, g)
     res_std = model.res_std.to(F64)
     x = states[:, 0]
     loss = x.new_zeros(())
     for k in range(length):
         x = model.step(x, acts[:, k], forcing)
-        scale = (k + 1) if norm_steps is None else norm_steps
-        err = state_difference(model.vehicle, x, states[:, k + 1]) / (res_std * scale)
+        err = state_difference(model.vehicle, x, states[:, k + 1]) / (res_std * (k + 1))
         loss = loss + (err**2).mean()
-    return loss / length
-
-
-def long_rollout_loss(
-    model: HybridSurrogate,
-    runs: TransitionData,
-    n: int,
-    length: int,
-    g: torch.Generator,
-    yaw_m: float = 0.0,
-) -> Tensor:
-    """Mean squared position error (m^2, summed over the position axes) along ``length``-step
-    rollouts from ``n`` windows of whole macro runs (:attr:`TrainConfig.long_rollout_len`),
-    plus ``(yaw_m x heading error)^2`` (:attr:`TrainConfig.long_rollout_yaw_m`).
-
-    Unnormalized and in metres: it is the validation's metric, and over tens of seconds the
-    error it measures is a drift, not one step's scatter."""
-    states, acts, forcing = _windows(runs, n, length, g)
-    pos = list(model.vehicle.pos_idx)
-    yaw = model.vehicle.yaw_idx
-    x = states[:, 0]
-    loss = x.new_zeros(())
-    for k in range(length):
-        x = model.step(x, acts[:, k], forcing)
-        err = ((x[:, pos] - states[:, k + 1, pos]) ** 2).sum(-1)
-        if yaw_m:
-            d = x[:, yaw] - states[:, k + 1, yaw]
-            err = err + (yaw_m * torch.atan2(torch.sin(d), torch.cos(d))) ** 2
-        loss = loss + err.mean()
     return loss / length
 
 
@@ -307,16 +255,8 @@ def train(
     val_data: TransitionData,
     cfg: TrainConfig,
     progress: bool = True,
-    runs: TransitionData | None = None,
 ) -> TrainResult:
-    """Train ``model.net`` in place; returns the history. Restores the best validation weights.
-
-    ``runs``: whole macro runs (training ones only) for the long-rollout term; needed when
-    ``cfg.long_rollout_len`` is set."""
-    if cfg.long_rollout_len and (runs is None or runs.actions.shape[1] < cfg.long_rollout_len):
-        raise ValueError(
-            f"the long-rollout term needs runs of at least {cfg.long_rollout_len} steps"
-        )
+    """Train ``model.net`` in place; returns the history. Restores the best validation weights."""
     torch.manual_seed(cfg.seed)
     g = torch.Generator().manual_seed(cfg.seed)
     # physics in float64 throughout training (the residual is ~1e-6 m; float32 would hide it)
@@ -370,22 +310,9 @@ def train(
                 state_scale,
             )
             if cfg.weights.rollout > 0 and b % cfg.rollout_every == 0:
-                lr_ = rollout_loss(
-                    model, train_data, cfg.rollout_batch, cfg.rollout_len, g, cfg.rollout_norm_steps
-                )
+                lr_ = rollout_loss(model, train_data, cfg.rollout_batch, cfg.rollout_len, g)
                 loss = loss + cfg.weights.rollout * lr_
                 parts["rollout"] = lr_.item()
-            if cfg.long_rollout_len and b % cfg.long_rollout_every == 0:
-                ll = long_rollout_loss(
-                    model,
-                    runs,
-                    cfg.long_rollout_batch,
-                    cfg.long_rollout_len,
-                    g,
-                    cfg.long_rollout_yaw_m,
-                )
-                loss = loss + cfg.weights.long_rollout * ll
-                parts["long_rollout"] = ll.item()
             opt.zero_grad(set_to_none=True)
             loss.backward()
             if cfg.lr_schedule != "constant":
@@ -408,8 +335,6 @@ def train(
         }
         if "rollout" in sums:
             rec["rollout"] = sums["rollout"] / math.ceil(done / cfg.rollout_every)
-        if "long_rollout" in sums:
-            rec["long_rollout"] = sums["long_rollout"] / math.ceil(done / cfg.long_rollout_every)
         history.append(rec)
         if val < best - 1e-6:
             best, best_epoch, bad = val, epoch, 0

@@ -19,13 +19,12 @@ import time
 
 import torch
 
-from models.hifi_validation import simulate_macro_trajectories
+from models.macro_runs import simulate_macro_trajectories
 from models.surrogate import WAVE_DRIFT_STATES, HybridSurrogate, with_wave_drift
 
 F64 = torch.float64
 DRIFT_RUNS = 800  # 60 s hi-fi macro runs from rest (README: 120 overfit, 400 fell short)
 DRIFT_SEED = 7777  # not the validation's 2000 / 2001, nor the fine-tune's data seeds
-PLAN_SEED_OFFSET = 100  # the plan-shaped runs' seed: DRIFT_SEED + this
 SAMPLE_S = 10.0  # s between the rollout positions the fit compares
 RIDGE = 1.0  # x runs: the normal equations' regularization, (m / (m/s^2))^2 per coefficient
 # The forward-difference step: coefficient p moves by EPS / max(1, RMS of feature p over the
@@ -58,34 +57,20 @@ def fit_wave_drift(
     ridge: float = RIDGE,
     progress: bool = True,
     forcing: bool = False,
-    sway: bool = False,
-    plan_fraction: float = 0.0,
-    steep: bool = False,
 ) -> tuple[HybridSurrogate, dict]:
     """A copy of ``model`` (a hi-fi checkpoint) with its wave drift (with ``forcing``, also its
-    current and wind terms, ``SurrogateConfig.drift_forcing``; with ``sway``, the waves' sway
-    damping, ``SurrogateConfig.drift_sway``; with ``steep``, the steep-sea terms,
-    ``SurrogateConfig.drift_steep``) fitted to ``runs`` 60 s hi-fi
-    macro runs (:func:`models.hifi_validation.simulate_macro_trajectories` of ``seed``), of
-    which ``plan_fraction`` are plan-shaped (``shape="plan"``, their own seed ``seed +``
-    :data:`PLAN_SEED_OFFSET`): :func:`fit_to_runs` on them, from the drift ``model`` has.
-    Returns the model (float64, eval) and the fit's report."""
+    current and wind terms, ``SurrogateConfig.drift_forcing``) fitted to ``runs`` 60 s hi-fi
+    macro runs (:func:`models.macro_runs.simulate_macro_trajectories` of ``seed``):
+    :func:`fit_to_runs` on them, from the drift ``model`` has. Returns the model (float64,
+    eval) and the fit's report."""
     t0 = time.monotonic()
-    m = with_wave_drift(model, forcing, sway, steep).double().eval()
+    m = with_wave_drift(model, forcing).double().eval()
     m.residual_enabled = True
-    n_plan = round(runs * plan_fraction)
-    acts, forcing, truth = simulate_macro_trajectories(m.vehicle.name, runs - n_plan, seed)
-    if n_plan:
-        plan = simulate_macro_trajectories(
-            m.vehicle.name, n_plan, seed + PLAN_SEED_OFFSET, shape="plan"
-        )
-        both = zip((acts, forcing, truth), plan, strict=True)
-        acts, forcing, truth = (torch.cat(p) for p in both)
-    report = fit_to_runs(m, acts, forcing, truth, iterations, ridge, progress)
+    acts, forcing_runs, truth = simulate_macro_trajectories(m.vehicle.name, runs, seed)
+    report = fit_to_runs(m, acts, forcing_runs, truth, iterations, ridge, progress)
     return m, {
         "runs": runs,
         "seed": seed,
-        "plan_runs": n_plan,
         **report,
         "seconds": time.monotonic() - t0,
     }
@@ -115,9 +100,7 @@ def fit_to_runs(
     n_w = len(WAVE_DRIFT_STATES) * n_f
     states = truth[:, :-1]
     f = forcing[:, None].expand(-1, states.shape[1], -1).unbind(-1)
-    phi = m.drift_features(
-        states[..., m.vehicle.yaw_idx], states[..., m.surge_idx], states[..., m.sway_idx], f
-    )
+    phi = m.drift_features(states[..., m.vehicle.yaw_idx], states[..., m.surge_idx], f)
     eps = EPS / phi.pow(2).mean((0, 1)).sqrt().clamp(min=1.0)  # (F,)
     eps_p = eps.repeat(len(WAVE_DRIFT_STATES))  # (n_w,): coefficient p is row p // n_f
 
@@ -161,8 +144,6 @@ def fit_to_runs(
         "sample_s": SAMPLE_S,
         "states": list(WAVE_DRIFT_STATES),
         "forcing_terms": m.config.drift_forcing,
-        "sway_terms": m.config.drift_sway,
-        "steep_terms": m.config.drift_steep,
         "coefficients": w.tolist(),
         "runs_end_rmse_m": {"before": rms_before, "after": after},
     }

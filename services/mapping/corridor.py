@@ -2,7 +2,7 @@
 
 The paper queries only cells within 3x the vehicle beam of the candidate routes (about 400 per
 mission). Routes come from the straight line and the geometric candidates
-(:func:`services.planning.geometric.routes`) around the boxes found so far. An obstacle cut by
+(:func:`services.routes.routes`) around the boxes found so far. An obstacle cut by
 the corridor edge would give a truncated box, so the corridor then grows into every unclassified
 neighbour of a non-traversable cell until each obstacle is ringed by traversable cells.
 """

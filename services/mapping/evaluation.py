@@ -28,7 +28,7 @@ from services.mapping.merge import box_error_m
 from services.mapping.pipeline import ingest, unmapped_points
 from services.mapping.raster import GeoRaster, Georef, load_raster
 from services.mapping.render import EVAL_MISSIONS, render, scene_for, truth
-from services.planning.geometric import routes as geometric_routes
+from services.routes import routes as geometric_routes
 from services.scenarios import load_mission
 
 EVALSET_DIR = Path(__file__).resolve().parent / "evalset"

@@ -30,7 +30,7 @@ from services.mapping.corridor import corridor_cells, growth
 from services.mapping.merge import CellRect, limit_boxes, rectangle_cover, to_boxes
 from services.mapping.raster import GeoRaster, Georef, MapInputError
 from services.mapping.summary import terrain_summary
-from services.planning.geometric import routes as geometric_routes
+from services.routes import routes as geometric_routes
 from services.scenarios import inflation_m
 
 MAX_ROUNDS = 3

@@ -1,10 +1,9 @@
 """Geometric candidate skeletons (the paper's ``geometric_candidates(M)``).
 
-Collision-free horizontal routes around the inflated boxes come from a visibility graph (box
-corners pushed out by a margin, Dijkstra), plus alternatives that forbid one corner of the best
-route at a time (other topologies: the other side of a tower). Each route becomes macros with
-nominal durations from each macro's response from rest (distance over nominal speed, with
-the start-up transient of thruster lag and inertia included; ``macros.nominal_duration``):
+Collision-free horizontal routes around the boxes come from ``services.routes``. Each becomes
+macros with nominal durations from each macro's response from rest (distance over nominal
+speed, with the start-up transient of thruster lag and inertia included;
+``macros.nominal_duration``):
 
 - ASV: turn-forward per leg (no sway: the Blueboat cannot strafe), with a mid-leg heading
   correction pair of zero nominal length, and a zero-length last approach (turn pair, forward).
@@ -14,14 +13,13 @@ the start-up transient of thruster lag and inertia included; ``macros.nominal_du
 
 from __future__ import annotations
 
-import heapq
 import math
 from itertools import pairwise
 
 from models.dynamics.macros import nominal_duration
 from services.domain import Mission, Skeleton, Step
+from services.routes import routes
 
-CORNER_MARGIN_M = 1.0  # corners sit this far outside each box (sigmoid field ~1e-4 there)
 # A leg longer than 4 m is split into segments of at most this length, with a correction pair
 # between segments. grad_mpc replans when a step ends, so a segment is also the longest stretch
 # flown without feedback: with one mid-leg pair, ASV straight_line flew its last 23 s open loop
@@ -38,96 +36,6 @@ MIN_TURN_RAD = math.radians(2.0)
 # The zero-length heading correction pair the skeletons carry (the replan lengthens it; its
 # approach moves look for it before the last forward step).
 HEADING_PAIR = ("turn_left", "turn_right")
-MAX_CANDIDATES = 4
-
-
-def _boxes_2d(m: Mission) -> list[tuple[float, float, float, float]]:
-    """Planner boxes as (xmin, xmax, ymin, ymax) that matter for the horizontal route."""
-    out = []
-    if m.platform == "auv":
-        zs = (m.start[2], m.goal[2])
-        z_lo, z_hi = min(zs) - 1.0, max(zs) + 1.0
-    for b in m.boxes:
-        if m.platform == "auv" and (
-            b.center[2] + b.half[2] < z_lo or b.center[2] - b.half[2] > z_hi
-        ):
-            continue  # entirely above or below the depths we travel at
-        cx, cy = b.center[0], b.center[1]
-        out.append((cx - b.half[0], cx + b.half[0], cy - b.half[1], cy + b.half[1]))
-    return out
-
-
-def _seg_hits_box(
-    p: tuple[float, float], q: tuple[float, float], box: tuple[float, float, float, float]
-) -> bool:
-    """Segment p-q intersects the open box (Liang-Barsky clipping)."""
-    x0, x1, y0, y1 = box
-    eps = 1e-9
-    t0, t1 = 0.0, 1.0
-    dx, dy = q[0] - p[0], q[1] - p[1]
-    for pk, qk in ((-dx, p[0] - x0), (dx, x1 - p[0]), (-dy, p[1] - y0), (dy, y1 - p[1])):
-        if abs(pk) < eps:
-            if qk <= eps:
-                return False
-        else:
-            t = qk / pk
-            if pk < 0:
-                t0 = max(t0, t)
-            else:
-                t1 = min(t1, t)
-    return t1 - t0 > eps
-
-
-def _free(p, q, boxes) -> bool:
-    return not any(_seg_hits_box(p, q, b) for b in boxes)
-
-
-def _shortest(nodes: list[tuple[float, float]], boxes, banned: set[int]) -> list[int] | None:
-    """Dijkstra from node 0 to node 1 over the visibility graph."""
-    dist = {0: 0.0}
-    prev: dict[int, int] = {}
-    heap = [(0.0, 0)]
-    done = set()
-    while heap:
-        d, u = heapq.heappop(heap)
-        if u in done:
-            continue
-        done.add(u)
-        if u == 1:
-            path = [1]
-            while path[-1] != 0:
-                path.append(prev[path[-1]])
-            return path[::-1]
-        for v in range(len(nodes)):
-            if v in done or v in banned or not _free(nodes[u], nodes[v], boxes):
-                continue
-            nd = d + math.dist(nodes[u], nodes[v])
-            if nd < dist.get(v, math.inf):
-                dist[v], prev[v] = nd, u
-                heapq.heappush(heap, (nd, v))
-    return None
-
-
-def routes(m: Mission) -> list[list[tuple[float, float]]]:
-    """Up to MAX_CANDIDATES distinct horizontal waypoint routes, shortest first."""
-    boxes = _boxes_2d(m)
-    start, goal = (m.start[0], m.start[1]), (m.goal[0], m.goal[1])
-    nodes = [start, goal]
-    c = CORNER_MARGIN_M
-    for x0, x1, y0, y1 in boxes:
-        for x, y in ((x0 - c, y0 - c), (x0 - c, y1 + c), (x1 + c, y0 - c), (x1 + c, y1 + c)):
-            if not any(b[0] < x < b[1] and b[2] < y < b[3] for b in boxes):
-                nodes.append((x, y))
-    best = _shortest(nodes, boxes, set())
-    if best is None:
-        return []
-    found = [best]
-    for n in best[1:-1]:
-        alt = _shortest(nodes, boxes, {n})
-        if alt is not None and alt not in found:
-            found.append(alt)
-    found.sort(key=lambda p: sum(math.dist(nodes[a], nodes[b]) for a, b in pairwise(p)))
-    return [[nodes[i] for i in p] for p in found[:MAX_CANDIDATES]]
 
 
 def wrap(a: float) -> float:

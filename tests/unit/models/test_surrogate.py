@@ -2,7 +2,6 @@
 
 import copy
 import dataclasses
-import math
 
 import pytest
 import torch
@@ -18,26 +17,15 @@ from models.dynamics import (
     simulate,
     simulate_truth,
 )
-from models.dynamics.environment import FORCING_DIM, PHYSICS_FORCING_DIM, Environment
+from models.dynamics.environment import PHYSICS_FORCING_DIM, Environment
 from models.surrogate import (
     DRIFT_FORCING_FEATURES,
-    DRIFT_STEEP_FEATURES,
-    DRIFT_SWAY_FEATURES,
-    HULL_FEATURES,
     HULL_FORCING_IDX,
-    SEA_FEATURES,
-    TP_REF_S,
     WAVE_DRIFT_FEATURES,
     HybridSurrogate,
     SurrogateConfig,
     drift_forcing_features,
-    drift_steep_features,
-    drift_sway_features,
-    hull_features,
-    sea_features,
     wave_drift_features,
-    with_hull_forcing_inputs,
-    with_sea_state_inputs,
     with_wave_drift,
 )
 
@@ -200,13 +188,10 @@ def test_the_transient_gate_closes_at_converged_thrust_unless_turned_off(tmp_pat
     save(free, tmp_path / "free.pt", {})
     assert load("asv", path=tmp_path / "free.pt").config.gated is False
     save(gated, tmp_path / "gated.pt", {})
-    payload = torch.load(tmp_path / "gated.pt", weights_only=True)
-    del payload["config"]["gated"]  # checkpoints written before the option were all gated
-    torch.save(payload, tmp_path / "old.pt")
-    assert load("asv", path=tmp_path / "old.pt").config.gated is True
+    assert load("asv", path=tmp_path / "gated.pt").config.gated is True
 
 
-def test_stage_inputs_are_the_rk4_stage_differences_and_older_checkpoints_load(tmp_path) -> None:
+def test_stage_inputs_are_the_rk4_stage_differences_and_configs_must_be_whole(tmp_path) -> None:
     m = _model("asv").double()
     veh = m.vehicle
     g = torch.Generator().manual_seed(8)
@@ -227,67 +212,15 @@ def test_stage_inputs_are_the_rk4_stage_differences_and_older_checkpoints_load(t
     plain = HybridSurrogate(make_vehicle("asv"), SurrogateConfig("asv", stage_inputs=False))
     assert plain.in_dim == m.in_dim - 3 * S
     save(plain, tmp_path / "plain.pt", {})
+    back = load("asv", path=tmp_path / "plain.pt")
+    assert back.config.stage_inputs is False and back.in_dim == plain.in_dim
     payload = torch.load(tmp_path / "plain.pt", weights_only=True)
-    del payload["config"]["stage_inputs"]  # checkpoints written before the option had none
+    del payload["config"]["stage_inputs"]  # a config this code cannot read whole is refused
     torch.save(payload, tmp_path / "old.pt")
-    old = load("asv", path=tmp_path / "old.pt")
-    assert old.config.stage_inputs is False and old.in_dim == plain.in_dim
+    with pytest.raises(CheckpointError, match="config keys"):
+        load("asv", path=tmp_path / "old.pt")
     save(m.float(), tmp_path / "staged.pt", {})
     assert load("asv", path=tmp_path / "staged.pt").config.stage_inputs is True
-
-
-def test_sea_state_inputs_start_from_the_given_network_and_round_trip(tmp_path) -> None:
-    """``with_sea_state_inputs``: the sea state becomes the last inputs, with zero weights at
-    first (the same predictions as the network it copies); trained, they change the step, and
-    the compiled path's components read them too."""
-    m = _model("asv").double()
-    m.config = SurrogateConfig("asv", gated=False)  # as a fine-tune runs it
-    veh = m.vehicle
-    w = with_sea_state_inputs(m)
-    assert w.config.sea_state_inputs and w.in_dim == m.in_dim + SEA_FEATURES
-    g = torch.Generator().manual_seed(9)
-    x = veh.rest_state(torch.randn(4, 3, generator=g, dtype=F64))
-    a = torch.rand(4, 2, generator=g, dtype=F64) * 2 - 1
-    env = Environment((0.1, 0.2, 0.0), 6.0, 250.0, wave_hs=0.8, wave_tp=5.0)
-    f, calm_sea = env.forcing(F64), dataclasses.replace(env, wave_hs=0.0).forcing(F64)
-    assert f.shape == (FORCING_DIM,)
-    assert torch.allclose(w.step(x, a, f), m.step(x, a, f), rtol=0, atol=1e-12)  # zero weights
-    sea = torch.stack(sea_features(x[:, veh.yaw_idx], *f[PHYSICS_FORCING_DIM:]), -1)
-    assert torch.equal(w.features(x, a, f)[:, -SEA_FEATURES:], sea)  # unit scale until trained
-    assert torch.equal(m.step(x, a, f[:PHYSICS_FORCING_DIM]), m.step(x, a, f))  # reads 5 only
-    with pytest.raises(ValueError, match="forcing has 5 entries, this surrogate reads 8"):
-        w.step(x, a, f[:PHYSICS_FORCING_DIM])
-    with torch.no_grad():
-        w.net.body[0].weight[:, -SEA_FEATURES:].normal_(generator=g)
-    assert (w.step(x, a, f) - w.step(x, a, calm_sea)).abs().max() > 1e-6
-    back = _scan_agrees_and_round_trips(w, x, a, f, tmp_path / "sea.pt")
-    assert back.config.sea_state_inputs
-
-
-def test_the_sea_state_inputs_are_the_hulls_and_vanish_in_a_calm_sea() -> None:
-    """Turning the boat and the waves together leaves them as they were; the waves from abeam
-    read as Hs to starboard; a calm sea reads all zeros whatever its Tp (the training's small
-    seas tend to it), a rough one does not."""
-    psi = torch.tensor([0.3, -2.0], dtype=F64)
-    hs, chi, tp = 0.9, 1.1, torch.tensor(6.0, dtype=F64)
-
-    def feats(heading: Tensor, wave_heading: float, h: float = hs) -> Tensor:
-        hn, he = torch.tensor(h * math.cos(wave_heading)), torch.tensor(h * math.sin(wave_heading))
-        return torch.stack(sea_features(heading, hn.double(), he.double(), tp), -1)
-
-    turned = feats(psi + 0.7, chi + 0.7)
-    assert torch.allclose(turned, feats(psi, chi), atol=1e-12)
-    beam = feats(torch.tensor([0.0], dtype=F64), math.pi / 2)[0]  # waves heading east, boat north
-    assert torch.allclose(beam[:2], torch.tensor([0.0, hs], dtype=F64), atol=1e-12)
-    assert beam[2] == pytest.approx(-(hs**2)) and beam[4] == pytest.approx(hs**2)
-    assert beam[5] == pytest.approx(hs * (6.0 - TP_REF_S))
-    calm = Environment(wave_hs=0.0, wave_tp=5.0).forcing(F64)
-    calm_f = sea_features(psi, *calm[PHYSICS_FORCING_DIM:].unbind(-1))
-    assert all(torch.equal(c, torch.zeros(2, dtype=F64)) for c in calm_f)
-    zero = torch.zeros((), dtype=F64)  # no waves, yet a period: still all zeros
-    assert all(torch.equal(c, torch.zeros(2, dtype=F64)) for c in sea_features(psi, zero, zero, tp))
-    assert feats(psi, chi, h=0.05).abs().max() < 0.05  # small seas are near calm
-    assert feats(psi, chi).abs().max() > 0.5
 
 
 def _card(residual_60: float, physics_60: float) -> dict:
@@ -384,9 +317,9 @@ def test_scan_rollout_equals_rollout(platform: str, gated: bool) -> None:
 def test_segmented_shared_rollout_equals_rollout(platform: str, monkeypatch) -> None:
     """The compiled ``rollout_shared`` path: candidates join the batch at segment starts at
     least JOIN_TICKS apart, some before their own first tick (run eagerly here)."""
-    from models import surrogate
+    from models.surrogate import rollout
 
-    monkeypatch.setattr(surrogate, "JOIN_TICKS", 4)  # joins at ticks 0, 7, 11 of 12
+    monkeypatch.setattr(rollout, "JOIN_TICKS", 4)  # joins at ticks 0, 7, 11 of 12
     m = _model(platform).double()
     veh = m.vehicle
     g = torch.Generator().manual_seed(13)
@@ -449,35 +382,6 @@ def test_compiled_scan_rollout_matches_eager() -> None:
         ref = m.rollout(x0, acts, forcing)
         out = m.rollout(x0, acts, forcing, compiled=True)
     assert torch.allclose(out, ref, atol=1e-4)
-
-
-def test_hull_forcing_inputs_turn_with_the_boat_and_start_from_the_given_network(tmp_path) -> None:
-    """``with_hull_forcing_inputs``: current and wind in the hull's frame become the last inputs
-    (after the sea state), zero-weighted at first; a current from the north reads as one to
-    port for a boat heading east; the compiled path's components read them too."""
-    east = torch.tensor([math.pi / 2], dtype=F64)
-    one, zero = torch.ones(1, dtype=F64), torch.zeros(1, dtype=F64)
-    fwd, stbd, wf, ws = hull_features(east, one, zero, zero, 2 * one)  # current N, wind E
-    assert torch.allclose(
-        torch.cat((fwd, stbd, wf, ws)), torch.tensor([0.0, -1.0, 2.0, 0.0], dtype=F64), atol=1e-12
-    )
-    m = _model("asv").double()
-    m.config = SurrogateConfig("asv", gated=False)
-    w = with_hull_forcing_inputs(with_sea_state_inputs(m))
-    assert w.config.hull_forcing_inputs and w.in_dim == m.in_dim + SEA_FEATURES + HULL_FEATURES
-    with pytest.raises(ValueError, match="sea-state inputs before the hull-frame"):
-        with_sea_state_inputs(with_hull_forcing_inputs(m))
-    g = torch.Generator().manual_seed(3)
-    x = m.vehicle.rest_state(torch.randn(4, 3, generator=g, dtype=F64))
-    a = torch.rand(4, 2, generator=g, dtype=F64) * 2 - 1
-    f = Environment((0.1, 0.2, 0.0), 6.0, 250.0, wave_hs=0.8, wave_tp=5.0).forcing(F64)
-    assert torch.allclose(w.step(x, a, f), m.step(x, a, f), rtol=0, atol=1e-12)  # zero weights
-    with torch.no_grad():
-        w.net.body[0].weight[:, -HULL_FEATURES:].normal_(generator=g)
-    turned = x.clone()
-    turned[:, m.vehicle.yaw_idx] += 1.0  # the same forcing from another heading reads otherwise
-    assert (w.features(turned, a, f) - w.features(x, a, f))[:, -HULL_FEATURES:].abs().max() > 0.1
-    assert _scan_agrees_and_round_trips(w, x, a, f, tmp_path / "hull.pt").config.hull_forcing_inputs
 
 
 def test_the_wave_drift_adds_its_accelerations_to_surge_sway_and_yaw(tmp_path) -> None:
@@ -555,96 +459,6 @@ def test_the_drift_s_current_and_wind_terms_read_the_hull_frame(tmp_path) -> Non
     assert (drift_forcing_features(psi + 1.0, *cw_ned) - phi).abs().max() > 0.01
     back = _scan_agrees_and_round_trips(w, x, a, f, tmp_path / "forcing.pt")
     assert back.config.drift_forcing and torch.allclose(back.drift_w.double(), w.drift_w, atol=1e-7)
-
-
-def test_the_drift_s_sway_terms_damp_sway_in_waves_and_keep_the_other_terms(tmp_path) -> None:
-    """``with_wave_drift(..., sway=True)`` adds the sway damping terms at zero and keeps every
-    fitted column where it was, whichever terms come first (wave, then sway, then forcing, which
-    goes between them); fitted, the sway terms add ``dt W phi`` for
-    :func:`drift_sway_features` of the sway through the water, which vanish when the hull
-    drifts with the current and in a calm sea, and the compiled path and a saved checkpoint
-    carry them."""
-    m, wave, g = _with_a_fitted_wave_drift(6)
-    sway = with_wave_drift(wave, sway=True)
-    assert sway.config.drift_sway and not sway.config.drift_forcing
-    assert sway.drift_w.shape == (3, WAVE_DRIFT_FEATURES + DRIFT_SWAY_FEATURES)
-    assert torch.equal(sway.drift_w[:, :WAVE_DRIFT_FEATURES], wave.drift_w)
-    with torch.no_grad():
-        sway.drift_w[:, WAVE_DRIFT_FEATURES:].normal_(std=0.05, generator=g)
-    w = with_wave_drift(sway, forcing=True)  # the forcing columns go before the sway ones
-    n_wf = WAVE_DRIFT_FEATURES + DRIFT_FORCING_FEATURES
-    assert w.drift_w.shape == (3, n_wf + DRIFT_SWAY_FEATURES)
-    assert torch.equal(w.drift_w[:, :WAVE_DRIFT_FEATURES], wave.drift_w)
-    assert w.drift_w[:, WAVE_DRIFT_FEATURES:n_wf].abs().max() == 0
-    assert torch.equal(w.drift_w[:, n_wf:], sway.drift_w[:, WAVE_DRIFT_FEATURES:])
-    veh = m.vehicle
-    x = veh.rest_state(torch.randn(4, 3, generator=g, dtype=F64))
-    u, v, r = (veh.state_names.index(n) for n in ("u", "v", "r"))
-    env = Environment((0.1, -0.05, 0.0), 6.0, 250.0, wave_hs=0.6, wave_tp=5.0)
-    psi = x[:, veh.yaw_idx]
-    c_s = -0.1 * torch.sin(psi) - 0.05 * torch.cos(psi)  # the current to starboard
-    x[:, v] = c_s + torch.tensor([0.0, 0.1, -0.2, 0.3], dtype=F64)  # row 0 drifts with it
-    a = torch.rand(4, 2, generator=g, dtype=F64) * 2 - 1
-    f = env.forcing(F64)
-    calm_sea = dataclasses.replace(env, wave_hs=0.0).forcing(F64)
-    assert torch.allclose(w.step(x, a, f), sway.step(x, a, f), atol=1e-12)
-    no_sway = with_wave_drift(wave, forcing=True)  # the same drift without the sway terms
-    no_sway.drift_w.copy_(w.drift_w[:, :n_wf])
-    phi = drift_sway_features(psi, x[:, v] - c_s, *f[PHYSICS_FORCING_DIM:])
-    assert phi.shape == (4, DRIFT_SWAY_FEATURES) and phi[0].abs().max() < 1e-15  # through water
-    d = w.step(x, a, f) - no_sway.step(x, a, f)
-    want = m.dt * phi @ w.drift_w[:, n_wf:].T
-    assert torch.allclose(d[:, [u, v, r]], want, atol=1e-12) and d.abs().max() > 1e-5
-    assert torch.equal(w.step(x, a, calm_sea), no_sway.step(x, a, calm_sea))
-    back = _scan_agrees_and_round_trips(w, x, a, f, tmp_path / "sway.pt")
-    assert back.config.drift_sway and torch.allclose(back.drift_w.double(), w.drift_w, atol=1e-7)
-
-
-def test_the_steep_sea_terms_are_hinges_in_the_wave_steepness(tmp_path) -> None:
-    """:func:`drift_steep_features` are ``max(0, 2 pi Hs / (g Tp^2) - knot) / 0.01`` times the
-    encounter angle's harmonics, for knots 0.01 and 0.02: zero in a calm sea and in a long,
-    low swell; ``with_wave_drift(..., steep=True)`` keeps every fitted column, adds these last
-    at zero, and, fitted, adds ``dt W phi``; the compiled path and a checkpoint carry them."""
-    psi = torch.tensor([-1.33, 0.4, 0.0, 2.0], dtype=F64)
-    hs_n = torch.tensor([0.8, 0.3, 0.0, 0.0], dtype=F64)
-    hs_e = torch.tensor([0.0, 0.0, 0.0, -1.0], dtype=F64)
-    tp = torch.tensor([4.0, 7.0, 0.0, 5.0], dtype=F64)
-    phi = drift_steep_features(psi, hs_n, hs_e, tp)
-    assert phi.shape == (4, DRIFT_STEEP_FEATURES)
-    assert phi[1:3].abs().max() == 0  # steepness 0.0039 (below both knots); a calm sea
-    for row, hs, b in ((0, 0.8, 0.0 - -1.33), (3, 1.0, -math.pi / 2 - 2.0)):
-        steep = 2 * math.pi * hs / (9.81 * tp[row].item() ** 2)  # 0.032 and 0.0256
-        ang = torch.tensor(
-            [1.0, math.cos(b), math.sin(b), math.cos(2 * b), math.sin(2 * b)], dtype=F64
-        )
-        want = torch.cat([ang * max(0.0, steep - k) / 0.01 for k in (0.01, 0.02)])
-        assert torch.allclose(phi[row], want, atol=1e-12)
-    m, wave, g = _with_a_fitted_wave_drift(7)
-    both = with_wave_drift(wave, forcing=True)
-    with torch.no_grad():
-        both.drift_w.normal_(std=0.05, generator=g)
-    w = with_wave_drift(both, steep=True)
-    n_wf = WAVE_DRIFT_FEATURES + DRIFT_FORCING_FEATURES
-    assert w.config.drift_steep and w.drift_w.shape == (3, n_wf + DRIFT_STEEP_FEATURES)
-    assert torch.equal(w.drift_w[:, :n_wf], both.drift_w)
-    assert w.drift_w[:, n_wf:].abs().max() == 0
-    veh = m.vehicle
-    x = veh.rest_state(torch.randn(4, 3, generator=g, dtype=F64))
-    a = torch.rand(4, 2, generator=g, dtype=F64) * 2 - 1
-    steep_sea = Environment((0.1, -0.05, 0.0), 6.0, 200.0, wave_hs=0.8, wave_tp=4.0)
-    f = steep_sea.forcing(F64)
-    assert torch.allclose(w.step(x, a, f), both.step(x, a, f), atol=1e-12)
-    with torch.no_grad():
-        w.drift_w[:, n_wf:].normal_(std=0.05, generator=g)
-    d = w.step(x, a, f) - both.step(x, a, f)
-    phi = drift_steep_features(x[:, veh.yaw_idx], *f[PHYSICS_FORCING_DIM:])
-    want = m.dt * phi @ w.drift_w[:, n_wf:].T
-    idx = [veh.state_names.index(n) for n in ("u", "v", "r")]
-    assert torch.allclose(d[:, idx], want, atol=1e-12) and d.abs().max() > 1e-5
-    swell = dataclasses.replace(steep_sea, wave_hs=0.3, wave_tp=7.0).forcing(F64)
-    assert torch.equal(w.step(x, a, swell), both.step(x, a, swell))
-    back = _scan_agrees_and_round_trips(w, x, a, f, tmp_path / "steep.pt")
-    assert back.config.drift_steep and torch.allclose(back.drift_w.double(), w.drift_w, atol=1e-7)
 
 
 def _scan_agrees_and_round_trips(

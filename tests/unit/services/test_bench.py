@@ -174,7 +174,8 @@ def test_guard_ablation_rows_side_by_side(monkeypatch) -> None:
 def test_disturbances_option_names_every_trial_perturbation() -> None:
     import pytest
 
-    from app.cli import ALL_DISTURBANCES, _disturbances
+    from app.cli.common import ALL_DISTURBANCES
+    from app.cli.common import disturbances as _disturbances
     from services.planning.evaluate import DISTURBANCES
 
     assert _disturbances(ALL_DISTURBANCES) == DISTURBANCES  # the default is all of them
@@ -187,9 +188,10 @@ def test_disturbances_option_names_every_trial_perturbation() -> None:
 
 def test_replan_option_offers_every_replan_search() -> None:
     from app import cli
+    from app.cli import common
     from services.planning import replan
 
-    assert cli.REPLAN_SEARCHES == replan.REPLAN_SEARCHES
+    assert common.REPLAN_SEARCHES == replan.REPLAN_SEARCHES
     assert cli.build_parser().parse_args(["bench", "--replan", "full"]).replan == "full"
     assert cli.build_parser().parse_args(["bench"]).replan == "local"
     md = table_md(

@@ -1,6 +1,5 @@
 """Training smoke test and data-generation properties."""
 
-import itertools
 import json
 from dataclasses import replace
 
@@ -14,9 +13,6 @@ from models.dynamics.environment import PHYSICS_FORCING_DIM
 from models.dynamics.macros import macro_set
 from models.surrogate import (
     DRIFT_FORCING_FEATURES,
-    DRIFT_STEEP_FEATURES,
-    HULL_FEATURES,
-    SEA_FEATURES,
     WAVE_DRIFT_FEATURES,
     HybridSurrogate,
     SurrogateConfig,
@@ -30,13 +26,10 @@ from models.training.data import (
 )
 from models.training.train import (
     LR_FLOOR,
-    LossWeights,
     TrainConfig,
     fit_normalization,
-    long_rollout_loss,
     lr_factor,
     prepare,
-    rollout_loss,
     set_features,
     train,
 )
@@ -91,24 +84,6 @@ def test_the_fitted_inputs_are_the_ones_the_network_then_sees() -> None:
     assert fitted.mean(0).abs().max() < 1e-3  # normalized: the fit's own set is centred
 
 
-def test_the_rollout_terms_normalization() -> None:
-    """Over ``res_std x (k + 1)`` by default, over ``res_std x n`` at every step with
-    ``norm_steps = n``: one step differs by exactly n^2, and at n = 1 the later steps count
-    more than under the default (the same windows: the generator is reseeded)."""
-    data = generate(make_vehicle("asv"), 2000, seed=2)
-    m = HybridSurrogate(make_vehicle("asv"), SurrogateConfig("asv", richardson=False))
-    fit_normalization(m, prepare(m, data))  # residual std: the errors' scale
-    m.residual_enabled = False  # physics only: the coarse-step gap is the error
-
-    def loss(length: int, norm: float | None) -> float:
-        with torch.no_grad():
-            return rollout_loss(m, data, 16, length, torch.Generator().manual_seed(0), norm).item()
-
-    one = loss(1, None)
-    assert one > 0 and loss(1, 4.0) == pytest.approx(one / 16.0, rel=1e-12)
-    assert loss(20, 1.0) > 2.0 * loss(20, None)
-
-
 def test_the_cosine_schedule_anneals_over_the_budget() -> None:
     steps = [lr_factor("cosine", p / 10) for p in range(11)]
     assert steps[0] == 1.0 and steps[-1] == pytest.approx(LR_FLOOR)
@@ -147,12 +122,29 @@ def test_train_cli_smoke(tmp_path, capsys) -> None:
     assert load("asv", path=out).in_dim == card["in_dim"]
 
 
+def _short_drift_runs(monkeypatch, runs: int = 3) -> list:
+    """The drift fit on ``runs`` 10 s runs instead of 800 of 60 s; returns the (n, seed) drawn."""
+    from models.training import wave_drift
+
+    real = wave_drift.simulate_macro_trajectories
+    made = []
+
+    def short_runs(p, n, seed):
+        made.append((n, seed))
+        return real(p, n, seed, horizon_s=10.0)
+
+    monkeypatch.setattr(wave_drift, "simulate_macro_trajectories", short_runs)
+    monkeypatch.setattr(wave_drift, "DRIFT_RUNS", runs)
+    return made
+
+
 def test_hifi_data_and_finetune_smoke(tmp_path, capsys, monkeypatch) -> None:
     from models.training import pipeline
 
     # 10 s runs, one window each (the windows are test_macro_runs_...'s): 6x fewer serial
     # 0.01 s hi-fi steps than the fine-tune's 60 s
     monkeypatch.setattr(pipeline, "MACRO_RUN_S", 10.0)
+    made = _short_drift_runs(monkeypatch)
     hifi = generate(make_vehicle("asv"), 2000, seed=0, hifi=True)
     plain = generate(make_vehicle("asv"), 2000, seed=0)
     assert hifi.states.shape == plain.states.shape
@@ -182,16 +174,6 @@ def test_hifi_data_and_finetune_smoke(tmp_path, capsys, monkeypatch) -> None:
             "cosine",
             "--out",
             str(out),
-            "--rollout-norm-steps",
-            "5",
-            "--sea-state",
-            "--long-rollout",
-            "50",
-            "--long-rollout-yaw",
-            "10",
-            "--plan-runs",
-            "0.5",
-            "--hull-forcing",
             "--json",
         ]
     )
@@ -204,105 +186,28 @@ def test_hifi_data_and_finetune_smoke(tmp_path, capsys, monkeypatch) -> None:
     )
     assert load("asv", path=out).in_dim == card["in_dim"]
     assert card["data"]["macro_run_fraction"] == 0.4 and card["data"]["transitions"] == 3000
-    assert card["data"]["plan_run_share"] == 0.5  # --plan-runs reaches the runs
     assert card["gated"] is False and load("asv", path=out).config.gated is False
     assert card["richardson"] is False  # the fine-tune drops the correction (pipeline)
-    # --sea-state reaches the network (off by default: pipeline.SEA_STATE_INPUTS)
-    assert card["sea_state_inputs"] is True and load("asv", path=out).config.sea_state_inputs
-    # so does --hull-forcing (off by default), its inputs after the sea state's
-    assert card["hull_forcing_inputs"] is True and load("asv", path=out).config.hull_forcing_inputs
     plain_dim = HybridSurrogate(make_vehicle("asv"), SurrogateConfig("asv")).in_dim
-    assert card["in_dim"] == plain_dim + SEA_FEATURES + HULL_FEATURES
+    assert card["in_dim"] == plain_dim
     assert card["train"]["config"]["lr_schedule"] == "cosine"
     cfg = card["train"]["config"]  # the fine-tune's batched rollout term, as documented
     assert {k: cfg[k] for k in pipeline.FINETUNE_ROLLOUT} == pipeline.FINETUNE_ROLLOUT
     assert cfg["weights"]["rollout"] == pipeline.FINETUNE_ROLLOUT_WEIGHT
-    assert cfg["rollout_norm_steps"] == 5.0  # --rollout-norm-steps reaches the fine-tune
-    assert cfg["long_rollout_len"] == 50 and card["final_losses"]["long_rollout"] > 0
-    assert cfg["long_rollout_yaw_m"] == 10.0
+    # the recipe's last stage: the ASV's drift with its current and wind terms, fitted
+    assert made == [(3, 7777)] and card["wave_drift"]["forcing_terms"] is True
+    back = load("asv", path=out)
+    assert back.config.wave_drift and back.config.drift_forcing
+    assert card["before_drift"]["rmse"].keys() == card["validation"]["rmse"].keys()
     with pytest.raises(SystemExit):
         main(["train", "--platform", "asv", "--hifi", "--macro-run-fraction", "1.5"])
     assert "outside [0, 1]" in capsys.readouterr().err
-    with pytest.raises(SystemExit):
-        main(["train", "--platform", "asv", "--hifi", "--rollout-norm-steps", "0"])
-    assert "not above 0" in capsys.readouterr().err
-    with pytest.raises(SystemExit):
-        main(["train", "--platform", "asv", "--hifi", "--long-rollout", "-1"])
-    assert "below 0" in capsys.readouterr().err
-    with pytest.raises(SystemExit, match="--long-rollout needs --hifi"):
-        main(["train", "--platform", "asv", "--long-rollout", "50"])
-    with pytest.raises(SystemExit, match="--long-rollout-yaw needs --long-rollout"):
-        main(["train", "--platform", "asv", "--hifi", "--long-rollout-yaw", "10"])
-    with pytest.raises(SystemExit):
-        main(
-            [
-                "train",
-                "--platform",
-                "asv",
-                "--hifi",
-                "--long-rollout",
-                "50",
-                "--long-rollout-yaw",
-                "-1",
-            ]
-        )
-    assert "below 0" in capsys.readouterr().err
-    with pytest.raises(SystemExit, match="--plan-runs needs --hifi"):
-        main(["train", "--platform", "asv", "--plan-runs", "0.5"])
-    with pytest.raises(SystemExit):
-        main(["train", "--platform", "asv", "--hifi", "--plan-runs", "2"])
-    assert "outside [0, 1]" in capsys.readouterr().err
-
-
-def _long_rollout_term_learns_the_runs_drift(runs: TransitionData) -> None:
-    """The long-rollout term alone (every other weight 0) brings the positions of 5 s rollouts
-    from the hi-fi runs closer; it needs whole runs at least its length."""
-    m = HybridSurrogate(make_vehicle("asv"), SurrogateConfig("asv", gated=False, richardson=False))
-    windows = cut_runs(runs)
-    off = LossWeights(
-        one_step=0, absolute=0, angle=0, rollout=0, equilibrium=0, residual=0, long_rollout=1.0
-    )
-    cfg = TrainConfig(
-        max_epochs=1,
-        batch=120,
-        lr=3e-3,
-        long_rollout_len=50,
-        long_rollout_batch=12,
-        long_rollout_every=1,
-        weights=off,
-    )
-    with pytest.raises(ValueError, match="runs of at least 50 steps"):
-        train(m, windows, windows, cfg, progress=False)
-
-    def error() -> float:
-        m.eval()
-        m.vehicle.double()  # float64 physics, as train runs it
-        with torch.no_grad():
-            return long_rollout_loss(m, runs, 24, 50, torch.Generator().manual_seed(1)).item()
-
-    before = error()
-    res = train(m, windows, windows, cfg, progress=False, runs=runs)
-    assert res.history[0]["long_rollout"] > 0
-    assert error() < 0.7 * before
-    _long_rollout_heading_share_is_wrapped(m, runs)
-
-
-def _long_rollout_heading_share_is_wrapped(m: HybridSurrogate, runs: TransitionData) -> None:
-    """``yaw_m`` adds the heading error as metres of miss, wrapped: headings that differ by a
-    full turn are the same heading."""
-
-    def loss(r: TransitionData, yaw_m: float) -> float:
-        with torch.no_grad():
-            return long_rollout_loss(
-                m, r, 24, 50, torch.Generator().manual_seed(1), yaw_m=yaw_m
-            ).item()
-
-    turned = runs.states.clone()  # every other state a full turn round: starts and targets
-    turned[:, 1::2, m.vehicle.yaw_idx] += 2 * torch.pi
-    turned_runs = TransitionData(turned, runs.actions, runs.forcing, runs.kind, runs.dt)
-    plain, with_yaw = loss(runs, 0.0), loss(runs, 10.0)
-    assert with_yaw > plain > 0
-    assert loss(turned_runs, 10.0) == pytest.approx(with_yaw, rel=1e-6)
+    with pytest.raises(SystemExit, match="--macro-run-fraction needs --hifi"):
+        main(["train", "--platform", "asv", "--macro-run-fraction", "0.5"])
+    for removed in ("--sea-state", "--long-rollout", "--plan-runs", "--rollout-norm-steps"):
+        with pytest.raises(SystemExit):
+            main(["train", "--platform", "asv", "--hifi", removed, "1"])
+        assert "unrecognized arguments" in capsys.readouterr().err
 
 
 def test_macro_runs_are_whole_planner_runs_cut_into_windows() -> None:
@@ -312,7 +217,6 @@ def test_macro_runs_are_whole_planner_runs_cut_into_windows() -> None:
     r = cut_runs(whole)  # two 10 s windows each
     assert r.actions.shape == (12, 100, 2) and (r.kind == 3).all()
     assert torch.equal(r.states, generate_macro_runs("asv", 1200, seed=5, run_s=20.0).states)
-    _long_rollout_term_learns_the_runs_drift(whole)
     runs = r.states.reshape(6, 2, 101, -1)
     assert torch.equal(runs[:, 1:, 0], runs[:, :-1, -1])  # each window goes on from the last
     assert (runs[:, 0, 0, 3:6] == 0).all()  # a run starts at rest, as a mission does
@@ -321,57 +225,6 @@ def test_macro_runs_are_whole_planner_runs_cut_into_windows() -> None:
     assert (r.actions.reshape(-1, 1, 2) == cmds[None]).all(-1).any(-1).all()  # macros only
     mixed = TransitionData.concat([generate(make_vehicle("asv"), 1000, seed=0, hifi=True), r])
     assert mixed.states.shape[0] == 22 and mixed.kind[-1] == 3
-
-
-def _steps(acts: torch.Tensor, cmds: torch.Tensor) -> list[tuple[int, int]]:
-    """(macro index, ticks) of each held step of one ``(T, A)`` macro sequence."""
-    idx = (acts[:, None] == cmds[None]).all(-1).float().argmax(-1).tolist()
-    return [(k, len(list(run))) for k, run in itertools.groupby(idx)]
-
-
-@pytest.mark.parametrize("platform", ["asv", "auv"])
-def test_plan_shaped_sequences_alternate_brief_manoeuvres_and_forward_legs(platform) -> None:
-    from models.hifi_validation import PLAN_LEG_S, PLAN_MANOEUVRE_S, macro_trajectories
-
-    ms = macro_set(platform)
-    cmds, fwd = ms.commands(torch.float64), ms.index("move_forward")
-    acts, envs, _ = macro_trajectories(platform, 8, seed=3, shape="plan")
-    seen = set()
-    for a in acts:
-        steps = _steps(a, cmds)
-        # manoeuvre, leg, manoeuvre, ... (a manoeuvre may repeat-merge only if drawn twice in a
-        # row, which alternation rules out); the last step may be cut short by the horizon
-        for j, (k, n) in enumerate(steps[:-1]):
-            lo, hi = PLAN_LEG_S if j % 2 else PLAN_MANOEUVRE_S
-            assert (k == fwd) == bool(j % 2)
-            assert round(lo * 10) <= n <= round(hi * 10)
-            seen.add(k)
-    assert len(seen) >= 3  # several kinds of manoeuvre, not one turn
-    assert len(envs) == 8
-    # without a shape, the sequences are the validation's random ones
-    assert torch.equal(
-        macro_trajectories(platform, 4, seed=3)[0],
-        macro_trajectories(platform, 4, seed=3, shape="random")[0],
-    )
-    with pytest.raises(ValueError, match="unknown sequence shape 'zigzag'"):
-        macro_trajectories(platform, 1, seed=3, shape="zigzag")
-
-
-def test_plan_share_replaces_runs_with_plan_shaped_ones() -> None:
-    cmds = macro_set("asv").commands(torch.float64)
-    fwd = macro_set("asv").index("move_forward")
-    plain = simulate_macro_runs("asv", 800, seed=5, run_s=20.0)  # four 20 s runs
-    mixed = simulate_macro_runs("asv", 800, seed=5, run_s=20.0, plan_share=0.5)
-    assert mixed.actions.shape == plain.actions.shape == (4, 200, 2)
-    # the random runs are the plain set's first ones (their world noise differs with the batch)
-    assert torch.equal(mixed.actions[:2], plain.actions[:2])
-    assert torch.equal(mixed.forcing[:2], plain.forcing[:2])
-    for a in mixed.actions[2:]:
-        legs = [k == fwd for k, _ in _steps(a, cmds)][1::2]
-        assert legs and all(legs)
-    assert torch.isfinite(mixed.states).all() and (mixed.kind == 3).all()
-    with pytest.raises(ValueError, match="plan_share must be within"):
-        simulate_macro_runs("asv", 800, seed=5, run_s=20.0, plan_share=1.5)
 
 
 def test_validate_hifi_reports_the_shipped_finetune(capsys, monkeypatch) -> None:
@@ -420,18 +273,15 @@ def test_validate_hifi_floor_measures_from_the_worlds_mean(capsys, monkeypatch) 
 def test_the_drift_fit_recovers_a_known_drift(forcing: bool) -> None:
     """Runs made by the hi-fi model with a known drift (with ``forcing``, also current and wind
     terms): the Gauss-Newton fit from zero ends them where that model does, to within a small
-    share of where it started. (With the sway terms too, 57 coefficients, these 20 short runs
-    leave 18 % of the error: too few to pin them down, so that case is not here.)"""
-    from models.hifi_validation import macro_trajectories
+    share of where it started."""
+    from models.macro_runs import macro_trajectories
     from models.surrogate import with_wave_drift
     from models.training.wave_drift import fit_to_runs
 
     hifi = load("asv", "hifi")  # the shipped network, its drift left out
     base = HybridSurrogate(
         hifi.vehicle,
-        replace(
-            hifi.config, wave_drift=False, drift_forcing=False, drift_sway=False, drift_steep=False
-        ),
+        replace(hifi.config, wave_drift=False, drift_forcing=False),
     ).eval()
     base.load_state_dict({k: v for k, v in hifi.state_dict().items() if k != "drift_w"})
     known = with_wave_drift(base, forcing).double()
@@ -445,62 +295,33 @@ def test_the_drift_fit_recovers_a_known_drift(forcing: bool) -> None:
         truth = known.rollout(x0, acts, env_f)
     m = with_wave_drift(base, forcing).double()
     rep = fit_to_runs(m, acts, env_f, truth, iterations=3, ridge=1e-9)
-    assert rep["forcing_terms"] is forcing and rep["sway_terms"] is False
+    assert rep["forcing_terms"] is forcing
     err = rep["runs_end_rmse_m"]
     assert err["before"] > 0.1 and err["after"] < 0.02 * err["before"], err
     assert torch.equal(m.drift_w, torch.tensor(rep["coefficients"], dtype=torch.float64))
 
 
 def test_fit_drift_writes_a_checkpoint_with_its_card(tmp_path, monkeypatch, capsys) -> None:
-    from models.training import wave_drift
-
-    real = wave_drift.simulate_macro_trajectories
-    made = []
-
-    def short_runs(p, n, seed, shape="random"):
-        made.append((n, seed, shape))
-        return real(p, n, seed, horizon_s=10.0, shape=shape)
-
-    monkeypatch.setattr(wave_drift, "simulate_macro_trajectories", short_runs)
+    made = _short_drift_runs(monkeypatch)
     out = tmp_path / "asv-hifi.pt"
-    assert (
-        main(
-            [
-                "fit-drift",
-                "--platform",
-                "asv",
-                "--runs",
-                "3",
-                "--out",
-                str(out),
-                "--forcing",
-                "--iterations",
-                "1",
-                "--plan-fraction",
-                "0.34",
-                "--steep",
-                "--json",
-            ]
-        )
-        == 0
-    )
+    args = ["fit-drift", "--platform", "asv", "--runs", "3", "--out", str(out)]
+    assert main([*args, "--iterations", "1", "--json"]) == 0
     card = json.loads(capsys.readouterr().out)
-    assert made == [(2, 7777, "random"), (1, 7777 + wave_drift.PLAN_SEED_OFFSET, "plan")]
+    assert made == [(3, 7777)]
     assert card["wave_drift"]["runs"] == 3 and card["wave_drift"]["seed"] == 7777
-    assert card["wave_drift"]["plan_runs"] == 1
     assert card["wave_drift"]["iterations"] == 1 and card["wave_drift"]["forcing_terms"]
-    assert card["wave_drift"]["steep_terms"] and not card["wave_drift"]["sway_terms"]
     shipped = read_card(checkpoint_path("asv", "hifi"))
     assert card["before_drift"] == shipped["validation"] and card["data"] == shipped["data"]
     back = load("asv", "hifi", path=out)
-    assert back.config.wave_drift and back.config.drift_forcing and back.config.drift_steep
+    assert back.config.wave_drift and back.config.drift_forcing
     want = torch.tensor(card["wave_drift"]["coefficients"])
-    assert want.shape == (3, WAVE_DRIFT_FEATURES + DRIFT_FORCING_FEATURES + DRIFT_STEEP_FEATURES)
+    assert want.shape == (3, WAVE_DRIFT_FEATURES + DRIFT_FORCING_FEATURES)
     assert torch.allclose(back.drift_w, want, atol=1e-6) and want.abs().max() > 0
     assert "60" in card["validation"]["rmse"]
-    for bad in (["--runs", "0"], ["--plan-fraction", "1.5"]):
-        with pytest.raises(SystemExit):
-            main(["fit-drift", "--platform", "asv", *bad])
+    with pytest.raises(SystemExit):
+        main(["fit-drift", "--platform", "asv", "--runs", "0"])
+    with pytest.raises(SystemExit, match="fits no drift"):
+        main(["fit-drift", "--platform", "auv"])
 
 
 def test_the_floor_worlds_are_seeded_and_differ() -> None:
@@ -535,37 +356,3 @@ def test_the_rmse_tables_yaw_is_the_heading(platform) -> None:
     off_other[..., other_angles] = 0.3
     assert rmse_table(veh, off_heading, truth, 0.1)["60"]["yaw_rad"] == pytest.approx(0.3)
     assert rmse_table(veh, off_other, truth, 0.1)["60"]["yaw_rad"] == 0.0
-
-
-def test_the_long_rollout_split_keeps_each_run_on_one_side() -> None:
-    """With the long-rollout term the runs are split whole (its training runs are the training
-    windows' runs, no validation run is trained on); without it, the shipped recipes' split."""
-    from models.training.pipeline import split
-
-    data = generate(make_vehicle("asv"), 1000, seed=0)
-    n, T, S = 30, 600, data.states.shape[-1]
-    states = torch.zeros(n, T + 1, S, dtype=torch.float64)
-    # x reads 1e6 + run id x 1000 + tick: far from generate()'s positions (its own macro
-    # trajectories are kind 3 too)
-    states[..., 0] = 1e6 + torch.arange(n)[:, None] * 1000.0 + torch.arange(T + 1)
-    runs = TransitionData(
-        states,
-        torch.zeros(n, T, 2, dtype=torch.float64),
-        torch.zeros(n, data.forcing.shape[1], dtype=torch.float64),
-        torch.full((n,), 3),
-        0.1,
-    )
-
-    def run_ids(d: TransitionData) -> set[int]:
-        x = d.states[:, 0, 0]
-        return {int(r) for r in (x[x > 1e5] - 1e6) // 1000}
-
-    tr, va, runs_tr = split(data, runs, seed=0, by_run=True)
-    assert run_ids(tr) and run_ids(va) and not run_ids(tr) & run_ids(va)
-    assert run_ids(tr) == run_ids(runs_tr) and len(run_ids(tr) | run_ids(va)) == n
-    assert runs_tr.actions.shape[1] == T  # whole
-    assert tr.n_transitions + va.n_transitions == data.n_transitions + n * T
-    tr0, va0, none = split(data, runs, seed=0)
-    ref = TransitionData.concat([data, cut_runs(runs)]).split(0.1, torch.Generator().manual_seed(1))
-    assert none is None and torch.equal(tr0.states, ref[0].states)
-    assert torch.equal(va0.states, ref[1].states) and run_ids(tr0) & run_ids(va0)

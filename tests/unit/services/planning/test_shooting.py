@@ -58,8 +58,8 @@ def test_shooting_crabs_into_a_cross_current_and_ends_at_the_goal() -> None:
 
 
 def test_shooting_passes_every_waypoint_of_a_route_around_a_box() -> None:
-    from services.planning.geometric import routes
     from services.planning.shooting import shoot_routes
+    from services.routes import routes
 
     m = Mission.model_validate(
         {

@@ -8,7 +8,7 @@ import pytest
 
 PROBE = """
 import resource, sys, torch
-from services.planning.allocator import keep_freed_memory
+from services.planning.malloc_tuning import keep_freed_memory
 applied = keep_freed_memory() if sys.argv[1] == "keep" else False
 def one_round():
     y = torch.empty(13_600_000)  # 54 MB: an AUV phase-2 round's tick commands (B, T, A)
