@@ -150,9 +150,9 @@ def validated_max_step(card: dict) -> float | None:
 
 
 # Planning pays for the residual MLP only where it changes what the planner sees: a compiled
-# ASV step with it costs ~2.8 ms at batch 512, the physics-only scan step 0.07 ms (README,
-# "Surrogate validation"), and the planner aims at 0.1 m goal distance. Below this gain in 60 s
-# position RMSE the loader plans with the physics-only step.
+# ASV step with it costs ~2.8 ms at batch 512, the physics-only scan step 0.07 ms (lab
+# notebook, "Surrogate validation"), and the planner aims at 0.1 m goal distance. Below this
+# gain in 60 s position RMSE the loader plans with the physics-only step.
 PLAN_MIN_GAIN_M = 0.01
 
 

@@ -18,11 +18,11 @@ from models.training.train import LossWeights, TrainConfig, train
 DEFAULT_TRANSITIONS = {"auv": 500_000, "asv": 200_000}
 # Wall-clock budget of the analytical training per platform, min (the issue allows ~45): the
 # shipped cards were trained with these. Both anneal the lr (cosine from the paper's 1e-3): in a
-# time-budgeted run the constant rate stops mid-descent (README, "Surrogate validation").
+# time-budgeted run the constant rate stops mid-descent (lab notebook, "Surrogate validation").
 TRAIN_MINUTES = {"auv": 40.0, "asv": 24.0}
 TRAIN_LR_SCHEDULE = "cosine"
 # Share of the fine-tune data from 60 s macro runs (generate_macro_runs) per platform, chosen by
-# hi-fi planning (README, "Transfer"). AUV: 1.11 m with them, 1.56 m without (physics-only
+# hi-fi planning (lab notebook, "Transfer"). AUV: 1.11 m with them, 1.56 m without (physics-only
 # 3.52 m). ASV, on the current recipe (cosine lr, batched rollout term, no correction): 60 s RMSE
 # 1.86 m without them, 1.77 m with them, and hi-fi grad_mpc 0.49 -> 0.37 m (N = 10). (On the
 # first, gated recipe they did not help the RMSE and its optimizer gave up on avoid_tower.)
@@ -144,12 +144,10 @@ def run_training(
 
 HIFI_TRANSITIONS = 250_000
 FINETUNE_MINUTES = 15.0
-# The fine-tune's lr schedule per platform, chosen like MACRO_RUN_FRACTION by hi-fi planning
-# (README, "Transfer"). With the paper's constant 1e-3 both were still improving when the clock
-# stopped them. AUV: annealed (cosine over 15 min) the 60 s hi-fi RMSE fell 1.11 -> 0.74 m and
-# the open-loop plans ended closer. ASV: annealed with the batched rollout term below (22 epochs
-# in the 15 min, short trajectories only) 2.13 -> 1.86 m, and avoid_tower plans better (an
-# earlier annealed model, 1.73 m, failed it: grad_mpc 20.4 m from the goal).
+# The fine-tune's lr schedule per platform, chosen like MACRO_RUN_FRACTION by hi-fi planning.
+# With the paper's constant 1e-3 both were still improving when the clock stopped them; annealed
+# (cosine over the 15 min), the AUV's 60 s hi-fi RMSE fell 1.11 -> 0.74 m and the ASV's 2.13 ->
+# 1.86 m, and their plans improved.
 FINETUNE_LR_SCHEDULE = {"auv": "cosine", "asv": "cosine"}
 
 

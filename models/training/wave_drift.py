@@ -1,11 +1,11 @@
 """Fit the hybrid model's mean wave drift (``SurrogateConfig.wave_drift``) to hi-fi macro runs.
 
 The fine-tuned residual network of a hi-fi model does not read the sea state, so it predicts
-the waves' mean effect averaged over the seas it was trained in; "The validation's floor,
-measured" (README) puts most of its 60 s bias in the high seas. The drift term is a linear map
-``drift_w`` (3, F) from :meth:`models.surrogate.HybridSurrogate.drift_features` (the sea
-state's, and with ``SurrogateConfig.drift_forcing`` the current's and wind's) to surge, sway and
-yaw accelerations. It is linear in its coefficients, but what the validation scores is where a
+the waves' mean effect averaged over the seas it was trained in, and most of its 60 s bias
+lies in the high seas. The drift term is a linear map ``drift_w`` (3, F) from
+:meth:`models.surrogate.HybridSurrogate.drift_features` (the sea state's, and with
+``SurrogateConfig.drift_forcing`` the current's and wind's) to surge, sway and yaw
+accelerations. It is linear in its coefficients, but what the validation scores is where a
 60 s rollout ends, so the fit is Gauss-Newton on the positions of whole rollouts: every
 iteration perturbs each of the ``3 F`` coefficients by ``eps`` in its own copy of the runs, all
 copies in one batched rollout (~25k rows for 800 runs: ~4 min an iteration on 2 cores), and
@@ -23,7 +23,7 @@ from models.macro_runs import simulate_macro_trajectories
 from models.surrogate import WAVE_DRIFT_STATES, HybridSurrogate, with_wave_drift
 
 F64 = torch.float64
-DRIFT_RUNS = 800  # 60 s hi-fi macro runs from rest (README: 120 overfit, 400 fell short)
+DRIFT_RUNS = 800  # 60 s hi-fi macro runs from rest (120 overfit, 400 fell short)
 DRIFT_SEED = 7777  # not the validation's 2000 / 2001, nor the fine-tune's data seeds
 SAMPLE_S = 10.0  # s between the rollout positions the fit compares
 RIDGE = 1.0  # x runs: the normal equations' regularization, (m / (m/s^2))^2 per coefficient

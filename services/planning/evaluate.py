@@ -47,7 +47,7 @@ class TrialResult:
 
 
 # What a trial perturbs (``trial_conditions``); the bench's ``--disturbances`` picks a subset,
-# to measure what each costs a plan (README, "Benchmark").
+# to measure what each costs a plan (lab notebook 2026-12-24, "Benchmark").
 DISTURBANCES = ("start", "current")
 # Start pose error: 0.1 m per position axis, 0.02 rad (1.1 deg) of heading, the order of a
 # vessel's position and compass error when it sets off (assumed, like the sensor values).

@@ -8,7 +8,7 @@ from the goal, 6.9 m east of it (the current and wind set it there), and the bes
 scale (1.1x) still ends 7.6 m off, 7.6 m east. Phases 2-3 set off from there
 and kept a stretched, weaving plan (115 s for a 36 m transit, its forward steps at their
 ceilings), and what the trial disturbances do to an open-loop plan grows with its length
-(a current 20 % off moves the hull 0.02 m/s x the plan's duration). README, "Transfer",
+(a current 20 % off moves the hull 0.02 m/s x the plan's duration). Lab notebook 2026-12-24,
 "Route timing by shooting".
 
 Shooting times the same routes through the model, one leg at a time: from the state the model
@@ -23,8 +23,8 @@ the geometric layout (segments, correction pairs, the last approach;
 The AUV's routes start with the depth change (:func:`shoot_depth`), and its candidates keep the
 nominal-duration skeletons beside the shot ones: alone, the shot ones led phases 2-3 on
 ``obstacle_field`` to a worse plan of the same routes (J 4.76 against 3.83, 128 s against 98 s,
-hi-fi 2.15 against 1.56 m), while on ``avoid_turbine`` and ``slalom`` they won (README,
-"Route timing by shooting", the AUV).
+hi-fi 2.15 against 1.56 m), while on ``avoid_turbine`` and ``slalom`` they won (lab notebook
+2026-12-24, "Route timing by shooting", the AUV).
 """
 
 from __future__ import annotations

@@ -23,9 +23,9 @@ def test_every_compose_variable_is_a_real_setting() -> None:
     assert found <= fields, found - fields
 
 
-def test_readme_production_section_matches_compose() -> None:
+def test_readme_settings_section_names_what_compose_sets() -> None:
     readme = (ROOT / "README.md").read_text()
-    section = readme.split("## Production", 1)[1].split("\n## ", 1)[0]
+    section = readme.split("## Settings", 1)[1].split("\n## ", 1)[0]
     assert _compose_vars() <= set(re.findall(r"WMPLAN_[A-Z0-9_]+", section))
     fields = {f"WMPLAN_{name.upper()}" for name in Settings.model_fields}
     assert set(re.findall(r"WMPLAN_[A-Z0-9_]+", readme)) <= fields
