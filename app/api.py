@@ -13,11 +13,15 @@ from fastapi.responses import JSONResponse, Response
 from prometheus_client import CONTENT_TYPE_LATEST, generate_latest
 from sqlalchemy import text
 
-from app import keys_api, maps_api, plans_api, problems, replan_api
+from app import problems
 from app.auth import AS_READER, Principal
+from app.jobs.queue import make_app
 from app.metrics import QUEUE_DEPTH
-from app.queue import make_app
 from app.request_guard import RequestGuard
+from app.routes import keys as keys_api
+from app.routes import maps as maps_api
+from app.routes import plans as plans_api
+from app.routes import replan as replan_api
 from app.runtime import Runtime
 from app.schemas import MAX_BODY_BYTES, MAX_MAP_BODY_BYTES
 from models.dynamics import PLATFORMS, macro_set, make_vehicle

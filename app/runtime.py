@@ -26,7 +26,7 @@ def open_graph(st: Settings):
         return GraphStore(
             st.neo4j_uri, st.neo4j_user, st.neo4j_password, st.neo4j_database, st.graph_timeout_s
         )
-    from app.embedded_graph import start_graph
+    from app.embedded.graph import start_graph
 
     g = start_graph(st.data_dir)
     return GraphStore(g.uri, g.user, g.password, g.database, st.graph_timeout_s)
@@ -50,7 +50,7 @@ class Runtime:
         however this process ends."""
         url, embedded = settings.database_url, False
         if not url:
-            from app.embedded import start_postgres
+            from app.embedded.postgres import start_postgres
 
             with warnings.catch_warnings():  # platformdirs: no XDG_RUNTIME_DIR in containers
                 warnings.simplefilter("ignore")
@@ -66,7 +66,7 @@ class Runtime:
         """The platform's shipped surrogate, loaded once per process (thread-safe)."""
         with self._lock:
             if platform not in self._models:
-                from models.checkpoint_io import load
+                from models.surrogate.checkpoint import load
 
                 with warnings.catch_warnings(record=True) as caught:
                     warnings.simplefilter("always")

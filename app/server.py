@@ -9,7 +9,7 @@ import threading
 from pathlib import Path
 
 from app.auth import count_keys, create_key
-from app.embedded import embedded_exists
+from app.embedded.postgres import embedded_exists
 from app.runtime import Runtime
 from app.settings import Settings
 
@@ -42,7 +42,7 @@ class _WorkerThread(threading.Thread):
         self.task: asyncio.Task | None = None
 
     def run(self) -> None:
-        from app.queue import run_worker
+        from app.jobs.queue import run_worker
 
         self.loop = asyncio.new_event_loop()
         self.task = self.loop.create_task(run_worker(self.rt, install_signal_handlers=False))
@@ -105,7 +105,7 @@ def serve(host: str, port: int, with_worker: bool = True) -> int:
 
 
 def worker(metrics_port: int | None = None) -> int:
-    from app.queue import run_worker
+    from app.jobs.queue import run_worker
 
     _logging()
     if metrics_port:  # plan latency, LLM fallbacks ... of this process, for Prometheus

@@ -19,7 +19,7 @@ def _seed() -> None:
 
 def stop_embedded(pgdata: Path) -> None:
     """Stop an embedded server that outlived its processes (a test may leave one running)."""
-    from app.embedded import stop_server
+    from app.embedded.postgres import stop_server
 
     stop_server(pgdata)
 
@@ -58,6 +58,6 @@ def db_url(pg_admin_url: str) -> str:
 @pytest.fixture(scope="session")
 def graph_server(tmp_path_factory):
     """The session's ArcadeDB server over Bolt (the embedded graph default), started once."""
-    from app.embedded_graph import start_graph
+    from app.embedded.graph import start_graph
 
     return start_graph(tmp_path_factory.mktemp("graph"))

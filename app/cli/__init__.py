@@ -26,7 +26,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run one command; exit 2 with the fix named when a checkpoint is missing or stale."""
     args = build_parser().parse_args(argv)
-    from models.checkpoint_io import CheckpointError
+    from models.surrogate.checkpoint import CheckpointError
     from services.planning.malloc_tuning import keep_freed_memory
 
     keep_freed_memory()  # planning rounds reuse heap memory instead of page-faulting it in

@@ -134,7 +134,7 @@ def llm_client():
 def planning_model(platform: str, sim: str | None):
     """The surrogate to plan with: for ``--sim hifi`` the fine-tuned ``P-hifi`` checkpoint when
     there is one (as the paper planned for GazeboSim), else the shipped one, said on stderr."""
-    from models.checkpoint_io import checkpoint_path, load
+    from models.surrogate.checkpoint import checkpoint_path, load
 
     if sim == "hifi":
         if checkpoint_path(platform, "hifi").exists():

@@ -30,7 +30,7 @@ def cmd_map_render(args: argparse.Namespace) -> int:
 def cmd_map_ingest(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from app.map_jobs import ingest_with, write_graph
+    from app.jobs.maps import ingest_with, write_graph
     from app.settings import Settings
     from services.domain import Environment
     from services.forecast.base import ForecastUnavailable

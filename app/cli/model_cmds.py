@@ -11,7 +11,7 @@ from models.dynamics import PLATFORMS
 
 
 def cmd_validate(args: argparse.Namespace) -> int:
-    from models.dynamics.checks import run_checks
+    from models.validation.checks import run_checks
 
     if args.floor_worlds and (args.sim != "hifi" or args.checks):
         print("wmplan: --floor-worlds needs --sim hifi (and not --checks)", file=sys.stderr)
@@ -24,9 +24,9 @@ def cmd_validate(args: argparse.Namespace) -> int:
         failed += sum(not r.passed for r in results)
         rep: dict = {"platform": p, "checks": [r.as_dict() for r in results]}
         if not args.checks:
-            from models.checkpoint_io import load
-            from models.hifi_validation import hifi_report
-            from models.validation import validate_surrogate
+            from models.surrogate.checkpoint import load
+            from models.validation.analytical import validate_surrogate
+            from models.validation.hifi import hifi_report
 
             model = load(p)
             if args.sim == "hifi":

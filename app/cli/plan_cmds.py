@@ -148,7 +148,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
 
 def cmd_perf(args: argparse.Namespace) -> int:
-    from models.checkpoint_io import load
+    from models.surrogate.checkpoint import load
     from services.bench.perf import rollout_report
 
     platforms = PLATFORMS if args.platform == "all" else (args.platform,)

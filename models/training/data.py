@@ -20,7 +20,7 @@ from models.dynamics.integrate import TRUTH_DT, rk4_step
 from models.dynamics.macros import macro_set
 from models.dynamics.thrusters import t200_command
 from models.dynamics.vehicle import Vehicle
-from models.macro_runs import simulate_macro_trajectories
+from models.sim.macro_runs import simulate_macro_trajectories
 
 F64 = torch.float64
 
@@ -219,7 +219,7 @@ def generate(
     veh = vehicle.double()
     world = None
     if hifi:
-        from models.dynamics.hifi import HifiWorld, make_hifi_vehicle
+        from models.sim.hifi import HifiWorld, make_hifi_vehicle
 
         veh = make_hifi_vehicle(vehicle.name).double()
     T = round(horizon_s / dt)
@@ -282,7 +282,7 @@ def simulate_macro_runs(
     """Whole hi-fi macro runs as the planner executes them, about ``n_transitions`` in all.
 
     Each run starts at rest and holds random macros for 2-10 s each over ``run_s`` in its own
-    mean conditions and sea state (:func:`models.macro_runs.simulate_macro_trajectories`, a
+    mean conditions and sea state (:func:`models.sim.macro_runs.simulate_macro_trajectories`, a
     different seed from the validation's). The short trajectories of :func:`generate` start
     from random states and never reach the steady states of long runs (a Blueboat weathervaning
     in the wind after 30 s of ``move_forward``); these do. ``forcing`` is the mean, as in

@@ -9,9 +9,9 @@ from pathlib import Path
 
 import torch
 
-from models.checkpoint_io import checkpoint_path, code_version, save
 from models.dynamics.macros import make_vehicle
 from models.surrogate import HybridSurrogate, SurrogateConfig
+from models.surrogate.checkpoint import checkpoint_path, code_version, save
 from models.training.data import TransitionData, cut_runs, generate, simulate_macro_runs
 from models.training.train import LossWeights, TrainConfig, train
 
@@ -133,7 +133,7 @@ def run_training(
     model = HybridSurrogate(make_vehicle(platform), SurrogateConfig(platform))
     card = _fit(model, n, seed, cfg, progress, hifi=False)
     if validate:
-        from models.validation import validate_surrogate
+        from models.validation.analytical import validate_surrogate
 
         card["validation"] = validate_surrogate(model, seed=1000)
     path = out or checkpoint_path(platform)
@@ -204,8 +204,8 @@ def run_finetune(
     the open-loop table against the hi-fi simulator (so the loader's "does the residual help"
     rule judges it there); ``before_finetune`` is the shipped model on the same trajectories,
     ``before_drift`` the network alone."""
-    from models.checkpoint_io import load
-    from models.hifi_validation import validate_hifi
+    from models.surrogate.checkpoint import load
+    from models.validation.hifi import validate_hifi
 
     cfg = cfg or finetune_config(platform, seed)
     n = n_transitions or HIFI_TRANSITIONS
@@ -252,9 +252,9 @@ def run_fit_drift(
     it has, and write it to ``out`` (default: the hi-fi checkpoint). The card keeps everything
     it had, moves its ``validation`` to ``before_drift`` and gains ``wave_drift`` (the fit's
     report) and the new ``validation`` on the same trajectories."""
-    from models.checkpoint_io import load, read_card
-    from models.hifi_validation import validate_hifi
+    from models.surrogate.checkpoint import load, read_card
     from models.training.wave_drift import DRIFT_RUNS, DRIFT_SEED, fit_wave_drift
+    from models.validation.hifi import validate_hifi
 
     if DRIFT_TERMS[platform] is None:
         raise ValueError(f"the {platform} recipe fits no drift (pipeline.DRIFT_TERMS)")

@@ -19,7 +19,7 @@ import time
 
 import torch
 
-from models.macro_runs import simulate_macro_trajectories
+from models.sim.macro_runs import simulate_macro_trajectories
 from models.surrogate import WAVE_DRIFT_STATES, HybridSurrogate, with_wave_drift
 
 F64 = torch.float64
@@ -60,7 +60,7 @@ def fit_wave_drift(
 ) -> tuple[HybridSurrogate, dict]:
     """A copy of ``model`` (a hi-fi checkpoint) with its wave drift (with ``forcing``, also its
     current and wind terms, ``SurrogateConfig.drift_forcing``) fitted to ``runs`` 60 s hi-fi
-    macro runs (:func:`models.macro_runs.simulate_macro_trajectories` of ``seed``):
+    macro runs (:func:`models.sim.macro_runs.simulate_macro_trajectories` of ``seed``):
     :func:`fit_to_runs` on them, from the drift ``model`` has. Returns the model (float64,
     eval) and the fit's report."""
     t0 = time.monotonic()

@@ -4,7 +4,7 @@ Rounds: classify the corridor around the straight line and the geometric candida
 (around the boxes found so far), grow it along obstacles until each is closed, merge, and
 repeat with the new boxes' routes until no new cell is needed (at most MAX_ROUNDS). Then attach
 forecasts, inflate the boxes by the current, and write the summary. Pure computation: the graph
-and database writes are the caller's (app.map_jobs).
+and database writes are the caller's (app.jobs.maps).
 """
 
 from __future__ import annotations

@@ -190,7 +190,7 @@ def execute_trials(
     hold = cmds[ms.index("stabilize")]
     dt, per_tick = CONTROL_DT, round(CONTROL_DT / TRUTH_DT)
     if sim == "hifi":
-        from models.dynamics.hifi import HifiWorld, make_hifi_vehicle
+        from models.sim.hifi import HifiWorld, make_hifi_vehicle
 
         veh = make_hifi_vehicle(mission.platform).double()
     else:

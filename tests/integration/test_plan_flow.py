@@ -5,7 +5,7 @@ import json
 import torch
 
 from app.soak.ollama_stub import OllamaStub
-from models.checkpoint_io import physics_only_model
+from models.surrogate.checkpoint import physics_only_model
 from services.domain import Mission
 from services.llm import LLMClient
 from services.planning.evaluate import execute

@@ -9,7 +9,7 @@ from datetime import UTC, datetime
 import pytest
 
 from app.db import Plan
-from app.jobs import run_plan
+from app.jobs.plan import run_plan
 from tests.integration.service.conftest import ASV_MISSION, Api, worker_heartbeat
 
 

@@ -12,7 +12,7 @@ from datetime import UTC, datetime, timedelta
 
 import pytest
 
-from app.jobs import run_plan
+from app.jobs.plan import run_plan
 from tests.integration.service.conftest import ASV_MISSION, Api
 
 

@@ -8,7 +8,7 @@ import threading
 import time
 
 from app.db import Plan
-from app.jobs import run_plan
+from app.jobs.plan import run_plan
 from app.soak.ollama_stub import OllamaStub
 from tests.integration.service.conftest import ASV_MISSION, Api
 

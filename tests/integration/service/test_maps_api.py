@@ -12,9 +12,9 @@ from fastapi.testclient import TestClient
 from app.api import create_app
 from app.auth import create_key
 from app.db import Database, MapRecord, Plan
-from app.job_errors import TransientJobError
-from app.jobs import run_plan
-from app.map_jobs import run_map
+from app.jobs.errors import TransientJobError
+from app.jobs.maps import run_map
+from app.jobs.plan import run_plan
 from app.migrate import upgrade
 from app.runtime import Runtime
 from app.settings import Settings

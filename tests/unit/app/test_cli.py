@@ -24,7 +24,7 @@ def test_validate_exits_nonzero_when_a_check_fails(monkeypatch, capsys) -> None:
     """The full ``validate``: a failed check sets the exit code, and the surrogate's RMSE
     tables (the one test of that path) are still reported. One real check beside the broken
     one: the twelve run in ``test_validate_json_shape`` and one by one in test_vehicles."""
-    from models.dynamics import checks
+    from models.validation import checks
 
     def broken(platform: str):
         raise RuntimeError("boom")

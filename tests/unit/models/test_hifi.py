@@ -9,7 +9,9 @@ import pytest
 import torch
 
 from models.dynamics.environment import FORCING_DIM, PHYSICS_FORCING_DIM, Environment
-from models.dynamics.hifi import (
+from models.dynamics.integrate import simulate_truth
+from models.dynamics.macros import macro_set, make_vehicle
+from models.sim.hifi import (
     ASV_HIFI,
     AUV_HIFI,
     HIFI_FORCING_DIM,
@@ -19,8 +21,6 @@ from models.dynamics.hifi import (
     make_hifi_vehicle,
     simulate_hifi,
 )
-from models.dynamics.integrate import simulate_truth
-from models.dynamics.macros import macro_set, make_vehicle
 from services.domain import Skeleton, Step
 from services.planning.evaluate import execute, execute_trials
 from services.scenarios import load_mission
@@ -134,7 +134,7 @@ def test_execute_in_hifi_is_reproducible_and_differs_from_analytical():
 def test_trials_run_in_lockstep_give_each_trial_its_own_result():
     """A batch of trials equals each trial run alone, also with replans that make the trials
     end at different times (a finished trial is held while the others run on)."""
-    from models.checkpoint_io import load
+    from models.surrogate.checkpoint import load
 
     m = load_mission("asv", "straight_line")
     m = m.model_copy(update={"goal": [5.0, 0.5]})  # close, so each trial's replans differ

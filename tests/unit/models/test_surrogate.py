@@ -7,7 +7,6 @@ import pytest
 import torch
 from torch import Tensor
 
-from models.checkpoint_io import CheckpointError, load, save
 from models.dynamics import (
     PLATFORMS,
     calm,
@@ -28,6 +27,7 @@ from models.surrogate import (
     wave_drift_features,
     with_wave_drift,
 )
+from models.surrogate.checkpoint import CheckpointError, load, save
 
 F64 = torch.float64
 N_POSE = {"auv": 6, "asv": 3}
@@ -233,7 +233,7 @@ def _card(residual_60: float, physics_60: float) -> dict:
 
 
 def test_the_loader_plans_with_the_residual_only_where_it_wins_by_a_centimetre(tmp_path) -> None:
-    from models.checkpoint_io import PLAN_MIN_GAIN_M
+    from models.surrogate.checkpoint import PLAN_MIN_GAIN_M
 
     m = _model("asv")
     path = tmp_path / "asv.pt"

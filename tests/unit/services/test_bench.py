@@ -128,7 +128,7 @@ def test_auv_plot_has_a_3d_view(tmp_path) -> None:
 
 
 def test_guard_ablation_rows_side_by_side(monkeypatch) -> None:
-    from models.checkpoint_io import physics_only_model
+    from models.surrogate.checkpoint import physics_only_model
     from services.bench.tables import run_bench
     from services.domain import Mission
     from services.planning import optimizer, replan

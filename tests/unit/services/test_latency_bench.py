@@ -1,7 +1,7 @@
 """The perf latency pieces on one short mission (smoke: shapes and the oracle agreement; the
 numbers themselves come from ``wmplan perf``, never from a test)."""
 
-from models.checkpoint_io import physics_only_model
+from models.surrogate.checkpoint import physics_only_model
 from services.bench import latency
 from services.domain import Mission
 from services.planning import optimizer

@@ -13,7 +13,6 @@ from models.dynamics import (
     simulate,
     simulate_truth,
 )
-from models.dynamics.checks import CHECKS, run_checks
 from models.dynamics.integrate import CONTROL_DT
 from models.dynamics.macros import (
     STEADY_MAX_S,
@@ -23,6 +22,7 @@ from models.dynamics.macros import (
 )
 from models.dynamics.sensors import sensor_for
 from models.dynamics.thrusters import BatteryParams, relative_power
+from models.validation.checks import CHECKS, run_checks
 
 F64 = torch.float64
 N_POSE = {"auv": 6, "asv": 3}
@@ -204,7 +204,7 @@ def test_asv_turns_end_on_the_set_heading_with_the_hifi_thrusters_too() -> None:
     after 4 s): the rate loop's integral, the heading hold, makes it up, so both boats end a
     turn within 0.01 rad of each other once the hold has settled."""
     from models.dynamics.blueboat import BlueboatParams
-    from models.dynamics.hifi import HIFI_FORCING_DIM, make_hifi_vehicle
+    from models.sim.hifi import HIFI_FORCING_DIM, make_hifi_vehicle
 
     ms = macro_set("asv")
     cmd = ms.commands(F64)
@@ -275,7 +275,7 @@ def test_component_form_is_the_same_model(platform: str) -> None:
 
 
 def test_hifi_vehicles_have_no_component_form() -> None:
-    from models.dynamics.hifi import make_hifi_vehicle
+    from models.sim.hifi import make_hifi_vehicle
 
     for platform in PLATFORMS:  # their deriv adds terms: the compiled scan must not use them
         assert not make_hifi_vehicle(platform).components_match_deriv

@@ -7,7 +7,6 @@ import pytest
 import torch
 
 from app.cli import main
-from models.checkpoint_io import checkpoint_path, load, read_card
 from models.dynamics import make_vehicle
 from models.dynamics.environment import PHYSICS_FORCING_DIM
 from models.dynamics.macros import macro_set
@@ -17,6 +16,7 @@ from models.surrogate import (
     HybridSurrogate,
     SurrogateConfig,
 )
+from models.surrogate.checkpoint import checkpoint_path, load, read_card
 from models.training.data import (
     TransitionData,
     cut_runs,
@@ -228,7 +228,7 @@ def test_macro_runs_are_whole_planner_runs_cut_into_windows() -> None:
 
 
 def test_validate_hifi_reports_the_shipped_finetune(capsys, monkeypatch) -> None:
-    from models.dynamics import checks
+    from models.validation import checks
 
     # one component check: the twelve are test_cli's and test_vehicles' (15-25 s more here)
     monkeypatch.setattr(checks, "CHECKS", checks.CHECKS[:1])
@@ -245,8 +245,8 @@ def test_validate_hifi_floor_measures_from_the_worlds_mean(capsys, monkeypatch) 
     """``--floor-worlds``: distances from the extra worlds' mean, less the mean's own sampling
     error. Two fake worlds 0.5 m either side of the validation's world put their mean on it: the
     floor is 0 and a model's distance is its RMSE with 0.5^2 / (2 - 1) taken out."""
-    from models import hifi_validation as hv
-    from models.dynamics import checks
+    from models.validation import checks
+    from models.validation import hifi as hv
 
     monkeypatch.setattr(checks, "CHECKS", checks.CHECKS[:1])
 
@@ -274,7 +274,7 @@ def test_the_drift_fit_recovers_a_known_drift(forcing: bool) -> None:
     """Runs made by the hi-fi model with a known drift (with ``forcing``, also current and wind
     terms): the Gauss-Newton fit from zero ends them where that model does, to within a small
     share of where it started."""
-    from models.macro_runs import macro_trajectories
+    from models.sim.macro_runs import macro_trajectories
     from models.surrogate import with_wave_drift
     from models.training.wave_drift import fit_to_runs
 
@@ -325,7 +325,7 @@ def test_fit_drift_writes_a_checkpoint_with_its_card(tmp_path, monkeypatch, caps
 
 
 def test_the_floor_worlds_are_seeded_and_differ() -> None:
-    from models.hifi_validation import _world_ends
+    from models.validation.hifi import _world_ends
 
     a = _world_ends.__wrapped__("asv", 2, 3, 7, 0.1, 2.0)
     b = _world_ends.__wrapped__("asv", 2, 3, 7, 0.1, 2.0)
@@ -345,7 +345,7 @@ def test_the_floor_needs_two_worlds_and_the_hifi_validation(capsys) -> None:
 def test_the_rmse_tables_yaw_is_the_heading(platform) -> None:
     """The yaw column is psi's error, not the last angle's (the ASV's last angle is its
     heading-hold error)."""
-    from models.validation import rmse_table
+    from models.validation.analytical import rmse_table
 
     veh = make_vehicle(platform)
     assert veh.state_names[veh.yaw_idx] == "psi"

@@ -5,8 +5,8 @@ from types import SimpleNamespace
 import pytest
 import torch
 
-from models.checkpoint_io import physics_only_model
 from models.dynamics.macros import macro_set
+from models.surrogate.checkpoint import physics_only_model
 from services.domain import Mission, Skeleton, Step
 from services.planning.cost import collision_field
 from services.planning.engine import (

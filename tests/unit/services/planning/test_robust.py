@@ -5,7 +5,7 @@ import math
 import pytest
 import torch
 
-from models.checkpoint_io import physics_only_model
+from models.surrogate.checkpoint import physics_only_model
 from services.domain import Mission
 from services.planning.engine import Batch, PlanEvaluator, pad
 from services.planning.optimizer import optimize

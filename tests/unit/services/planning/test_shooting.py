@@ -2,8 +2,8 @@
 
 import torch
 
-from models.checkpoint_io import physics_only_model
 from models.dynamics.macros import macro_set
+from models.surrogate.checkpoint import physics_only_model
 from services.domain import Mission
 from services.planning.engine import PlanEvaluator, pad
 from services.planning.geometric import geometric_candidates

@@ -15,7 +15,7 @@ from collections.abc import Callable
 import httpx
 
 from app.db import TERMINAL, MapRecord, utcnow
-from app.job_errors import TransientJobError
+from app.jobs.errors import TransientJobError
 from app.runtime import Runtime
 from app.settings import Settings
 from services.domain import Environment

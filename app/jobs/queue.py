@@ -1,7 +1,7 @@
 """The job queue: Procrastinate on the service's PostgreSQL.
 
 Two tasks: ``plan_mission`` (queue ``plans``: plan a stored plan row) and ``ingest_map``
-(queue ``maps``: the map pipeline on a stored upload, see ``app.map_jobs``). Each is deferred
+(queue ``maps``: the map pipeline on a stored upload, see ``app.jobs.maps``). Each is deferred
 in the same transaction as its row (:func:`defer_plan`, :func:`defer_map`), retried with
 backoff on transient errors (database, graph, I/O; an unreachable LLM is not one: the plan
 degrades to geometric skeletons and says so), and idempotent: a finished job is left alone, one
@@ -22,7 +22,7 @@ from sqlalchemy.exc import OperationalError
 from sqlalchemy.orm import Session
 
 from app.db import libpq_url
-from app.job_errors import TransientJobError
+from app.jobs.errors import TransientJobError
 
 log = logging.getLogger("wmplan.queue")
 QUEUE = "plans"
@@ -38,7 +38,7 @@ RETRY = RetryStrategy(
 
 
 def plan_mission_task(context: procrastinate.JobContext, plan_id: str) -> None:
-    from app.jobs import run_plan
+    from app.jobs.plan import run_plan
 
     rt = context.additional_context["runtime"]
     job = context.job
@@ -46,7 +46,7 @@ def plan_mission_task(context: procrastinate.JobContext, plan_id: str) -> None:
 
 
 def ingest_map_task(context: procrastinate.JobContext, map_id: str) -> None:
-    from app.map_jobs import run_map
+    from app.jobs.maps import run_map
 
     rt = context.additional_context["runtime"]
     run_map(rt, map_id, attempt=context.job.attempts, max_attempts=4)

@@ -17,8 +17,8 @@ from sqlalchemy.exc import IntegrityError
 
 from app.auth import AS_OPERATOR, AS_READER, Principal
 from app.db import TERMINAL, IdempotencyRecord, Plan, utcnow
+from app.jobs.queue import defer_plan
 from app.problems import ERRORS, Problem
-from app.queue import defer_plan
 from app.schemas import VEHICLE_ID, MissionRequest, PlanOut, PlanPage, body_hash
 
 router = APIRouter(prefix="/v1", responses=ERRORS)

@@ -2,7 +2,7 @@
 bundled JRE and jars) as a child process speaking Bolt on loopback, data under
 ``<data_dir>/arcadedb``. A second process on the same data dir attaches to the running server
 (``server.json`` records its port and pid); the process that started it stops it at exit, and
-:mod:`app.graph_sitter` stops it if that process is killed."""
+:mod:`app.embedded.graph_sitter` stops it if that process is killed."""
 
 from __future__ import annotations
 
@@ -109,7 +109,7 @@ def start_graph(data_dir: Path) -> EmbeddedGraph:
         "com.arcadedb.server.ArcadeDBServer",
     ]
     logf = open(root / "server.log", "ab")  # noqa: SIM115 (the child keeps it)
-    sitter = [sys.executable, "-m", "app.graph_sitter", str(os.getpid())]
+    sitter = [sys.executable, "-m", "app.embedded.graph_sitter", str(os.getpid())]
     proc = subprocess.Popen(
         sitter + cmd,
         stdout=logf,

@@ -10,9 +10,9 @@ from fastapi.responses import JSONResponse
 
 from app.auth import AS_OPERATOR, AS_READER, Principal
 from app.db import MapRecord
-from app.plans_api import cached_json
+from app.jobs.queue import defer_map
 from app.problems import ERRORS, Problem
-from app.queue import defer_map
+from app.routes.plans import cached_json
 from app.schemas import MapOut, MapRequest
 
 router = APIRouter(prefix="/v1", responses=ERRORS)

@@ -1,8 +1,9 @@
 """Keeps the embedded ArcadeDB tied to the process that started it.
 
-``python -m app.graph_sitter PARENT_PID java ...`` runs the server and stops it when the parent
-is gone -- also after a SIGKILL of the parent, when no at-exit handler runs (a killed API or
-worker must not leave a JVM holding the data directory). SIGTERM to the sitter stops both.
+``python -m app.embedded.graph_sitter PARENT_PID java ...`` runs the server and stops it when
+the parent is gone -- also after a SIGKILL of the parent, when no at-exit handler runs (a
+killed API or worker must not leave a JVM holding the data directory). SIGTERM to the sitter
+stops both.
 """
 
 from __future__ import annotations

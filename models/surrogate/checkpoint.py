@@ -15,7 +15,7 @@ import torch
 from models.dynamics.macros import make_vehicle
 from models.surrogate import HybridSurrogate, SurrogateConfig
 
-CHECKPOINT_DIR = Path(__file__).resolve().parent / "checkpoints"
+CHECKPOINT_DIR = Path(__file__).resolve().parents[1] / "checkpoints"
 FORMAT_VERSION = 1
 
 

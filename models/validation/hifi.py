@@ -4,7 +4,7 @@ Macro-action trajectories (the planner's commands: random macro sequences, :data
 2-10 s per step, 60 s), each with its own random mean current, wind and sea state; the hi-fi
 world adds its Gauss-Markov current and waves, which the surrogate does not see (it gets the
 mean forcing, as the planner does). Position and yaw RMSE at 10 / 30 / 60 s
-(:func:`models.validation.rmse_table`).
+(:func:`models.validation.analytical.rmse_table`).
 
 No model that sees only the mean forcing can follow one world's Gauss-Markov current and wave
 phases, so the validation has a floor: :func:`worlds_mean_report` runs the same commands in
@@ -18,10 +18,10 @@ import functools
 
 import torch
 
-from models.dynamics.hifi import make_hifi_vehicle
-from models.macro_runs import STEP_S, simulate_macro_trajectories
+from models.sim.hifi import make_hifi_vehicle
+from models.sim.macro_runs import STEP_S, simulate_macro_trajectories
 from models.surrogate import HybridSurrogate
-from models.validation import rmse_table
+from models.validation.analytical import rmse_table
 
 
 @functools.lru_cache(maxsize=4)
@@ -122,7 +122,7 @@ def hifi_report(platform: str, model: HybridSurrogate, floor_worlds: int = 0) ->
     the fine-tuned ``P-hifi`` checkpoint on the same hi-fi trajectories, and the 60 s RMSE
     reduction. With ``floor_worlds`` (K >= 2), also the validation's floor against the mean of
     K more worlds (:func:`worlds_mean_report`) and each model's distance from that mean."""
-    from models.checkpoint_io import checkpoint_path, load
+    from models.surrogate.checkpoint import checkpoint_path, load
 
     before = validate_hifi(model)
     after_model = load(platform, "hifi") if checkpoint_path(platform, "hifi").exists() else None

@@ -14,8 +14,8 @@ import math
 import torch
 
 from models.dynamics.environment import Environment
-from models.dynamics.hifi import HifiWorld, make_hifi_vehicle, simulate_hifi
 from models.dynamics.macros import macro_set
+from models.sim.hifi import HifiWorld, make_hifi_vehicle, simulate_hifi
 
 F64 = torch.float64
 # Duration range (s) of each macro step of the validation trajectories. The card records it
