@@ -6,6 +6,7 @@ import logging
 import os
 import socket
 import time
+from dataclasses import replace
 
 from pydantic import ValidationError
 from sqlalchemy.exc import OperationalError
@@ -14,7 +15,9 @@ from app.db import TERMINAL, Plan, utcnow
 from app.metrics import LLM_FALLBACKS, PLAN_LATENCY, PLANS_FINISHED
 from app.runtime import Runtime
 from services.domain import Mission
+from services.planning import optimizer
 from services.planning.llm_skeleton import llm_skeleton_within
+from services.planning.optimizer import OptimizerParams
 from services.planning.planner import LLMOutcome, plan_mission
 
 log = logging.getLogger("wmplan.jobs")
@@ -40,6 +43,14 @@ def _status(rt: Runtime, plan_id: str) -> str | None:
     with rt.db.session() as s:
         plan = s.get(Plan, plan_id)
         return plan.status if plan else None
+
+
+def budget_params(budget: dict) -> OptimizerParams | None:
+    """The optimizer's tunables under a mission's ``options.budget`` caps (``cd_rounds``,
+    ``adam_iters``); None without caps (the optimizer's defaults)."""
+    caps = {"max_cd_rounds": budget.get("cd_rounds"), "adam_iters": budget.get("adam_iters")}
+    caps = {k: v for k, v in caps.items() if v is not None}
+    return replace(optimizer.DEFAULT, **caps) if caps else None
 
 
 def run_plan(rt: Runtime, plan_id: str, attempt: int = 0, max_attempts: int = 1) -> None:
@@ -107,8 +118,7 @@ def run_plan(rt: Runtime, plan_id: str, attempt: int = 0, max_attempts: int = 1)
             llm=llm,
             compiled=compiled,
             progress=progress,
-            cd_rounds=budget.get("cd_rounds"),
-            adam_iters=budget.get("adam_iters"),
+            params=budget_params(budget),
         )
     except PlanCancelled:
         log.info("plan %s cancelled while running", plan_id)

@@ -16,6 +16,7 @@ from __future__ import annotations
 import statistics
 import time
 from collections.abc import Callable
+from dataclasses import replace
 
 import torch
 
@@ -99,49 +100,45 @@ def reference_comparison(
     """Batched vs sequential optimizer (phases 1-2, ``cd_rounds`` rounds) on the same missions.
     Returns ``speedup_vs_reference`` (reference wall / batched wall, summed over missions) and
     ``j_ratio_vs_reference`` (the worst batched J / reference J)."""
-    saved = optimizer.MAX_CD_ROUNDS
-    optimizer.MAX_CD_ROUNDS = cd_rounds  # both implementations read it at call time
+    params = replace(optimizer.DEFAULT, max_cd_rounds=cd_rounds)  # the same for both
     rows = []
-    try:
-        for platform, model in models.items():
-            for m in all_missions(platform):
-                if m.name not in missions:
-                    continue
-                sks = geometric_candidates(m)
-                ms = macro_set(platform)
-                idx = [[ms.index(s.macro) for s in sk.steps] for sk in sks]
-                nominal = [sk.durations for sk in sks]
-                x0 = start_state(model, m)
-                ev = PlanEvaluator(model, m, x0)
-                t0 = time.perf_counter()
-                res = optimizer.optimize(
-                    ev, pad(idx, nominal, ev.dtype), [len(i) for i in idx], phases=2
+    for platform, model in models.items():
+        for m in all_missions(platform):
+            if m.name not in missions:
+                continue
+            sks = geometric_candidates(m)
+            ms = macro_set(platform)
+            idx = [[ms.index(s.macro) for s in sk.steps] for sk in sks]
+            nominal = [sk.durations for sk in sks]
+            x0 = start_state(model, m)
+            ev = PlanEvaluator(model, m, x0)
+            t0 = time.perf_counter()
+            res = optimizer.optimize(
+                ev, pad(idx, nominal, ev.dtype), [len(i) for i in idx], 2, params=params
+            )
+            t_batched = time.perf_counter() - t0
+            ev_ref = PlanEvaluator(model, m, x0)
+            t0 = time.perf_counter()
+            _, _, J_ref = optimize_reference(ev_ref, idx, nominal, 2, params)
+            t_ref = time.perf_counter() - t0
+            rows.append(
+                {
+                    "platform": platform,
+                    "mission": m.name,
+                    "batched_s": t_batched,
+                    "reference_s": t_ref,
+                    "J_batched": res.best_J,
+                    "J_reference": J_ref,
+                    "rollouts_batched": ev.n_rollouts,
+                    "rescored_batched": ev.n_rescored,
+                    "rollouts_reference": ev_ref.n_rollouts,
+                }
+            )
+            if log:
+                log(
+                    f"{platform} {m.name}: batched {t_batched:.1f} s vs reference "
+                    f"{t_ref:.1f} s, J {res.best_J:.4f} vs {J_ref:.4f}"
                 )
-                t_batched = time.perf_counter() - t0
-                ev_ref = PlanEvaluator(model, m, x0)
-                t0 = time.perf_counter()
-                _, _, J_ref = optimize_reference(ev_ref, idx, nominal, phases=2)
-                t_ref = time.perf_counter() - t0
-                rows.append(
-                    {
-                        "platform": platform,
-                        "mission": m.name,
-                        "batched_s": t_batched,
-                        "reference_s": t_ref,
-                        "J_batched": res.best_J,
-                        "J_reference": J_ref,
-                        "rollouts_batched": ev.n_rollouts,
-                        "rescored_batched": ev.n_rescored,
-                        "rollouts_reference": ev_ref.n_rollouts,
-                    }
-                )
-                if log:
-                    log(
-                        f"{platform} {m.name}: batched {t_batched:.1f} s vs reference "
-                        f"{t_ref:.1f} s, J {res.best_J:.4f} vs {J_ref:.4f}"
-                    )
-    finally:
-        optimizer.MAX_CD_ROUNDS = saved
     return {
         "speedup_vs_reference": sum(r["reference_s"] for r in rows)
         / max(1e-9, sum(r["batched_s"] for r in rows)),

@@ -16,7 +16,7 @@ candidate with naive kinematic durations).
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import torch
 from torch import Tensor
@@ -26,7 +26,7 @@ from models.surrogate import HybridSurrogate
 from services.domain import Mission, Skeleton, Step
 from services.planning.engine import Batch, PlanEvaluator, pad, warm_up_cost
 from services.planning.geometric import geometric_candidates
-from services.planning.optimizer import Progress, optimize
+from services.planning.optimizer import DEFAULT, OptimizerParams, Progress, optimize
 from services.planning.robust import ScenarioPlanEvaluator
 from services.planning.safety import assess
 from services.planning.shooting import shot_candidates
@@ -110,11 +110,11 @@ def plan_mission(
     x0: Tensor | None = None,
     compiled: bool = False,
     progress: Progress | None = None,
-    cd_rounds: int | None = None,
-    adam_iters: int | None = None,
+    params: OptimizerParams | None = None,
 ) -> PlanResult:
     """Plan ``mission`` with ``planner``; the LLM outcome (already obtained, once) is reused.
-    ``cd_rounds`` / ``adam_iters`` cap the optimizer's phases 2 and 3 (a draft-quality budget)."""
+    ``params``: the optimizer's tunables (None: ``optimizer.DEFAULT``; a mission's budget caps
+    ``max_cd_rounds`` and ``adam_iters`` for a draft-quality plan)."""
     if planner not in PLANNERS:
         raise UnknownPlannerError(f"unknown planner {planner!r}; known: {', '.join(PLANNERS)}")
     t0 = time.perf_counter()
@@ -147,8 +147,7 @@ def plan_mission(
             lengths,
             phases=1 if planner == "uniform" else 3,
             progress=progress,
-            cd_rounds=cd_rounds,
-            adam_iters=adam_iters,
+            params=params,
         )
         best, durations = res.best, res.durations[res.best]
         phases = [vars(p) for p in res.phases]
@@ -198,4 +197,5 @@ def warm_up_compiled(model: HybridSurrogate, platform: str) -> None:
 
     warm_up_cost(len(model.vehicle.pos_idx), model.feat_mean.dtype)
     mission = next(m for m in all_missions(platform) if len(m.boxes) >= 2)
-    plan_mission(mission, "gradient", model, compiled=True, cd_rounds=2, adam_iters=1)
+    draft = replace(DEFAULT, max_cd_rounds=2, adam_iters=1)
+    plan_mission(mission, "gradient", model, compiled=True, params=draft)

@@ -7,7 +7,7 @@ LLM call. The guard rejects a replan whose remaining total duration collapses be
 previous remaining plan: the surrogate queried from a drifted, off-distribution state tends to
 mis-predict an early goal reach.
 
-The search is built for a synchronous HTTP answer: ``REPLAN_ROUNDS`` (2) rounds, each ONE batched
+The search is built for a synchronous HTTP answer: ``ReplanParams.rounds`` (2) rounds, each ONE
 rollout of every candidate -- the warm durations, every step changed by each phase-2 delta
 (+-2, 1, 0.5, 0.2, 0.05 s), the remaining plan rescaled by 0.8, 0.9 and 1.1x, and the last
 forward step moved together with each heading step before it (:func:`approach_moves`) -- moving
@@ -41,29 +41,36 @@ from services.planning.engine import Batch, PlanEvaluator
 from services.planning.geometric import HEADING_PAIR
 from services.planning.optimizer import bound, ceilings, optimize, single_step_moves
 
-GUARD_RATIO = 0.5
-GUARD_RATIO_ROUGH = 0.7
-ROUGH_HS_M = 1.0
-REPLAN_ROUNDS = 2
-# Whole-plan rescales. 0.7, 1.2 and 1.3 were tried too: over 93 replans of ASV avoid_tower,
-# AUV slalom and ASV straight_line (grad_mpc, seeds 0-1) they never won (1.1 once), and the
-# 1.3x candidate alone set the horizon of every pass (1.3x the remaining plan, not ~1.0x).
-REPLAN_SCALES = (0.8, 0.9, 1.1)
-# Joint moves of the last forward step and the heading steps just before it (the ASV's final
-# turn pair): a boat that ends a leg beside the goal needs a turn AND a forward run, and either
-# alone scores worse than the warm start, so the one-step moves never find it (ASV slalom, hi-fi
-# seed 0: the approach ended 2 m past the goal, 0.13 rad off, and nothing was corrected). Every
-# combination of these +- deltas (s) is one more candidate; they differ from the warm start only
-# near the end of the plan, so the shared-prefix rollout simulates just those tails.
-APPROACH_TURN_DELTAS = (4.0, 2.0, 1.0, 0.5)
-APPROACH_FORWARD_DELTAS = (4.0, 2.0, 1.0, 0.5)
+
+@dataclass(frozen=True)
+class ReplanParams:
+    """The replan's tunables; the defaults are what the service runs."""
+
+    guard_ratio: float = 0.5  # a remaining total below this x the warm start is a collapse
+    guard_ratio_rough: float = 0.7  # ... above ``rough_hs_m`` of significant wave height
+    rough_hs_m: float = 1.0
+    rounds: int = 2  # batched rounds of the local search
+    # Whole-plan rescales. 0.7, 1.2 and 1.3 never won over 93 replans of three missions, and
+    # the 1.3x candidate alone set the horizon of every pass.
+    scales: tuple[float, ...] = (0.8, 0.9, 1.1)
+    # Joint moves of the last forward step and the heading steps just before it (the ASV's
+    # final turn pair): a boat that ends a leg beside the goal needs a turn AND a forward run,
+    # and either alone scores worse than the warm start, so the one-step moves never find it.
+    # Every combination of these +- deltas (s) is one more candidate; they differ from the warm
+    # start only near the end of the plan, so the shared-prefix rollout simulates just the tails.
+    approach_turn_deltas: tuple[float, ...] = (4.0, 2.0, 1.0, 0.5)
+    approach_forward_deltas: tuple[float, ...] = (4.0, 2.0, 1.0, 0.5)
+
+
+DEFAULT = ReplanParams()
 REPLAN_SEARCHES = ("local", "full")
 Terms = dict[str, float]  # a plan's predicted "J" and "d_goal" (m)
 
 
-def guard_threshold(wave_hs: float) -> float:
+def guard_threshold(wave_hs: float, params: ReplanParams | None = None) -> float:
     """Collapse threshold as a fraction of the warm-start remaining total."""
-    return GUARD_RATIO_ROUGH if wave_hs > ROUGH_HS_M else GUARD_RATIO
+    p = DEFAULT if params is None else params
+    return p.guard_ratio_rough if wave_hs > p.rough_hs_m else p.guard_ratio
 
 
 @dataclass
@@ -83,9 +90,11 @@ class ReplanDecision:
         return asdict(self)
 
 
-def guard(warm_total: float, new_total: float, wave_hs: float) -> tuple[bool, str, float]:
+def guard(
+    warm_total: float, new_total: float, wave_hs: float, params: ReplanParams | None = None
+) -> tuple[bool, str, float]:
     """The trust-region test alone: (accepted, reason, threshold ratio)."""
-    thr = guard_threshold(wave_hs)
+    thr = guard_threshold(wave_hs, params)
     if new_total < thr * warm_total:
         return (
             False,
@@ -108,6 +117,7 @@ def replan(
     use_guard: bool = True,
     compiled: bool = False,
     search: str = "local",
+    params: ReplanParams | None = None,
 ) -> ReplanDecision:
     """Re-optimize the remaining ``macros`` from the ``measured`` state ``(S,)``.
 
@@ -118,7 +128,9 @@ def replan(
             then executed, and ``collapsed`` still says so.
         search: ``"local"``, the bounded warm-started search (the service's), or ``"full"``,
             phases 1-3 from the warm start (module docstring).
+        params: the tunables (None: :data:`DEFAULT`, read at call time).
     """
+    params = DEFAULT if params is None else params
     if search not in REPLAN_SEARCHES:
         raise ValueError(f"unknown replan search {search!r}; known: {', '.join(REPLAN_SEARCHES)}")
     hs = mission.environment.wave_hs if wave_hs is None else wave_hs
@@ -129,10 +141,10 @@ def replan(
     if search == "full":
         d, terms, warm_terms = _full_search(ev, idx, d)
     else:
-        d, terms, warm_terms = _local_search(ev, macros, idx, d)
+        d, terms, warm_terms = _local_search(ev, macros, idx, d, params)
     proposed = d.tolist()
     warm_total, new_total = float(sum(warm)), float(sum(proposed))
-    ok, reason, thr = guard(warm_total, new_total, hs)
+    ok, reason, thr = guard(warm_total, new_total, hs, params)
     collapsed = not ok
     if not use_guard:
         ok, reason = True, "guard disabled"
@@ -156,14 +168,14 @@ def replan(
 
 
 def _local_search(
-    ev: PlanEvaluator, macros: list[str], idx: list[int], d: Tensor
+    ev: PlanEvaluator, macros: list[str], idx: list[int], d: Tensor, params: ReplanParams
 ) -> tuple[Tensor, Terms, Terms]:
     """The bounded search from the warm durations ``d`` ``(K,)`` of ``macros`` (``idx`` their
     macro indices): (best durations, their J and goal distance, the warm start's)."""
     ceiling = ceilings(d, ev.max_step_s)  # from the warm start: max(validated, 2 x warm)
     warm_terms = terms = None
-    for _ in range(REPLAN_ROUNDS):
-        cand = _candidates(d, ceiling, macros)  # cand[0] is d itself
+    for _ in range(params.rounds):
+        cand = _candidates(d, ceiling, macros, params)  # cand[0] is d itself
         with torch.no_grad():
             t = ev.evaluate(
                 Batch(torch.tensor([idx]).expand(len(cand), -1), cand),
@@ -193,27 +205,30 @@ def _full_search(ev: PlanEvaluator, idx: list[int], d: Tensor) -> tuple[Tensor, 
     return both[1], best, warm
 
 
-def _candidates(d: Tensor, ceiling: Tensor, macros: list[str]) -> Tensor:
-    """``(1 + 2 K len(DELTAS) + len(REPLAN_SCALES) + M, K)``: ``d`` itself first, then every
+def _candidates(d: Tensor, ceiling: Tensor, macros: list[str], params: ReplanParams) -> Tensor:
+    """``(1 + 2 K len(deltas) + len(params.scales) + M, K)``: ``d`` itself first, then every
     step moved by every +-delta (phase 2's moves), then the whole plan rescaled, then the ``M``
     joint moves of :func:`approach_moves` (all clipped into [0, ``ceiling``])."""
-    scales = torch.tensor(REPLAN_SCALES, dtype=d.dtype)[:, None] * d[None]
+    scales = torch.tensor(params.scales, dtype=d.dtype)[:, None] * d[None]
     return torch.cat(
         (
             d[None],
             single_step_moves(d, d.shape[0], ceiling),
             bound(scales, ceiling),
-            approach_moves(d, macros, ceiling),
+            approach_moves(d, macros, ceiling, params),
         )
     )
 
 
-def approach_moves(d: Tensor, macros: list[str], ceiling: Tensor) -> Tensor:
+def approach_moves(
+    d: Tensor, macros: list[str], ceiling: Tensor, params: ReplanParams | None = None
+) -> Tensor:
     """``(M, K)``: durations ``d`` ``(K,)`` of ``macros`` with the last ``move_forward`` and
-    one of the heading steps right before it moved together, by every pair of
-    :data:`APPROACH_TURN_DELTAS` and :data:`APPROACH_FORWARD_DELTAS` (each +-), clipped into
+    one of the heading steps right before it moved together, by every pair of the approach
+    turn and forward deltas of ``params`` (each +-), clipped into
     [0, ``ceiling``]. ``M`` is 0 when no heading step comes right before the last forward step
     (the AUV's skeletons end on a depth and sway pair)."""
+    params = DEFAULT if params is None else params
     K = d.shape[-1]
     fwd = max((i for i, m in enumerate(macros) if m == "move_forward"), default=None)
     turns: list[int] = []
@@ -230,12 +245,12 @@ def approach_moves(d: Tensor, macros: list[str], ceiling: Tensor) -> Tensor:
         [
             sign * dt * eye[i]
             for i in turns
-            for dt in APPROACH_TURN_DELTAS
+            for dt in params.approach_turn_deltas
             for sign in (1.0, -1.0)
             if sign > 0 or d[i] > 0
         ]
     )
-    f_del = torch.tensor(APPROACH_FORWARD_DELTAS, dtype=d.dtype)
+    f_del = torch.tensor(params.approach_forward_deltas, dtype=d.dtype)
     move = torch.cat((f_del, -f_del))[:, None] * eye[fwd][None]  # (2 nF, K)
     moved = bound(d + (turn[:, None] + move[None]).reshape(-1, K), ceiling)
     return torch.unique(moved, dim=0)  # shortening past zero clips several alike

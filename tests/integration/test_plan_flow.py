@@ -1,6 +1,7 @@
 """A whole planning flow on a short mission: one LLM call, MPC replans without the LLM."""
 
 import json
+from dataclasses import replace
 
 import torch
 
@@ -17,9 +18,9 @@ def test_one_llm_call_per_mission_and_none_on_replan(monkeypatch) -> None:
     # a smaller search than the product's, to keep the suite fast; the algorithm is the same
     from services.planning import optimizer, replan
 
-    monkeypatch.setattr(optimizer, "MAX_CD_ROUNDS", 6)
-    monkeypatch.setattr(optimizer, "ADAM_ITERS", 3)
-    monkeypatch.setattr(replan, "REPLAN_ROUNDS", 1)
+    short = replace(optimizer.DEFAULT, max_cd_rounds=6, adam_iters=3)
+    monkeypatch.setattr(optimizer, "DEFAULT", short)
+    monkeypatch.setattr(replan, "DEFAULT", replace(replan.DEFAULT, rounds=1))
     torch.manual_seed(0)
     m = Mission.model_validate(
         {"name": "short", "platform": "asv", "start": [0, 0, 0], "goal": [6, 1]}

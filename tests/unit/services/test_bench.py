@@ -1,6 +1,7 @@
 """The bench aggregation and a one-mission, one-trial run through the CLI."""
 
 import json
+from dataclasses import replace
 
 from app.cli import main
 from services.bench.tables import aggregate, table_md
@@ -71,8 +72,8 @@ def test_bench_cli_one_mission(tmp_path, capsys, monkeypatch) -> None:
             for m in real(p)
         ],
     )
-    monkeypatch.setattr(optimizer, "MAX_CD_ROUNDS", 2)
-    monkeypatch.setattr(optimizer, "ADAM_ITERS", 1)
+    short = replace(optimizer.DEFAULT, max_cd_rounds=2, adam_iters=1)
+    monkeypatch.setattr(optimizer, "DEFAULT", short)
     args = [
         "bench",
         "--platform",
@@ -133,9 +134,9 @@ def test_guard_ablation_rows_side_by_side(monkeypatch) -> None:
     from services.domain import Mission
     from services.planning import optimizer, replan
 
-    monkeypatch.setattr(optimizer, "MAX_CD_ROUNDS", 2)
-    monkeypatch.setattr(optimizer, "ADAM_ITERS", 1)
-    monkeypatch.setattr(replan, "REPLAN_ROUNDS", 1)
+    short = replace(optimizer.DEFAULT, max_cd_rounds=2, adam_iters=1)
+    monkeypatch.setattr(optimizer, "DEFAULT", short)
+    monkeypatch.setattr(replan, "DEFAULT", replace(replan.DEFAULT, rounds=1))
     m = Mission.model_validate(
         {"name": "short", "platform": "asv", "start": [0, 0, 0], "goal": [6, 1]}
     )

@@ -1,6 +1,8 @@
 """The perf latency pieces on one short mission (smoke: shapes and the oracle agreement; the
 numbers themselves come from ``wmplan perf``, never from a test)."""
 
+from dataclasses import replace
+
 from models.surrogate.checkpoint import physics_only_model
 from services.bench import latency
 from services.domain import Mission
@@ -13,8 +15,8 @@ SHORT = Mission.model_validate(
 
 def test_latency_and_reference_comparison(monkeypatch) -> None:
     monkeypatch.setattr(latency, "all_missions", lambda platform: [SHORT])
-    monkeypatch.setattr(optimizer, "MAX_CD_ROUNDS", 1)
-    monkeypatch.setattr(optimizer, "ADAM_ITERS", 1)
+    short = replace(optimizer.DEFAULT, max_cd_rounds=1, adam_iters=1)
+    monkeypatch.setattr(optimizer, "DEFAULT", short)
     models = {"asv": physics_only_model("asv")}
     out = latency.plan_and_replan_latency(models, compiled=False)
     assert out["plan_latency_s"]["p50"] > 0 and len(out["plan_latency_s"]["missions"]) == 1
@@ -27,4 +29,4 @@ def test_latency_and_reference_comparison(monkeypatch) -> None:
     assert row["rescored_batched"] == 0 and row["rollouts_batched"] > 0
     assert row["rollouts_reference"] == row["rollouts_batched"] - row["rescored_batched"]
     assert cmp["j_ratio_vs_reference"] <= 1.001
-    assert optimizer.MAX_CD_ROUNDS == 1  # restored
+    assert short == optimizer.DEFAULT  # the comparison's budget is its own, passed in

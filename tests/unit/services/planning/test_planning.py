@@ -1,5 +1,6 @@
 """Cost field, engine, optimizer (batched vs reference), guard, geometric candidates."""
 
+from dataclasses import replace
 from types import SimpleNamespace
 
 import pytest
@@ -20,7 +21,7 @@ from services.planning.engine import (
 )
 from services.planning.geometric import geometric_candidates
 from services.planning.optimizer import (
-    SCALES,
+    DEFAULT,
     _mask,
     central_gradient,
     optimize,
@@ -31,6 +32,8 @@ from services.planning.planner import start_state
 from services.planning.reference import optimize_reference, uniform_one
 from services.planning.replan import guard, guard_threshold
 from services.scenarios import all_missions
+
+ADAM_2 = replace(DEFAULT, adam_iters=2)  # a short phase 3
 
 
 def test_collision_field_inside_face_outside() -> None:
@@ -184,16 +187,16 @@ def test_batched_optimizer_matches_the_reference(monkeypatch) -> None:
 
     # two phase-2 rounds, each moving a skeleton (the cap ends phase 2, checked below): the
     # sequential oracle is one eager rollout per candidate, so 40 rounds cost minutes
-    monkeypatch.setattr(optimizer, "MAX_CD_ROUNDS", 2)
+    two_rounds = replace(optimizer.DEFAULT, max_cd_rounds=2)
     m = Mission.model_validate({"platform": "asv", "start": [0, 0, 0], "goal": [3, 1]})
     model = physics_only_model("asv")
     x0 = model.vehicle.rest_state(torch.zeros(1, 3))[0]
     skels = [[3, 1], [1, 4, 1]]  # [turn_left, fwd], [fwd, turn_right, fwd]
     nominal = [[0.6, 2.5], [1.8, 0.5, 1.8]]
     ev = PlanEvaluator(model, m, x0, settle_s=1.0)
-    res = optimize(ev, pad(skels, nominal, torch.float32), [2, 3], phases=2)
+    res = optimize(ev, pad(skels, nominal, torch.float32), [2, 3], phases=2, params=two_rounds)
     ev_ref = PlanEvaluator(model, m, x0, settle_s=1.0)
-    best, _, J_ref = optimize_reference(ev_ref, skels, nominal, phases=2)
+    best, _, J_ref = optimize_reference(ev_ref, skels, nominal, phases=2, params=two_rounds)
     assert abs(res.best_J - J_ref) <= 1e-3 * max(1.0, J_ref)
     assert res.best == best
     assert res.phases[1].evaluations == 2  # every round moved a skeleton: the cap ended it
@@ -211,11 +214,11 @@ def test_a_validated_step_range_bounds_every_phase_and_the_replan(monkeypatch) -
     model = physics_only_model("asv")
     x0 = model.vehicle.rest_state(torch.zeros(1, 3))[0]
     batch = pad([[1, 1]], [[3.0, 8.0]], torch.float32)  # forward, forward: the goal is far
-    free = optimize(PlanEvaluator(model, m, x0, settle_s=1.0), batch, [2], adam_iters=2)
+    free = optimize(PlanEvaluator(model, m, x0, settle_s=1.0), batch, [2], params=ADAM_2)
     assert float(free.durations[0].sum()) > 30.0  # unbounded, it stretches to reach the goal
     model.max_step_s = 5.0
     ev = PlanEvaluator(model, m, x0, settle_s=1.0)
-    res = optimize(ev, batch, [2], adam_iters=2)
+    res = optimize(ev, batch, [2], params=ADAM_2)
     # ceilings max(5 s, 2 x nominal): step 1 may grow to 6 s, step 2 to 16 s, and both do
     assert res.durations[0].tolist() == pytest.approx([6.0, 16.0], abs=1e-6)
     assert float(res.J[0]) > float(free.J[0])
@@ -223,7 +226,7 @@ def test_a_validated_step_range_bounds_every_phase_and_the_replan(monkeypatch) -
     d1, J1 = phase1(ev, batch, torch.tensor([[6.0, 16.0]]))
     assert d1[0].tolist() == pytest.approx(d_ref) and float(J1[0]) == pytest.approx(J_ref)
     # the replan's ceilings come from the warm start; with no growth allowed they bind
-    monkeypatch.setattr(optimizer, "TRUST_GROWTH", 1.0)
+    monkeypatch.setattr(optimizer, "DEFAULT", replace(optimizer.DEFAULT, trust_growth=1.0))
     dec = replan(model, m, ["move_forward", "move_forward"], [4.0, 8.0], x0)
     assert dec.durations[0] <= 5.0 + 1e-6 and dec.durations[1] <= 8.0 + 1e-6
     assert sum(dec.durations) > 12.0  # it did move: up to the ceilings
@@ -242,22 +245,21 @@ def _forward_and_backward_into_a_box() -> tuple[PlanEvaluator, Batch]:
 
 def test_a_skeleton_far_behind_after_phase_1_is_pruned() -> None:
     ev, batch = _forward_and_backward_into_a_box()
-    res = optimize(ev, batch, [1, 1], phases=3, adam_iters=2)
+    res = optimize(ev, batch, [1, 1], phases=3, params=ADAM_2)
     assert [p.skeletons for p in res.phases] == [2, 1, 1]
     assert res.best == 0 and res.J[1] > 3 * res.J[0] + 5
     scale = float(res.durations[1, 0]) / 8.0  # the pruned one kept its phase-1 result
-    assert min(abs(scale - s) for s in SCALES) < 1e-5
+    assert min(abs(scale - s) for s in ADAM_2.scales) < 1e-5
 
 
 def test_phase_3_refines_only_the_skeletons_near_the_best(monkeypatch) -> None:
-    from services.planning import optimizer
 
-    monkeypatch.setattr(optimizer, "PRUNE_RATIO", 1e9)  # both skeletons reach phase 3
+    keep_both = replace(ADAM_2, prune_ratio=1e9)  # both skeletons reach phase 3
     ev, batch = _forward_and_backward_into_a_box()
-    two = optimize(ev, batch, [1, 1], phases=2)
-    three = optimize(ev, batch, [1, 1], phases=3, adam_iters=2)
+    two = optimize(ev, batch, [1, 1], phases=2, params=keep_both)
+    three = optimize(ev, batch, [1, 1], phases=3, params=keep_both)
     assert [p.skeletons for p in three.phases] == [2, 2, 1]
-    assert float(two.J[1]) > optimizer.REFINE_RATIO * float(two.J[0])
+    assert float(two.J[1]) > keep_both.refine_ratio * float(two.J[0])
     assert torch.equal(three.durations[1], two.durations[1])  # kept its phase-2 result
     assert three.best == 0 and float(three.J[0]) <= float(two.J[0])
 
@@ -279,16 +281,13 @@ class _Bowl:
 def test_phase_3_stops_after_patience_iterates_without_a_gain(start: float, passes: int) -> None:
     dur = torch.full((1, 2), start)
     J0 = _Bowl().evaluate(Batch(torch.zeros(1, 2, dtype=torch.long), dur)).J
-    _, J, n = phase3(
-        _Bowl(), torch.zeros(1, 2, dtype=torch.long), dur, J0, [2], iters=15, patience=3
-    )
+    idx = torch.zeros(1, 2, dtype=torch.long)
+    _, J, n = phase3(_Bowl(), idx, dur, J0, [2], params=replace(DEFAULT, adam_patience=3))
     assert n == passes
     assert float(J[0]) <= float(J0[0])
     if start == 6.0:  # Adam at lr 0.2 walked 15 x 0.2 s towards 3
         assert float(J[0]) < 0.1 * float(J0[0])
-    _, _, n_all = phase3(
-        _Bowl(), torch.zeros(1, 2, dtype=torch.long), dur, J0, [2], iters=15, patience=15
-    )
+    _, _, n_all = phase3(_Bowl(), idx, dur, J0, [2], params=replace(DEFAULT, adam_patience=15))
     assert n_all == 16
 
 
@@ -471,6 +470,6 @@ def test_the_replan_turns_and_runs_to_a_goal_beside_the_boat(monkeypatch) -> Non
     dec = rp.replan(model, m, macros, warm, beside)
     assert dec.accepted and dec.predicted_d_goal_m < 0.7, dec
     assert dec.durations[1] > 2.0 and dec.durations[2] > 1.0  # turned right (east), then ran
-    monkeypatch.setattr(rp, "approach_moves", lambda d, ms, c: d.new_zeros((0, d.shape[-1])))
+    monkeypatch.setattr(rp, "approach_moves", lambda d, ms, c, p: d.new_zeros((0, d.shape[-1])))
     alone = rp.replan(model, m, macros, warm, beside)
     assert alone.predicted_d_goal_m > 1.5  # the one-step moves stay put

@@ -1,6 +1,7 @@
 """The scenario-mean plan cost of ``gradient_robust`` (services/planning/robust.py)."""
 
 import math
+from dataclasses import replace
 
 import pytest
 import torch
@@ -8,7 +9,7 @@ import torch
 from models.surrogate.checkpoint import physics_only_model
 from services.domain import Mission
 from services.planning.engine import Batch, PlanEvaluator, pad
-from services.planning.optimizer import optimize
+from services.planning.optimizer import DEFAULT, optimize
 from services.planning.robust import START_YAW_SIGMA_RAD, ScenarioPlanEvaluator, sigma_scenarios
 
 
@@ -78,8 +79,9 @@ def test_robust_durations_cost_less_over_the_scenarios_than_the_nominal_ones() -
     batch = pad([[1, 3, 1]], [[5.0, 0.3, 5.0]], torch.float32)  # fwd, turn_left, fwd
     plain = PlanEvaluator(model, m, x0, settle_s=1.0)
     robust = ScenarioPlanEvaluator(model, m, x0, settle_s=1.0)
-    d_nom = optimize(plain, batch, [3], cd_rounds=6, adam_iters=2).durations
-    d_rob = optimize(robust, batch, [3], cd_rounds=6, adam_iters=2).durations
+    short = replace(DEFAULT, max_cd_rounds=6, adam_iters=2)
+    d_nom = optimize(plain, batch, [3], params=short).durations
+    d_rob = optimize(robust, batch, [3], params=short).durations
     with torch.no_grad():
         rob_of = [float(robust.evaluate(Batch(batch.macro_idx, d)).J[0]) for d in (d_nom, d_rob)]
         nom_of = [float(plain.evaluate(Batch(batch.macro_idx, d)).J[0]) for d in (d_nom, d_rob)]

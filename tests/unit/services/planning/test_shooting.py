@@ -1,5 +1,7 @@
 """Route timing by shooting through the planning model."""
 
+from dataclasses import replace
+
 import torch
 
 from models.dynamics.macros import macro_set
@@ -7,6 +9,7 @@ from models.surrogate.checkpoint import physics_only_model
 from services.domain import Mission
 from services.planning.engine import PlanEvaluator, pad
 from services.planning.geometric import geometric_candidates
+from services.planning.optimizer import DEFAULT
 from services.planning.planner import plan_mission, start_state
 from services.planning.shooting import closest_approach, shot_candidates
 
@@ -97,7 +100,8 @@ def test_optimizing_planners_start_from_shot_skeletons_and_the_ablations_do_not(
         }
     )
     model = physics_only_model("asv")
-    shot = plan_mission(m, "gradient", model, cd_rounds=1, adam_iters=1)
+    draft = replace(DEFAULT, max_cd_rounds=1, adam_iters=1)
+    shot = plan_mission(m, "gradient", model, params=draft)
     assert [c["source"] for c in shot.candidates] == ["shot"]
     for planner in ("uniform", "no_wm"):  # phase 1 only / no world model: nominal durations
         res = plan_mission(m, planner, model)
