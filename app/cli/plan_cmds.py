@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from dataclasses import asdict
 
 from app.cli.common import (
     ALL_DISTURBANCES,
@@ -84,31 +85,69 @@ def cmd_plan(args: argparse.Namespace) -> int:
     return 0
 
 
-def cmd_bench(args: argparse.Namespace) -> int:
-    from pathlib import Path
+# bench flags that define a run's table; a suite sets them all (services.bench.suites)
+RUN_FLAGS = {
+    "platform": "--platform",
+    "planners": "--planners",
+    "trials": "--trials",
+    "sim": "--sim",
+    "missions": "--missions",
+    "disturbances": "--disturbances",
+    "replan": "--replan",
+    "boxes": "--boxes",
+    "map_extras": "--map-extras",
+}
 
-    from services.bench.tables import BENCH_PLANNERS, run_bench, table_md, write_outputs
+
+def bench_runs(args: argparse.Namespace) -> tuple[str | None, list]:
+    """The suite's name and its runs, or (None, the one run the flags describe)."""
+    from services.bench.suites import SUITES, BenchRun
     from services.planning.planner import PLANNERS
+
+    if args.suite:
+        given = [
+            flag for dest, flag in RUN_FLAGS.items() if getattr(args, dest) not in (None, False)
+        ]
+        if given:
+            raise SystemExit(f"wmplan: --suite {args.suite} sets {', '.join(given)} itself")
+        return args.suite, list(SUITES[args.suite].runs)
+    platform = args.platform or "all"
+    planners = args.planners or "all"
+    run = BenchRun(
+        label="",
+        platforms=PLATFORMS if platform == "all" else (platform,),
+        planners=tuple(PLANNERS) if planners == "all" else tuple(planners.split(",")),
+        trials=args.trials or 3,
+        sim=args.sim or "analytical",
+        missions=tuple(args.missions or ()),
+        disturbances=parse_disturbances(args.disturbances or ALL_DISTURBANCES),
+        replan=args.replan or "local",
+        boxes=args.boxes or "hand",
+        map_extras=bool(args.map_extras),
+    )
+    return None, [run]
+
+
+def run_one(run, args: argparse.Namespace) -> tuple[dict, dict]:
+    """One bench run: its ``--json`` document and the missions it ran, by platform."""
+    from services.bench.tables import BENCH_PLANNERS, run_bench
     from services.scenarios import all_missions
 
-    platforms = PLATFORMS if args.platform == "all" else (args.platform,)
-    planners = list(PLANNERS) if args.planners == "all" else args.planners.split(",")
-    bad = [p for p in planners if p not in BENCH_PLANNERS]
+    bad = [p for p in run.planners if p not in BENCH_PLANNERS]
     if bad:
         raise SystemExit(f"wmplan: unknown planner(s) {bad}; known: {', '.join(BENCH_PLANNERS)}")
-    disturbances = parse_disturbances(args.disturbances)
-    models = {p: planning_model(p, args.sim) for p in platforms}
+    models = {p: planning_model(p, run.sim) for p in run.platforms}
     missions = {
-        p: [m for m in all_missions(p) if not args.missions or m.name in args.missions]
-        for p in platforms
+        p: [m for m in all_missions(p) if not run.missions or m.name in run.missions]
+        for p in run.platforms
     }
-    if args.boxes == "map":  # the paper's drop-in: boxes from chart renderings of the scenes
-        if "auv" in platforms:
+    if run.boxes == "map":  # the paper's drop-in: boxes from chart renderings of the scenes
+        if "auv" in run.platforms:
             raise SystemExit("wmplan: --boxes map is for the ASV (maps give 2-D boxes)")
         from services.bench.map_missions import map_derived_missions
 
         missions["asv"] = map_derived_missions(
-            missions["asv"], models["asv"], args.compile, args.map_extras, log("bench")
+            missions["asv"], models["asv"], args.compile, run.map_extras, log("bench")
         )
     llm = None
     if not args.no_llm:
@@ -119,31 +158,51 @@ def cmd_bench(args: argparse.Namespace) -> int:
         def llm(m):
             return llm_skeleton(m, client)
 
-    print(
-        f"[wmplan bench] seeds {args.seed}..{args.seed + args.trials - 1}, disturbances: "
-        f"{', '.join(disturbances) or 'none'}",
-        file=sys.stderr,
+    log("bench")(
+        f"{run.label + ': ' if run.label else ''}seeds {args.seed}..{args.seed + run.trials - 1}, "
+        f"disturbances: {', '.join(run.disturbances) or 'none'}"
     )
     doc = run_bench(
         models,
         missions,
-        planners,
-        args.trials,
+        list(run.planners),
+        run.trials,
         llm=llm,
         base_seed=args.seed,
         compiled=args.compile,
-        sim=args.sim,
-        use_guard=not args.no_guard,
-        disturbances=disturbances,
-        replan_search=args.replan,
+        sim=run.sim,
+        disturbances=run.disturbances,
+        replan_search=run.replan,
     )
-    if args.out:
-        from services.bench.plots import write_plots
+    return doc, missions
 
-        write_outputs(doc, Path(args.out))
-        for f in write_plots(doc, missions, Path(args.out)):
-            print(f"[wmplan bench] wrote {f}", file=sys.stderr)
-    print(json.dumps(doc, indent=1) if args.json else table_md(doc))
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from services.bench.tables import table_md, write_outputs
+
+    suite, runs = bench_runs(args)
+    docs = []
+    for k, run in enumerate(runs):
+        doc, missions = run_one(run, args)
+        docs.append({"label": run.label, "settings": asdict(run), "result": doc})
+        if args.out:
+            from services.bench.plots import write_plots
+
+            out = Path(args.out) / (f"run{k + 1}" if len(runs) > 1 else "")
+            write_outputs(doc, out)
+            for f in write_plots(doc, missions, out):
+                log("bench")(f"wrote {f}")
+        if not args.json:
+            print(f"## {run.label}\n" if suite else "", end="")
+            print(table_md(doc))
+    if args.json:
+        print(
+            json.dumps(
+                docs[0]["result"] if suite is None else {"suite": suite, "runs": docs}, indent=1
+            )
+        )
     return 0
 
 
@@ -214,41 +273,38 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--no-llm", action="store_true", help="do not ask the LLM (geometric candidates only)"
     )
 
+    from services.bench.suites import SUITES
+
     p = command(sub, "bench", "reproduce the paper's planning table (slow)", cmd_bench)
-    p.add_argument("--platform", choices=(*PLATFORMS, "all"), default="all")
+    p.add_argument(
+        "--suite",
+        choices=tuple(SUITES),
+        help="a named suite of runs (its settings are data: services/bench/suites.py): "
+        + "; ".join(f"{k}: {v.description}" for k, v in SUITES.items()),
+    )
+    p.add_argument("--platform", choices=(*PLATFORMS, "all"), help="default all")
     p.add_argument(
         "--planners",
-        default="all",
-        help="comma list or 'all' (grad_mpc, gradient, gradient_robust, uniform, no_wm); "
-        "grad_mpc_noguard = grad_mpc replanning "
-        "without the trust-region guard, for the ablation side by side with grad_mpc",
+        help="comma list or 'all' (the default: grad_mpc, gradient, gradient_robust, uniform, "
+        "no_wm); grad_mpc_noguard = grad_mpc replanning without the trust-region guard",
     )
-    p.add_argument("--trials", type=positive_int, default=3)
+    p.add_argument("--trials", type=positive_int, help="trial seeds per plan (default 3)")
     p.add_argument(
         "--sim",
         choices=("analytical", "hifi"),
-        default="analytical",
-        help="execute in the analytical truth simulator or the hi-fi stand-in",
-    )
-    p.add_argument(
-        "--no-guard",
-        action="store_true",
-        help="grad_mpc replans without the trust-region guard (ablation)",
+        help="execute in the analytical truth simulator (default) or the hi-fi stand-in",
     )
     p.add_argument(
         "--replan",
         choices=REPLAN_SEARCHES,
-        default="local",
-        help="grad_mpc's replan search: local (the service's bounded warm-started search) or "
-        "full (phases 1-3 from the measured state, the paper's; seconds per replan); "
-        "default %(default)s",
+        help="grad_mpc's replan search: local (default; the service's bounded warm-started "
+        "search) or full (phases 1-3 from the measured state, the paper's; seconds per replan)",
     )
     p.add_argument(
         "--disturbances",
-        default=ALL_DISTURBANCES,
         help="comma list of the trial perturbations that apply, or 'none': start (pose error "
         "0.1 m / 0.02 rad) and current (speed +-20 %%, direction +-10 deg); "
-        "default %(default)s",
+        f"default {ALL_DISTURBANCES}",
     )
     p.add_argument("--missions", nargs="*", help="restrict to these mission names")
     p.add_argument("--seed", type=int, default=0, help="first trial seed")
@@ -258,9 +314,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--boxes",
         choices=("hand", "map"),
-        default="hand",
         help="map: replace the ASV missions' boxes by those the map pipeline "
-        "extracts from chart renderings of their scenes (drop-in check)",
+        "extracts from chart renderings of their scenes (default hand)",
     )
     p.add_argument(
         "--map-extras",

@@ -47,12 +47,12 @@ def run_bench(
     compiled: bool = False,
     log: Log = _stderr,
     sim: str = "analytical",
-    use_guard: bool = True,
     disturbances: tuple[str, ...] = DISTURBANCES,
     replan_search: str = "local",
 ) -> dict:
     """Plan and execute every (platform, mission, planner); returns the ``--json`` document.
-    ``planners`` are :data:`BENCH_PLANNERS`; ``use_guard=False`` turns the guard off for all;
+    ``planners`` are :data:`BENCH_PLANNERS` (``grad_mpc_noguard``: ``grad_mpc``'s plan,
+    replanned without the trust-region guard);
     ``disturbances``: which trial perturbations apply (``evaluate.trial_conditions``);
     ``replan_search``: the MPC rows' replan search (``replan.REPLAN_SEARCHES``)."""
     mission_rows = []
@@ -66,7 +66,7 @@ def run_bench(
                     plans[base] = plan_mission(m, base, model, llm=outcome, compiled=compiled)
                 res = plans[base]
                 mpc = planner in MPC
-                guard = mpc and use_guard and planner != NO_GUARD
+                guard = mpc and planner != NO_GUARD
                 seeds = [base_seed + t for t in range(trials)]
                 results = execute_trials(
                     m,
@@ -119,7 +119,6 @@ def run_bench(
                 )
     return {
         "sim": sim,
-        "guard": use_guard,
         "replan_search": replan_search,
         "disturbances": list(disturbances),
         "trials": trials,

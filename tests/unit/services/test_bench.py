@@ -193,8 +193,10 @@ def test_replan_option_offers_every_replan_search() -> None:
     from services.planning import replan
 
     assert common.REPLAN_SEARCHES == replan.REPLAN_SEARCHES
+    from app.cli.plan_cmds import bench_runs
+
     assert cli.build_parser().parse_args(["bench", "--replan", "full"]).replan == "full"
-    assert cli.build_parser().parse_args(["bench"]).replan == "local"
+    assert bench_runs(cli.build_parser().parse_args(["bench"]))[1][0].replan == "local"
     md = table_md(
         {
             "sim": "hifi",
@@ -206,3 +208,55 @@ def test_replan_option_offers_every_replan_search() -> None:
         }
     )
     assert "replan search: full" in md.splitlines()[0]
+
+
+def test_every_suite_names_known_settings_and_owns_them() -> None:
+    """Each suite's runs name planners, platforms, missions, disturbances and searches that
+    exist (a typo would otherwise surface minutes into a run), and ``--suite`` refuses the flags
+    it sets itself."""
+    import pytest
+
+    from app import cli
+    from app.cli.plan_cmds import bench_runs
+    from services.bench.suites import SUITES
+    from services.bench.tables import BENCH_PLANNERS
+    from services.planning.evaluate import check_disturbances
+    from services.planning.replan import REPLAN_SEARCHES
+    from services.scenarios import all_missions
+
+    for name, suite in SUITES.items():
+        label, runs = bench_runs(cli.build_parser().parse_args(["bench", "--suite", name]))
+        assert label == name and runs == list(suite.runs) and runs
+        for run in runs:
+            assert set(run.planners) <= set(BENCH_PLANNERS) and run.trials >= 1
+            assert check_disturbances(run.disturbances) == run.disturbances
+            assert run.replan in REPLAN_SEARCHES and run.sim in ("analytical", "hifi")
+            for platform in run.platforms:
+                names = {m.name for m in all_missions(platform)}
+                assert set(run.missions) <= names, (name, platform, run.missions)
+            assert run.boxes == "hand" or run.platforms == ("asv",)
+    with pytest.raises(SystemExit, match="sets --planners"):
+        bench_runs(cli.build_parser().parse_args(["bench", "--suite", "paper", "--planners", "x"]))
+
+
+def test_a_suite_runs_each_of_its_runs_and_reports_them_by_label(capsys, monkeypatch) -> None:
+    from services import scenarios
+    from services.bench import suites
+
+    real = scenarios.all_missions  # straight_line shortened 30 -> 8 m: the executions' cost
+    monkeypatch.setattr(
+        scenarios,
+        "all_missions",
+        lambda p: [m.model_copy(update={"goal": [8.0, 0.0]}) for m in real(p)][:1],
+    )
+    one = suites.BenchRun("x", platforms=("asv",), planners=("no_wm",), trials=1)
+    tiny = suites.Suite("two one-trial runs", (one, replace(one, label="y", disturbances=())))
+    monkeypatch.setitem(suites.SUITES, "tiny", tiny)
+    assert main(["bench", "--suite", "tiny", "--no-llm", "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["suite"] == "tiny" and [r["label"] for r in doc["runs"]] == ["x", "y"]
+    assert [r["result"]["disturbances"] for r in doc["runs"]] == [["start", "current"], []]
+    assert doc["runs"][1]["settings"]["disturbances"] == []
+    assert main(["bench", "--suite", "tiny", "--no-llm"]) == 0
+    text = capsys.readouterr().out
+    assert text.index("## x") < text.index("## y")

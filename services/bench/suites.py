@@ -1,0 +1,84 @@
+"""Named benchmark suites (``wmplan bench --suite NAME``): each is data, one or more bench runs
+whose settings a table in ``docs/results.md`` was measured with, so an ablation is reproduced by
+its name rather than by a remembered flag combination."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+
+@dataclass(frozen=True)
+class BenchRun:
+    """One ``wmplan bench`` run: the settings that define its table (the rest, ``--compile``,
+    ``--no-llm``, ``--seed``, ``--out``, ``--json``, stay the caller's)."""
+
+    label: str
+    platforms: tuple[str, ...] = ("auv", "asv")
+    planners: tuple[str, ...] = ("grad_mpc", "gradient", "gradient_robust", "uniform", "no_wm")
+    trials: int = 3
+    sim: str = "analytical"
+    missions: tuple[str, ...] = ()  # empty: every mission of the platform
+    disturbances: tuple[str, ...] = ("start", "current")
+    replan: str = "local"
+    boxes: str = "hand"
+    map_extras: bool = False
+
+
+@dataclass(frozen=True)
+class Suite:
+    description: str
+    runs: tuple[BenchRun, ...] = field(default_factory=tuple)
+
+
+SUITES: dict[str, Suite] = {
+    "paper": Suite(
+        "the paper's planning table in the truth simulator, both platforms, every planner",
+        (BenchRun("truth simulator"),),
+    ),
+    "transfer": Suite(
+        "the transfer table: every planner in the hi-fi simulator, 10 trials",
+        (BenchRun("hi-fi simulator", trials=10, sim="hifi"),),
+    ),
+    "disturbance-split": Suite(
+        "the open-loop plans under each trial disturbance alone, and under none (the paper's"
+        " comparable row)",
+        tuple(
+            BenchRun(
+                f"gradient, disturbances: {', '.join(d) or 'none'}",
+                planners=("gradient",),
+                disturbances=d,
+            )
+            for d in (("start", "current"), ("current",), ("start",), ())
+        ),
+    ),
+    "guard-ablation": Suite(
+        "grad_mpc with and without the trust-region guard, side by side (hi-fi, the paper's"
+        " replanner)",
+        (
+            BenchRun(
+                "AUV slalom, full replan",
+                platforms=("auv",),
+                planners=("grad_mpc", "grad_mpc_noguard"),
+                sim="hifi",
+                missions=("slalom",),
+                trials=10,
+                replan="full",
+            ),
+        ),
+    ),
+    "map-boxes": Suite(
+        "the paper's drop-in check: ASV missions on boxes the map pipeline extracts from chart"
+        " renderings, against the hand-specified boxes",
+        tuple(
+            BenchRun(
+                f"{boxes} boxes",
+                platforms=("asv",),
+                planners=("grad_mpc", "gradient"),
+                missions=("avoid_tower", "slalom"),
+                trials=5,
+                boxes=boxes,
+            )
+            for boxes in ("map", "hand")
+        ),
+    ),
+}
