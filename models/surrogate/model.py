@@ -174,9 +174,12 @@ class HybridSurrogate(Rollouts, nn.Module):
                 f"{need} (Environment.forcing gives them all)"
             )
 
-    def _stage_differences(self, k: tuple[Tensor, ...]) -> list[Tensor]:
-        """``dt (k2 - k1), dt (k3 - k2), dt (k4 - k3)``, each ``(..., S)``."""
-        return [self.dt * (k[i + 1] - k[i]) for i in range(3)]
+    def _stage_differences(self, k: tuple) -> list:
+        """``dt (k2 - k1), dt (k3 - k2), dt (k4 - k3)``: tensors or component tuples alike."""
+        dt = self.dt
+        if isinstance(k[0], Tensor):
+            return [dt * (k[i + 1] - k[i]) for i in range(3)]
+        return [dt * (q - p) for i in range(3) for p, q in zip(k[i], k[i + 1], strict=True)]
 
     def physics_step(self, x: Tensor, a: Tensor, forcing: Tensor) -> Tensor:
         """One RK4 step of the analytical model at ``dt``: ``(..., S)``."""
@@ -272,10 +275,26 @@ class HybridSurrogate(Rollouts, nn.Module):
             d = [q - p for p, q in zip(xp, fine, strict=True)]
             d = [wrap_angle(di) if i in v.angle_idx else di for i, di in enumerate(d)]
             xp = tuple(p + RICHARDSON * di for p, di in zip(xp, d, strict=True))
-        # The residual is the tensor path's own (features, network, gate) on the stacked
-        # components: one implementation; under inductor the stacks fuse away.
-        k = tuple(torch.stack(ki, -1) for ki in stages) if self.config.stage_inputs else None
-        res = self.residual(torch.stack(x, -1), torch.stack(a, -1), torch.stack(f, -1), k)
+        ang = [x[i] for i in self.ang_idx]
+        parts = (
+            [x[i] for i in self.plain_idx]
+            + [torch.sin(t) for t in ang]
+            + [torch.cos(t) for t in ang]
+            + list(a)
+            + list(f[:PHYSICS_FORCING_DIM])
+        )
+        if self.config.stage_inputs:
+            parts += self._stage_differences(stages)
+        z = torch.stack(parts, -1)
+        z = (z - self.feat_mean) / self.feat_std
+        out = self.net(z.to(self.feat_mean.dtype)).clamp(-RES_CLIP, RES_CLIP).to(x[0].dtype)
+        res = out * self.res_std.to(out.dtype) + self.res_mean.to(out.dtype)  # (B, S)
+        if self.config.gated:
+            thrusts = x[self.thrust_idx]
+            gap = sum(
+                (t - n) ** 2 for t, n in zip(v.thrust_target_components(x, a), thrusts, strict=True)
+            )
+            res = torch.tanh(torch.sqrt(gap) / GATE_N).unsqueeze(-1) * res
         if self.config.wave_drift:
             dv = self.wave_drift_step(x[v.yaw_idx], x[self.surge_idx], f)
             res = res.index_add(-1, self.drift_idx, dv.to(res.dtype))
