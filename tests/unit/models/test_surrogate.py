@@ -384,6 +384,23 @@ def test_compiled_scan_rollout_matches_eager() -> None:
     assert torch.allclose(out, ref, atol=1e-4)
 
 
+def test_compiled_scan_of_the_gated_hybrid_matches_eager() -> None:
+    """The residual path compiled: correction, stage inputs, network and gate under one inductor
+    scan with its C++ wrapper (``wmplan perf``'s hybrid rows, a hi-fi plan's rollouts). About
+    two minutes cold; a change that only the compiler rejects shows up here, not in the eager
+    tests."""
+    m = _model("asv")
+    veh = m.vehicle
+    g = torch.Generator().manual_seed(15)
+    acts = torch.rand(4, 12, veh.action_dim, generator=g) * 2 - 1
+    x0 = veh.rest_state(torch.zeros(4, N_POSE["asv"]))
+    forcing = torch.tensor([0.1, 0.2, 0.0, 3.0, -1.0])
+    with torch.no_grad():
+        ref = m.rollout(x0, acts, forcing)
+        out = m.rollout(x0, acts, forcing, compiled=True)
+    assert torch.allclose(out, ref, atol=1e-4) and (ref[:, -1] - ref[:, 0]).abs().max() > 0.01
+
+
 def test_the_wave_drift_adds_its_accelerations_to_surge_sway_and_yaw(tmp_path) -> None:
     """``with_wave_drift``: zero at first (the same step); fitted, it adds ``dt W phi`` to u, v
     and r and nothing else, vanishes in a calm sea, and the compiled path's components and a
