@@ -10,11 +10,10 @@ stopped after ``OptimizerParams.adam_patience`` iterates in a row that improve n
 gradient is taken by central differences of the duration vector in one batched no-grad rollout
 (``grad="central"``, the default) or by reverse-mode autograd (``grad="autograd"``): durations
 enter the rollout through zero-order-hold coverage weights that are linear in each step's
-boundaries, so a 2 ms central difference matches autograd (a test checks it), and on this CPU
-it costs one forward pass instead of a forward with a tape plus a backward (~1.1 s vs ~6-8 s for a
-700-step Blueboat rollout, eager torch 2.13). Best of the phases per skeleton, best skeleton
-overall. Every evaluation of a phase -- all skeletons, all perturbations -- is one batched rollout.
-A phase-2 or phase-3 candidate commands exactly what its incumbent commands until the changed
+boundaries, so a 2 ms central difference matches autograd (a test checks it), and it costs one
+batched forward pass instead of a forward with a tape plus a backward. Best of the phases per
+skeleton, best skeleton overall. Every evaluation of a phase -- all skeletons, all
+perturbations -- is one batched rollout. A phase-2 or phase-3 candidate commands exactly what its incumbent commands until the changed
 step ends, so those ticks are simulated once, for the incumbent (``base`` of
 ``PlanEvaluator.evaluate``; ``HybridSurrogate.rollout_shared``): same J, fewer candidate-steps.
 Skeletons far behind the best are dropped between phases and rounds (:func:`prune`): a batch
@@ -25,9 +24,7 @@ passed in; None stands for :data:`DEFAULT` (the values the service runs), read a
 Every duration stays in ``[0, ceiling]``: no ceiling for a model valid at any step length; for a
 model whose card validates macro steps only up to ``max_step_s`` (the ``*-hifi`` surrogates),
 a step may not grow past ``max(max_step_s, 2 x its nominal duration)`` (:func:`ceilings`): beyond
-the validated range the optimizer finds the model's errors, not better plans (ASV avoid_tower
-on ``asv-hifi``: forward steps stretched to 25-32 s, predicted 0.03 m from the goal, executed
-44.6 m).
+the validated range the optimizer finds the model's errors, not better plans.
 """
 
 from __future__ import annotations

@@ -3,13 +3,9 @@
 The geometric candidates time each leg from the analytical truth's response in calm water
 (:func:`models.dynamics.macros.nominal_duration`). In a mission's current and wind the
 planning model's hull goes elsewhere, and phase 1's uniform scales cannot mend an error that
-differs leg by leg. On ``asv-hifi`` the slalom skeleton at its nominal durations ends 7.8 m
-from the goal, 6.9 m east of it (the current and wind set it there), and the best uniform
-scale (1.1x) still ends 7.6 m off, 7.6 m east. Phases 2-3 set off from there
-and kept a stretched, weaving plan (115 s for a 36 m transit, its forward steps at their
-ceilings), and what the trial disturbances do to an open-loop plan grows with its length
-(a current 20 % off moves the hull 0.02 m/s x the plan's duration). Lab notebook 2026-12-24,
-"Route timing by shooting".
+differs leg by leg: phases 2-3 then set off metres from the goal and keep a stretched plan,
+and what the trial disturbances do to an open-loop plan grows with its length
+(docs/decisions/0003).
 
 Shooting times the same routes through the model, one leg at a time: from the state the model
 predicts at the leg's start it tries turn angles around the bearing to the leg's end (crabbing
@@ -21,10 +17,8 @@ the geometric layout (segments, correction pairs, the last approach;
 :func:`geometric.leg_steps`), and the optimizer starts from these durations.
 
 The AUV's routes start with the depth change (:func:`shoot_depth`), and its candidates keep the
-nominal-duration skeletons beside the shot ones: alone, the shot ones led phases 2-3 on
-``obstacle_field`` to a worse plan of the same routes (J 4.76 against 3.83, 128 s against 98 s,
-hi-fi 2.15 against 1.56 m), while on ``avoid_turbine`` and ``slalom`` they won (lab notebook
-2026-12-24, "Route timing by shooting", the AUV).
+nominal-duration skeletons beside the shot ones: on some missions phases 2-3 find a better plan
+of the same routes from the nominal durations than from the shot ones.
 """
 
 from __future__ import annotations
