@@ -13,9 +13,10 @@ enter the rollout through zero-order-hold coverage weights that are linear in ea
 boundaries, so a 2 ms central difference matches autograd (a test checks it), and it costs one
 batched forward pass instead of a forward with a tape plus a backward. Best of the phases per
 skeleton, best skeleton overall. Every evaluation of a phase -- all skeletons, all
-perturbations -- is one batched rollout. A phase-2 or phase-3 candidate commands exactly what its incumbent commands until the changed
-step ends, so those ticks are simulated once, for the incumbent (``base`` of
-``PlanEvaluator.evaluate``; ``HybridSurrogate.rollout_shared``): same J, fewer candidate-steps.
+perturbations -- is one batched rollout. A phase-2 or phase-3 candidate commands exactly what
+its incumbent commands until the changed step ends, so those ticks are simulated once, for the
+incumbent (``base`` of ``PlanEvaluator.evaluate``; ``HybridSurrogate.rollout_shared``): same J,
+fewer candidate-steps.
 Skeletons far behind the best are dropped between phases and rounds (:func:`prune`): a batch
 rolls out to its longest candidate's horizon, and the stragglers hold the longest durations.
 Phase 3 refines only the phase-2 winner and skeletons within 2 % of it
