@@ -368,30 +368,16 @@ def test_segmented_shared_rollout_equals_rollout(platform: str, monkeypatch) -> 
             assert torch.equal(comp, out.permute(2, 1, 0))
 
 
-def test_compiled_scan_rollout_matches_eager() -> None:
-    """The production path: inductor lowers the scan (one compile, ~30-60 s cold; physics
-    only, as the shipped analytical checkpoints plan)."""
+@pytest.mark.parametrize("residual", [False, True], ids=["physics-only", "gated-hybrid"])
+def test_compiled_scan_rollout_matches_eager(residual: bool) -> None:
+    """The production path: inductor lowers the scan with its C++ wrapper (one compile, ~30-60 s
+    cold physics-only, as the shipped analytical checkpoints plan; about two minutes for the
+    residual path of correction, stage inputs, network and gate, which ``wmplan perf``'s hybrid
+    rows and a hi-fi plan compile). A change only the compiler rejects shows up here."""
     m = _model("asv")
-    m.residual_enabled = False
+    m.residual_enabled = residual
     veh = m.vehicle
     g = torch.Generator().manual_seed(14)
-    acts = torch.rand(5, 30, veh.action_dim, generator=g) * 2 - 1
-    x0 = veh.rest_state(torch.zeros(5, N_POSE["asv"]))
-    forcing = torch.tensor([0.1, 0.2, 0.0, 3.0, -1.0])
-    with torch.no_grad():
-        ref = m.rollout(x0, acts, forcing)
-        out = m.rollout(x0, acts, forcing, compiled=True)
-    assert torch.allclose(out, ref, atol=1e-4)
-
-
-def test_compiled_scan_of_the_gated_hybrid_matches_eager() -> None:
-    """The residual path compiled: correction, stage inputs, network and gate under one inductor
-    scan with its C++ wrapper (``wmplan perf``'s hybrid rows, a hi-fi plan's rollouts). About
-    two minutes cold; a change that only the compiler rejects shows up here, not in the eager
-    tests."""
-    m = _model("asv")
-    veh = m.vehicle
-    g = torch.Generator().manual_seed(15)
     acts = torch.rand(4, 12, veh.action_dim, generator=g) * 2 - 1
     x0 = veh.rest_state(torch.zeros(4, N_POSE["asv"]))
     forcing = torch.tensor([0.1, 0.2, 0.0, 3.0, -1.0])
