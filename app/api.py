@@ -18,6 +18,7 @@ from app.auth import AS_READER, Principal
 from app.jobs.queue import make_app
 from app.metrics import QUEUE_DEPTH
 from app.request_guard import RequestGuard
+from app.routes import export as export_api
 from app.routes import keys as keys_api
 from app.routes import maps as maps_api
 from app.routes import plans as plans_api
@@ -168,6 +169,7 @@ def create_app(rt: Runtime) -> FastAPI:
     problems.install(app)
     app.include_router(plans_api.router)
     app.include_router(replan_api.router)
+    app.include_router(export_api.router)
     app.include_router(maps_api.router)
     app.include_router(keys_api.router)
     install_docs(app)

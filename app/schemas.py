@@ -15,17 +15,18 @@ from pydantic import (
     Field,
     PrivateAttr,
     ValidationError,
-    field_validator,
     model_validator,
 )
 
-from services.domain import MAX_OBSTACLES, Box, Environment, Label, Mission, Platform
+from services.domain import MAX_OBSTACLES, Box, Environment, Label, LatLon, Mission, Platform
+from services.geodesy import GeodesyError, LocalFrame
 from services.mapping.pipeline import MAX_CELLS
 from services.mapping.raster import Georef, MapInputError, probe_image
 
 MAX_BODY_BYTES = 256 * 1024  # a mission with MAX_OBSTACLES boxes is ~10 KiB
 MAX_IMAGE_BYTES = 8 * 1024 * 1024  # an uploaded chart raster (PNG/JPEG)
 MAX_MAP_BODY_BYTES = MAX_IMAGE_BYTES * 4 // 3 + 64 * 1024  # base64 of it + the JSON around
+MAP_ORIGIN_M = 1.0  # a mission's origin and its map's may differ by this much
 PlannerName = Literal["grad_mpc", "gradient", "gradient_robust", "uniform", "no_wm"]
 VEHICLE_ID = r"^[A-Za-z0-9._-]{1,64}$"
 
@@ -109,7 +110,12 @@ EXAMPLE_MISSION = {
 class MissionRequest(RequestBody):
     """A mission for one vehicle. Geometry as in :class:`services.domain.Mission`: ``start`` is
     the pose (AUV ``[x, y, z, phi, theta, psi]`` or ``[x, y, z, psi]``, ASV ``[x, y, psi]``),
-    ``goal`` the position (AUV 3 values NED, ASV 2), ``boxes`` the inflated obstacles."""
+    ``goal`` the position (AUV 3 values NED, ASV 2), ``boxes`` the inflated obstacles.
+
+    With ``origin`` (WGS84) the local frame is placed on the globe, and ``frame: "wgs84"``
+    gives every position as latitude, longitude (degrees) instead of north, east (m): start
+    ``[lat, lon, psi]`` (ASV) or ``[lat, lon, depth, (phi, theta,) psi]``, goal ``[lat, lon,
+    (depth)]``, box centres likewise; angles stay radians and box half extents metres."""
 
     model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [EXAMPLE_MISSION]})
     BOOL_FIELDS: ClassVar[frozenset[str]] = frozenset({"options.use_llm"})
@@ -128,6 +134,12 @@ class MissionRequest(RequestBody):
     environment: Environment = Field(default_factory=Environment)
     planner: PlannerName = "gradient"
     options: Options = Field(default_factory=Options)
+    origin: LatLon | None = Field(
+        None, description="WGS84 origin of the local NED frame (responses then carry lat/lon)"
+    )
+    frame: Literal["ned", "wgs84"] = Field(
+        "ned", description="``wgs84``: start, goal and box centres are lat/lon (needs origin)"
+    )
     _mission: Mission = PrivateAttr()
 
     @model_validator(mode="after")
@@ -154,18 +166,66 @@ class MissionRequest(RequestBody):
             else Environment(**result["environment"])
         )
         env = env.model_copy(update={"wave_hs": max(env.wave_hs, result["max_wave_hs"])})
-        m = self._build([Box(**b) for b in result["boxes"]], env)
+        origin = self._map_origin(result.get("origin"))
+        m = self._build([Box(**b) for b in result["boxes"]], env, map_boxes=True, origin=origin)
         return m.model_copy(update={"terrain_summary": result["summary"]})
 
-    def _build(self, boxes: list[Box], env: Environment) -> Mission:
+    def _map_origin(self, stored: dict | None) -> LatLon | None:
+        """The mission's origin on a map: the request's, the map's when the request gave none;
+        both must name the same frame (within MAP_ORIGIN_M), since the map's boxes are NED."""
+        if stored is None or self.origin is None:
+            return self.origin or (None if stored is None else LatLon(**stored))
+        n, e = LocalFrame(self.origin.lat, self.origin.lon).to_ned(stored["lat"], stored["lon"])
+        if math.hypot(n, e) > MAP_ORIGIN_M:
+            raise ValueError(
+                f"origin is {math.hypot(n, e):.1f} m from the map's origin "
+                f"({stored['lat']}, {stored['lon']}); the map's boxes are in its frame"
+            )
+        return self.origin
+
+    def _local(
+        self, boxes: list[Box], map_boxes: bool, origin: LatLon | None
+    ) -> tuple[list[float], list[float], list[Box]]:
+        """Start, goal and boxes in local NED metres (converted from ``frame: wgs84``; a map's
+        boxes are NED already)."""
+        if self.frame == "ned":
+            return list(self.start), list(self.goal), boxes
+        if origin is None:
+            raise ValueError('frame "wgs84" needs origin: {lat, lon}')
+        frame = LocalFrame(origin.lat, origin.lon)
+
+        def ned(p: list[float], what: str) -> list[float]:
+            try:
+                return [*frame.to_ned(p[0], p[1]), *p[2:]]
+            except GeodesyError as exc:
+                raise ValueError(str(exc).replace("position", what, 1)) from None
+
+        local = boxes
+        if not map_boxes:
+            local = [
+                b.model_copy(update={"center": ned(b.center, f"boxes[{i}].center")})
+                for i, b in enumerate(boxes)
+            ]
+        return ned(self.start, "start"), ned(self.goal, "goal"), local
+
+    def _build(
+        self,
+        boxes: list[Box],
+        env: Environment,
+        map_boxes: bool = False,
+        origin: LatLon | None = None,
+    ) -> Mission:
+        origin = origin or self.origin
+        start, goal, boxes = self._local(boxes, map_boxes, origin)
         try:
             return Mission(
                 name=self.name,
                 platform=self.platform,
-                start=list(self.start),
-                goal=list(self.goal),
+                start=start,
+                goal=goal,
                 boxes=boxes,
                 environment=env,
+                origin=origin,
             )
         except ValidationError as exc:
             raise ValueError(
@@ -197,6 +257,11 @@ class PlanOut(BaseModel):
     steps: list[StepOut] | None = Field(None, description="current plan (after replans)")
     predicted: dict | None = Field(None, description="J, goal distance, path, collision field")
     predicted_path: list[list[float]] | None = Field(None, description="1 Hz positions, m")
+    predicted_path_wgs84: list[list[float]] | None = Field(
+        None,
+        description="the same positions as [lat, lon, (depth)], when the mission has an origin",
+    )
+    origin: LatLon | None = Field(None, description="the mission frame's WGS84 origin")
     safety: dict | None = Field(
         None,
         description="``safe`` false, with ``warnings``, when "
@@ -233,62 +298,11 @@ class PlanPage(BaseModel):
     next_cursor: str | None = None
 
 
-def _finite_list(v: list[float], name: str) -> list[float]:
+def finite_list(v: list[float], name: str) -> list[float]:
     for i, x in enumerate(v):
         if not math.isfinite(x):
             raise ValueError(f"{name}[{i}] must be finite")
     return v
-
-
-class ReplanRequest(RequestBody):
-    """Telemetry after executing step ``step_index`` (0-based): the measured state vector
-    (``state_names`` of ``GET /v1/platforms``), when it was measured, the vessel's sequence
-    number, and optionally the significant wave height it observes."""
-
-    model_config = ConfigDict(
-        extra="forbid",
-        json_schema_extra={
-            "examples": [
-                {
-                    "step_index": 0,
-                    "seq": 1,
-                    "timestamp": "2026-12-13T12:00:05Z",
-                    "state": [2.1, 0.3, 0.05, 0.6, 0.0, 0.01, 20.0, 20.0, 0.99, 0.0],
-                    "wave_hs": 0.4,
-                }
-            ]
-        },
-    )
-    step_index: int = Field(ge=0, le=64)
-    seq: int = Field(ge=0, le=2**31 - 1)
-    timestamp: datetime
-    state: list[float] = Field(min_length=1, max_length=64)
-    wave_hs: float | None = Field(None, ge=0.0, le=15.0)
-
-    @field_validator("state")
-    @classmethod
-    def _finite(cls, v: list[float]) -> list[float]:
-        return _finite_list(v, "state")
-
-
-class ReplanOut(BaseModel):
-    plan_id: str
-    seq: int
-    step_index: int
-    accepted: bool
-    reason: str
-    threshold: float = Field(description="collapse threshold, fraction of the warm start")
-    warm_total_s: float
-    new_total_s: float
-    remaining_steps: list[StepOut]
-    proposed_durations: list[float]
-    predicted_d_goal_m: float | None
-    measured_d_goal_m: float = Field(description="the reported position's distance to the goal")
-    goal_reached: bool = Field(
-        description="the report is within 0.5 m of the goal: the "
-        "remaining steps are skipped (durations 0)"
-    )
-    replayed: bool = False
 
 
 class MapRequest(RequestBody):
@@ -319,7 +333,7 @@ class MapRequest(RequestBody):
         route = (
             []
             if self.start is None
-            else [_finite_list(self.start, "start"), _finite_list(self.goal, "goal")]
+            else [finite_list(self.start, "start"), finite_list(self.goal, "goal")]
         )
         try:
             self._image = base64.b64decode(self.image_base64, validate=True)

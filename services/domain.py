@@ -126,11 +126,20 @@ class Environment(BaseModel):
         )
 
 
+class LatLon(BaseModel):
+    """A WGS84 position, degrees."""
+
+    model_config = ConfigDict(extra="forbid")
+    lat: float = Field(ge=-84.0, le=84.0)
+    lon: float = Field(ge=-180.0, le=180.0)
+
+
 class Mission(BaseModel):
     """A planning request. ``start`` is the pose (AUV ``[x, y, z, phi, theta, psi]`` or
     ``[x, y, z, psi]``; ASV ``[x, y, psi]``), ``goal`` the position (AUV 3, ASV 2 values).
     ``boxes`` are the planner's (inflated) obstacles; ``obstacles_true`` the real geometry used
-    to count collisions in evaluation (optional outside benchmarks)."""
+    to count collisions in evaluation (optional outside benchmarks). ``origin``: where the
+    local frame's origin lies on the globe (WGS84), when the mission was given one."""
 
     model_config = ConfigDict(extra="forbid")
     name: Label = "mission"
@@ -143,6 +152,7 @@ class Mission(BaseModel):
     environment: Environment = Field(default_factory=Environment)
     description: LongText = ""
     terrain_summary: str = Field("", max_length=MAX_SUMMARY_CHARS)  # from a map, for the LLM
+    origin: LatLon | None = None
 
     @model_validator(mode="after")
     def _check(self) -> Mission:

@@ -15,6 +15,7 @@ from app.db import TERMINAL, Plan, utcnow
 from app.metrics import LLM_FALLBACKS, PLAN_LATENCY, PLANS_FINISHED
 from app.runtime import Runtime
 from services.domain import Mission
+from services.geodesy import LocalFrame
 from services.planning import optimizer
 from services.planning.llm_skeleton import llm_skeleton_within
 from services.planning.optimizer import OptimizerParams
@@ -146,6 +147,9 @@ def run_plan(rt: Runtime, plan_id: str, attempt: int = 0, max_attempts: int = 1)
     doc["plan_time_s"] = doc["timings"]["total_s"]  # what the client waited, the LLM included
     if options.get("map_id"):
         doc["map_check"] = _map_check(rt, options["map_id"], res.predicted_path)
+    if mission.origin is not None:
+        frame = LocalFrame(mission.origin.lat, mission.origin.lon)
+        doc["predicted_path_wgs84"] = frame.path_latlon(res.predicted_path)
     steps = doc["steps"]
     with rt.db.session() as s:
         plan = s.get(Plan, plan_id, with_for_update=True)

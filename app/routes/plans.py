@@ -20,6 +20,7 @@ from app.db import TERMINAL, IdempotencyRecord, Plan, utcnow
 from app.jobs.queue import defer_plan
 from app.problems import ERRORS, Problem
 from app.schemas import VEHICLE_ID, MissionRequest, PlanOut, PlanPage, body_hash
+from services.export import EXPORT_FORMATS
 
 router = APIRouter(prefix="/v1", responses=ERRORS)
 READERS = ("operator", "viewer", "vessel")
@@ -47,6 +48,8 @@ def plan_out(p: Plan) -> PlanOut:
         steps=steps,
         predicted=res.get("predicted"),
         predicted_path=res.get("predicted_path"),
+        predicted_path_wgs84=res.get("predicted_path_wgs84"),
+        origin=p.mission.get("origin"),
         safety=res.get("safety"),
         candidates=res.get("candidates"),
         phases=res.get("phases"),
@@ -65,6 +68,11 @@ def plan_out(p: Plan) -> PlanOut:
             "events": f"/v1/plans/{p.id}/events",
             "replan": f"/v1/plans/{p.id}/replan",
             "cancel": f"/v1/plans/{p.id}/cancel",
+            **(
+                {f"export_{f}": f"/v1/plans/{p.id}/export/{f}" for f in EXPORT_FORMATS}
+                if p.mission.get("origin")
+                else {}
+            ),
         },
     )
 

@@ -16,7 +16,8 @@ from app.auth import AS_VESSEL, Principal
 from app.db import Plan, Telemetry, utcnow
 from app.metrics import REPLAN_DECISIONS, REPLAN_LATENCY
 from app.problems import ERRORS, Problem
-from app.schemas import ReplanOut, ReplanRequest, body_hash
+from app.schemas import body_hash
+from app.telemetry_schemas import ReplanOut, ReplanRequest
 from services.domain import Mission
 from services.planning.replan import replan
 from services.planning.state_bounds import implausible

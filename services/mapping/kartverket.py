@@ -18,7 +18,8 @@ import httpx
 import numpy as np
 from PIL import Image
 
-from services.mapping.raster import EARTH_RADIUS_M, GeoRaster, Georef, MapInputError
+from services.geodesy import LocalFrame
+from services.mapping.raster import GeoRaster, Georef, MapInputError
 
 BASE_URL = "https://cache.kartverket.no/v1/wmts/1.0.0"
 LAYER = "sjokartraster"
@@ -94,8 +95,10 @@ class KartverketCharts:
         H, W = round((n1 - n0) / m_per_px), round((e1 - e0) / m_per_px)
         north = n1 - (np.arange(H) + 0.5) * m_per_px
         east = e0 + (np.arange(W) + 0.5) * m_per_px
-        lat = lat0 + np.degrees(north / EARTH_RADIUS_M)
-        lon = lon0 + np.degrees(east / (EARTH_RADIUS_M * math.cos(math.radians(lat0))))
+        # Separable axes: within MAX_SPAN_M the meridians' convergence moves a pixel < 1 mm.
+        frame = LocalFrame(lat0, lon0)
+        lat = np.array([frame.to_latlon(n, 0.0)[0] for n in north])
+        lon = np.array([frame.to_latlon(0.0, e)[1] for e in east])
         n_world = TILE_PX * 2**zoom
         px = (lon + 180.0) / 360.0 * n_world
         s = np.sin(np.radians(lat))

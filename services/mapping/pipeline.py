@@ -19,6 +19,7 @@ from pydantic import ValidationError
 
 from services.domain import Box, Environment, Mission
 from services.forecast.base import ForecastPoint, ForecastProvider, ForecastUnavailable
+from services.geodesy import LocalFrame
 from services.mapping.classes import (
     REVIEW_BELOW,
     TRAVERSABLE_MIN,
@@ -58,6 +59,7 @@ class MapResult:
     rows: int = 0  # the raster's cell grid
     cols: int = 0
     stats: dict = field(default_factory=dict)
+    origin: tuple[float, float] | None = None  # the frame's WGS84 origin, when georeferenced
 
     def graph_obstacles(self, map_id: str) -> list[dict]:
         """Obstacle rows for :meth:`services.graph.store.GraphStore.write_map`."""
@@ -98,6 +100,20 @@ class MapResult:
             "stats": self.stats,
             "guard_ratio": 0.7 if self.max_wave_hs > ROUGH_HS_M else 0.5,
             "grid": self.grid(),
+            **self._wgs84(),
+        }
+
+    def _wgs84(self) -> dict:
+        """The frame's origin and the boxes' centres in lat/lon (half extents stay metres)."""
+        if self.origin is None:
+            return {}
+        frame = LocalFrame(*self.origin)
+        return {
+            "origin": {"lat": self.origin[0], "lon": self.origin[1]},
+            "boxes_wgs84": [
+                {"center": frame.path_latlon([b.center])[0], "half": b.half, "label": b.label}
+                for b in self.boxes
+            ],
         }
 
 
@@ -247,6 +263,7 @@ def ingest(
         rows=raster.rows,
         cols=raster.cols,
         stats=stats,
+        origin=raster.georef.frame_origin_latlon(),
     )
 
 

@@ -18,13 +18,13 @@ import numpy as np
 from PIL import Image, UnidentifiedImageError
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from services.geodesy import LocalFrame
 from services.mapping.classes import CellPatch
 
 CELL_M = 1.0  # the paper's 1 m x 1 m cells
 MAX_PIXELS = 6000 * 6000  # refuse larger rasters (decoded RGB ~ 100 MB)
 MAX_M_PER_PX = 0.25  # a cell must span at least 4 pixels to be classified
 MIN_M_PER_PX = 0.01
-EARTH_RADIUS_M = 6_371_008.8  # IUGG mean Earth radius
 CONSISTENT_M = 1.0  # top_left_ned and top_left_latlon may disagree by at most this
 
 
@@ -33,16 +33,12 @@ class MapInputError(ValueError):
 
 
 def latlon_offset_m(lat0: float, lon0: float, lat: float, lon: float) -> tuple[float, float]:
-    """(north, east) metres from (lat0, lon0) to (lat, lon); local flat-earth approximation."""
-    north = math.radians(lat - lat0) * EARTH_RADIUS_M
-    east = math.radians(lon - lon0) * EARTH_RADIUS_M * math.cos(math.radians(lat0))
-    return north, east
+    """(north, east) metres from (lat0, lon0) to (lat, lon) (:mod:`services.geodesy`)."""
+    return LocalFrame(lat0, lon0).to_ned(lat, lon)
 
 
 def ned_to_latlon(lat0: float, lon0: float, north: float, east: float) -> tuple[float, float]:
-    lat = lat0 + math.degrees(north / EARTH_RADIUS_M)
-    lon = lon0 + math.degrees(east / (EARTH_RADIUS_M * math.cos(math.radians(lat0))))
-    return lat, lon
+    return LocalFrame(lat0, lon0).to_latlon(north, east)
 
 
 class Georef(BaseModel):

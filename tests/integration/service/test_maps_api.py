@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import base64
 import copy
+import math
 
 import pytest
 from fastapi.testclient import TestClient
@@ -18,6 +19,7 @@ from app.jobs.plan import run_plan
 from app.migrate import upgrade
 from app.runtime import Runtime
 from app.settings import Settings
+from services.geodesy import LocalFrame
 from services.mapping.evaluation import png_bytes
 from services.mapping.render import render, scene_for
 from services.scenarios import load_mission
@@ -125,6 +127,37 @@ def test_rough_sea_on_the_map_raises_the_guard_threshold(mapi: Api, slalom_uploa
     doc = mapi.client.get(f"/v1/maps/{map_id}", headers=mapi.h("viewer")).json()
     assert doc["max_wave_hs"] == 1.6 and doc["guard_ratio"] == 0.7
     assert "conservative replanning" in doc["summary"]
+
+
+def test_a_georeferenced_map_gives_both_frames_and_its_origin(
+    mapi: Api, slalom_upload: dict
+) -> None:
+    up = copy.deepcopy(slalom_upload)
+    up["georef"]["origin_latlon"] = [58.97, 5.73]
+    c, ops = mapi.client, mapi.h("operator")
+    map_id = c.post("/v1/maps", json=up, headers=ops).json()["id"]
+    run_map(mapi.rt, map_id)
+    doc = c.get(f"/v1/maps/{map_id}", headers=mapi.h("viewer")).json()
+    res = doc["result"]
+    assert res["origin"] == {"lat": 58.97, "lon": 5.73}
+    frame = LocalFrame(58.97, 5.73)
+    assert len(res["boxes_wgs84"]) == len(doc["boxes"])
+    for b, g in zip(doc["boxes"], res["boxes_wgs84"], strict=True):
+        assert math.dist(b["center"], frame.to_ned(*g["center"])) < 0.01 and b["half"] == g["half"]
+    mission = {
+        "platform": "asv",
+        "vehicle_id": "bb1",
+        "start": up["start"],
+        "goal": up["goal"],
+        "map_id": map_id,
+        "options": {"use_llm": False},
+    }
+    pid = c.post("/v1/missions", json=mission, headers=ops).json()["id"]
+    with mapi.rt.db.session() as s:
+        assert s.get(Plan, pid).mission["origin"] == {"lat": 58.97, "lon": 5.73}
+    moved = {**mission, "origin": {"lat": 58.98, "lon": 5.73}}  # 1.1 km away
+    r = c.post("/v1/missions", json=moved, headers=ops)
+    assert r.status_code == 422 and "from the map's origin" in r.json()["detail"]
 
 
 @pytest.mark.parametrize(
