@@ -113,7 +113,8 @@ class MapRecord(Tracked, Base):
 
 
 class Telemetry(Base):
-    """A vessel's report after an executed step, and the replan decision it got."""
+    """A vessel's report from a step, and the replan decision it got: ``state`` the model
+    state replanned from (reported, or estimated from ``measurement``)."""
 
     __tablename__ = "telemetry"
     __table_args__ = (UniqueConstraint("plan_id", "seq", name="uq_telemetry_plan_seq"),)
@@ -124,6 +125,7 @@ class Telemetry(Base):
     state: Mapped[list] = mapped_column(JSONType)
     measured_at: Mapped[datetime] = mapped_column(DateTime(timezone=True))
     wave_hs: Mapped[float | None] = mapped_column(Float, nullable=True)
+    measurement: Mapped[dict | None] = mapped_column(JSONType, nullable=True)  # as reported
     request_hash: Mapped[str] = mapped_column(String(64))
     decision: Mapped[dict] = mapped_column(JSONType)
     received_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)

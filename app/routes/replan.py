@@ -17,15 +17,23 @@ from app.db import Plan, Telemetry, utcnow
 from app.metrics import REPLAN_DECISIONS, REPLAN_LATENCY
 from app.problems import ERRORS, Problem
 from app.schemas import body_hash
-from app.telemetry_schemas import ReplanOut, ReplanRequest
+from app.telemetry_schemas import MeasurementIn, ReplanOut, ReplanRequest
 from services.domain import Mission
+from services.geodesy import LocalFrame
 from services.planning.replan import replan
 from services.planning.state_bounds import implausible
+from services.planning.state_estimate import (
+    REPORTED,
+    Measurement,
+    estimate_state,
+    executed_ticks,
+)
 
 router = APIRouter(prefix="/v1", responses=ERRORS)
 # One replan computes at a time per process: the rollout is per-op-overhead bound and holds the
 # GIL, so two at once on this CPU finish later than two in a row (measured: 0.97 vs 2.4 req/s).
 _COMPUTE = threading.Lock()
+OFF_PLAN_M = 100.0  # a report further than this from the planned path is refused
 CLOCK_SKEW = timedelta(minutes=5)  # a vessel's clock may be this far from ours
 GOAL_REACHED_M = 0.5  # a report this close to the goal ends the mission (half the
 # benchmarks' 1 m success radius: closer than any remaining step would be expected to bring it)
@@ -61,12 +69,23 @@ def post_replan(
             raise Problem(409, "Conflict", f"plan is {plan.status}; replans need a finished plan")
         ex = dict(plan.execution)
         mission = Mission.model_validate(plan.mission)
+        path = (plan.result or {}).get("predicted_path") or []
         created_at = plan.created_at
     vehicle = rt.model(mission.platform).vehicle
     _check(req, ex, mission, vehicle.state_names, created_at)
     macros, durations = ex["macros"], list(ex["durations"])
-    rest_m, rest_d = macros[req.step_index + 1 :], durations[req.step_index + 1 :]
-    pos = [req.state[i] for i in vehicle.pos_idx]
+    k = req.step_index
+    mid = req.elapsed_s is not None and req.elapsed_s < durations[k] - 1e-6
+    elapsed = sum(durations[:k]) + (req.elapsed_s if mid else durations[k])
+    state, sources = _state(req, mission, vehicle.state_names, (macros, durations, elapsed), path)
+    errors = implausible(vehicle.state_names, state)
+    if errors:
+        detail = "; ".join(f"{e['field']}: {e['message']}" for e in errors[:5])
+        raise Problem(422, "Invalid request", detail, errors=errors)
+    first = k if mid else k + 1  # the first step still (partly) to fly
+    rest_m = macros[first:]
+    rest_d = ([durations[k] - req.elapsed_s] if mid else []) + durations[k + 1 :]
+    pos = [state[i] for i in vehicle.pos_idx]
     d_goal = math.dist(pos[: mission.dim], mission.goal)
     if rest_m and d_goal <= GOAL_REACHED_M:
         out = dict(
@@ -88,7 +107,7 @@ def post_replan(
                 mission,
                 rest_m,
                 rest_d,
-                torch.tensor(req.state, dtype=model.feat_mean.dtype),
+                torch.tensor(state, dtype=model.feat_mean.dtype),
                 wave_hs=req.wave_hs,
                 compiled=rt.compiled(mission.platform),
             )
@@ -117,6 +136,9 @@ def post_replan(
         plan_id=plan_id,
         seq=req.seq,
         step_index=req.step_index,
+        elapsed_s=req.elapsed_s,
+        state=[round(v, 6) for v in state],
+        state_sources=sources,
         goal_reached=d_goal <= GOAL_REACHED_M,
         measured_d_goal_m=d_goal,
         remaining_steps=[
@@ -138,10 +160,12 @@ def post_replan(
                 "Conflict",
                 f"seq {req.seq} is older than the last applied report ({cur['last_seq']})",
             )
+        if mid:  # the current step's new length: what it ran plus what is left of it
+            new_rest = [round(req.elapsed_s + new_rest[0], 3), *new_rest[1:]]
         plan.execution = {
             **cur,
-            "durations": durations[: req.step_index + 1] + new_rest,
-            "executed_index": req.step_index,
+            "durations": durations[:first] + new_rest,
+            "executed_index": first - 1,
             "last_seq": req.seq,
             "last_measured_at": req.timestamp.isoformat(),
             "done": not rest_m or decision.goal_reached,
@@ -152,7 +176,8 @@ def post_replan(
                 plan_id=plan_id,
                 seq=req.seq,
                 step_index=req.step_index,
-                state=req.state,
+                state=state,
+                measurement=req.measurement and req.measurement.model_dump(exclude_none=True),
                 measured_at=req.timestamp,
                 wave_hs=req.wave_hs,
                 request_hash=h,
@@ -194,16 +219,12 @@ def _check(
             f"step_index {req.step_index} is before step "
             f"{ex['executed_index']}, already reported executed",
         )
-    if len(req.state) != len(names):
+    if req.state is not None and len(req.state) != len(names):
         raise _invalid(
             "state",
             f"{mission.platform} state has {len(names)} values (see GET "
             f"/v1/platforms state_names), got {len(req.state)}",
         )
-    errors = implausible(names, req.state)
-    if errors:
-        detail = "; ".join(f"{e['field']}: {e['message']}" for e in errors[:5])
-        raise Problem(422, "Invalid request", detail, errors=errors)
     ts = req.timestamp if req.timestamp.tzinfo else req.timestamp.replace(tzinfo=UTC)
     if ts < created_at - CLOCK_SKEW:
         raise _invalid(
@@ -218,3 +239,63 @@ def _check(
     last = ex.get("last_measured_at")
     if last is not None and ts < datetime.fromisoformat(last):
         raise _invalid("timestamp", f"{ts.isoformat()} is older than the last report ({last})")
+
+
+def _measurement(m: MeasurementIn, mission: Mission) -> Measurement:
+    """The report in the mission's local frame, SI; 422 naming the field it cannot use."""
+    if m.lat is not None:
+        if mission.origin is None:
+            raise _invalid("measurement.lat", "the mission has no origin: report north_m/east_m")
+        pos = LocalFrame(mission.origin.lat, mission.origin.lon).to_ned(m.lat, m.lon)
+    else:
+        pos = (m.north_m, m.east_m)
+    if mission.platform == "auv":
+        if m.depth_m is None:
+            raise _invalid("measurement.depth_m", "the AUV's report needs its depth")
+        pos = (*pos, m.depth_m)
+    heading = math.remainder(math.radians(m.heading_deg), 2 * math.pi)
+    fraction = m.thrust_fraction()
+    n_thrusters = 2 if mission.platform == "asv" else 8
+    if fraction is not None and len(fraction) != n_thrusters:
+        field = "thruster_fraction" if m.thruster_fraction is not None else "thruster_pwm_us"
+        raise _invalid(
+            f"measurement.{field}", f"the {mission.platform} has {n_thrusters} thrusters"
+        )
+    return Measurement(
+        position=tuple(pos),
+        heading=heading,
+        velocity_ned=m.velocity_ned(),
+        yaw_rate=m.yaw_rate_rad_s,
+        roll=m.roll_rad,
+        pitch=m.pitch_rad,
+        roll_rate=m.roll_rate_rad_s,
+        pitch_rate=m.pitch_rate_rad_s,
+        thrust_fraction=fraction,
+        soc=None if m.battery_remaining_pct is None else m.battery_remaining_pct / 100.0,
+        vertical_measured=m.velocity_ned_m_s is not None and len(m.velocity_ned_m_s) == 3,
+    )
+
+
+def _state(
+    req: ReplanRequest,
+    mission: Mission,
+    names: tuple[str, ...],
+    flown: tuple[list[str], list[float], float],
+    path: list[list[float]],
+) -> tuple[list[float], dict[str, str]]:
+    """The model state to replan from, and where each value came from. ``flown``: the plan's
+    macros and durations, and the seconds of it flown at the report."""
+    if req.state is not None:
+        return list(req.state), dict.fromkeys(names, REPORTED)
+    m = _measurement(req.measurement, mission)
+    off = min((math.dist(p[:2], m.position[:2]) for p in path), default=0.0)
+    if off > OFF_PLAN_M:
+        field = "lat" if req.measurement.lat is not None else "north_m"
+        raise _invalid(
+            f"measurement.{field}",
+            f"the position is {off:.0f} m from the planned path (more than {OFF_PLAN_M:.0f} m): "
+            "not this plan's vessel, or a wrong frame",
+        )
+    yaw = 2 if mission.platform == "asv" else 5
+    ticks = executed_ticks(mission.platform, *flown)
+    return estimate_state(mission.platform, mission.start[yaw], ticks, m)
