@@ -286,7 +286,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--planners",
         help="comma list or 'all' (the default: grad_mpc, gradient, gradient_robust, uniform, "
-        "no_wm); grad_mpc_noguard = grad_mpc replanning without the trust-region guard",
+        "no_wm); grad_mpc_noguard = grad_mpc replanning without the trust-region guard; "
+        "grad_mpc_measured = grad_mpc replanning from measured telemetry only",
     )
     p.add_argument("--trials", type=positive_int, help="trial seeds per plan (default 3)")
     p.add_argument(

@@ -66,6 +66,11 @@ SUITES: dict[str, Suite] = {
             ),
         ),
     ),
+    "telemetry": Suite(
+        "grad_mpc replanning from the sensor's full state, and from what a vessel measures only"
+        " (thrust, charge and autopilot state estimated), side by side",
+        (BenchRun("full state vs measured", planners=("grad_mpc", "grad_mpc_measured")),),
+    ),
     "map-boxes": Suite(
         "the paper's drop-in check: ASV missions on boxes the map pipeline extracts from chart"
         " renderings, against the hand-specified boxes",

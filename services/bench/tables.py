@@ -23,11 +23,13 @@ from services.planning.evaluate import DISTURBANCES, GOAL_RADIUS_M, execute_tria
 from services.planning.planner import PLANNERS, LLMOutcome, plan_mission
 
 Log = Callable[[str], None]
-# Bench rows: the planners, plus the guard ablation -- grad_mpc's plan, replanned without the
-# trust-region guard -- so both print side by side in one table.
+# Bench rows: the planners, plus grad_mpc's plan replanned without the trust-region guard (the
+# guard ablation), and replanned from measured telemetry only (the vessel reports what it
+# measures; the internal states are estimated), so each prints beside grad_mpc in one table.
 NO_GUARD = "grad_mpc_noguard"
-BENCH_PLANNERS = (*PLANNERS, NO_GUARD)
-MPC = ("grad_mpc", NO_GUARD)
+MEASURED = "grad_mpc_measured"
+BENCH_PLANNERS = (*PLANNERS, NO_GUARD, MEASURED)
+MPC = ("grad_mpc", NO_GUARD, MEASURED)
 # grad_mpc starts from exactly the gradient planner's plan (phases 1-3, then replans while it
 # executes), so a bench plans it once for all three rows.
 PLAN_OF = dict.fromkeys(MPC, "gradient")
@@ -79,6 +81,7 @@ def run_bench(
                     use_guard=guard,
                     disturbances=disturbances,
                     replan_search=replan_search,
+                    telemetry="measured" if planner == MEASURED else "state",
                 )
                 trials_out = []
                 for seed, tr in zip(seeds, results, strict=True):

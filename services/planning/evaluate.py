@@ -19,6 +19,7 @@ from dataclasses import asdict, dataclass, field
 import torch
 
 from models.dynamics.environment import Environment as DynEnv
+from models.dynamics.frames import rzyx
 from models.dynamics.integrate import CONTROL_DT, TRUTH_DT, rk4_step
 from models.dynamics.macros import macro_set, make_vehicle
 from models.dynamics.sensors import sensor_for
@@ -26,6 +27,7 @@ from models.surrogate import HybridSurrogate
 from services.domain import VEHICLE_RADIUS_M, Mission, Skeleton
 from services.planning.engine import SETTLE_S, Batch, tick_commands
 from services.planning.replan import replan
+from services.planning.state_estimate import Measurement, estimate_state
 
 GOAL_RADIUS_M = 1.0
 F64 = torch.float64
@@ -116,6 +118,35 @@ def remaining(ends: list[float], done: int, t: float) -> list[float]:
     return [max(0.0, e - max(s0, t)) for s0, e in zip(starts[done:], ends[done:], strict=True)]
 
 
+def measured_state(mission: Mission, sensed: torch.Tensor, sent: torch.Tensor) -> torch.Tensor:
+    """What a vessel reports of the sensor's reading ``sensed`` ``(S,)`` -- position, heading,
+    velocity over ground, turn rate (AUV: depth, attitude and rates too), no thrust, charge or
+    autopilot state -- turned back into a full state by the service's estimator from the tick
+    commands ``sent`` ``(K, A)``."""
+    s = sensed.tolist()
+    if mission.platform == "asv":
+        x, y, psi, u, v, r = s[:6]
+        c, sn = math.cos(psi), math.sin(psi)
+        m = Measurement((x, y), psi, (c * u - sn * v, sn * u + c * v, 0.0), r)
+        heading0 = mission.start[2]
+    else:
+        v_ned = (rzyx(*sensed[3:6]) @ sensed[6:9]).tolist()
+        m = Measurement(
+            tuple(s[:3]),
+            s[5],
+            tuple(v_ned),
+            s[11],
+            roll=s[3],
+            pitch=s[4],
+            roll_rate=s[9],
+            pitch_rate=s[10],
+            vertical_measured=True,
+        )
+        heading0 = mission.start[5]
+    state, _ = estimate_state(mission.platform, heading0, sent, m)
+    return torch.tensor(state, dtype=sensed.dtype)
+
+
 @dataclass
 class _Run:
     """One trial's bookkeeping while :func:`execute_trials` runs the batch in lockstep."""
@@ -132,6 +163,7 @@ class _Run:
     replans: list[dict] = field(default_factory=list)
     samples: list[list[float]] = field(default_factory=list)
     since_sample: int = 0  # truth steps since the last 1 Hz sample
+    sent: list[torch.Tensor] = field(default_factory=list)  # every tick command so far
 
     def settle_if_over(self) -> None:
         """Once the plan is over, start the settle hold: exactly SETTLE_S after its end."""
@@ -150,10 +182,21 @@ def execute(
     sim: str = "analytical",
     disturbances: tuple[str, ...] = DISTURBANCES,
     replan_search: str = "local",
+    telemetry: str = "state",
 ) -> TrialResult:
     """One trial of :func:`execute_trials`."""
     return execute_trials(
-        mission, skeleton, [seed], model, mpc, use_guard, compiled, sim, disturbances, replan_search
+        mission,
+        skeleton,
+        [seed],
+        model,
+        mpc,
+        use_guard,
+        compiled,
+        sim,
+        disturbances,
+        replan_search,
+        telemetry,
     )[0]
 
 
@@ -168,13 +211,16 @@ def execute_trials(
     sim: str = "analytical",
     disturbances: tuple[str, ...] = DISTURBANCES,
     replan_search: str = "local",
+    telemetry: str = "state",
 ) -> list[TrialResult]:
     """Run ``skeleton`` once per seed in the truth simulator (``sim="analytical"``) or the hi-fi
     stand-in (``"hifi"``: its thrusters, drag, Gauss-Markov current and waves; forcing refreshed
     every 0.1 s); one command per control tick; with ``mpc`` replan after every tick in which a
     step ended (a zero-length step due then goes to the replan, :func:`pending_from`).
     ``disturbances``: which of the trial's perturbations apply (:func:`trial_conditions`);
-    ``replan_search``: the replan's search (``replan.REPLAN_SEARCHES``).
+    ``replan_search``: the replan's search (``replan.REPLAN_SEARCHES``); ``telemetry``:
+    ``state`` replans from the sensor's full state, ``measured`` from what a vessel measures
+    only, the rest estimated from the ticks sent (:func:`measured_state`).
 
     The trials advance in lockstep: each truth step is one batched RK4 step ``(N, S)`` across
     every trial still running (a finished trial's state is held), so N trials cost about what
@@ -183,6 +229,8 @@ def execute_trials(
     trial, each one batched optimization."""
     if sim not in ("analytical", "hifi"):
         raise ValueError(f"unknown simulator {sim!r}; known: analytical, hifi")
+    if telemetry not in ("state", "measured"):
+        raise ValueError(f"unknown telemetry {telemetry!r}; known: state, measured")
     if not seeds:
         return []
     ms = macro_set(mission.platform)
@@ -234,7 +282,10 @@ def execute_trials(
         done = pending_from(r.durs, r.ends, t, dt)
         if mpc and model is not None and 0 < done < len(r.macros):
             rest = remaining(r.ends, done, t)
-            measured = sensor.measure(x[j], generator=r.sensor_g).to(torch.float32)
+            measured = sensor.measure(x[j], generator=r.sensor_g)
+            if telemetry == "measured":
+                measured = measured_state(mission, measured, torch.stack(r.sent))
+            measured = measured.to(torch.float32)
             t0 = time.perf_counter()
             dec = replan(
                 model,
@@ -263,6 +314,9 @@ def execute_trials(
         if not any(n):
             break
         cmd = torch.stack([r.seq[r.tick] if r.settle is None else hold for r in runs])
+        for j, r in enumerate(runs):
+            if r.settle is None:
+                r.sent.append(cmd[j])
         if sim == "hifi":
             for j, r in enumerate(runs):
                 if n[j]:

@@ -1,0 +1,210 @@
+"""``wmplan vessel``: fly a plan on an ArduPilot vehicle over MAVLink, replanning after every
+step.
+
+Each step streams the macro's set point (:mod:`app.vessel.setpoints`) at ``setpoint_hz`` --
+ArduRover drops a GUIDED target after 3 s without a new one (``Rover/mode_guided.cpp``), so
+the stream is what keeps the boat moving -- then posts what the vehicle measured
+(:mod:`app.vessel.mavlink_telemetry`) to ``POST /v1/plans/{id}/replan`` and flies the steps
+the answer gives. A lost link either way (no HEARTBEAT for ``vehicle_timeout_s``; the service
+unreachable, timing out or answering anything but 200) stops the vehicle: zero set points,
+then HOLD (ArduRover) or ALT_HOLD (ArduSub, the depth hold), and says why.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from datetime import UTC, datetime
+
+import httpx
+from pymavlink import mavutil
+
+from app.vessel.mavlink_telemetry import TelemetryMissingError, measurement
+from app.vessel.setpoints import (
+    MAV_FRAME_BODY_NED,
+    STOP_ROVER,
+    STOP_SUB,
+    VELOCITY_YAW_RATE_MASK,
+    RoverSetpoint,
+    SubSticks,
+    rover_setpoints,
+    sub_sticks,
+)
+
+# ArduPilot custom modes (ArduRover / ArduSub mode numbers).
+ROVER_GUIDED, ROVER_HOLD = 15, 4
+SUB_MANUAL, SUB_ALT_HOLD = 19, 2
+MSG_GLOBAL_POSITION_INT, MSG_ATTITUDE = 33, 30
+EXIT_DONE, EXIT_SERVICE_LOST, EXIT_VEHICLE_LOST, EXIT_REFUSED = 0, 2, 3, 4
+
+
+class LinkLostError(RuntimeError):
+    """The service or the vehicle stopped answering; ``code`` is the process exit code."""
+
+    def __init__(self, message: str, code: int) -> None:
+        super().__init__(message)
+        self.code = code
+
+
+@dataclass(frozen=True)
+class BridgeConfig:
+    mavlink: str  # pymavlink connection string: udpin:0.0.0.0:14550, tcp:host:5760, ...
+    api: str  # the service's base URL
+    key: str  # a vessel key for the plan's vehicle
+    plan_id: str
+    setpoint_hz: float = 4.0  # 12 set points inside ArduRover's 3 s guided timeout
+    vehicle_timeout_s: float = 3.0  # ArduPilot's own GCS failsafe default is 5 s
+    http_timeout_s: float = 10.0  # a replan takes well under 1 s on a warm service
+    telemetry_hz: float = 10.0
+
+
+class VesselBridge:
+    def __init__(self, cfg: BridgeConfig, log: Callable[[str], None] = print) -> None:
+        self.cfg, self.log = cfg, log
+        self.latest: dict[str, object] = {}
+        self.last_heartbeat = 0.0
+        self.platform = "asv"
+        self.seq = 0
+        self.conn = None
+        self.target = (1, 1)
+
+    # -- the vehicle ------------------------------------------------------------------------
+    def _pump(self) -> None:
+        """Read every message waiting; a silent vehicle past the timeout is a lost link."""
+        while (msg := self.conn.recv_match(blocking=False)) is not None:
+            kind = msg.get_type()
+            if kind == "HEARTBEAT" and msg.get_srcSystem() == self.target[0]:
+                self.last_heartbeat = time.monotonic()
+            self.latest[kind] = msg
+        if time.monotonic() - self.last_heartbeat > self.cfg.vehicle_timeout_s:
+            raise LinkLostError(
+                f"lost link to the vehicle: no HEARTBEAT for {self.cfg.vehicle_timeout_s:.0f} s",
+                EXIT_VEHICLE_LOST,
+            )
+
+    def _send(self, sp: RoverSetpoint | SubSticks) -> None:
+        sysid, comp = self.target
+        if isinstance(sp, RoverSetpoint):
+            ms = int(time.monotonic() * 1000) & 0xFFFFFFFF
+            frame, mask = MAV_FRAME_BODY_NED, VELOCITY_YAW_RATE_MASK
+            pos, acc = (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
+            self.conn.mav.set_position_target_local_ned_send(
+                ms, sysid, comp, frame, mask, *pos, sp.vx, sp.vy, 0.0, *acc, 0.0, sp.yaw_rate
+            )
+        else:
+            self.conn.mav.manual_control_send(sysid, sp.x, sp.y, sp.z, sp.r, 0)
+
+    def _mode(self, mode: int) -> None:
+        self.conn.mav.set_mode_send(
+            self.target[0], mavutil.mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, mode
+        )
+
+    def _command(self, command: int, *params: float) -> None:
+        p = list(params) + [0.0] * (7 - len(params))
+        self.conn.mav.command_long_send(*self.target, command, 0, *p)
+
+    def stop(self, why: str) -> None:
+        """Zero set points, then the hold mode; never raises (it runs on the way out)."""
+        try:
+            stop = STOP_ROVER if self.platform == "asv" else STOP_SUB
+            for _ in range(3):
+                self._send(stop)
+            self._mode(ROVER_HOLD if self.platform == "asv" else SUB_ALT_HOLD)
+        except Exception as exc:  # the link may be what failed
+            why = f"{why} (and the stop could not be sent: {exc})"
+        self.log(f"[vessel] holding: {why}")
+
+    def _fly(self, macro: str, seconds: float) -> None:
+        """Stream ``macro``'s set point for ``seconds``, reading telemetry between."""
+        sp = (rover_setpoints() if self.platform == "asv" else sub_sticks())[macro]
+        period = 1.0 / self.cfg.setpoint_hz
+        end = time.monotonic() + seconds
+        while (now := time.monotonic()) < end:
+            self._send(sp)
+            while time.monotonic() < min(now + period, end):
+                self._pump()
+                time.sleep(0.01)
+
+    # -- the service ------------------------------------------------------------------------
+    def _http(self, http: httpx.Client, method: str, url: str, **kw) -> dict:
+        try:
+            r = http.request(method, url, **kw)
+        except httpx.HTTPError as exc:
+            raise LinkLostError(
+                f"lost link to the service: {type(exc).__name__}", EXIT_SERVICE_LOST
+            ) from None
+        if r.status_code >= 500:
+            raise LinkLostError(f"the service failed: HTTP {r.status_code}", EXIT_SERVICE_LOST)
+        if r.status_code != 200:
+            detail = r.json().get("detail", r.text) if r.content else ""
+            raise LinkLostError(
+                f"the service refused: HTTP {r.status_code}: {detail}", EXIT_REFUSED
+            )
+        return r.json()
+
+    def _report(self, http: httpx.Client, step: int) -> dict:
+        self._pump()
+        try:
+            m = measurement(self.latest, self.platform)
+        except TelemetryMissingError as exc:
+            raise LinkLostError(str(exc), EXIT_VEHICLE_LOST) from None
+        self.seq += 1
+        body = {
+            "step_index": step,
+            "seq": self.seq,
+            "timestamp": datetime.now(UTC).isoformat(),
+            "measurement": m,
+        }
+        return self._http(http, "POST", f"/v1/plans/{self.cfg.plan_id}/replan", json=body)
+
+    # -- the mission ------------------------------------------------------------------------
+    def _connect(self) -> None:
+        self.conn = mavutil.mavlink_connection(self.cfg.mavlink, source_system=255)
+        hb = self.conn.wait_heartbeat(timeout=10)
+        if hb is None:
+            raise LinkLostError("no HEARTBEAT from the vehicle in 10 s", EXIT_VEHICLE_LOST)
+        self.target = (hb.get_srcSystem(), hb.get_srcComponent())
+        self.last_heartbeat = time.monotonic()
+        interval_us = 1e6 / self.cfg.telemetry_hz
+        for msg_id in (MSG_GLOBAL_POSITION_INT, MSG_ATTITUDE):
+            self._command(mavutil.mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, interval_us)
+
+    def run(self) -> int:
+        """Fly the plan; the exit code says how it ended (``EXIT_*``)."""
+        cfg = self.cfg
+        headers = {"Authorization": f"Bearer {cfg.key}"}
+        with httpx.Client(base_url=cfg.api, headers=headers, timeout=cfg.http_timeout_s) as http:
+            try:
+                plan = self._http(http, "GET", f"/v1/plans/{cfg.plan_id}")
+                if plan["status"] != "succeeded":
+                    raise LinkLostError(f"plan is {plan['status']}, not ready to fly", EXIT_REFUSED)
+                self.platform = plan["platform"]
+                steps = [(s["macro"], s["duration"]) for s in plan["steps"]]
+                self._connect()
+                self._mode(ROVER_GUIDED if self.platform == "asv" else SUB_MANUAL)
+                self._command(mavutil.mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+                k = 0
+                while k < len(steps):
+                    macro, seconds = steps[k]
+                    if seconds > 0:
+                        self.log(f"[vessel] step {k}: {macro} for {seconds:.1f} s")
+                        self._fly(macro, seconds)
+                        d = self._report(http, k)
+                        self.log(
+                            f"[vessel] replan after step {k}: {d['reason']}; "
+                            f"{d['measured_d_goal_m']:.2f} m from the goal"
+                        )
+                        rest = [(s["macro"], s["duration"]) for s in d["remaining_steps"]]
+                        steps = steps[: k + 1] + rest
+                        if d["goal_reached"]:
+                            break
+                    k += 1
+            except LinkLostError as exc:
+                self.stop(str(exc))
+                return exc.code
+            except KeyboardInterrupt:
+                self.stop("interrupted")
+                return EXIT_REFUSED
+        self.stop("mission complete")
+        return EXIT_DONE
