@@ -1,13 +1,13 @@
-"""``wmplan vessel``: fly a plan on an ArduPilot vehicle over MAVLink, replanning after every
-step.
+"""``wmplan vessel``: fly a plan on an ArduPilot vehicle over MAVLink, replanning as it goes.
 
 Each step streams the macro's set point (:mod:`app.vessel.setpoints`) at ``setpoint_hz`` --
 ArduRover drops a GUIDED target after 3 s without a new one (``Rover/mode_guided.cpp``), so
-the stream is what keeps the boat moving -- then posts what the vehicle measured
-(:mod:`app.vessel.mavlink_telemetry`) to ``POST /v1/plans/{id}/replan`` and flies the steps
-the answer gives. A lost link either way (no HEARTBEAT for ``vehicle_timeout_s``; the service
-unreachable, timing out or answering anything but 200) stops the vehicle: zero set points,
-then HOLD (ArduRover) or ALT_HOLD (ArduSub, the depth hold), and says why.
+the stream is what keeps the boat moving -- and posts what the vehicle measured
+(:mod:`app.vessel.mavlink_telemetry`) to ``POST /v1/plans/{id}/replan`` every ``report_s``
+inside the step and at its end, flying the steps each answer gives. A lost link either way
+(no HEARTBEAT for ``vehicle_timeout_s``; the service unreachable, timing out or answering
+anything but 200) stops the vehicle: zero set points, then HOLD (ArduRover) or ALT_HOLD
+(ArduSub, the depth hold), and says why.
 """
 
 from __future__ import annotations
@@ -36,6 +36,7 @@ from app.vessel.setpoints import (
 ROVER_GUIDED, ROVER_HOLD = 15, 4
 SUB_MANUAL, SUB_ALT_HOLD = 19, 2
 MSG_GLOBAL_POSITION_INT, MSG_ATTITUDE = 33, 30
+MIN_STEP_LEFT_S = 0.5  # no report inside a step with less than this left of it
 EXIT_DONE, EXIT_SERVICE_LOST, EXIT_VEHICLE_LOST, EXIT_REFUSED = 0, 2, 3, 4
 
 
@@ -57,6 +58,7 @@ class BridgeConfig:
     vehicle_timeout_s: float = 3.0  # ArduPilot's own GCS failsafe default is 5 s
     http_timeout_s: float = 10.0  # a replan takes well under 1 s on a warm service
     telemetry_hz: float = 10.0
+    report_s: float = 2.0  # a report inside a step this often (the service re-times it)
 
 
 class VesselBridge:
@@ -106,6 +108,9 @@ class VesselBridge:
 
     def stop(self, why: str) -> None:
         """Zero set points, then the hold mode; never raises (it runs on the way out)."""
+        if self.conn is None:
+            self.log(f"[vessel] stopped before connecting to the vehicle: {why}")
+            return
         try:
             stop = STOP_ROVER if self.platform == "asv" else STOP_SUB
             for _ in range(3):
@@ -115,14 +120,13 @@ class VesselBridge:
             why = f"{why} (and the stop could not be sent: {exc})"
         self.log(f"[vessel] holding: {why}")
 
-    def _fly(self, macro: str, seconds: float) -> None:
-        """Stream ``macro``'s set point for ``seconds``, reading telemetry between."""
-        sp = (rover_setpoints() if self.platform == "asv" else sub_sticks())[macro]
+    def _stream(self, sp: RoverSetpoint | SubSticks, until: float) -> None:
+        """Send ``sp`` every set-point period until ``until`` (monotonic s), reading telemetry
+        between."""
         period = 1.0 / self.cfg.setpoint_hz
-        end = time.monotonic() + seconds
-        while (now := time.monotonic()) < end:
+        while (now := time.monotonic()) < until:
             self._send(sp)
-            while time.monotonic() < min(now + period, end):
+            while time.monotonic() < min(now + period, until):
                 self._pump()
                 time.sleep(0.01)
 
@@ -143,7 +147,7 @@ class VesselBridge:
             )
         return r.json()
 
-    def _report(self, http: httpx.Client, step: int) -> dict:
+    def _report(self, http: httpx.Client, step: int, elapsed_s: float | None = None) -> dict:
         self._pump()
         try:
             m = measurement(self.latest, self.platform)
@@ -152,6 +156,7 @@ class VesselBridge:
         self.seq += 1
         body = {
             "step_index": step,
+            **({} if elapsed_s is None else {"elapsed_s": round(elapsed_s, 3)}),
             "seq": self.seq,
             "timestamp": datetime.now(UTC).isoformat(),
             "measurement": m,
@@ -170,6 +175,35 @@ class VesselBridge:
         for msg_id in (MSG_GLOBAL_POSITION_INT, MSG_ATTITUDE):
             self._command(mavutil.mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, interval_us)
 
+    def _fly_step(self, http: httpx.Client, k: int, steps: list[tuple[str, float]]) -> bool:
+        """Fly step ``k`` of ``steps`` (updated in place from each answer), reporting every
+        ``report_s`` inside it (the service re-times the rest of the step: the last leg ends
+        at the goal, not where the model thought the step would end) and at its end. True
+        when the service says the goal is reached."""
+        macro, seconds = steps[k]
+        sp = (rover_setpoints() if self.platform == "asv" else sub_sticks())[macro]
+        self.log(f"[vessel] step {k}: {macro} for {seconds:.1f} s")
+        start = time.monotonic()
+        end = start + seconds
+        while True:
+            report_at = time.monotonic() + self.cfg.report_s
+            mid = report_at < end - MIN_STEP_LEFT_S
+            self._stream(sp, report_at if mid else end)
+            elapsed = time.monotonic() - start
+            d = self._report(http, k, elapsed if mid else None)
+            rest = [(s["macro"], s["duration"]) for s in d["remaining_steps"]]
+            if mid:  # the answer's first step is the rest of this one
+                steps[k:] = [(macro, elapsed + rest[0][1]), *rest[1:]]
+                end = start + steps[k][1]
+            else:
+                steps[k + 1 :] = rest
+            self.log(
+                f"[vessel] replan {'in' if mid else 'after'} step {k} at {elapsed:.1f} s: "
+                f"{d['reason']}; {d['measured_d_goal_m']:.2f} m from the goal"
+            )
+            if d["goal_reached"] or not mid:
+                return d["goal_reached"]
+
     def run(self) -> int:
         """Fly the plan; the exit code says how it ended (``EXIT_*``)."""
         cfg = self.cfg
@@ -186,19 +220,8 @@ class VesselBridge:
                 self._command(mavutil.mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
                 k = 0
                 while k < len(steps):
-                    macro, seconds = steps[k]
-                    if seconds > 0:
-                        self.log(f"[vessel] step {k}: {macro} for {seconds:.1f} s")
-                        self._fly(macro, seconds)
-                        d = self._report(http, k)
-                        self.log(
-                            f"[vessel] replan after step {k}: {d['reason']}; "
-                            f"{d['measured_d_goal_m']:.2f} m from the goal"
-                        )
-                        rest = [(s["macro"], s["duration"]) for s in d["remaining_steps"]]
-                        steps = steps[: k + 1] + rest
-                        if d["goal_reached"]:
-                            break
+                    if steps[k][1] > 0 and self._fly_step(http, k, steps):
+                        break
                     k += 1
             except LinkLostError as exc:
                 self.stop(str(exc))
