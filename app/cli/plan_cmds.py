@@ -141,6 +141,10 @@ def run_one(run, args: argparse.Namespace) -> tuple[dict, dict]:
         p: [m for m in all_missions(p) if not run.missions or m.name in run.missions]
         for p in run.platforms
     }
+    if run.family:
+        from services.scenarios.generated import generated_missions
+
+        missions = {p: generated_missions(p, run.family) for p in run.platforms}
     if run.boxes == "map":  # the paper's drop-in: boxes from chart renderings of the scenes
         if "auv" in run.platforms:
             raise SystemExit("wmplan: --boxes map is for the ASV (maps give 2-D boxes)")
@@ -173,6 +177,8 @@ def run_one(run, args: argparse.Namespace) -> tuple[dict, dict]:
         sim=run.sim,
         disturbances=run.disturbances,
         replan_search=run.replan,
+        hulls=run.hulls,
+        report_s=run.report_s,
     )
     return doc, missions
 

@@ -58,6 +58,7 @@ class HifiParams:
     wave_force_per_slope: float = 157.0  # N per unit wave slope (rho g V_displaced)
     wave_drift_per_hs2: float = 0.5  # N/m^2, mean drift force per Hs^2 (small hull, long waves)
     depth_attenuation: bool = False
+    thruster_gains: tuple[float, ...] | None = None  # per-thruster thrust scale (a hull family)
 
 
 ASV_HIFI = HifiParams(tau_a=0.55, slew_n_per_s=60.0)
@@ -104,7 +105,10 @@ class BlueboatHifi(Blueboat):
         self.tau_a = hp.tau_a
 
     def thruster_curve(self, a: Tensor) -> Tensor:
-        return _hifi_thrust(super().thruster_curve(a), a, self.hp)
+        f = _hifi_thrust(super().thruster_curve(a), a, self.hp)
+        if self.hp.thruster_gains is None:
+            return f
+        return f * torch.tensor(self.hp.thruster_gains, dtype=f.dtype, device=f.device)
 
     def thrust_limits(self) -> tuple[float, float]:
         return (-T200_MAX_REVERSE_N, T200_MAX_FORWARD_N)
@@ -140,7 +144,10 @@ class BlueROV2Hifi(BlueROV2Heavy):
         self.tau_a = hp.tau_a
 
     def thruster_curve(self, a: Tensor) -> Tensor:
-        return _hifi_thrust(super().thruster_curve(a), a, self.hp)
+        f = _hifi_thrust(super().thruster_curve(a), a, self.hp)
+        if self.hp.thruster_gains is None:
+            return f
+        return f * torch.tensor(self.hp.thruster_gains, dtype=f.dtype, device=f.device)
 
     def deriv(self, x: Tensor, a: Tensor, forcing: Tensor) -> Tensor:
         d = super().deriv(x, a, forcing)
@@ -168,11 +175,12 @@ class BlueROV2Hifi(BlueROV2Heavy):
         return torch.cat((d[..., :6], nu_dot, f_dot, d[..., 20:]), -1)
 
 
-def make_hifi_vehicle(platform: str) -> BlueboatHifi | BlueROV2Hifi:
+def make_hifi_vehicle(platform: str, hp: HifiParams | None = None) -> BlueboatHifi | BlueROV2Hifi:
+    """The platform's hi-fi stand-in, with its own parameters or ``hp`` (a perturbed hull)."""
     if platform == "asv":
-        return BlueboatHifi()
+        return BlueboatHifi(hp or ASV_HIFI)
     if platform == "auv":
-        return BlueROV2Hifi()
+        return BlueROV2Hifi(hp or AUV_HIFI)
     raise KeyError(f"unknown platform {platform!r}")
 
 

@@ -22,6 +22,9 @@ class BenchRun:
     replan: str = "local"
     boxes: str = "hand"
     map_extras: bool = False
+    family: int = 0  # > 0: that many generated missions (services.scenarios.generated) instead
+    hulls: bool = False  # hi-fi only: trial seed s flies hull s of models.sim.hulls
+    report_s: float = 0.0  # > 0: MPC rows also replan this often inside a step
 
 
 @dataclass(frozen=True)
@@ -70,6 +73,27 @@ SUITES: dict[str, Suite] = {
         "grad_mpc replanning from the sensor's full state, and from what a vessel measures only"
         " (thrust, charge and autopilot state estimated), side by side",
         (BenchRun("full state vs measured", planners=("grad_mpc", "grad_mpc_measured")),),
+    ),
+    "hulls": Suite(
+        "the ASV on generated missions (1-4 towers, 15-40 m) in the hi-fi simulator, each trial"
+        " a different hull (thrusters, lag, drag perturbed: models/sim/hulls.py), reporting"
+        " measured telemetry: open loop, replanned after each step, and every 2 s inside steps",
+        tuple(
+            BenchRun(
+                label,
+                platforms=("asv",),
+                planners=planners,
+                sim="hifi",
+                trials=5,
+                family=8,
+                hulls=True,
+                report_s=report_s,
+            )
+            for label, planners, report_s in (
+                ("reports after each step", ("gradient", "grad_mpc_measured"), 0.0),
+                ("reports every 2 s", ("grad_mpc_measured",), 2.0),
+            )
+        ),
     ),
     "map-boxes": Suite(
         "the paper's drop-in check: ASV missions on boxes the map pipeline extracts from chart"

@@ -17,12 +17,14 @@ import sys
 from collections.abc import Callable
 from pathlib import Path
 
+from models.sim.hulls import perturbed_hull
 from models.surrogate import HybridSurrogate
 from services.domain import Mission
 from services.planning.evaluate import DISTURBANCES, GOAL_RADIUS_M, execute_trials
 from services.planning.planner import PLANNERS, LLMOutcome, plan_mission
 
 Log = Callable[[str], None]
+WITHIN_M = 1.5  # the looser reach column: a vessel this close finishes by hand or by one nudge
 # Bench rows: the planners, plus grad_mpc's plan replanned without the trust-region guard (the
 # guard ablation), and replanned from measured telemetry only (the vessel reports what it
 # measures; the internal states are estimated), so each prints beside grad_mpc in one table.
@@ -51,12 +53,16 @@ def run_bench(
     sim: str = "analytical",
     disturbances: tuple[str, ...] = DISTURBANCES,
     replan_search: str = "local",
+    hulls: bool = False,
+    report_s: float = 0.0,
 ) -> dict:
     """Plan and execute every (platform, mission, planner); returns the ``--json`` document.
     ``planners`` are :data:`BENCH_PLANNERS` (``grad_mpc_noguard``: ``grad_mpc``'s plan,
     replanned without the trust-region guard);
     ``disturbances``: which trial perturbations apply (``evaluate.trial_conditions``);
-    ``replan_search``: the MPC rows' replan search (``replan.REPLAN_SEARCHES``)."""
+    ``replan_search``: the MPC rows' replan search (``replan.REPLAN_SEARCHES``); ``hulls``:
+    trial seed s flies hull s of ``models.sim.hulls`` (hi-fi; one simulation per trial, since
+    each has its own vehicle); ``report_s``: the MPC rows also replan that often inside steps."""
     mission_rows = []
     for platform, model in platform_models.items():
         for m in missions[platform]:
@@ -70,10 +76,7 @@ def run_bench(
                 mpc = planner in MPC
                 guard = mpc and planner != NO_GUARD
                 seeds = [base_seed + t for t in range(trials)]
-                results = execute_trials(
-                    m,
-                    res.skeleton,
-                    seeds,
+                kw = dict(
                     model=model,
                     mpc=mpc,
                     compiled=compiled,
@@ -82,7 +85,17 @@ def run_bench(
                     disturbances=disturbances,
                     replan_search=replan_search,
                     telemetry="measured" if planner == MEASURED else "state",
+                    report_s=report_s,
                 )
+                if hulls:
+                    results = [
+                        execute_trials(
+                            m, res.skeleton, [s], hull=perturbed_hull(platform, s), **kw
+                        )[0]
+                        for s in seeds
+                    ]
+                else:
+                    results = execute_trials(m, res.skeleton, seeds, **kw)
                 trials_out = []
                 for seed, tr in zip(seeds, results, strict=True):
                     trials_out.append(
@@ -122,6 +135,8 @@ def run_bench(
                 )
     return {
         "sim": sim,
+        "hulls": hulls,
+        "report_s": report_s,
         "replan_search": replan_search,
         "disturbances": list(disturbances),
         "trials": trials,
@@ -181,6 +196,7 @@ def aggregate(mission_rows: list[dict]) -> list[dict]:
                 "planner": planner,
                 "collision_free": sum(t["collisions"] == 0 for t in ts) / len(ts),
                 "goal_reach": sum(t["reached"] for t in ts) / len(ts),
+                "within_1_5m": sum(t["d_goal_m"] <= WITHIN_M for t in ts) / len(ts),
                 "dist_m": statistics.fmean(d),
                 "dist_std_m": statistics.pstdev(d),
                 "collisions": statistics.fmean(t["collisions"] for t in ts),
@@ -197,20 +213,23 @@ def table_md(doc: dict) -> str:
     sim = SIM_TITLE.get(doc["sim"], doc["sim"])
     dist = ", ".join(doc.get("disturbances", DISTURBANCES)) or "none"
     search = doc.get("replan_search", "local")
+    extra = ", a perturbed hull per trial" if doc.get("hulls") else ""
+    if doc.get("report_s"):
+        extra += f", MPC reports every {doc['report_s']:g} s inside steps"
     lines = [
         f"{sim} planning results (N = {doc['trials']} trials/mission, "
-        f"seeds {doc['seeds']}, disturbances: {dist}, replan search: {search})",
+        f"seeds {doc['seeds']}, disturbances: {dist}, replan search: {search}{extra})",
         "",
-        "| Platform | Planner | Coll.-Free | Goal Reach | Dist. [m] | Coll. "
+        "| Platform | Planner | Coll.-Free | Goal Reach | Within 1.5 m | Dist. [m] | Coll. "
         "| Bias [m] | Spread [m] | Reach if unbiased |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in doc["rows"]:
         split = " | ".join(_num(r.get(k)) for k in SPLIT_KEYS)
         lines.append(
             f"| {r['platform']} | {r['planner']} | {r['collision_free']:.2f} | "
-            f"{r['goal_reach']:.2f} | {r['dist_m']:.2f} +- {r['dist_std_m']:.2f} | "
-            f"{r['collisions']:.1f} | {split} |"
+            f"{r['goal_reach']:.2f} | {_num(r.get('within_1_5m'))} | "
+            f"{r['dist_m']:.2f} +- {r['dist_std_m']:.2f} | {r['collisions']:.1f} | {split} |"
         )
     return "\n".join(lines) + "\n" + SPLIT_NOTE
 

@@ -15,6 +15,7 @@ import itertools
 import math
 import time
 from dataclasses import asdict, dataclass, field
+from typing import TYPE_CHECKING
 
 import torch
 
@@ -29,7 +30,11 @@ from services.planning.engine import SETTLE_S, Batch, tick_commands
 from services.planning.replan import replan
 from services.planning.state_estimate import Measurement, estimate_state
 
+if TYPE_CHECKING:
+    from models.sim.hifi import HifiParams
+
 GOAL_RADIUS_M = 1.0
+MIN_STEP_LEFT_S = 0.5  # no replan inside a step with less than this left of it
 F64 = torch.float64
 
 
@@ -183,8 +188,9 @@ def execute(
     disturbances: tuple[str, ...] = DISTURBANCES,
     replan_search: str = "local",
     telemetry: str = "state",
+    **kw,
 ) -> TrialResult:
-    """One trial of :func:`execute_trials`."""
+    """One trial of :func:`execute_trials` (``kw``: its keyword-only options)."""
     return execute_trials(
         mission,
         skeleton,
@@ -197,6 +203,7 @@ def execute(
         disturbances,
         replan_search,
         telemetry,
+        **kw,
     )[0]
 
 
@@ -212,6 +219,9 @@ def execute_trials(
     disturbances: tuple[str, ...] = DISTURBANCES,
     replan_search: str = "local",
     telemetry: str = "state",
+    *,
+    report_s: float = 0.0,
+    hull: HifiParams | None = None,
 ) -> list[TrialResult]:
     """Run ``skeleton`` once per seed in the truth simulator (``sim="analytical"``) or the hi-fi
     stand-in (``"hifi"``: its thrusters, drag, Gauss-Markov current and waves; forcing refreshed
@@ -220,7 +230,9 @@ def execute_trials(
     ``disturbances``: which of the trial's perturbations apply (:func:`trial_conditions`);
     ``replan_search``: the replan's search (``replan.REPLAN_SEARCHES``); ``telemetry``:
     ``state`` replans from the sensor's full state, ``measured`` from what a vessel measures
-    only, the rest estimated from the ticks sent (:func:`measured_state`).
+    only, the rest estimated from the ticks sent (:func:`measured_state`); ``report_s`` > 0
+    also replans that often inside a step (its rest re-timed, as a vessel reporting during a
+    step gets); ``hull``: the hi-fi vehicle's parameters (``models.sim.hulls``), default its own.
 
     The trials advance in lockstep: each truth step is one batched RK4 step ``(N, S)`` across
     every trial still running (a finished trial's state is held), so N trials cost about what
@@ -237,10 +249,11 @@ def execute_trials(
     cmds = ms.commands(F64)
     hold = cmds[ms.index("stabilize")]
     dt, per_tick = CONTROL_DT, round(CONTROL_DT / TRUTH_DT)
+    report_ticks = round(report_s / dt) if report_s > 0 else 0
     if sim == "hifi":
         from models.sim.hifi import HifiWorld, make_hifi_vehicle
 
-        veh = make_hifi_vehicle(mission.platform).double()
+        veh = make_hifi_vehicle(mission.platform, hull).double()
     else:
         veh = make_vehicle(mission.platform).double()
     sensor = sensor_for(mission.platform)
@@ -280,7 +293,14 @@ def execute_trials(
         r.tick += 1
         t = r.tick * dt
         done = pending_from(r.durs, r.ends, t, dt)
-        if mpc and model is not None and 0 < done < len(r.macros):
+        step_end = 0 < done < len(r.macros)
+        mid = (
+            report_ticks > 0
+            and done < len(r.macros)
+            and r.tick >= report_ticks
+            and r.ends[done] - t > MIN_STEP_LEFT_S
+        )
+        if mpc and model is not None and (step_end or mid):
             rest = remaining(r.ends, done, t)
             measured = sensor.measure(x[j], generator=r.sensor_g)
             if telemetry == "measured":
@@ -299,6 +319,7 @@ def execute_trials(
             )
             rec = dec.as_dict()
             rec["step"], rec["latency_s"] = r.base + done - 1, time.perf_counter() - t0
+            rec["mid_step"] = not step_end
             r.replans.append(rec)
             r.base += done
             r.macros, r.durs = r.macros[done:], list(dec.durations)
