@@ -84,8 +84,8 @@ SUITES: dict[str, Suite] = {
                 platforms=("asv",),
                 planners=planners,
                 sim="hifi",
-                trials=5,
-                family=8,
+                trials=4,
+                family=5,
                 hulls=True,
                 report_s=report_s,
             )

@@ -20,7 +20,6 @@ from typing import TYPE_CHECKING
 import torch
 
 from models.dynamics.environment import Environment as DynEnv
-from models.dynamics.frames import rzyx
 from models.dynamics.integrate import CONTROL_DT, TRUTH_DT, rk4_step
 from models.dynamics.macros import macro_set, make_vehicle
 from models.dynamics.sensors import sensor_for
@@ -28,7 +27,7 @@ from models.surrogate import HybridSurrogate
 from services.domain import VEHICLE_RADIUS_M, Mission, Skeleton
 from services.planning.engine import SETTLE_S, Batch, tick_commands
 from services.planning.replan import replan
-from services.planning.state_estimate import Measurement, estimate_state
+from services.planning.state_estimate import from_sensor
 
 if TYPE_CHECKING:
     from models.sim.hifi import HifiParams
@@ -123,35 +122,6 @@ def remaining(ends: list[float], done: int, t: float) -> list[float]:
     return [max(0.0, e - max(s0, t)) for s0, e in zip(starts[done:], ends[done:], strict=True)]
 
 
-def measured_state(mission: Mission, sensed: torch.Tensor, sent: torch.Tensor) -> torch.Tensor:
-    """What a vessel reports of the sensor's reading ``sensed`` ``(S,)`` -- position, heading,
-    velocity over ground, turn rate (AUV: depth, attitude and rates too), no thrust, charge or
-    autopilot state -- turned back into a full state by the service's estimator from the tick
-    commands ``sent`` ``(K, A)``."""
-    s = sensed.tolist()
-    if mission.platform == "asv":
-        x, y, psi, u, v, r = s[:6]
-        c, sn = math.cos(psi), math.sin(psi)
-        m = Measurement((x, y), psi, (c * u - sn * v, sn * u + c * v, 0.0), r)
-        heading0 = mission.start[2]
-    else:
-        v_ned = (rzyx(*sensed[3:6]) @ sensed[6:9]).tolist()
-        m = Measurement(
-            tuple(s[:3]),
-            s[5],
-            tuple(v_ned),
-            s[11],
-            roll=s[3],
-            pitch=s[4],
-            roll_rate=s[9],
-            pitch_rate=s[10],
-            vertical_measured=True,
-        )
-        heading0 = mission.start[5]
-    state, _ = estimate_state(mission.platform, heading0, sent, m)
-    return torch.tensor(state, dtype=sensed.dtype)
-
-
 @dataclass
 class _Run:
     """One trial's bookkeeping while :func:`execute_trials` runs the batch in lockstep."""
@@ -230,7 +200,7 @@ def execute_trials(
     ``disturbances``: which of the trial's perturbations apply (:func:`trial_conditions`);
     ``replan_search``: the replan's search (``replan.REPLAN_SEARCHES``); ``telemetry``:
     ``state`` replans from the sensor's full state, ``measured`` from what a vessel measures
-    only, the rest estimated from the ticks sent (:func:`measured_state`); ``report_s`` > 0
+    only, the rest estimated from the ticks sent (``state_estimate.from_sensor``); ``report_s`` > 0
     also replans that often inside a step (its rest re-timed, as a vessel reporting during a
     step gets); ``hull``: the hi-fi vehicle's parameters (``models.sim.hulls``), default its own.
 
@@ -304,7 +274,7 @@ def execute_trials(
             rest = remaining(r.ends, done, t)
             measured = sensor.measure(x[j], generator=r.sensor_g)
             if telemetry == "measured":
-                measured = measured_state(mission, measured, torch.stack(r.sent))
+                measured = from_sensor(mission, measured, torch.stack(r.sent))
             measured = measured.to(torch.float32)
             t0 = time.perf_counter()
             dec = replan(

@@ -33,6 +33,7 @@ from models.dynamics.integrate import CONTROL_DT
 from models.dynamics.macros import macro_set, make_vehicle
 from models.dynamics.thrusters import electrical_power
 from models.dynamics.vehicle import Vehicle
+from services.domain import Mission
 from services.planning.engine import Batch, tick_commands
 
 LAG_WINDOW_TAU = 5.0  # thrust lag history kept, in time constants
@@ -163,3 +164,39 @@ def estimate_state(
         used = electrical_power(_steady_thrust(vehicle, ticks), battery).sum() * dt
         x[vehicle.soc_idx] = (1.0 - used / battery.capacity_j).clamp(0.0, 1.0)
     return x.tolist(), _sources(vehicle, m)
+
+
+def velocity_ned(platform: str, x: Tensor) -> tuple[float, float]:
+    """Velocity over ground (m/s north, east) of a state ``x`` ``(S,)``."""
+    if platform == "asv":
+        psi, u, v = float(x[2]), float(x[3]), float(x[4])
+        return u * math.cos(psi) - v * math.sin(psi), u * math.sin(psi) + v * math.cos(psi)
+    vn, ve, _ = (rzyx(*x[3:6].double()) @ x[6:9].double()).tolist()
+    return vn, ve
+
+
+def from_sensor(mission: Mission, sensed: Tensor, sent: Tensor) -> Tensor:
+    """What a vessel reports of the sensor's reading ``sensed`` ``(S,)`` -- position, heading,
+    velocity over ground, turn rate (AUV: depth, attitude and rates too), no thrust, charge or
+    autopilot state -- turned back into a full state by the service's estimator from the tick
+    commands ``sent`` ``(K, A)``."""
+    s = sensed.tolist()
+    if mission.platform == "asv":
+        m = Measurement((s[0], s[1]), s[2], (*velocity_ned("asv", sensed), 0.0), s[5])
+        heading0 = mission.start[2]
+    else:
+        v_ned = (rzyx(*sensed[3:6]) @ sensed[6:9]).tolist()
+        m = Measurement(
+            tuple(s[:3]),
+            s[5],
+            tuple(v_ned),
+            s[11],
+            roll=s[3],
+            pitch=s[4],
+            roll_rate=s[9],
+            pitch_rate=s[10],
+            vertical_measured=True,
+        )
+        heading0 = mission.start[5]
+    state, _ = estimate_state(mission.platform, heading0, sent, m)
+    return torch.tensor(state, dtype=sensed.dtype)

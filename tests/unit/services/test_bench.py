@@ -21,9 +21,9 @@ def test_aggregate_counts_like_the_paper() -> None:
     (r,) = aggregate(rows)
     assert r["collision_free"] == 0.5 and r["goal_reach"] == 0.5
     assert abs(r["dist_m"] - 0.8) < 1e-12 and abs(r["dist_std_m"] - 0.6) < 1e-12
-    assert r["collisions"] == 1.0
+    assert r["collisions"] == 1.0 and r["within_1_5m"] == 1.0
     md = table_md({"sim": "hifi", "trials": 2, "seeds": [0, 1], "rows": [r]})
-    assert "| asv | gradient | 0.50 | 0.50 | 0.80 +- 0.60 | 1.0 | - | - | - |" in md  # no ends
+    assert "| asv | gradient | 0.50 | 0.50 | 1.00 | 0.80 +- 0.60 | 1.0 | - | - | - |" in md
     assert md.startswith("Hi-fi-simulator")  # the title names the simulator the trials ran in
 
 
@@ -102,6 +102,7 @@ def test_bench_cli_one_mission(tmp_path, capsys, monkeypatch) -> None:
         "planner",
         "collision_free",
         "goal_reach",
+        "within_1_5m",
         "dist_m",
         "dist_std_m",
         "collisions",
