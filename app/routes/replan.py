@@ -76,6 +76,8 @@ def post_replan(
     macros, durations = ex["macros"], list(ex["durations"])
     k = req.step_index
     mid = req.elapsed_s is not None and req.elapsed_s < durations[k] - 1e-6
+    if mid and k <= ex.get("executed_index", -1):
+        raise Problem(409, "Conflict", f"step {k} was already reported executed")
     elapsed = sum(durations[:k]) + (req.elapsed_s if mid else durations[k])
     state, sources = _state(req, mission, vehicle.state_names, (macros, durations, elapsed), path)
     errors = implausible(vehicle.state_names, state)

@@ -192,6 +192,8 @@ class VesselBridge:
             elapsed = time.monotonic() - start
             d = self._report(http, k, elapsed if mid else None)
             rest = [(s["macro"], s["duration"]) for s in d["remaining_steps"]]
+            # the service counts a report within its clock's rounding of the end as the end
+            mid = mid and len(rest) == len(steps) - k
             if mid:  # the answer's first step is the rest of this one
                 steps[k:] = [(macro, elapsed + rest[0][1]), *rest[1:]]
                 end = start + steps[k][1]

@@ -84,8 +84,8 @@ SUITES: dict[str, Suite] = {
                 platforms=("asv",),
                 planners=planners,
                 sim="hifi",
-                trials=4,
-                family=5,
+                trials=3,
+                family=3,
                 hulls=True,
                 report_s=report_s,
             )

@@ -81,9 +81,11 @@ def test_a_report_mid_step_retimes_that_step(api: Api, planned: str) -> None:
         ex = s.get(Plan, planned).execution
     assert ex["executed_index"] == -1
     assert ex["durations"][0] == pytest.approx(half + d["remaining_steps"][0]["duration"], abs=2e-3)
-    # the step's end report is still welcome after a mid-step one
+    # the step's end report is still welcome after a mid-step one, a mid-step one after it not
     end = {"step_index": 0, "seq": 2, "timestamp": _now(), "measurement": _measurement()}
     assert _post(api, planned, end).status_code == 200
+    late = {**rep, "seq": 3, "timestamp": _now()}
+    assert _post(api, planned, late).status_code == 409
 
 
 @pytest.mark.parametrize(
