@@ -19,7 +19,7 @@ from pydantic import (
 )
 
 from services.domain import MAX_OBSTACLES, Box, Environment, Label, LatLon, Mission, Platform
-from services.geodesy import GeodesyError, LocalFrame
+from services.geo import GeodesyError, LocalFrame
 from services.mapping.pipeline import MAX_CELLS
 from services.mapping.raster import Georef, MapInputError, probe_image
 

@@ -1,4 +1,4 @@
-"""``wmplan vessel``: the onboard MAVLink bridge (``app.vessel.bridge``)."""
+"""``wmplan vessel``: the onboard MAVLink bridge (``services.vessel.bridge``)."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from app.cli.common import command, emit, number
 
 
 def cmd_vessel(args: argparse.Namespace) -> int:
-    from app.vessel.bridge import BridgeConfig, VesselBridge
+    from services.vessel.bridge import BridgeConfig, VesselBridge
 
     key = args.key or os.environ.get("WMPLAN_API_KEY")
     if not key:

@@ -15,7 +15,7 @@ from app.db import TERMINAL, Plan, utcnow
 from app.metrics import LLM_FALLBACKS, PLAN_LATENCY, PLANS_FINISHED
 from app.runtime import Runtime
 from services.domain import Mission
-from services.geodesy import LocalFrame
+from services.geo import LocalFrame
 from services.planning import optimizer
 from services.planning.llm_skeleton import llm_skeleton_within
 from services.planning.optimizer import OptimizerParams

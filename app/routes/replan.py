@@ -19,7 +19,7 @@ from app.problems import ERRORS, Problem
 from app.schemas import body_hash
 from app.telemetry_schemas import MeasurementIn, ReplanOut, ReplanRequest
 from services.domain import Mission
-from services.geodesy import LocalFrame
+from services.geo import LocalFrame
 from services.planning.replan import replan
 from services.planning.state_bounds import implausible
 from services.planning.state_estimate import (

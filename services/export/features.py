@@ -6,7 +6,7 @@ Cockpit's map overlay and most web maps take. Elevation is minus the depth (AUV)
 from __future__ import annotations
 
 from services.domain import Box, Mission
-from services.geodesy import LocalFrame
+from services.geo import LocalFrame
 
 PREDICTED = "#1f77b4"
 EXECUTED = "#2ca02c"

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 from services.domain import Box, Mission
 from services.export.legs import legs, speed_commands
-from services.geodesy import LocalFrame
+from services.geo import LocalFrame
 
 NAV_WAYPOINT = 16
 DO_CHANGE_SPEED = 178

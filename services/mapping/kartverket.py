@@ -18,7 +18,7 @@ import httpx
 import numpy as np
 from PIL import Image
 
-from services.geodesy import LocalFrame
+from services.geo import LocalFrame
 from services.mapping.raster import GeoRaster, Georef, MapInputError
 
 BASE_URL = "https://cache.kartverket.no/v1/wmts/1.0.0"

@@ -19,7 +19,7 @@ from pydantic import ValidationError
 
 from services.domain import Box, Environment, Mission
 from services.forecast.base import ForecastPoint, ForecastProvider, ForecastUnavailable
-from services.geodesy import LocalFrame
+from services.geo import LocalFrame
 from services.mapping.classes import (
     REVIEW_BELOW,
     TRAVERSABLE_MIN,

@@ -18,7 +18,7 @@ import numpy as np
 from PIL import Image, UnidentifiedImageError
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from services.geodesy import LocalFrame
+from services.geo import LocalFrame
 from services.mapping.classes import CellPatch
 
 CELL_M = 1.0  # the paper's 1 m x 1 m cells
@@ -33,7 +33,7 @@ class MapInputError(ValueError):
 
 
 def latlon_offset_m(lat0: float, lon0: float, lat: float, lon: float) -> tuple[float, float]:
-    """(north, east) metres from (lat0, lon0) to (lat, lon) (:mod:`services.geodesy`)."""
+    """(north, east) metres from (lat0, lon0) to (lat, lon) (:mod:`services.geo`)."""
     return LocalFrame(lat0, lon0).to_ned(lat, lon)
 
 

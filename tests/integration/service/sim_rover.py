@@ -20,7 +20,7 @@ from pymavlink import mavutil
 from models.dynamics.integrate import TRUTH_DT, rk4_step
 from models.dynamics.macros import make_vehicle
 from services.domain import Mission
-from services.geodesy import LocalFrame
+from services.geo import LocalFrame
 
 GUIDED, HOLD, MANUAL = 15, 4, 0
 GUIDED_TIMEOUT_S = 3.0
@@ -43,6 +43,7 @@ class SimRover(threading.Thread):
         self.target = (0.0, 0.0)  # surge m/s, yaw rate rad/s
         self.target_at = -math.inf
         self.targets = 0
+        self.max_gap_s = 0.0  # the longest silence between two targets
         self.modes: list[int] = []
         self.halt = threading.Event()
         self.lock = threading.Lock()
@@ -78,8 +79,11 @@ class SimRover(threading.Thread):
                     self.armed = msg.param1 == 1
                 self.conn.mav.command_ack_send(msg.command, 0)
             elif kind == "SET_POSITION_TARGET_LOCAL_NED":
+                now = time.monotonic()
+                if self.targets:
+                    self.max_gap_s = max(self.max_gap_s, now - self.target_at)
                 self.target = (msg.vx, msg.yaw_rate)
-                self.target_at = time.monotonic()
+                self.target_at = now
                 self.targets += 1
 
     def _send_telemetry(self, now_ms: int) -> None:

@@ -19,7 +19,7 @@ from app.jobs.plan import run_plan
 from app.migrate import upgrade
 from app.runtime import Runtime
 from app.settings import Settings
-from services.geodesy import LocalFrame
+from services.geo import LocalFrame
 from services.mapping.evaluation import png_bytes
 from services.mapping.render import render, scene_for
 from services.scenarios import load_mission

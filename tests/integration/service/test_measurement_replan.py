@@ -11,7 +11,7 @@ import pytest
 
 from app.db import Plan, Telemetry
 from app.jobs.plan import run_plan
-from services.geodesy import LocalFrame
+from services.geo import LocalFrame
 from tests.integration.service.conftest import ASV_MISSION, Api
 
 ORIGIN = {"lat": 58.97, "lon": 5.73}

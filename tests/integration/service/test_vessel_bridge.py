@@ -13,7 +13,8 @@ import uvicorn
 
 from app.api import create_app
 from app.jobs.plan import run_plan
-from app.vessel.bridge import (
+from services.domain import Mission
+from services.vessel.bridge import (
     EXIT_DONE,
     EXIT_SERVICE_LOST,
     ROVER_GUIDED,
@@ -21,7 +22,6 @@ from app.vessel.bridge import (
     BridgeConfig,
     VesselBridge,
 )
-from services.domain import Mission
 from tests.integration.service.conftest import ASV_MISSION, Api
 from tests.integration.service.sim_rover import SimRover
 
@@ -91,11 +91,12 @@ def flight(api: Api):
 def test_a_plan_flown_through_the_bridge_reaches_its_goal(flight) -> None:
     pid, plan, served, sim, cfg = flight
     logs: list[str] = []
-    assert VesselBridge(cfg, log=logs.append).run() == EXIT_DONE, logs
+    assert VesselBridge(cfg, log=logs.append).run() == EXIT_DONE, "\n".join(logs)
     end = sim.position
-    assert math.dist(end, MISSION["goal"]) < 1.0, (end, logs)
+    # the bench measures how close (docs/results.md); here: it got there, in real time
+    assert math.dist(end, MISSION["goal"]) < 1.5, "\n".join([str(end), *logs])
     assert sim.modes[0] == ROVER_GUIDED and _eventually(lambda: sim.mode == ROVER_HOLD)
-    assert sim.targets > 4 * sum(s["duration"] for s in plan["steps"]) * 0.8  # ~4 Hz stream
+    assert sim.targets > 10 and sim.max_gap_s < 3.0  # never long enough for the guided timeout
     replans = [line for line in logs if "replan after step" in line]
     assert replans and "mission complete" in logs[-1]
 

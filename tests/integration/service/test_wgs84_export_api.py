@@ -10,7 +10,7 @@ import geojson
 from pymavlink import mavwp
 
 from app.jobs.plan import run_plan
-from services.geodesy import LocalFrame
+from services.geo import LocalFrame
 from tests.integration.service.conftest import ASV_MISSION, Api
 
 ORIGIN = {"lat": 58.97, "lon": 5.73}

@@ -14,7 +14,7 @@ from services.domain import Box, LatLon, Mission
 from services.export.features import feature_collection
 from services.export.legs import TURN_TOLERANCE_M, legs, speed_commands
 from services.export.qgc import qgc_plan, waypoints_text
-from services.geodesy import LocalFrame
+from services.geo import LocalFrame
 
 ORIGIN = LatLon(lat=58.97, lon=5.73)
 

@@ -1,9 +1,9 @@
 """``wmplan vessel``: fly a plan on an ArduPilot vehicle over MAVLink, replanning as it goes.
 
-Each step streams the macro's set point (:mod:`app.vessel.setpoints`) at ``setpoint_hz`` --
+Each step streams the macro's set point (:mod:`services.vessel.setpoints`) at ``setpoint_hz`` --
 ArduRover drops a GUIDED target after 3 s without a new one (``Rover/mode_guided.cpp``), so
 the stream is what keeps the boat moving -- and posts what the vehicle measured
-(:mod:`app.vessel.mavlink_telemetry`) to ``POST /v1/plans/{id}/replan`` every ``report_s``
+(:mod:`services.vessel.mavlink_telemetry`) to ``POST /v1/plans/{id}/replan`` every ``report_s``
 inside the step and at its end, flying the steps each answer gives. A lost link either way
 (no HEARTBEAT for ``vehicle_timeout_s``; the service unreachable, timing out or answering
 anything but 200) stops the vehicle: zero set points, then HOLD (ArduRover) or ALT_HOLD
@@ -20,8 +20,8 @@ from datetime import UTC, datetime
 import httpx
 from pymavlink import mavutil
 
-from app.vessel.mavlink_telemetry import TelemetryMissingError, measurement
-from app.vessel.setpoints import (
+from services.vessel.mavlink_telemetry import TelemetryMissingError, measurement
+from services.vessel.setpoints import (
     MAV_FRAME_BODY_NED,
     STOP_ROVER,
     STOP_SUB,
@@ -97,6 +97,9 @@ class VesselBridge:
         else:
             self.conn.mav.manual_control_send(sysid, sp.x, sp.y, sp.z, sp.r, 0)
 
+    def _stop_setpoint(self) -> RoverSetpoint | SubSticks:
+        return STOP_ROVER if self.platform == "asv" else STOP_SUB
+
     def _mode(self, mode: int) -> None:
         self.conn.mav.set_mode_send(
             self.target[0], mavutil.mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, mode
@@ -112,9 +115,8 @@ class VesselBridge:
             self.log(f"[vessel] stopped before connecting to the vehicle: {why}")
             return
         try:
-            stop = STOP_ROVER if self.platform == "asv" else STOP_SUB
             for _ in range(3):
-                self._send(stop)
+                self._send(self._stop_setpoint())
             self._mode(ROVER_HOLD if self.platform == "asv" else SUB_ALT_HOLD)
         except Exception as exc:  # the link may be what failed
             why = f"{why} (and the stop could not be sent: {exc})"
@@ -175,21 +177,31 @@ class VesselBridge:
         for msg_id in (MSG_GLOBAL_POSITION_INT, MSG_ATTITUDE):
             self._command(mavutil.mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, interval_us)
 
-    def _fly_step(self, http: httpx.Client, k: int, steps: list[tuple[str, float]]) -> bool:
-        """Fly step ``k`` of ``steps`` (updated in place from each answer), reporting every
-        ``report_s`` inside it (the service re-times the rest of the step: the last leg ends
-        at the goal, not where the model thought the step would end) and at its end. True
-        when the service says the goal is reached."""
+    def _setpoint(self, macro: str) -> RoverSetpoint | SubSticks:
+        return (rover_setpoints() if self.platform == "asv" else sub_sticks())[macro]
+
+    def _fly_step(
+        self, http: httpx.Client, k: int, steps: list[tuple[str, float]], start: float
+    ) -> tuple[bool, float]:
+        """Fly step ``k`` of ``steps`` (updated in place from each answer), begun at ``start``
+        (monotonic s), reporting every ``report_s`` inside it (the service re-times the rest
+        of the step: the last leg ends at the goal, not where the model thought the step
+        would end) and at its end. Returns whether the service says the goal is reached, and
+        when the next step began: its set point goes out before the end report, since the
+        service counts the next step from the report on, not from its answer."""
         macro, seconds = steps[k]
-        sp = (rover_setpoints() if self.platform == "asv" else sub_sticks())[macro]
+        sp = self._setpoint(macro)
         self.log(f"[vessel] step {k}: {macro} for {seconds:.1f} s")
-        start = time.monotonic()
         end = start + seconds
         while True:
             report_at = time.monotonic() + self.cfg.report_s
             mid = report_at < end - MIN_STEP_LEFT_S
             self._stream(sp, report_at if mid else end)
             elapsed = time.monotonic() - start
+            next_start = time.monotonic()
+            if not mid:
+                nxt = next((m for m, d in steps[k + 1 :] if d > 0), None)
+                self._send(self._setpoint(nxt) if nxt else self._stop_setpoint())
             d = self._report(http, k, elapsed if mid else None)
             rest = [(s["macro"], s["duration"]) for s in d["remaining_steps"]]
             # the service counts a report within its clock's rounding of the end as the end
@@ -204,7 +216,7 @@ class VesselBridge:
                 f"{d['reason']}; {d['measured_d_goal_m']:.2f} m from the goal"
             )
             if d["goal_reached"] or not mid:
-                return d["goal_reached"]
+                return d["goal_reached"], next_start
 
     def run(self) -> int:
         """Fly the plan; the exit code says how it ended (``EXIT_*``)."""
@@ -220,10 +232,12 @@ class VesselBridge:
                 self._connect()
                 self._mode(ROVER_GUIDED if self.platform == "asv" else SUB_MANUAL)
                 self._command(mavutil.mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
-                k = 0
+                k, start = 0, time.monotonic()
                 while k < len(steps):
-                    if steps[k][1] > 0 and self._fly_step(http, k, steps):
-                        break
+                    if steps[k][1] > 0:
+                        reached, start = self._fly_step(http, k, steps, start)
+                        if reached:
+                            break
                     k += 1
             except LinkLostError as exc:
                 self.stop(str(exc))

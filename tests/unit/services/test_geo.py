@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from pyproj import Geod
 
-from services.geodesy import GeodesyError, LocalFrame
+from services.geo import GeodesyError, LocalFrame
 
 ORIGINS = [(58.97, 5.73), (-33.9, 151.2), (0.0, 0.0), (70.5, 179.999), (55.0, -3.2)]
 

@@ -8,8 +8,8 @@ import math
 from pymavlink.dialects.v20 import ardupilotmega as mav
 
 from app.telemetry_schemas import MeasurementIn
-from app.vessel.mavlink_telemetry import measurement
-from app.vessel.setpoints import VELOCITY_YAW_RATE_MASK, rover_setpoints, sub_sticks
+from services.vessel.mavlink_telemetry import measurement
+from services.vessel.setpoints import VELOCITY_YAW_RATE_MASK, rover_setpoints, sub_sticks
 
 
 def test_rover_set_points_are_the_macros_steady_motion() -> None:
