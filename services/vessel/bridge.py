@@ -2,7 +2,8 @@
 
 Each step streams the macro's set point (:mod:`services.vessel.setpoints`) at ``setpoint_hz`` --
 ArduRover drops a GUIDED target after 3 s without a new one (``Rover/mode_guided.cpp``), so
-the stream is what keeps the boat moving -- and posts what the vehicle measured
+the stream, from a thread of its own that goes on while a replan is being answered, is what
+keeps the boat moving -- and posts what the vehicle measured
 (:mod:`services.vessel.mavlink_telemetry`) to ``POST /v1/plans/{id}/replan`` every ``report_s``
 inside the step and at its end, flying the steps each answer gives. A lost link either way
 (no HEARTBEAT for ``vehicle_timeout_s``; the service unreachable, timing out or answering
@@ -12,6 +13,7 @@ anything but 200) stops the vehicle: zero set points, then HOLD (ArduRover) or A
 
 from __future__ import annotations
 
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -62,6 +64,11 @@ class BridgeConfig:
 
 
 class VesselBridge:
+    """One plan on one vehicle. A streaming thread owns the link's rhythm: it sends the current
+    set point every ``1 / setpoint_hz`` s and reads every message, so the stream goes on while
+    the main thread waits for a replan (ArduRover would stop after 3 s of silence); all
+    connection I/O holds ``io``."""
+
     def __init__(self, cfg: BridgeConfig, log: Callable[[str], None] = print) -> None:
         self.cfg, self.log = cfg, log
         self.latest: dict[str, object] = {}
@@ -70,20 +77,36 @@ class VesselBridge:
         self.seq = 0
         self.conn = None
         self.target = (1, 1)
+        self.io = threading.Lock()
+        self.current: RoverSetpoint | SubSticks | None = None  # None: not streaming
+        self.lost: str | None = None  # why the vehicle link was lost
+        self.halt = threading.Event()
+        self.streamer: threading.Thread | None = None
 
     # -- the vehicle ------------------------------------------------------------------------
     def _pump(self) -> None:
-        """Read every message waiting; a silent vehicle past the timeout is a lost link."""
+        """Read every message waiting (holding ``io``); note a silent vehicle."""
         while (msg := self.conn.recv_match(blocking=False)) is not None:
             kind = msg.get_type()
             if kind == "HEARTBEAT" and msg.get_srcSystem() == self.target[0]:
                 self.last_heartbeat = time.monotonic()
             self.latest[kind] = msg
         if time.monotonic() - self.last_heartbeat > self.cfg.vehicle_timeout_s:
-            raise LinkLostError(
-                f"lost link to the vehicle: no HEARTBEAT for {self.cfg.vehicle_timeout_s:.0f} s",
-                EXIT_VEHICLE_LOST,
+            self.lost = (
+                f"lost link to the vehicle: no HEARTBEAT for {self.cfg.vehicle_timeout_s:.0f} s"
             )
+
+    def _stream_loop(self) -> None:
+        period = 1.0 / self.cfg.setpoint_hz
+        next_send = 0.0
+        while not self.halt.is_set():
+            with self.io:
+                self._pump()
+                now = time.monotonic()
+                if self.current is not None and now >= next_send:
+                    self._send(self.current)
+                    next_send = now + period
+            time.sleep(0.01)
 
     def _send(self, sp: RoverSetpoint | SubSticks) -> None:
         sysid, comp = self.target
@@ -100,37 +123,45 @@ class VesselBridge:
     def _stop_setpoint(self) -> RoverSetpoint | SubSticks:
         return STOP_ROVER if self.platform == "asv" else STOP_SUB
 
+    def _setpoint(self, macro: str) -> RoverSetpoint | SubSticks:
+        return (rover_setpoints() if self.platform == "asv" else sub_sticks())[macro]
+
     def _mode(self, mode: int) -> None:
-        self.conn.mav.set_mode_send(
-            self.target[0], mavutil.mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, mode
-        )
+        with self.io:
+            self.conn.mav.set_mode_send(
+                self.target[0], mavutil.mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, mode
+            )
 
     def _command(self, command: int, *params: float) -> None:
         p = list(params) + [0.0] * (7 - len(params))
-        self.conn.mav.command_long_send(*self.target, command, 0, *p)
+        with self.io:
+            self.conn.mav.command_long_send(*self.target, command, 0, *p)
 
     def stop(self, why: str) -> None:
-        """Zero set points, then the hold mode; never raises (it runs on the way out)."""
+        """End the stream, send zero set points, then the hold mode; never raises (it runs on
+        the way out)."""
+        self.halt.set()
+        if self.streamer is not None:
+            self.streamer.join(timeout=2)
         if self.conn is None:
             self.log(f"[vessel] stopped before connecting to the vehicle: {why}")
             return
         try:
-            for _ in range(3):
-                self._send(self._stop_setpoint())
+            with self.io:
+                for _ in range(3):
+                    self._send(self._stop_setpoint())
             self._mode(ROVER_HOLD if self.platform == "asv" else SUB_ALT_HOLD)
         except Exception as exc:  # the link may be what failed
             why = f"{why} (and the stop could not be sent: {exc})"
         self.log(f"[vessel] holding: {why}")
 
-    def _stream(self, sp: RoverSetpoint | SubSticks, until: float) -> None:
-        """Send ``sp`` every set-point period until ``until`` (monotonic s), reading telemetry
-        between."""
-        period = 1.0 / self.cfg.setpoint_hz
-        while (now := time.monotonic()) < until:
-            self._send(sp)
-            while time.monotonic() < min(now + period, until):
-                self._pump()
-                time.sleep(0.01)
+    def _fly(self, sp: RoverSetpoint | SubSticks, until: float) -> None:
+        """Stream ``sp`` until ``until`` (monotonic s); a lost vehicle ends the flight."""
+        self.current = sp
+        while time.monotonic() < until:
+            if self.lost:
+                raise LinkLostError(self.lost, EXIT_VEHICLE_LOST)
+            time.sleep(0.01)
 
     # -- the service ------------------------------------------------------------------------
     def _http(self, http: httpx.Client, method: str, url: str, **kw) -> dict:
@@ -150,9 +181,12 @@ class VesselBridge:
         return r.json()
 
     def _report(self, http: httpx.Client, step: int, elapsed_s: float | None = None) -> dict:
-        self._pump()
+        if self.lost:
+            raise LinkLostError(self.lost, EXIT_VEHICLE_LOST)
+        with self.io:
+            latest = dict(self.latest)
         try:
-            m = measurement(self.latest, self.platform)
+            m = measurement(latest, self.platform)
         except TelemetryMissingError as exc:
             raise LinkLostError(str(exc), EXIT_VEHICLE_LOST) from None
         self.seq += 1
@@ -176,9 +210,8 @@ class VesselBridge:
         interval_us = 1e6 / self.cfg.telemetry_hz
         for msg_id in (MSG_GLOBAL_POSITION_INT, MSG_ATTITUDE):
             self._command(mavutil.mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, interval_us)
-
-    def _setpoint(self, macro: str) -> RoverSetpoint | SubSticks:
-        return (rover_setpoints() if self.platform == "asv" else sub_sticks())[macro]
+        self.streamer = threading.Thread(target=self._stream_loop, daemon=True)
+        self.streamer.start()
 
     def _fly_step(
         self, http: httpx.Client, k: int, steps: list[tuple[str, float]], start: float
@@ -196,12 +229,12 @@ class VesselBridge:
         while True:
             report_at = time.monotonic() + self.cfg.report_s
             mid = report_at < end - MIN_STEP_LEFT_S
-            self._stream(sp, report_at if mid else end)
+            self._fly(sp, report_at if mid else end)
             elapsed = time.monotonic() - start
             next_start = time.monotonic()
             if not mid:
                 nxt = next((m for m, d in steps[k + 1 :] if d > 0), None)
-                self._send(self._setpoint(nxt) if nxt else self._stop_setpoint())
+                self.current = self._setpoint(nxt) if nxt else self._stop_setpoint()
             d = self._report(http, k, elapsed if mid else None)
             rest = [(s["macro"], s["duration"]) for s in d["remaining_steps"]]
             # the service counts a report within its clock's rounding of the end as the end
