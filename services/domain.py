@@ -78,6 +78,12 @@ class Box(BaseModel):
             raise ValueError(f"half extents must be in (0, {MAX_HALF_EXTENT_M}] m")
         return self
 
+    def footprint(self) -> list[tuple[float, float]]:
+        """The horizontal corners (north, east), m: SW, SE, NE, NW, counter-clockwise seen from
+        above (the outer-ring order GeoJSON wants)."""
+        (n, e), (hn, he) = self.center[:2], self.half[:2]
+        return [(n - hn, e - he), (n - hn, e + he), (n + hn, e + he), (n + hn, e - he)]
+
     def contains(self, p: list[float] | tuple[float, ...], margin: float = 0.0) -> bool:
         return all(
             abs(p[k] - self.center[k]) <= self.half[k] + margin for k in range(len(self.half))

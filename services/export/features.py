@@ -30,10 +30,7 @@ def _line(frame: LocalFrame, pts: list[list[float]], **props: object) -> dict:
 
 
 def _box(frame: LocalFrame, b: Box, k: int) -> dict:
-    (n, e), (hn, he) = b.center[:2], b.half[:2]
-    # counter-clockwise in (lon, lat): SW, SE, NE, NW, SW
-    ring = [_pos(frame, [x, y])[:2] for x, y in ((n - hn, e - he), (n - hn, e + he))]
-    ring += [_pos(frame, [x, y])[:2] for x, y in ((n + hn, e + he), (n + hn, e - he))]
+    ring = [_pos(frame, [x, y])[:2] for x, y in b.footprint()]
     props: dict[str, object] = {"kind": "obstacle", "name": b.label or f"box {k}"}
     if len(b.center) > 2:
         props["depth_m"] = [b.center[2] - b.half[2], b.center[2] + b.half[2]]

@@ -69,9 +69,7 @@ def items(mission: Mission, path: list[list[float]]) -> list[Item]:
 
 def _corners(frame: LocalFrame, b: Box) -> list[list[float]]:
     """A box's horizontal footprint, [lat, lon] corners counter-clockwise seen from above."""
-    (n, e), (hn, he) = b.center[:2], b.half[:2]
-    ne = [(n - hn, e - he), (n - hn, e + he), (n + hn, e + he), (n + hn, e - he)]
-    return [list(_global(frame, [x, y])[:2]) for x, y in ne]
+    return [list(_global(frame, [x, y])[:2]) for x, y in b.footprint()]
 
 
 def qgc_plan(mission: Mission, path: list[list[float]]) -> dict:
