@@ -143,6 +143,22 @@ class ReplanRequest(RequestBody):
         return v if v is None else finite_list(v, "state")
 
 
+class AdaptationOut(BaseModel):
+    current_offset_ned_m_s: list[float] = Field(
+        description="the current met minus the mission's (north, east), m/s, fitted from the "
+        "reports' position innovations"
+    )
+    current_ned_m_s: list[float] = Field(description="the current the rest is planned in, m/s")
+    std_m_s: list[float] = Field(
+        description="one-sigma of each offset component, m/s (the prior: 0.1), under the "
+        "service's noise model of a report"
+    )
+    intervals: int = Field(description="reports fitted so far")
+    innovation_m: list[float] | None = Field(
+        None, description="this report's position minus the model's prediction (north, east), m"
+    )
+
+
 class ReplanOut(BaseModel):
     plan_id: str
     seq: int
@@ -167,5 +183,8 @@ class ReplanOut(BaseModel):
     state_sources: dict[str, str] = Field(
         default_factory=dict,
         description="per state name: measured, estimated, or reported (a full state was sent)",
+    )
+    adaptation: AdaptationOut | None = Field(
+        None, description="how the vessel differs from the model, as the rest is planned with it"
     )
     replayed: bool = False

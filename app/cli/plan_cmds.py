@@ -217,6 +217,8 @@ def cmd_perf(args: argparse.Namespace) -> int:
     from services.bench.perf import rollout_report
 
     platforms = PLATFORMS if args.platform == "all" else (args.platform,)
+    if args.family:
+        return _perf_family(args, platforms)
     reports, models = [], {}
     for p in platforms:
         models[p] = model = load(p)
@@ -254,6 +256,30 @@ def cmd_perf(args: argparse.Namespace) -> int:
             f"(compiled={args.compile}); batched vs sequential reference: "
             f"{out['speedup_vs_reference']:.1f}x faster, J ratio "
             f"{out['j_ratio_vs_reference']:.4f}"
+        )
+    return 0
+
+
+def _perf_family(args: argparse.Namespace, platforms: tuple[str, ...]) -> int:
+    from models.surrogate.checkpoint import load
+    from services.bench.family import family_latency
+
+    models = {p: load(p) for p in platforms}
+    out = family_latency(models, args.family, args.seed, args.compile, log=log("perf"))
+    if args.json:
+        print(json.dumps(out, indent=2))
+        return 0
+    print(
+        f"{args.family} generated missions per platform, seed {args.seed}, compiled={args.compile}"
+    )
+    print("platform  cold first plan  warm p50  p95    max    executed d_goal mean/p95  reach")
+    for p, r in out["family"]["platforms"].items():
+        cold = r["cold"]["wall_s"] if r["cold"] else float("nan")
+        s, d = r["plan_s"], r["d_goal_m"]
+        print(
+            f"{p:<8}  {cold:13.1f} s  {s['p50']:6.2f} s {s['p95']:5.2f} s {s['max']:5.2f} s"
+            f"  {d['mean']:5.2f} / {d['p95']:5.2f} m          {r['reach']:.2f}"
+            f"  ({r['collisions']} collisions)"
         )
     return 0
 
@@ -346,3 +372,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         action="store_true",
         help="skip plan/replan latency and the reference comparison (minutes)",
     )
+    p.add_argument(
+        "--family",
+        type=positive_int,
+        default=0,
+        metavar="N",
+        help="instead: plan N generated missions per platform, cold (a fresh process) and warm, "
+        "with their executed goal distance",
+    )
+    p.add_argument("--seed", type=int, default=0, help="the generated family's seed")

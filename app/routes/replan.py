@@ -17,9 +17,11 @@ from app.db import Plan, Telemetry, utcnow
 from app.metrics import REPLAN_DECISIONS, REPLAN_LATENCY
 from app.problems import ERRORS, Problem
 from app.schemas import body_hash
-from app.telemetry_schemas import MeasurementIn, ReplanOut, ReplanRequest
+from app.telemetry_schemas import AdaptationOut, MeasurementIn, ReplanOut, ReplanRequest
+from models.surrogate import HybridSurrogate
 from services.domain import Mission
 from services.geo import LocalFrame
+from services.planning.adaptation import CurrentFit, adapted, update
 from services.planning.replan import replan
 from services.planning.state_bounds import implausible
 from services.planning.state_estimate import (
@@ -79,11 +81,14 @@ def post_replan(
     if mid and k <= ex.get("executed_index", -1):
         raise Problem(409, "Conflict", f"step {k} was already reported executed")
     elapsed = sum(durations[:k]) + (req.elapsed_s if mid else durations[k])
-    state, sources = _state(req, mission, vehicle.state_names, (macros, durations, elapsed), path)
+    ticks = executed_ticks(mission.platform, macros, durations, elapsed)
+    state, sources = _state(req, mission, vehicle.state_names, ticks, path)
     errors = implausible(vehicle.state_names, state)
     if errors:
         detail = "; ".join(f"{e['field']}: {e['message']}" for e in errors[:5])
         raise Problem(422, "Invalid request", detail, errors=errors)
+    model = rt.model(mission.platform)
+    fit = _fit(ex.get("adaptation"), model, mission, ticks, state, rt.compiled(mission.platform))
     first = k if mid else k + 1  # the first step still (partly) to fly
     rest_m = macros[first:]
     rest_d = ([durations[k] - req.elapsed_s] if mid else []) + durations[k + 1 :]
@@ -102,11 +107,10 @@ def post_replan(
         )
         new_rest = [0.0] * len(rest_m)
     elif rest_m:
-        model = rt.model(mission.platform)
         with _COMPUTE:
             dec = replan(
                 model,
-                mission,
+                adapted(mission, fit),
                 rest_m,
                 rest_d,
                 torch.tensor(state, dtype=model.feat_mean.dtype),
@@ -146,6 +150,7 @@ def post_replan(
         remaining_steps=[
             {"macro": m, "duration": d} for m, d in zip(rest_m, new_rest, strict=True)
         ],
+        adaptation=_adaptation_out(mission, fit),
         **out,
     )
     with rt.db.session() as s:  # apply, unless a concurrent report got there first
@@ -171,6 +176,7 @@ def post_replan(
             "last_seq": req.seq,
             "last_measured_at": req.timestamp.isoformat(),
             "done": not rest_m or decision.goal_reached,
+            "adaptation": {**fit.as_dict(), "state": state, "elapsed_s": elapsed},
         }
         plan.touch()
         s.add(
@@ -278,15 +284,49 @@ def _measurement(m: MeasurementIn, mission: Mission) -> Measurement:
     )
 
 
+def _fit(
+    stored: dict | None,
+    model: HybridSurrogate,
+    mission: Mission,
+    ticks: torch.Tensor,
+    state: list[float],
+    compiled: bool,
+) -> CurrentFit:
+    """The current fit after this report: the last one's (the prior at the first report, from
+    the plan's start state) updated with the interval since (``services.planning.adaptation``).
+    ``ticks``: every tick sent up to this report."""
+    dtype = model.feat_mean.dtype
+    if stored is None:
+        fit, since = CurrentFit.prior(), 0
+        x_prev = model.vehicle.rest_state(torch.tensor([mission.start], dtype=dtype))[0]
+    else:
+        fit, since = CurrentFit.from_dict(stored), round(stored["elapsed_s"] / model.dt)
+        x_prev = torch.tensor(stored["state"], dtype=dtype)
+    with _COMPUTE:
+        x_now = torch.tensor(state, dtype=dtype)
+        return update(fit, model, mission, x_prev, ticks[since:], x_now, compiled=compiled)
+
+
+def _adaptation_out(mission: Mission, fit: CurrentFit) -> AdaptationOut:
+    cur = adapted(mission, fit).environment.current_ned
+    return AdaptationOut(
+        current_offset_ned_m_s=[round(v, 4) for v in fit.offset],
+        current_ned_m_s=[round(v, 4) for v in cur],
+        std_m_s=[round(v, 4) for v in fit.std_m_s()],
+        intervals=fit.intervals,
+        innovation_m=None if fit.innovation_m is None else [round(v, 3) for v in fit.innovation_m],
+    )
+
+
 def _state(
     req: ReplanRequest,
     mission: Mission,
     names: tuple[str, ...],
-    flown: tuple[list[str], list[float], float],
+    ticks: torch.Tensor,
     path: list[list[float]],
 ) -> tuple[list[float], dict[str, str]]:
-    """The model state to replan from, and where each value came from. ``flown``: the plan's
-    macros and durations, and the seconds of it flown at the report."""
+    """The model state to replan from, and where each value came from. ``ticks``: the plan's
+    tick commands sent up to the report (``executed_ticks``)."""
     if req.state is not None:
         return list(req.state), dict.fromkeys(names, REPORTED)
     m = _measurement(req.measurement, mission)
@@ -299,5 +339,4 @@ def _state(
             "not this plan's vessel, or a wrong frame",
         )
     yaw = 2 if mission.platform == "asv" else 5
-    ticks = executed_ticks(mission.platform, *flown)
     return estimate_state(mission.platform, mission.start[yaw], ticks, m)

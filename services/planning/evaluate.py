@@ -25,6 +25,7 @@ from models.dynamics.macros import macro_set, make_vehicle
 from models.dynamics.sensors import sensor_for
 from models.surrogate import HybridSurrogate
 from services.domain import VEHICLE_RADIUS_M, Mission, Skeleton
+from services.planning.adaptation import CurrentFit, adapted, update
 from services.planning.engine import SETTLE_S, Batch, tick_commands
 from services.planning.replan import replan
 from services.planning.state_estimate import from_sensor
@@ -139,6 +140,9 @@ class _Run:
     samples: list[list[float]] = field(default_factory=list)
     since_sample: int = 0  # truth steps since the last 1 Hz sample
     sent: list[torch.Tensor] = field(default_factory=list)  # every tick command so far
+    fit: CurrentFit = field(default_factory=CurrentFit.prior)  # the current met (adaptation)
+    reported: int = 0  # len(sent) at the last report
+    x_report: torch.Tensor | None = None  # the state replanned from then (None: the start's)
 
     def settle_if_over(self) -> None:
         """Once the plan is over, start the settle hold: exactly SETTLE_S after its end."""
@@ -227,6 +231,10 @@ def execute_trials(
     else:
         veh = make_vehicle(mission.platform).double()
     sensor = sensor_for(mission.platform)
+    x_start = None  # the plan's start state, where the first interval of the current fit starts
+    if model is not None:
+        pose = torch.tensor([mission.start], dtype=model.feat_mean.dtype)
+        x_start = model.vehicle.rest_state(pose)[0]
 
     def ticks(ms_: list[str], ds: list[float]) -> torch.Tensor:
         b = Batch(torch.tensor([[ms.index(m) for m in ms_]]), torch.tensor([ds], dtype=F64))
@@ -277,9 +285,14 @@ def execute_trials(
                 measured = from_sensor(mission, measured, torch.stack(r.sent))
             measured = measured.to(torch.float32)
             t0 = time.perf_counter()
+            # the current met since the last report, as the service fits it
+            x_prev = x_start if r.x_report is None else r.x_report
+            sent = torch.stack(r.sent[r.reported :])
+            r.fit = update(r.fit, model, mission, x_prev, sent, measured, compiled=compiled)
+            r.x_report, r.reported = measured, len(r.sent)
             dec = replan(
                 model,
-                mission,
+                adapted(mission, r.fit),
                 r.macros[done:],
                 rest,
                 measured,

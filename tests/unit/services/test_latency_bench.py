@@ -30,3 +30,23 @@ def test_latency_and_reference_comparison(monkeypatch) -> None:
     assert row["rollouts_reference"] == row["rollouts_batched"] - row["rescored_batched"]
     assert cmp["j_ratio_vs_reference"] <= 1.001
     assert short == optimizer.DEFAULT  # the comparison's budget is its own, passed in
+
+
+def test_family_latency_summarizes_warm_plans(monkeypatch) -> None:
+    from services.bench import family
+
+    monkeypatch.setattr(family, "generated_missions", lambda p, n, seed: [SHORT] * n)
+    monkeypatch.setattr(optimizer, "DEFAULT", replace(optimizer.DEFAULT, max_cd_rounds=1))
+    out = family.family_latency({"asv": physics_only_model("asv")}, 2, 0, False, cold=False)
+    r = out["family"]["platforms"]["asv"]
+    assert len(r["missions"]) == 2 and r["cold"] is None
+    assert 0 < r["plan_s"]["p50"] <= r["plan_s"]["p95"] <= r["plan_s"]["max"]
+    assert r["d_goal_m"]["mean"] < 1.0 and r["reach"] == 1.0 and r["collisions"] == 0
+
+
+def test_quantile_interpolates_between_order_statistics() -> None:
+    from services.bench.family import quantile
+
+    assert quantile([3.0, 1.0, 2.0, 4.0], 0.5) == 2.5
+    assert quantile([1.0, 2.0], 0.95) == 1.95 and quantile([5.0], 0.95) == 5.0
+    assert quantile([], 0.5) != quantile([], 0.5)  # nan
