@@ -59,8 +59,8 @@ DEFAULT = AdaptParams()
 @dataclass
 class CurrentFit:
     """The estimate: ``offset`` NED m/s (north, east) added to the mission's current; ``info``
-    its 2x2 information matrix, 1/(m/s)^2, the prior's included; ``intervals`` how many reports went into it;
-    ``innovation_m`` the last interval's position innovation (m, north, east)."""
+    its 2x2 information matrix, 1/(m/s)^2, the prior's included; ``intervals`` how many
+    reports went into it; ``innovation_m`` the last one's position innovation (m, N, E)."""
 
     offset: tuple[float, float]
     info: tuple[tuple[float, float], tuple[float, float]]
