@@ -22,6 +22,7 @@ from models.surrogate import HybridSurrogate
 from services.domain import Mission
 from services.geo import LocalFrame
 from services.planning.adaptation import CurrentFit, adapted, update
+from services.planning.planner import start_state
 from services.planning.replan import replan
 from services.planning.state_bounds import implausible
 from services.planning.state_estimate import (
@@ -298,7 +299,7 @@ def _fit(
     dtype = model.feat_mean.dtype
     if stored is None:
         fit, since = CurrentFit.prior(), 0
-        x_prev = model.vehicle.rest_state(torch.tensor([mission.start], dtype=dtype))[0]
+        x_prev = start_state(model, mission)
     else:
         fit, since = CurrentFit.from_dict(stored), round(stored["elapsed_s"] / model.dt)
         x_prev = torch.tensor(stored["state"], dtype=dtype)

@@ -153,9 +153,8 @@ def update(
     r = _observed(model, x_now.to(dtype)) - z[0]
     if not bool(torch.isfinite(r).all() and torch.isfinite(J).all()):
         return fit
-    pos = model.vehicle.position(traj[0])[:, :2].double()
-    current = base[:2].double()
-    through_water = (pos[-1] - pos[0]) / dt - current  # mean velocity relative to the water
+    start = model.vehicle.position(x_prev)[:2].double()
+    through_water = (z[0, :2] - start) / dt - base[:2].double()  # mean, relative to the water
     speed = float(through_water.norm())
     W = torch.eye(2, dtype=torch.float64)
     if speed > params.moving_m_s:

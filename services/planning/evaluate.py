@@ -232,7 +232,7 @@ def execute_trials(
         veh = make_vehicle(mission.platform).double()
     sensor = sensor_for(mission.platform)
     x_start = None  # the plan's start state, where the first interval of the current fit starts
-    if model is not None:
+    if model is not None:  # planner.start_state's, not imported: planner -> robust -> evaluate
         pose = torch.tensor([mission.start], dtype=model.feat_mean.dtype)
         x_start = model.vehicle.rest_state(pose)[0]
 
