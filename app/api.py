@@ -23,6 +23,8 @@ from app.routes import keys as keys_api
 from app.routes import maps as maps_api
 from app.routes import plans as plans_api
 from app.routes import replan as replan_api
+from app.routes import track as track_api
+from app.routes import ui as ui_api
 from app.runtime import Runtime
 from app.schemas import MAX_BODY_BYTES, MAX_MAP_BODY_BYTES
 from models.dynamics import PLATFORMS, macro_set, make_vehicle
@@ -172,6 +174,8 @@ def create_app(rt: Runtime) -> FastAPI:
     app.include_router(export_api.router)
     app.include_router(maps_api.router)
     app.include_router(keys_api.router)
+    app.include_router(track_api.router)
+    app.include_router(ui_api.router)
     install_docs(app)
 
     @app.get("/v1/platforms", responses=problems.ERRORS)

@@ -67,6 +67,12 @@ class Settings(BaseSettings):
         5.0, gt=0, description="requests per second per client address without a valid key"
     )
     anon_rate_limit_burst: float = Field(30.0, ge=1)
+    ui_tile_url: str | None = Field(
+        None,
+        description="the dashboard's basemap for missions with a WGS84 origin, a Leaflet "
+        "template (https://{s}.tile.openstreetmap.org/{z}/{x}/{y}.png); unset: no basemap",
+    )
+    ui_tile_attribution: str = Field("", description="the basemap's attribution line")
     worker_concurrency: int = Field(1, ge=1, le=16)
     heartbeat_s: float = Field(5.0, gt=0, description="worker heartbeat interval")
     stalled_after_s: float = Field(

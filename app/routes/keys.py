@@ -8,7 +8,7 @@ from fastapi import APIRouter, Query, Request
 from fastapi.responses import JSONResponse
 from pydantic import BaseModel, Field
 
-from app.auth import AS_OPERATOR, Principal
+from app.auth import AS_OPERATOR, AS_READER, Principal
 from app.keys_admin import list_keys, new_key, revoke_key
 from app.problems import ERRORS, Problem
 from app.schemas import VEHICLE_ID, RequestBody
@@ -71,3 +71,15 @@ def post_revoke(request: Request, key_id: str, who: Principal = AS_OPERATOR):
     if doc is None:
         raise Problem(404, "Not Found", f"no key {key_id!r}")
     return doc
+
+
+class MeOut(BaseModel):
+    key_id: str
+    role: Literal["operator", "vessel", "viewer"]
+    vehicle_id: str | None = Field(None, description="vessel keys: the vehicle it may replan")
+
+
+@router.get("/me", response_model=MeOut)
+def me(who: Principal = AS_READER) -> MeOut:
+    """The key this request was signed with: its role (what a client may offer its user)."""
+    return MeOut(key_id=who.id, role=who.role, vehicle_id=who.vehicle_id)

@@ -237,7 +237,8 @@ def create_mission(
     return _create(request, req, who, idempotency_key)
 
 
-def _get_plan(request: Request, plan_id: str, who: Principal) -> Plan:
+def get_plan_record(request: Request, plan_id: str, who: Principal) -> Plan:
+    """The stored plan, if ``who`` may see it; else 404 (a vessel sees its own vehicle's)."""
     with request.app.state.rt.db.session() as s:
         plan = s.get(Plan, plan_id) if len(plan_id) <= 64 else None
         if plan is None or not who.may_see_vehicle(plan.vehicle_id):
@@ -252,7 +253,7 @@ def _get_plan(request: Request, plan_id: str, who: Principal) -> Plan:
 )
 def get_plan(request: Request, plan_id: str, who: Principal = AS_READER):
     """Status, progress (phase, best J so far), steps, predicted metrics, LLM info, timings."""
-    return cached_json(request, plan_out(_get_plan(request, plan_id, who)))
+    return cached_json(request, plan_out(get_plan_record(request, plan_id, who)))
 
 
 def _encode_cursor(p: Plan) -> str:
@@ -356,14 +357,14 @@ async def plan_events(
     """Server-sent events: the plan document on every change (``id`` is its version), ending
     after a final status (with ``follow``, after the execution). A reconnecting client's
     ``Last-Event-ID`` resumes after that version."""
-    await run_in_threadpool(_get_plan, request, plan_id, who)  # 404 before streaming
+    await run_in_threadpool(get_plan_record, request, plan_id, who)  # 404 before streaming
     seen = _last_event_id(request)
 
     async def stream():
         nonlocal seen
         idle = 0.0
         while True:
-            plan = await run_in_threadpool(_get_plan, request, plan_id, who)
+            plan = await run_in_threadpool(get_plan_record, request, plan_id, who)
             if plan.version > seen:
                 seen = plan.version
                 doc = plan_out(plan).model_dump_json()

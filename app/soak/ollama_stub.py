@@ -85,5 +85,9 @@ class OllamaStub:
         return self
 
     def __exit__(self, *exc) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Stop answering (an LLM that went down); closing twice is harmless."""
         self.httpd.shutdown()
         self.httpd.server_close()
