@@ -148,7 +148,13 @@ class AdaptationOut(BaseModel):
         description="the current met minus the mission's (north, east), m/s, fitted from the "
         "reports' position innovations"
     )
-    current_ned_m_s: list[float] = Field(description="the current the rest is planned in, m/s")
+    planned_with: bool = Field(
+        description="whether the offset is told from zero (chi-square 99 %) and so planned with"
+    )
+    current_ned_m_s: list[float] = Field(
+        description="the current the rest is planned in, m/s: the mission's plus the offset "
+        "when planned_with, else the mission's"
+    )
     std_m_s: list[float] = Field(
         description="one-sigma of each offset component, m/s (the prior: 0.1), under the "
         "service's noise model of a report"

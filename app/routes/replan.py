@@ -312,6 +312,7 @@ def _adaptation_out(mission: Mission, fit: CurrentFit) -> AdaptationOut:
     cur = adapted(mission, fit).environment.current_ned
     return AdaptationOut(
         current_offset_ned_m_s=[round(v, 4) for v in fit.offset],
+        planned_with=fit.significant(),
         current_ned_m_s=[round(v, 4) for v in cur],
         std_m_s=[round(v, 4) for v in fit.std_m_s()],
         intervals=fit.intervals,

@@ -44,8 +44,29 @@ class TrackOut(BaseModel):
 @router.get("/plans/{plan_id}/mission", responses={304: {"description": "unchanged"}})
 def get_mission(request: Request, plan_id: str, who: Principal = AS_READER):
     """The mission as the planner read it: start, goal, boxes (NED m about ``origin``),
-    environment, options."""
-    return cached_json(request, get_plan_record(request, plan_id, who).mission)
+    environment; with an origin also ``wgs84``: the start, goal and each box's horizontal
+    corners as [lat, lon] (what a map on a real basemap draws)."""
+    mission = dict(get_plan_record(request, plan_id, who).mission)
+    if mission.get("origin"):
+        mission["wgs84"] = mission_wgs84(mission)
+    return cached_json(request, mission)
+
+
+def mission_wgs84(mission: dict) -> dict:
+    """``start``, ``goal`` [lat, lon] and ``boxes``: each box's four horizontal corners."""
+    o = mission["origin"]
+    frame = LocalFrame(o["lat"], o["lon"])
+
+    def ll(n: float, e: float) -> list[float]:
+        return [round(v, 8) for v in frame.to_latlon(n, e)]
+
+    boxes = []
+    for b in mission["boxes"]:
+        (n, e), (hn, he) = b["center"][:2], b["half"][:2]
+        corners = ((n - hn, e - he), (n - hn, e + he), (n + hn, e + he), (n + hn, e - he))
+        boxes.append([ll(*c) for c in corners])
+    start, goal = mission["start"], mission["goal"]
+    return {"start": ll(start[0], start[1]), "goal": ll(goal[0], goal[1]), "boxes": boxes}
 
 
 @router.get(

@@ -179,11 +179,11 @@
 
   // ---- plan view -------------------------------------------------------------------------------
   function newMap(id, geo) {
-    const opts = geo ? { zoomSnap: 0.25 } : { crs: L.CRS.Simple, minZoom: -4, maxZoom: 6, zoomSnap: 0.25 };
+    const opts = geo ? { zoomSnap: 0.25, maxZoom: 22 } : { crs: L.CRS.Simple, minZoom: -4, maxZoom: 6, zoomSnap: 0.25 };
     const map = L.map(id, { ...opts, attributionControl: Boolean(geo) });
     const pane = map.createPane("boxes");
     pane.setAttribute("data-testid", "boxes");
-    if (geo) L.tileLayer(st.config.tile_url, { attribution: st.config.tile_attribution, maxZoom: 20 }).addTo(map);
+    if (geo) L.tileLayer(st.config.tile_url, { attribution: st.config.tile_attribution, maxZoom: 22, maxNativeZoom: 19 }).addTo(map);
     return map;
   }
 

@@ -5,8 +5,8 @@ later one: from the state at the earlier report (the plan's start state for the 
 the ticks it was sent, in the current the fit already believes. The report differs by an
 innovation ``r`` (north, east m; the velocity's north, east m/s). The model's body velocities
 are over ground with the current entering through the relative velocity, so an offset ``dc``
-(NED, m/s) changes the prediction by ``J dc``; ``J`` (4x2) comes from a finite difference, the
-three rollouts in one batch, because it is far from ``[dt I; I]`` on short intervals (the hull
+(NED, m/s) changes the prediction by ``J dc``; ``J`` (4x2) comes from a finite difference (two
+more rollouts in the batch), because it is far from ``[dt I; I]`` on short intervals (the hull
 takes seconds to settle into a new current).
 
 Not every innovation is current. A hull whose thrust or drag differs from the model's (every
@@ -14,12 +14,17 @@ real one) falls behind or runs ahead *along* its heading, which the replans alre
 re-timing the steps; the part *across* the heading is mostly current. So the along-heading
 components weigh ``along_weight`` and the across-heading ones 1 (``W``); an interval in which
 the vessel barely moved through the water (a pivot turn, a hold) weighs both fully. Each
-interval is one Gauss-Newton (information-form Kalman) update of a constant offset: the
-innovation's covariance is both reports' navigation noise plus the model's own error growth
-over the interval, on top of a prior at zero offset; legs in different directions make both
-components observable. Reports every 2 s and reports once per step then weigh what they
-actually tell. The estimate is bounded by ``max_offset_m_s``, and the rest of the plan is
-re-optimized in ``mission current + dc``.
+interval is one Gauss-Newton (information-form Kalman) update of a constant offset, on top of
+a prior at zero offset. The innovation's covariance is both reports' navigation noise (the
+platform's sensor model; the earlier report's position carries over one to one, its heading,
+velocities and rates by a finite difference of one sigma each, rows of the same batch: a
+velocity error takes the hull seconds to shed, so it moves the predicted position too) and the
+model's own error growth over the interval. Legs in different directions make both components
+observable; reports every 2 s and reports once per step weigh what they actually tell.
+
+The estimate is bounded by ``max_offset_m_s``. The rest of the plan is re-optimized in
+``mission current + dc`` once ``dc`` is told from zero (a chi-square test on its information):
+acting on an estimate that is mostly noise costs more than the small current it might catch.
 """
 
 from __future__ import annotations
@@ -29,6 +34,7 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
+from models.dynamics.sensors import sensor_for
 from models.surrogate import HybridSurrogate
 from services.domain import Mission
 from services.planning.state_estimate import velocity_ned
@@ -36,13 +42,10 @@ from services.planning.state_estimate import velocity_ned
 
 @dataclass(frozen=True)
 class AdaptParams:
-    """The estimator's tunables; the defaults are what the service runs."""
+    """The estimator's tunables; the defaults are what the service runs. A report's own noise is
+    the platform's navigation sensor model (``models.dynamics.sensors``)."""
 
     prior_std_m_s: float = 0.1  # prior at zero offset, each component
-    # A report's noise, each horizontal component: the sensor models' ASV GPS and velocity
-    # (models/dynamics/sensors.py; the AUV's DVL navigation is better, so this is conservative).
-    position_std_m: float = 0.25
-    velocity_std_m_s: float = 0.05
     # The model's own error growth that no current explains (hull, waves), per second of the
     # interval on the position and on the velocity.
     model_std_m_s: float = 0.03
@@ -51,6 +54,11 @@ class AdaptParams:
     max_offset_m_s: float = 0.3  # bound on the estimated offset's magnitude
     min_interval_s: float = 0.5  # shorter intervals are skipped (too little drift to read)
     probe_m_s: float = 0.05  # finite-difference step of the offset
+    # The offset is planned with only once it is told from zero: its squared Mahalanobis length
+    # (offset' info offset) above the chi-square 99 % point of 2 degrees of freedom. Below it
+    # the estimate is mostly noise, and a plan that chases noise of 0.03 m/s over 30 s of steps
+    # ends a metre off.
+    significant_chi2: float = 9.21
 
 
 DEFAULT = AdaptParams()
@@ -78,6 +86,11 @@ class CurrentFit:
         cov = torch.linalg.inv(torch.tensor(self.info, dtype=torch.float64))
         return (float(cov[0, 0]) ** 0.5, float(cov[1, 1]) ** 0.5)
 
+    def significant(self, params: AdaptParams = DEFAULT) -> bool:
+        """Is the offset told from zero (``offset' info offset`` over the chi-square bound)?"""
+        o = torch.tensor(self.offset, dtype=torch.float64)
+        return float(o @ torch.tensor(self.info, dtype=torch.float64) @ o) > params.significant_chi2
+
     def as_dict(self) -> dict:
         return {
             "offset": list(self.offset),
@@ -97,14 +110,21 @@ class CurrentFit:
         )
 
 
-def adapted(mission: Mission, fit: CurrentFit) -> Mission:
-    """``mission`` with the fitted offset added to its current (the vertical is kept)."""
-    if fit.offset == (0.0, 0.0):
+def adapted(mission: Mission, fit: CurrentFit, params: AdaptParams = DEFAULT) -> Mission:
+    """The mission to plan the rest in: ``mission`` with the fitted offset added to its current
+    (the vertical kept) once the offset is significant (:attr:`AdaptParams.significant_chi2`),
+    else ``mission`` itself."""
+    return with_offset(mission, fit.offset if fit.significant(params) else (0.0, 0.0))
+
+
+def with_offset(mission: Mission, offset: tuple[float, float]) -> Mission:
+    """``mission`` with ``offset`` (north, east m/s) added to its current."""
+    if offset == (0.0, 0.0):
         return mission
     env = mission.environment
     cur = list(env.current_ned)
-    cur[0] += fit.offset[0]
-    cur[1] += fit.offset[1]
+    cur[0] += offset[0]
+    cur[1] += offset[1]
     return mission.model_copy(update={"environment": env.model_copy(update={"current_ned": cur})})
 
 
@@ -130,41 +150,56 @@ def update(
     """The estimate after one more interval: from state ``x_prev`` ``(S,)`` the vessel was sent
     ``ticks`` ``(K, A)`` (one per control tick) and then reported the state ``x_now`` ``(S,)``
     (its position and velocity over ground are read). The prediction runs in the current
-    ``fit`` already believes; its sensitivity to the offset by a finite difference, the three
-    rollouts in one batch (``compiled``: the planner's compiled step)."""
+    ``fit`` already believes; its sensitivity to the offset and to the earlier report's noise by
+    finite differences, every rollout in one batch (``compiled``: the planner's compiled step)."""
     dt = len(ticks) * model.dt
     if dt < params.min_interval_s:
         return fit
     dtype = model.feat_mean.dtype
-    base = adapted(mission, fit).environment.dynamics().forcing(dtype)
+    base = with_offset(mission, fit.offset).environment.dynamics().forcing(dtype)
     eps = params.probe_m_s
-    forcing = base.repeat(3, 1)
+    # rows: the believed current, +eps north, +eps east, then the earlier report one sigma off
+    # in each sensed component that is not a position (positions carry over one to one)
+    sigma = sensor_for(mission.platform).sigma
+    noisy = [i for i, s in enumerate(sigma) if s > 0 and i not in model.vehicle.pos_idx]
+    x0 = x_prev.to(dtype).repeat(3 + len(noisy), 1)
+    x1 = x_now.to(dtype).repeat(1 + len(noisy), 1)
+    for row, i in enumerate(noisy, start=1):
+        x0[row + 2, i] += sigma[i]
+        x1[row, i] += sigma[i]
+    forcing = base.repeat(len(x0), 1)
     forcing[1, 0] += eps
     forcing[2, 1] += eps
     with torch.no_grad():
         traj = model.rollout(
-            x_prev.to(dtype).expand(3, -1),
-            ticks.to(dtype).expand(3, -1, -1),
-            forcing,
-            compiled=compiled,
+            x0, ticks.to(dtype).expand(len(x0), -1, -1), forcing, compiled=compiled
         )
-    z = _observed(model, traj[:, -1])  # (3, 4)
-    J = ((z[1:] - z[0]) / eps).T  # (4, 2): d observation / d offset
-    r = _observed(model, x_now.to(dtype)) - z[0]
+    z = _observed(model, traj[:, -1])  # (3 + len(noisy), 4)
+    J = ((z[1:3] - z[0]) / eps).T  # (4, 2): d observation / d offset
+    carried = (z[3:] - z[0]).T  # (4, len(noisy)): one sigma of each, carried to this report
+    z1 = _observed(model, x1)
+    read = (z1[1:] - z1[0]).T  # (4, len(noisy)): one sigma of each, as this report reads it
+    r = z1[0] - z[0]
     if not bool(torch.isfinite(r).all() and torch.isfinite(J).all()):
         return fit
     start = model.vehicle.position(x_prev)[:2].double()
     through_water = (z[0, :2] - start) / dt - base[:2].double()  # mean, relative to the water
     speed = float(through_water.norm())
-    W = torch.eye(2, dtype=torch.float64)
+    # W^(1/2): the along-heading part of the innovation weighs along_weight (W = S S)
+    S = torch.eye(2, dtype=torch.float64)
     if speed > params.moving_m_s:
         n = through_water / speed
-        W = W - (1.0 - params.along_weight) * torch.outer(n, n)
-    # both reports' noise (the earlier one is the prediction's start) and the model's own error
-    p = params
-    pos_var = 2 * p.position_std_m**2 + (p.model_std_m_s * dt) ** 2
-    vel_var = 2 * p.velocity_std_m_s**2 + p.model_std_m_s**2
-    Wn = torch.block_diag(W / pos_var, W / vel_var)  # weighted inverse innovation covariance
+        S = S - (1.0 - params.along_weight**0.5) * torch.outer(n, n)
+    # the innovation's covariance: both reports' positions (the earlier one's carries over one
+    # to one), both reports' other components (the earlier one's as carried), the model's own
+    # error growth over the interval
+    pos = [sigma[i] ** 2 for i in model.vehicle.pos_idx[:2]]
+    m = params.model_std_m_s
+    diag = [2 * pos[0] + (m * dt) ** 2, 2 * pos[1] + (m * dt) ** 2, m**2, m**2]
+    R = torch.diag(torch.tensor(diag, dtype=torch.float64))
+    R = R + carried @ carried.T + read @ read.T
+    S4 = torch.block_diag(S, S)
+    Wn = S4 @ torch.linalg.inv(R) @ S4  # weighted inverse innovation covariance
     info = torch.tensor(fit.info, dtype=torch.float64)
     new_info = info + J.T @ Wn @ J
     offset = torch.tensor(fit.offset, dtype=torch.float64)

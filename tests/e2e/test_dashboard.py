@@ -5,13 +5,17 @@ saves screenshots under its output folder and fails on any JavaScript error or c
 
 from __future__ import annotations
 
+import io
 import json
 import shutil
+import threading
 import time
 from datetime import UTC, datetime
+from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
 
 import pytest
+from PIL import Image
 from playwright import sync_api as playwright
 
 from app.soak.cluster import Service
@@ -46,10 +50,49 @@ def ollama():
         yield stub
 
 
+class TileServer:
+    """A basemap's tile server on loopback: one 256 px PNG for every ``/{z}/{x}/{y}.png``."""
+
+    def __init__(self) -> None:
+        buf = io.BytesIO()
+        Image.new("RGB", (256, 256), (170, 211, 223)).save(buf, "PNG")
+        png, self.requests = buf.getvalue(), []
+        outer = self
+
+        class Handler(BaseHTTPRequestHandler):
+            def do_GET(self) -> None:  # noqa: N802
+                outer.requests.append(self.path)
+                self.send_response(200)
+                self.send_header("Content-Type", "image/png")
+                self.send_header("Content-Length", str(len(png)))
+                self.end_headers()
+                self.wfile.write(png)
+
+            def log_message(self, *args) -> None:
+                pass
+
+        self.httpd = ThreadingHTTPServer(("127.0.0.1", 0), Handler)
+        self.url = f"http://127.0.0.1:{self.httpd.server_port}/{{z}}/{{x}}/{{y}}.png"
+        threading.Thread(target=self.httpd.serve_forever, daemon=True).start()
+
+
 @pytest.fixture(scope="module")
-def svc(tmp_path_factory, ollama: OllamaStub):
+def tiles():
+    t = TileServer()
+    yield t
+    t.httpd.shutdown()
+    t.httpd.server_close()
+
+
+@pytest.fixture(scope="module")
+def svc(tmp_path_factory, ollama: OllamaStub, tiles: TileServer):
     tmp = tmp_path_factory.mktemp("dash")
-    env = {"WMPLAN_OLLAMA_HOST": ollama.url, "WMPLAN_COMPILE": "0", "WMPLAN_HEARTBEAT_S": "1"}
+    env = {
+        "WMPLAN_OLLAMA_HOST": ollama.url,
+        "WMPLAN_COMPILE": "0",
+        "WMPLAN_HEARTBEAT_S": "1",
+        "WMPLAN_UI_TILE_URL": tiles.url,
+    }
     service = Service(tmp, env)
     yield service
     service.close()
@@ -153,6 +196,24 @@ def test_a_plan_appears_succeeds_and_its_track_grows(page, svc: Service, ollama)
     page.get_by_test_id("vehicle-pose").wait_for()
     playwright.expect(page.get_by_test_id("stream-state")).to_have_text("execution over")
     page.screenshot(path=str(page.shots / "plan.png"), full_page=True)
+
+
+def test_a_mission_with_an_origin_is_drawn_on_the_basemap(page, svc: Service, tiles) -> None:
+    m = {**mission("dash-geo"), "origin": {"lat": 57.0, "lon": 7.0}, "options": {"use_llm": False}}
+    m["options"]["budget"] = QUICK["budget"]
+    pid = svc.http.post("/v1/missions", json=m).json()["id"]
+    sign_in(page, svc, svc.key)
+    page.goto(f"{svc.url}/ui/#/plans/{pid}")
+    playwright.expect(view(page).get_by_test_id("plan-status")).to_have_text(
+        "succeeded", timeout=180_000
+    )
+    page.get_by_test_id("predicted-path").wait_for()
+    assert page.locator("[data-testid=boxes] path").count() == 2
+    playwright.expect(page.locator("img.leaflet-tile-loaded").first).to_be_visible()
+    assert tiles.requests and all(r.endswith(".png") for r in tiles.requests)
+    # the boxes lie where the server's geodesy puts them: north of the origin, 57.0000x deg
+    corners = svc.http.get(f"/v1/plans/{pid}/mission").json()["wgs84"]["boxes"][0]
+    assert all(57.0 < c[0] < 57.001 and 6.999 < c[1] < 7.001 for c in corners)
 
 
 def test_an_operator_cancels_a_queued_plan_a_viewer_cannot(page, svc: Service, ollama) -> None:

@@ -133,35 +133,48 @@ def test_old_timestamps_and_two_forms_are_refused(api: Api, planned: str) -> Non
     assert r.status_code == 422 and r.json()["errors"][0]["field"] == "measurement.lat"
 
 
-def test_a_drift_the_plan_did_not_expect_is_fitted_as_current(api: Api, planned: str) -> None:
-    """Reported 0.15 m/s east of the predicted track: the fit finds an eastward current, plans
-    the rest in it and says so; the next report builds on the stored fit."""
-    plan = api.client.get(f"/v1/plans/{planned}", headers=api.h("viewer")).json()
-    durs = [st["duration"] for st in plan["steps"]]
-    k = max(range(len(durs)), key=durs.__getitem__)  # report halfway through the longest step
-    t = round(sum(durs[:k]) + durs[k] / 2)  # s from the plan's start
-    elapsed = t - sum(durs[:k])
-    assert 0.5 < elapsed < durs[k] - 0.5 and t >= 2
-    path = plan["predicted_path"]  # 1 Hz predicted positions
+def _drifted(path: list[list[float]], t: int, drift: float) -> dict:
+    """What a vessel ``drift`` m/s east of the predicted track reports ``t`` s in."""
     (n0, e0), (n1, e1) = path[t - 1][:2], path[t + 1][:2]
-    drift = 0.15
-    m = {
+    return {
         "north_m": path[t][0],
         "east_m": path[t][1] + drift * t,
         "heading_deg": math.degrees(math.atan2(e1 - e0, n1 - n0)) % 360.0,
         "velocity_ned_m_s": [(n1 - n0) / 2, (e1 - e0) / 2 + drift],
         "yaw_rate_rad_s": 0.0,
     }
-    rep = {"step_index": k, "elapsed_s": elapsed, "seq": 1, "timestamp": _now(), "measurement": m}
-    r = _post(api, planned, rep)
-    assert r.status_code == 200, r.text
-    a = r.json()["adaptation"]
-    north, east = a["current_offset_ned_m_s"]
-    assert a["intervals"] == 1 and east > 0.03 and east > abs(north), a
-    assert a["current_ned_m_s"][:2] == pytest.approx([north, east], abs=1e-4)  # mission: still
-    assert max(a["std_m_s"]) < 0.1  # tighter than the prior
+
+
+@pytest.mark.parametrize("drift", [0.05, 0.3])
+def test_a_drift_the_plan_did_not_expect_is_fitted_as_current(
+    api: Api, planned: str, drift: float
+) -> None:
+    """Reported ``drift`` m/s east of the predicted track: the fit finds an eastward current.
+    0.05 m/s over a few seconds is within navigation noise and is not planned with; 0.3 m/s is,
+    and the rest is planned in it. The next report builds on the stored fit."""
+    plan = api.client.get(f"/v1/plans/{planned}", headers=api.h("viewer")).json()
+    durs = [st["duration"] for st in plan["steps"]]
+    k = max(range(len(durs)), key=durs.__getitem__)  # reports inside the longest step
+    path = plan["predicted_path"]  # 1 Hz predicted positions
+    t1 = round(sum(durs[:k]) + durs[k] / 3)  # s from the plan's start
+    t2 = round(sum(durs[:k]) + 2 * durs[k] / 3)
+    assert t1 >= 2 and t2 > t1 and t2 < sum(durs[: k + 1]) - 0.5
+    answers = []
+    for seq, t in ((1, t1), (2, t2)):
+        rep = {"step_index": k, "elapsed_s": t - sum(durs[:k]), "seq": seq}
+        rep |= {"timestamp": _now(), "measurement": _drifted(path, t, drift)}
+        r = _post(api, planned, rep)
+        assert r.status_code == 200, r.text
+        answers.append(r.json()["adaptation"])
+    first, second = answers
+    north, east = first["current_offset_ned_m_s"]
+    assert first["intervals"] == 1 and east > abs(north) and east > drift / 3, first
+    assert max(first["std_m_s"]) < 0.1  # tighter than the prior
+    assert first["planned_with"] == (drift > 0.1), first
+    planned_in = [north, east] if drift > 0.1 else [0.0, 0.0]
+    assert first["current_ned_m_s"][:2] == pytest.approx(planned_in, abs=1e-4)  # mission: still
+    assert second["intervals"] == 2 and max(second["std_m_s"]) <= max(first["std_m_s"])
     with api.rt.db.session() as s:
         stored = s.get(Plan, planned).execution["adaptation"]
-    assert stored["intervals"] == 1 and stored["elapsed_s"] == pytest.approx(t, abs=1e-6)
-    end = {"step_index": k, "seq": 2, "timestamp": _now(), "measurement": _measurement()}
-    assert _post(api, planned, end).json()["adaptation"]["intervals"] == 2
+    # read at the second report (the step's end, when the first replan shortened it)
+    assert stored["intervals"] == 2 and t1 < stored["elapsed_s"] <= t2 + 1e-6

@@ -87,3 +87,27 @@ def test_the_fit_is_bounded_and_skips_short_intervals() -> None:
     assert update(fit, model, m, x0, ticks[:2], far) is fit  # 0.2 s: nothing to read
     again = CurrentFit.from_dict(fit.as_dict())
     assert again == fit
+
+
+def test_navigation_noise_alone_is_not_planned_with() -> None:
+    """The vessel meets exactly the forecast current and reports through the GPS sensor model:
+    the fit is noise, and the chi-square test keeps it out of the plan; the same reports with
+    a real 0.15 m/s offset are planned with."""
+    from models.dynamics.sensors import sensor_for
+
+    model = physics_only_model("asv")
+    ticks = executed_ticks("asv", MACROS, DURS, sum(DURS))
+    believed = _mission((0.05, 0.0))
+    gps = sensor_for("asv")
+    planned, found = [], []
+    with torch.no_grad():
+        nominal, ends = _fly(model, believed, ticks, 20)
+        off, _ = _fly(model, _mission((0.05, 0.15)), ticks, 20)
+        for seed in range(12):
+            g = torch.Generator().manual_seed(seed)
+            for traj, out in ((nominal, planned), (off, found)):
+                noisy = gps.measure(traj.double(), generator=g).float()
+                fit = _fit_all(model, believed, ticks, noisy, ends)
+                out.append(adapted(believed, fit) is not believed)
+    assert sum(planned) <= 1, planned  # the test's false-alarm rate is 1 % per report
+    assert all(found), found
