@@ -6,7 +6,8 @@ import hashlib
 
 from fastapi import APIRouter, Request
 from fastapi.encoders import jsonable_encoder
-from fastapi.responses import JSONResponse
+from fastapi.responses import JSONResponse, Response
+from pydantic import BaseModel, Field
 
 from app.auth import AS_OPERATOR, AS_READER, Principal
 from app.db import MapRecord
@@ -14,6 +15,7 @@ from app.jobs.queue import defer_map
 from app.problems import ERRORS, Problem
 from app.routes.plans import cached_json
 from app.schemas import MapOut, MapRequest
+from services.mapping.raster import CELL_M, Georef
 
 router = APIRouter(prefix="/v1", responses=ERRORS)
 RESULT_FIELDS = (
@@ -96,3 +98,68 @@ def get_map(request: Request, map_id: str, _: Principal = AS_READER):
     if m is None:
         raise Problem(404, "Not Found", f"no map {map_id!r}")
     return cached_json(request, map_out(m))
+
+
+class MapCells(BaseModel):
+    top_left_ned: list[float] = Field(description="the raster's top-left corner, north, east m")
+    m_per_px: float
+    width_px: int
+    height_px: int
+    cell_m: float = Field(description="cell size; cell (row, col) spans north top - (row + 1)")
+    cells: list[list] = Field(
+        description="[row, col, terrain class, confidence, wind turbine] of each classified cell"
+    )
+
+
+def _map_or_404(request: Request, map_id: str) -> MapRecord:
+    m = get_map_record(request, map_id)
+    if m is None:
+        raise Problem(404, "Not Found", f"no map {map_id!r}")
+    return m
+
+
+@router.get("/maps/{map_id}/cells", response_model=MapCells)
+def get_map_cells(request: Request, map_id: str, _: Principal = AS_READER):
+    """Where the raster lies in the mission frame, and each classified 1 m cell's class and
+    confidence (empty until the ingest has finished)."""
+    m = _map_or_404(request, map_id)
+    georef = Georef(**m.request["georef"])
+    grid = (m.result or {}).get("grid") or {}
+    done = grid.get("classified", [])
+    # maps ingested before the grid kept each cell's class show them as unknown
+    classes = grid.get("classes") or [["unknown", None, False]] * len(done)
+    cells = [[r, c, *k] for (r, c), k in zip(done, classes, strict=True)]
+    width, height = _image_size(m.image)
+    doc = MapCells(
+        top_left_ned=list(georef.top_left()),
+        m_per_px=georef.m_per_px,
+        width_px=width,
+        height_px=height,
+        cell_m=CELL_M,
+        cells=cells,
+    )
+    return cached_json(request, doc)
+
+
+@router.get(
+    "/maps/{map_id}/image",
+    response_class=Response,
+    responses={200: {"content": {"image/png": {}, "image/jpeg": {}}}},
+)
+def get_map_image(request: Request, map_id: str, _: Principal = AS_READER) -> Response:
+    """The chart raster as uploaded."""
+    m = _map_or_404(request, map_id)
+    media = "image/png" if m.image.startswith(b"\x89PNG") else "image/jpeg"
+    tag = f'"{m.image_sha256[:32]}"'
+    if request.headers.get("if-none-match") == tag:
+        return Response(status_code=304, headers={"ETag": tag})
+    return Response(m.image, media_type=media, headers={"ETag": tag})
+
+
+def _image_size(data: bytes) -> tuple[int, int]:
+    import io
+
+    from PIL import Image
+
+    with Image.open(io.BytesIO(data)) as im:
+        return im.size

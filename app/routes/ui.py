@@ -31,7 +31,7 @@ def security_headers(request: Request) -> dict[str, str]:
     """No inline script or style, nothing fetched from elsewhere but the configured tiles, not
     framed (the page holds a key), no referrer."""
     tiles = tile_source(request.app.state.rt.settings.ui_tile_url)
-    img = "'self' data:" + (f" {tiles}" if tiles else "")
+    img = "'self' data: blob:" + (f" {tiles}" if tiles else "")
     csp = (
         "default-src 'self'; script-src 'self'; style-src 'self'; "
         f"img-src {img}; connect-src 'self'; font-src 'self'; object-src 'none'; "

@@ -218,21 +218,21 @@
     if (view.map) view.map.remove();
     view.map = newMap("map", view.geo);
     const w = m.wgs84 || {};
-    const bounds = [];
-    m.boxes.forEach((b, i) => {
+    const corners = m.boxes.map((b, i) => {
       const [n, e] = b.center;
       const [hn, he] = b.half;
-      const corners = view.geo ? w.boxes[i] : [[n - hn, e - he], [n - hn, e + he], [n + hn, e + he], [n + hn, e - he]];
-      const poly = L.polygon(corners, { pane: "boxes", color: "#c62828", weight: 1, fillOpacity: 0.35 });
-      poly.bindTooltip(b.label || "obstacle").addTo(view.map);
-      bounds.push(...corners);
+      return view.geo ? w.boxes[i] : [[n - hn, e - he], [n - hn, e + he], [n + hn, e + he], [n + hn, e - he]];
     });
     const start = view.ll(m.start, w.start || []);
     const goal = view.ll(m.goal, w.goal || []);
+    // the view first: Leaflet adds layers (and their elements) once the map has one
+    view.map.fitBounds(L.latLngBounds([start, goal, ...corners.flat()]).pad(0.25));
+    m.boxes.forEach((b, i) => {
+      const poly = L.polygon(corners[i], { pane: "boxes", color: "#c62828", weight: 1, fillOpacity: 0.35 });
+      poly.bindTooltip(b.label || "obstacle").addTo(view.map);
+    });
     tagged(L.circleMarker(start, { radius: 6, color: "#1565c0" }).bindTooltip("start").addTo(view.map), "start");
     tagged(L.circleMarker(goal, { radius: 6, color: "#2e7d32" }).bindTooltip("goal").addTo(view.map), "goal");
-    bounds.push(start, goal);
-    view.map.fitBounds(L.latLngBounds(bounds).pad(0.25));
     view.layers = {};
   }
 
@@ -416,39 +416,83 @@
   }
 
   // ---- maps view -------------------------------------------------------------------------------
+  const CELL_COLOURS = {
+    open_water: "#81d4fa",
+    navigable_channel: "#0288d1",
+    shallow_water: "#fff176",
+    submerged_rock: "#8d6e63",
+    surface_obstacle: "#e53935",
+    restricted_zone: "#ab47bc",
+  };
+  const REVIEW_BELOW = 0.7; // services/mapping/classes.py
+
   async function openMap(id) {
     $("map-id").value = id;
-    let m;
+    let m, grid;
     try {
       m = await (await api(`/v1/maps/${id}`)).json();
+      grid = await (await api(`/v1/maps/${id}/cells`)).json();
     } catch (e) {
       if (e.status === 404) show("No such map (404): " + id);
       return;
     }
     if (st.chart) st.chart.remove();
-    st.chart = newMap("chart", false);
-    const bounds = [];
+    const chart = newMap("chart", false);
+    st.chart = chart;
+    // the raster where it lies: top-left corner, then down (south) and right (east)
+    const [n0, e0] = grid.top_left_ned;
+    const raster = [[n0 - grid.height_px * grid.m_per_px, e0], [n0, e0 + grid.width_px * grid.m_per_px]];
+    chart.fitBounds(L.latLngBounds(raster)); // first: Leaflet adds layers once the map has a view
+    const blob = await (await api(`/v1/maps/${id}/image`)).blob();
+    if (st.chart !== chart) return;
+    const overlay = L.imageOverlay(URL.createObjectURL(blob), raster, { opacity: 0.55 }).addTo(chart);
+    tagged(overlay, "map-raster");
+    const cellLayer = L.layerGroup().addTo(chart);
+    const renderer = L.canvas({ padding: 0.2 }); // thousands of cells: one canvas, not SVG nodes
+    let review = 0;
+    for (const [row, col, cls, conf, turbine] of grid.cells) {
+      const n = n0 - row * grid.cell_m;
+      const e = e0 + col * grid.cell_m;
+      const low = conf !== null && conf < REVIEW_BELOW;
+      review += low ? 1 : 0;
+      L.rectangle([[n - grid.cell_m, e], [n, e + grid.cell_m]], {
+        renderer,
+        stroke: low || turbine,
+        color: low ? "#ff9800" : "#212121",
+        weight: 1,
+        fillColor: CELL_COLOURS[cls] || "#9e9e9e",
+        fillOpacity: 0.5,
+      }).addTo(cellLayer);
+    }
     for (const b of m.boxes || []) {
       const [n, e] = b.center;
       const [hn, he] = b.half;
-      const c = [[n - hn, e - he], [n + hn, e + he]];
-      L.rectangle(c, { pane: "boxes", color: "#c62828", weight: 1, fillOpacity: 0.35 }).bindTooltip(b.label || "obstacle").addTo(st.chart);
-      bounds.push(...c);
+      L.rectangle([[n - hn, e - he], [n + hn, e + he]], { pane: "boxes", color: "#b71c1c", weight: 2, fill: false })
+        .bindTooltip(b.label || "obstacle")
+        .addTo(chart);
     }
-    if (bounds.length) st.chart.fitBounds(L.latLngBounds(bounds).pad(0.3));
-    else st.chart.setView([0, 0], 0);
     const counts = Object.entries(m.class_counts || {}).map(([k, v]) => `${k} ${v}`).join(", ");
     const rows = [
       ["status", m.status],
       ["classifier", m.classifier || ""],
       ["forecast", m.forecast_source || ""],
       ["classes", counts],
+      ["cells drawn", String(grid.cells.length) + (review ? `, ${review} for review (orange)` : "")],
       ["max wave Hs", m.max_wave_hs === null ? "" : fmtNum(m.max_wave_hs, 2) + " m"],
       ["boxes", String((m.boxes || []).length)],
       ["summary", m.summary || ""],
       ["error", m.error || ""],
     ];
-    $("map-facts").replaceChildren(...rows.filter(([, v]) => v).flatMap(([k, v]) => [el("dt", { text: k }), el("dd", { text: v })]));
+    $("map-facts").replaceChildren(
+      ...rows.filter(([, v]) => v).flatMap(([k, v]) => [el("dt", { text: k }), el("dd", { "data-testid": "map-" + k.replace(/ /g, "-"), text: v })]),
+    );
+    $("map-legend").replaceChildren(
+      ...Object.entries(CELL_COLOURS).map(([k, c]) => {
+        const sw = el("span", { class: "swatch" });
+        sw.style.background = c; // CSSOM, allowed under the page's style-src
+        return el("li", {}, sw, el("span", { text: " " + k.replace(/_/g, " ") }));
+      }),
+    );
     $("map-review").replaceChildren(...(m.review || []).map((c) => el("li", { text: c })));
   }
 

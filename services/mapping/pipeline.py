@@ -75,11 +75,15 @@ class MapResult:
         ]
 
     def grid(self) -> dict:
-        """The raster's cell grid and the cells classified (for :func:`unmapped_points`)."""
+        """The raster's cell grid and the cells classified (for :func:`unmapped_points`), with
+        each one's terrain class, confidence and wind-turbine flag, in the same order."""
         return {
             "rows": self.rows,
             "cols": self.cols,
             "classified": [[c.row, c.col] for c in self.cells],
+            "classes": [
+                [c.terrain_class, round(c.confidence, 3), c.wind_turbine] for c in self.cells
+            ],
         }
 
     def to_json(self) -> dict:

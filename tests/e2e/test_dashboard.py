@@ -5,8 +5,10 @@ saves screenshots under its output folder and fails on any JavaScript error or c
 
 from __future__ import annotations
 
+import base64
 import io
 import json
+import re
 import shutil
 import threading
 import time
@@ -176,7 +178,8 @@ def test_a_plan_appears_succeeds_and_its_track_grows(page, svc: Service, ollama)
     row.click()
     playwright.expect(view(page).get_by_test_id("plan-status")).to_have_text("succeeded")
     page.get_by_test_id("predicted-path").wait_for()
-    assert page.locator("[data-testid=boxes] path").count() == 2
+    assert page.locator("#plan-view [data-testid=boxes] path").count() == 2
+    assert page.get_by_test_id("start").count() == page.get_by_test_id("goal").count() == 1
     playwright.expect(page.get_by_test_id("fact-LLM")).to_contain_text("ok")
     assert page.locator("#phases svg text").count() >= 2  # each phase's name and best J
 
@@ -214,6 +217,42 @@ def test_a_mission_with_an_origin_is_drawn_on_the_basemap(page, svc: Service, ti
     # the boxes lie where the server's geodesy puts them: north of the origin, 57.0000x deg
     corners = svc.http.get(f"/v1/plans/{pid}/mission").json()["wgs84"]["boxes"][0]
     assert all(57.0 < c[0] < 57.001 and 6.999 < c[1] < 7.001 for c in corners)
+
+
+def test_a_map_shows_its_raster_cells_and_boxes(page, svc: Service) -> None:
+    from services.mapping.evaluation import png_bytes
+    from services.mapping.render import render, scene_for
+    from services.scenarios import load_mission
+
+    m = load_mission("asv", "slalom")
+    r = render(scene_for(m), seed=9)
+    upload = {
+        "name": "slalom chart",
+        "image_base64": base64.b64encode(png_bytes(r)).decode(),
+        "georef": r.georef.model_dump(exclude_none=True),
+        "start": m.start,
+        "goal": m.goal,
+        "classifier": "chart",
+    }
+    map_id = svc.http.post("/v1/maps", json=upload).json()["id"]
+    deadline = time.time() + 180
+    while (doc := svc.http.get(f"/v1/maps/{map_id}").json())["status"] not in (
+        "succeeded",
+        "failed",
+    ):
+        assert time.time() < deadline, doc
+        time.sleep(0.5)
+    assert doc["status"] == "succeeded", doc
+    cells = svc.http.get(f"/v1/maps/{map_id}/cells").json()["cells"]
+    sign_in(page, svc, svc.key)
+    page.goto(f"{svc.url}/ui/#/maps/{map_id}")
+    playwright.expect(page.get_by_test_id("map-cells-drawn")).to_contain_text(str(len(cells)))
+    raster = page.get_by_test_id("map-raster")
+    playwright.expect(raster).to_have_attribute("src", re.compile("^blob:"))
+    assert page.evaluate("document.querySelector('[data-testid=map-raster]').naturalWidth") > 0
+    assert page.locator("#maps-view [data-testid=boxes] path").count() == len(doc["boxes"])
+    playwright.expect(page.get_by_test_id("map-forecast")).to_have_text("scenario")
+    page.screenshot(path=str(page.shots / "map.png"), full_page=True)
 
 
 def test_an_operator_cancels_a_queued_plan_a_viewer_cannot(page, svc: Service, ollama) -> None:
@@ -284,6 +323,7 @@ def test_two_hundred_plans_list_and_page(page, svc: Service) -> None:
     sign_in(page, svc, svc.key)
     playwright.expect(page.get_by_test_id("plan-row")).to_have_count(100)
     took = time.perf_counter() - t0
+    page.screenshot(path=str(page.shots / "plans.png"))
     print(f"\n200 plans in the database: signed in, first 100 rows shown in {took:.2f} s")
     page.get_by_test_id("page-older").click()
     playwright.expect(page.get_by_test_id("list-info")).to_contain_text("plans 101-")

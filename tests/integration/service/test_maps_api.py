@@ -101,6 +101,19 @@ def test_map_ingest_end_to_end_and_a_mission_on_it(mapi: Api, slalom_upload: dic
     etag = c.get(f"/v1/maps/{map_id}", headers=mapi.h("viewer")).headers["ETag"]
     again = c.get(f"/v1/maps/{map_id}", headers={**mapi.h("viewer"), "If-None-Match": etag})
     assert again.status_code == 304
+    # what a map view draws: the raster where it lies, each classified cell with its class
+    cells = c.get(f"/v1/maps/{map_id}/cells", headers=mapi.h("viewer")).json()
+    assert len(cells["cells"]) == g["cells"]
+    assert cells["top_left_ned"] == pytest.approx(slalom_upload["georef"]["top_left_ned"])
+    rows = cells["height_px"] * cells["m_per_px"] / cells["cell_m"]
+    assert all(0 <= r < rows and 0 <= conf <= 1 for r, _, _, conf, _ in cells["cells"])
+    surface = sum(k == "surface_obstacle" for _, _, k, _, _ in cells["cells"])
+    assert surface == doc["class_counts"]["surface_obstacle"]
+    assert any(turbine for *_, turbine in cells["cells"])
+    image = c.get(f"/v1/maps/{map_id}/image", headers=mapi.h("viewer"))
+    assert image.headers["content-type"] == "image/png"
+    assert image.content == base64.b64decode(slalom_upload["image_base64"])
+    assert c.get(f"/v1/maps/{map_id}/image").status_code == 401
 
     r = c.post("/v1/missions", json=mission, headers=mapi.h("operator"))
     assert r.status_code == 202, r.text
