@@ -139,12 +139,14 @@ def page(browser, request, tmp_path: Path):
         lambda m: errors.append(f"console: {m.text}") if m.type == "error" else None,
     )
     pg.errors = errors
+    pg.expected_status = {401, 403, 404}  # answers a test provokes on purpose
     pg.shots = tmp_path
     yield pg
     pg.screenshot(path=str(tmp_path / "last.png"), full_page=True)
     ctx.close()
-    # 401/403/404 answers the page provoked on purpose are logged by Chromium as failed loads
-    bad = [e for e in errors if "the server responded with a status of 4" not in e]
+    # Chromium logs every non-2xx answer as a failed load; those the test provoked are expected
+    provoked = tuple(f"the server responded with a status of {c}" for c in pg.expected_status)
+    bad = [e for e in errors if not any(p in e for p in provoked)]
     assert not bad, bad
 
 
@@ -253,6 +255,33 @@ def test_a_map_shows_its_raster_cells_and_boxes(page, svc: Service) -> None:
     assert page.locator("#maps-view [data-testid=boxes] path").count() == len(doc["boxes"])
     playwright.expect(page.get_by_test_id("map-forecast")).to_have_text("scenario")
     page.screenshot(path=str(page.shots / "map.png"), full_page=True)
+
+
+def test_a_dropped_event_stream_reconnects_and_says_so(page, svc: Service, ollama) -> None:
+    ollama.answers = [SKELETON]
+    pid = svc.http.post("/v1/missions", json=mission("dash-stream")).json()["id"]
+    deadline = time.time() + 180
+    while svc.http.get(f"/v1/plans/{pid}").json()["status"] != "succeeded":
+        assert time.time() < deadline
+        time.sleep(0.5)
+    refused = []
+
+    def drop(route) -> None:  # the stream's first two tries fail, as behind a flaky link
+        if len(refused) < 2:
+            refused.append(route.request.url)
+            route.fulfill(status=503, body="")
+        else:
+            route.continue_()
+
+    page.route("**/events?follow=true", drop)
+    page.expected_status.add(503)
+    sign_in(page, svc, svc.key)
+    page.goto(f"{svc.url}/ui/#/plans/{pid}")
+    state = page.get_by_test_id("stream-state")
+    playwright.expect(state).to_contain_text("reconnecting in 2 s", timeout=10_000)
+    playwright.expect(state).to_have_text("live", timeout=10_000)
+    playwright.expect(view(page).get_by_test_id("plan-status")).to_have_text("succeeded")
+    assert len(refused) == 2
 
 
 def test_an_operator_cancels_a_queued_plan_a_viewer_cannot(page, svc: Service, ollama) -> None:
