@@ -4,16 +4,17 @@ from __future__ import annotations
 
 import hashlib
 
-from fastapi import APIRouter, Request
+from fastapi import APIRouter, Query, Request
 from fastapi.encoders import jsonable_encoder
 from fastapi.responses import JSONResponse, Response
 from pydantic import BaseModel, Field
+from sqlalchemy import and_, or_, select
 
 from app.auth import AS_OPERATOR, AS_READER, Principal
 from app.db import MapRecord
 from app.jobs.queue import defer_map
 from app.problems import ERRORS, Problem
-from app.routes.plans import cached_json
+from app.routes.plans import STATUS_PATTERN, cached_json, decode_cursor, encode_cursor
 from app.schemas import MapOut, MapRequest
 from services.mapping.raster import CELL_M, Georef
 
@@ -84,6 +85,35 @@ def create_map(request: Request, req: MapRequest, who: Principal = AS_OPERATOR):
         row.job_id = defer_map(request.app.state.queue, s, row.id)
         body = jsonable_encoder(map_out(row))
     return JSONResponse(body, status_code=202, headers={"Location": f"/v1/maps/{row.id}"})
+
+
+class MapPage(BaseModel):
+    items: list[MapOut]
+    next_cursor: str | None = None
+
+
+@router.get("/maps", response_model=MapPage, responses={304: {"description": "unchanged"}})
+def list_maps(
+    request: Request,
+    _: Principal = AS_READER,
+    status: str | None = Query(None, pattern=STATUS_PATTERN),
+    limit: int = Query(20, ge=1, le=100),
+    cursor: str | None = Query(None, max_length=400),
+):
+    """Newest first; pass ``next_cursor`` back as ``cursor`` for the next page."""
+    q = select(MapRecord).order_by(MapRecord.created_at.desc(), MapRecord.id.desc())
+    q = q.limit(limit + 1)
+    if status:
+        q = q.where(MapRecord.status == status)
+    if cursor:
+        ts, mid = decode_cursor(cursor)
+        q = q.where(
+            or_(MapRecord.created_at < ts, and_(MapRecord.created_at == ts, MapRecord.id < mid))
+        )
+    with request.app.state.rt.db.session() as s:
+        rows = list(s.scalars(q))
+    nxt = encode_cursor(rows[limit - 1]) if len(rows) > limit else None
+    return cached_json(request, MapPage(items=[map_out(m) for m in rows[:limit]], next_cursor=nxt))
 
 
 @router.get(

@@ -16,7 +16,7 @@ from sqlalchemy import and_, delete, or_, select
 from sqlalchemy.exc import IntegrityError
 
 from app.auth import AS_OPERATOR, AS_READER, Principal
-from app.db import TERMINAL, IdempotencyRecord, Plan, utcnow
+from app.db import TERMINAL, IdempotencyRecord, MapRecord, Plan, utcnow
 from app.jobs.queue import defer_plan
 from app.problems import ERRORS, Problem
 from app.schemas import VEHICLE_ID, MissionRequest, PlanOut, PlanPage, body_hash
@@ -256,12 +256,13 @@ def get_plan(request: Request, plan_id: str, who: Principal = AS_READER):
     return cached_json(request, plan_out(get_plan_record(request, plan_id, who)))
 
 
-def _encode_cursor(p: Plan) -> str:
+def encode_cursor(p: Plan | MapRecord) -> str:
+    """An opaque cursor after row ``p`` of a newest-first listing (created_at, id)."""
     raw = json.dumps([p.created_at.isoformat(), p.id]).encode()
     return base64.urlsafe_b64encode(raw).decode().rstrip("=")
 
 
-def _decode_cursor(c: str) -> tuple[datetime, str]:
+def decode_cursor(c: str) -> tuple[datetime, str]:
     try:
         ts, pid = json.loads(base64.urlsafe_b64decode(c + "=" * (-len(c) % 4)))
         return datetime.fromisoformat(ts), str(pid)
@@ -292,11 +293,11 @@ def list_plans(
     if who.role == "vessel":
         q = q.where(Plan.vehicle_id == who.vehicle_id)
     if cursor:
-        ts, pid = _decode_cursor(cursor)
+        ts, pid = decode_cursor(cursor)
         q = q.where(or_(Plan.created_at < ts, and_(Plan.created_at == ts, Plan.id < pid)))
     with request.app.state.rt.db.session() as s:
         rows = list(s.scalars(q))
-    nxt = _encode_cursor(rows[limit - 1]) if len(rows) > limit else None
+    nxt = encode_cursor(rows[limit - 1]) if len(rows) > limit else None
     page = PlanPage(items=[plan_out(p) for p in rows[:limit]], next_cursor=nxt)
     return cached_json(request, page)
 

@@ -280,7 +280,12 @@
       ["phase", (p.progress && p.progress.phase) || ""],
       ["error", p.error || ""],
     ];
-    return rows.filter(([, v]) => v).flatMap(([k, v]) => [el("dt", { text: k }), el("dd", { "data-testid": "fact-" + k.replace(/ /g, "-"), text: v })]);
+    const out = rows.filter(([, v]) => v).flatMap(([k, v]) => [el("dt", { text: k }), el("dd", { "data-testid": "fact-" + k.replace(/ /g, "-"), text: v })]);
+    if (p.map_check && p.map_check.map_id) {
+      const link = el("a", { href: "#/maps/" + encodeURIComponent(p.map_check.map_id), "data-testid": "fact-map", text: p.map_check.status });
+      out.push(el("dt", { text: "map" }), el("dd", {}, link));
+    }
+    return out;
   }
 
   function renderPlan(view) {
@@ -426,6 +431,28 @@
   };
   const REVIEW_BELOW = 0.7; // services/mapping/classes.py
 
+  async function listMaps() {
+    try {
+      const page = await (await api("/v1/maps?limit=" + PAGE_SIZE)).json();
+      $("maps-body").replaceChildren(
+        ...page.items.map((m) =>
+          el(
+            "tr",
+            { class: "plan-row", "data-testid": "map-row", "data-map-id": m.id, onclick: () => (location.hash = "#/maps/" + m.id) },
+            el("td", { class: "status " + m.status, text: m.status }),
+            el("td", { text: m.name }),
+            el("td", { text: m.classifier || "" }),
+            el("td", { text: m.forecast_source || "" }),
+            el("td", { text: m.boxes ? String(m.boxes.length) : "" }),
+            el("td", { text: fmtTime(m.created_at) }),
+          ),
+        ),
+      );
+    } catch (e) {
+      if (!(e instanceof HttpError)) show("Cannot reach the service: " + e.message);
+    }
+  }
+
   async function openMap(id) {
     $("map-id").value = id;
     let m, grid;
@@ -516,6 +543,7 @@
       openPlan(decodeURIComponent(id));
     } else if (what === "maps") {
       $("maps-view").classList.remove("hidden");
+      listMaps();
       if (id) openMap(decodeURIComponent(id));
     } else {
       $("plans-view").classList.remove("hidden");

@@ -255,6 +255,10 @@ def test_a_map_shows_its_raster_cells_and_boxes(page, svc: Service) -> None:
     assert page.locator("#maps-view [data-testid=boxes] path").count() == len(doc["boxes"])
     playwright.expect(page.get_by_test_id("map-forecast")).to_have_text("scenario")
     page.screenshot(path=str(page.shots / "map.png"), full_page=True)
+    page.goto(f"{svc.url}/ui/#/maps")  # the list, newest first
+    playwright.expect(
+        page.locator(f'[data-testid=map-row][data-map-id="{map_id}"]')
+    ).to_be_visible()
 
 
 def test_a_dropped_event_stream_reconnects_and_says_so(page, svc: Service, ollama) -> None:

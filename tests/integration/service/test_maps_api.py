@@ -101,6 +101,8 @@ def test_map_ingest_end_to_end_and_a_mission_on_it(mapi: Api, slalom_upload: dic
     etag = c.get(f"/v1/maps/{map_id}", headers=mapi.h("viewer")).headers["ETag"]
     again = c.get(f"/v1/maps/{map_id}", headers={**mapi.h("viewer"), "If-None-Match": etag})
     assert again.status_code == 304
+    listed = c.get("/v1/maps?limit=1", headers=mapi.h("viewer")).json()
+    assert [m["id"] for m in listed["items"]] == [map_id] and listed["next_cursor"] is None
     # what a map view draws: the raster where it lies, each classified cell with its class
     cells = c.get(f"/v1/maps/{map_id}/cells", headers=mapi.h("viewer")).json()
     assert len(cells["cells"]) == g["cells"]
