@@ -78,7 +78,7 @@ def get_telemetry(
     request: Request,
     plan_id: str,
     who: Principal = AS_READER,
-    after_seq: int = Query(-1, ge=-1, description="only the reports after this seq"),
+    after_seq: int = Query(-1, ge=-1, le=2**31 - 1, description="only the reports after this seq"),
 ):
     """The vessel's reports, oldest first (at most 1,000 per page), each with the position and
     heading replanned from and the replan decision it got."""

@@ -40,6 +40,7 @@
     for (const kid of kids) e.append(kid);
     return e;
   }
+  const tip = (text) => el("span", { text }); // Leaflet writes a string tooltip as HTML
   const fmtTime = (iso) => (iso ? new Date(iso).toLocaleString() : "");
   const fmtNum = (x, d = 2) => (x === null || x === undefined ? "" : Number(x).toFixed(d));
 
@@ -229,7 +230,7 @@
     view.map.fitBounds(L.latLngBounds([start, goal, ...corners.flat()]).pad(0.25));
     m.boxes.forEach((b, i) => {
       const poly = L.polygon(corners[i], { pane: "boxes", color: "#c62828", weight: 1, fillOpacity: 0.35 });
-      poly.bindTooltip(b.label || "obstacle").addTo(view.map);
+      poly.bindTooltip(tip(b.label || "obstacle")).addTo(view.map);
     });
     tagged(L.circleMarker(start, { radius: 6, color: "#1565c0" }).bindTooltip("start").addTo(view.map), "start");
     tagged(L.circleMarker(goal, { radius: 6, color: "#2e7d32" }).bindTooltip("goal").addTo(view.map), "goal");
@@ -495,7 +496,7 @@
       const [n, e] = b.center;
       const [hn, he] = b.half;
       L.rectangle([[n - hn, e - he], [n + hn, e + he]], { pane: "boxes", color: "#b71c1c", weight: 2, fill: false })
-        .bindTooltip(b.label || "obstacle")
+        .bindTooltip(tip(b.label || "obstacle"))
         .addTo(chart);
     }
     const counts = Object.entries(m.class_counts || {}).map(([k, v]) => `${k} ${v}`).join(", ");

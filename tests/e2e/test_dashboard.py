@@ -205,6 +205,7 @@ def test_a_plan_appears_succeeds_and_its_track_grows(page, svc: Service, ollama)
 
 def test_a_mission_with_an_origin_is_drawn_on_the_basemap(page, svc: Service, tiles) -> None:
     m = {**mission("dash-geo"), "origin": {"lat": 57.0, "lon": 7.0}, "options": {"use_llm": False}}
+    m["boxes"][0]["label"] = '<img id="injected" src="x">buoy'  # text, never markup
     m["options"]["budget"] = QUICK["budget"]
     pid = svc.http.post("/v1/missions", json=m).json()["id"]
     sign_in(page, svc, svc.key)
@@ -216,6 +217,9 @@ def test_a_mission_with_an_origin_is_drawn_on_the_basemap(page, svc: Service, ti
     assert page.locator("[data-testid=boxes] path").count() == 2
     playwright.expect(page.locator("img.leaflet-tile-loaded").first).to_be_visible()
     assert tiles.requests and all(r.endswith(".png") for r in tiles.requests)
+    page.locator("#plan-view [data-testid=boxes] path").first.hover()
+    playwright.expect(page.locator(".leaflet-tooltip")).to_have_text(m["boxes"][0]["label"])
+    assert page.locator("#injected").count() == 0
     # the boxes lie where the server's geodesy puts them: north of the origin, 57.0000x deg
     corners = svc.http.get(f"/v1/plans/{pid}/mission").json()["wgs84"]["boxes"][0]
     assert all(57.0 < c[0] < 57.001 and 6.999 < c[1] < 7.001 for c in corners)
