@@ -5,7 +5,6 @@ saves screenshots under its output folder and fails on any JavaScript error or c
 
 from __future__ import annotations
 
-import base64
 import io
 import json
 import re
@@ -23,6 +22,7 @@ from playwright import sync_api as playwright
 from app.soak.cluster import Service
 from app.soak.ollama_stub import OllamaStub
 from tests.conftest import stop_embedded
+from tests.integration.service.conftest import slalom_chart_upload
 
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
 SKELETON = json.dumps(
@@ -226,20 +226,7 @@ def test_a_mission_with_an_origin_is_drawn_on_the_basemap(page, svc: Service, ti
 
 
 def test_a_map_shows_its_raster_cells_and_boxes(page, svc: Service) -> None:
-    from services.mapping.evaluation import png_bytes
-    from services.mapping.render import render, scene_for
-    from services.scenarios import load_mission
-
-    m = load_mission("asv", "slalom")
-    r = render(scene_for(m), seed=9)
-    upload = {
-        "name": "slalom chart",
-        "image_base64": base64.b64encode(png_bytes(r)).decode(),
-        "georef": r.georef.model_dump(exclude_none=True),
-        "start": m.start,
-        "goal": m.goal,
-        "classifier": "chart",
-    }
+    upload = slalom_chart_upload(classifier="chart")  # the stub LLM is no VLM
     map_id = svc.http.post("/v1/maps", json=upload).json()["id"]
     deadline = time.time() + 180
     while (doc := svc.http.get(f"/v1/maps/{map_id}").json())["status"] not in (

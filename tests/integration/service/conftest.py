@@ -63,3 +63,24 @@ def api(db_url: str) -> Api:
     with TestClient(create_app(rt)) as client:
         yield Api(client, rt, keys)
     rt.db.dispose()
+
+
+def slalom_chart_upload(classifier: str = "auto") -> dict:
+    """A ``POST /v1/maps`` body: the slalom scene rendered as a chart, with its route."""
+    import base64
+
+    from services.mapping.evaluation import png_bytes
+    from services.mapping.render import render, scene_for
+    from services.scenarios import load_mission
+
+    m = load_mission("asv", "slalom")
+    r = render(scene_for(m), seed=9)
+    return {
+        "name": "slalom chart",
+        "image_base64": base64.b64encode(png_bytes(r)).decode(),
+        "georef": r.georef.model_dump(exclude_none=True),
+        "start": m.start,
+        "goal": m.goal,
+        "classifier": classifier,
+        "environment": m.environment.model_dump(),
+    }

@@ -20,10 +20,7 @@ from app.migrate import upgrade
 from app.runtime import Runtime
 from app.settings import Settings
 from services.geo import LocalFrame
-from services.mapping.evaluation import png_bytes
-from services.mapping.render import render, scene_for
-from services.scenarios import load_mission
-from tests.integration.service.conftest import Api, worker_heartbeat
+from tests.integration.service.conftest import Api, slalom_chart_upload, worker_heartbeat
 
 
 def _settings(db_url: str, graph, **kw) -> Settings:
@@ -54,17 +51,7 @@ def mapi(db_url: str, graph_server) -> Api:
 
 @pytest.fixture(scope="module")
 def slalom_upload() -> dict:
-    m = load_mission("asv", "slalom")
-    r = render(scene_for(m), seed=9)
-    return {
-        "name": "slalom chart",
-        "image_base64": base64.b64encode(png_bytes(r)).decode(),
-        "georef": r.georef.model_dump(exclude_none=True),
-        "start": m.start,
-        "goal": m.goal,
-        "classifier": "auto",
-        "environment": m.environment.model_dump(),
-    }
+    return slalom_chart_upload()
 
 
 def test_map_ingest_end_to_end_and_a_mission_on_it(mapi: Api, slalom_upload: dict) -> None:
