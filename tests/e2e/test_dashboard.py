@@ -298,6 +298,10 @@ def test_an_operator_cancels_a_queued_plan_a_viewer_cannot(page, svc: Service, o
     page.get_by_test_id("cancel").click()
     playwright.expect(view(page).get_by_test_id("plan-status")).to_have_text("cancelled")
     assert svc.http.get(f"/v1/plans/{queued}").json()["status"] == "cancelled"
+    page.get_by_role("link", name="← plans").click()  # back to the list, then another plan
+    page.locator(f'[data-testid=plan-row][data-plan-id="{first}"]').click()
+    playwright.expect(view(page).get_by_test_id("plan-title")).to_contain_text(first)
+    playwright.expect(view(page).get_by_test_id("plan-status")).not_to_have_text("cancelled")
     svc.http.post(f"/v1/plans/{first}/cancel")
 
 

@@ -17,6 +17,8 @@ export const st = {
   listTag: null,
   listTimer: null,
   plan: null, // the open plan's view state
+  planMap: null, // the plan view's Leaflet map (and chart: the maps view's)
+  chart: null,
 };
 
 export class HttpError extends Error {

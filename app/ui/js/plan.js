@@ -24,8 +24,8 @@ export async function openPlan(id) {
 
 function drawMission(view) {
   const m = view.mission;
-  if (view.map) view.map.remove();
-  view.map = newMap("map", view.geo);
+  if (st.planMap) st.planMap.remove(); // one Leaflet map per container: the last plan's goes
+  view.map = st.planMap = newMap("map", view.geo);
   const w = m.wgs84 || {};
   const corners = m.boxes.map((b, i) => {
     const [n, e] = b.center;
