@@ -124,10 +124,7 @@ def list_maps(
 def get_map(request: Request, map_id: str, _: Principal = AS_READER):
     """Status, class counts, boxes, terrain summary, review list, classifier and forecast
     sources (``result`` has the rest: notes, graph counts, attribution)."""
-    m = get_map_record(request, map_id)
-    if m is None:
-        raise Problem(404, "Not Found", f"no map {map_id!r}")
-    return cached_json(request, map_out(m))
+    return cached_json(request, map_out(_map_or_404(request, map_id)))
 
 
 class MapCells(BaseModel):
@@ -135,7 +132,10 @@ class MapCells(BaseModel):
     m_per_px: float
     width_px: int
     height_px: int
-    cell_m: float = Field(description="cell size; cell (row, col) spans north top - (row + 1)")
+    cell_m: float = Field(
+        description="cell size, m: cell (row, col) spans north top - (row + 1) cell_m to "
+        "top - row cell_m, east left + col cell_m to left + (col + 1) cell_m"
+    )
     cells: list[list] = Field(
         description="[row, col, terrain class, confidence, wind turbine] of each classified cell"
     )

@@ -16,9 +16,11 @@ export const st = {
   cursors: [null], // cursor of each page seen; the last is the current page's
   listTag: null,
   listTimer: null,
+  listGen: 0, // bumped by every list request and by leaving the list (stale answers drop)
   plan: null, // the open plan's view state
   planMap: null, // the plan view's Leaflet map (and chart: the maps view's)
   chart: null,
+  chartUrl: null, // the maps view's raster as a blob: URL (revoked with its map)
 };
 
 export class HttpError extends Error {

@@ -55,6 +55,7 @@ async function pollHealth() {
 // ---- routing ---------------------------------------------------------------------------------
 function leaveViews() {
   clearTimeout(st.listTimer);
+  st.listGen += 1;
   if (st.plan) {
     st.plan.abort.abort();
     st.plan = null;

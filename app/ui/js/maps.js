@@ -53,7 +53,9 @@ export async function openMap(id) {
   chart.fitBounds(L.latLngBounds(raster)); // first: Leaflet adds layers once the map has a view
   const blob = await (await api(`/v1/maps/${id}/image`)).blob();
   if (st.chart !== chart) return;
-  const overlay = L.imageOverlay(URL.createObjectURL(blob), raster, { opacity: 0.55 }).addTo(chart);
+  if (st.chartUrl) URL.revokeObjectURL(st.chartUrl);
+  st.chartUrl = URL.createObjectURL(blob);
+  const overlay = L.imageOverlay(st.chartUrl, raster, { opacity: 0.55 }).addTo(chart);
   tagged(overlay, "map-raster");
   const cellLayer = L.layerGroup().addTo(chart);
   const renderer = L.canvas({ padding: 0.2 }); // thousands of cells: one canvas, not SVG nodes

@@ -12,15 +12,22 @@ function listQuery() {
   return "/v1/plans?" + q;
 }
 
+// Only the latest call renders and re-arms the poll: a filter change or leaving the view
+// (``st.listGen += 1``) makes an answer still on its way stale.
 export async function loadList() {
   clearTimeout(st.listTimer);
+  const gen = ++st.listGen;
   try {
     const r = await api(listQuery(), { headers: st.listTag ? { "If-None-Match": st.listTag } : {} });
+    if (gen !== st.listGen) return;
     if (r.status !== 304) {
+      const page = await r.json();
+      if (gen !== st.listGen) return;
       st.listTag = r.headers.get("ETag");
-      renderList(await r.json());
+      renderList(page);
     }
   } catch (e) {
+    if (gen !== st.listGen) return;
     if (e.status === 422) show("Filter refused: " + e.message);
     else if (!(e instanceof HttpError)) show("Cannot reach the service: " + e.message);
     if (e.status === 401) return;
