@@ -5,24 +5,21 @@ saves screenshots under its output folder and fails on any JavaScript error or c
 
 from __future__ import annotations
 
-import io
 import json
 import re
 import shutil
-import threading
 import time
 from datetime import UTC, datetime
-from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
 
 import pytest
-from PIL import Image
 from playwright import sync_api as playwright
 
 from app.soak.cluster import Service
 from app.soak.ollama_stub import OllamaStub
 from tests.conftest import stop_embedded
 from tests.integration.service.conftest import slalom_chart_upload
+from tests.tile_server import TileServer
 
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
 SKELETON = json.dumps(
@@ -52,38 +49,11 @@ def ollama():
         yield stub
 
 
-class TileServer:
-    """A basemap's tile server on loopback: one 256 px PNG for every ``/{z}/{x}/{y}.png``."""
-
-    def __init__(self) -> None:
-        buf = io.BytesIO()
-        Image.new("RGB", (256, 256), (170, 211, 223)).save(buf, "PNG")
-        png, self.requests = buf.getvalue(), []
-        outer = self
-
-        class Handler(BaseHTTPRequestHandler):
-            def do_GET(self) -> None:  # noqa: N802
-                outer.requests.append(self.path)
-                self.send_response(200)
-                self.send_header("Content-Type", "image/png")
-                self.send_header("Content-Length", str(len(png)))
-                self.end_headers()
-                self.wfile.write(png)
-
-            def log_message(self, *args) -> None:
-                pass
-
-        self.httpd = ThreadingHTTPServer(("127.0.0.1", 0), Handler)
-        self.url = f"http://127.0.0.1:{self.httpd.server_port}/{{z}}/{{x}}/{{y}}.png"
-        threading.Thread(target=self.httpd.serve_forever, daemon=True).start()
-
-
 @pytest.fixture(scope="module")
 def tiles():
     t = TileServer()
     yield t
-    t.httpd.shutdown()
-    t.httpd.server_close()
+    t.close()
 
 
 @pytest.fixture(scope="module")
@@ -93,7 +63,7 @@ def svc(tmp_path_factory, ollama: OllamaStub, tiles: TileServer):
         "WMPLAN_OLLAMA_HOST": ollama.url,
         "WMPLAN_COMPILE": "0",
         "WMPLAN_HEARTBEAT_S": "1",
-        "WMPLAN_UI_TILE_URL": tiles.url,
+        "WMPLAN_UI_TILE_URL": tiles.url + "/{z}/{y}/{x}.png",
     }
     service = Service(tmp, env)
     yield service
@@ -216,7 +186,7 @@ def test_a_mission_with_an_origin_is_drawn_on_the_basemap(page, svc: Service, ti
     page.get_by_test_id("predicted-path").wait_for()
     assert page.locator("[data-testid=boxes] path").count() == 2
     playwright.expect(page.locator("img.leaflet-tile-loaded").first).to_be_visible()
-    assert tiles.requests and all(r.endswith(".png") for r in tiles.requests)
+    assert tiles.requests and all(r["path"].endswith(".png") for r in tiles.requests)
     page.locator("#plan-view [data-testid=boxes] path").first.hover()
     playwright.expect(page.locator(".leaflet-tooltip")).to_have_text(m["boxes"][0]["label"])
     assert page.locator("#injected").count() == 0

@@ -3,58 +3,16 @@ disk cache, errors."""
 
 from __future__ import annotations
 
-import io
 import math
-import threading
-from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 
 import pytest
-from PIL import Image
 
-from services.mapping.kartverket import TILE_PX, KartverketCharts
+from services.mapping.kartverket import KartverketCharts
 from services.mapping.raster import MapInputError
+from tests.tile_server import TileServer, tile_colour
 
 UA = "wmplan-tests/0.1 ops@example.com"
 LAT0, LON0 = 59.0, 5.0
-
-
-def _tile_colour(x: int, y: int) -> tuple[int, int, int]:
-    return (x % 7 * 30, y % 7 * 30, 200)
-
-
-class TileServer:
-    def __init__(self, missing: set[tuple[int, int]] = frozenset()) -> None:
-        self.requests: list[dict] = []
-        outer = self
-
-        class Handler(BaseHTTPRequestHandler):
-            def do_GET(self) -> None:  # noqa: N802
-                outer.requests.append({"path": self.path, "ua": self.headers["User-Agent"]})
-                *_, z, y, xpng = self.path.split("/")
-                x, y = int(xpng.removesuffix(".png")), int(y)
-                if (x, y) in missing:
-                    self.send_response(404)
-                    self.end_headers()
-                    return
-                buf = io.BytesIO()
-                Image.new("RGB", (TILE_PX, TILE_PX), _tile_colour(x, y)).save(buf, "PNG")
-                data = buf.getvalue()
-                self.send_response(200)
-                self.send_header("Content-Type", "image/png")
-                self.send_header("Content-Length", str(len(data)))
-                self.end_headers()
-                self.wfile.write(data)
-
-            def log_message(self, *args) -> None:
-                pass
-
-        self.httpd = ThreadingHTTPServer(("127.0.0.1", 0), Handler)
-        self.url = f"http://127.0.0.1:{self.httpd.server_port}/v1/wmts/1.0.0"
-        threading.Thread(target=self.httpd.serve_forever, daemon=True).start()
-
-    def close(self) -> None:
-        self.httpd.shutdown()
-        self.httpd.server_close()
 
 
 def _tile_of(lat: float, lon: float, z: int) -> tuple[int, int]:
@@ -64,7 +22,7 @@ def _tile_of(lat: float, lon: float, z: int) -> tuple[int, int]:
 
 
 def test_chart_mosaic_is_georeferenced_and_cached(tmp_path):
-    srv = TileServer()
+    srv = TileServer("/v1/wmts/1.0.0")
     try:
         charts = KartverketCharts(UA, tmp_path, base_url=srv.url)
         r = charts.chart((LAT0, LON0), (-40.0, 40.0), (-40.0, 40.0), zoom=17, m_per_px=0.2)
@@ -74,7 +32,7 @@ def test_chart_mosaic_is_georeferenced_and_cached(tmp_path):
         for row, col in ((0, 0), (200, 200), (399, 399), (10, 390)):
             n, e = 40.0 - (row + 0.5) * 0.2, -40.0 + (col + 0.5) * 0.2
             lat, lon = r.latlon(n, e)
-            assert tuple(r.pixels[row, col]) == _tile_colour(*_tile_of(lat, lon, 17))
+            assert tuple(r.pixels[row, col]) == tile_colour(*_tile_of(lat, lon, 17))
         assert {q["ua"] for q in srv.requests} == {UA}
         assert all("/sjokartraster/default/webmercator/17/" in q["path"] for q in srv.requests)
         n_first = len(srv.requests)
@@ -87,7 +45,7 @@ def test_chart_mosaic_is_georeferenced_and_cached(tmp_path):
 
 
 def test_missing_tiles_and_oversized_extents_are_clear_errors(tmp_path):
-    srv = TileServer(missing={_tile_of(LAT0, LON0, 17)})
+    srv = TileServer("/v1/wmts/1.0.0", missing={_tile_of(LAT0, LON0, 17)})
     try:
         charts = KartverketCharts(UA, tmp_path, base_url=srv.url)
         with pytest.raises(MapInputError, match="HTTP 404 for tile 17/"):
