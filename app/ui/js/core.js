@@ -46,6 +46,14 @@ export const tip = (text) => el("span", { text }); // Leaflet writes a string to
 export const fmtTime = (iso) => (iso ? new Date(iso).toLocaleString() : "");
 export const fmtNum = (x, d = 2) => (x === null || x === undefined ? "" : Number(x).toFixed(d));
 
+// A definition list's items: each non-empty [label, value] as <dt>/<dd>, the <dd> findable as
+// data-testid "<prefix>-<label with dashes>".
+export function factItems(rows, prefix) {
+  return rows
+    .filter(([, v]) => v)
+    .flatMap(([k, v]) => [el("dt", { text: k }), el("dd", { "data-testid": prefix + "-" + k.replace(/ /g, "-"), text: v })]);
+}
+
 export function show(message, kind = "error") {
   const m = $("message");
   m.textContent = message;

@@ -1,5 +1,5 @@
 // Maps: the list, and one ingested chart: its raster, classified cells, boxes and facts.
-import { $, api, el, fmtNum, fmtTime, HttpError, newMap, PAGE_SIZE, show, st, tagged, tip } from "./core.js";
+import { $, api, el, factItems, fmtNum, fmtTime, HttpError, newMap, PAGE_SIZE, show, st, tagged, tip } from "./core.js";
 
 // ---- maps view -------------------------------------------------------------------------------
 const CELL_COLOURS = {
@@ -93,9 +93,7 @@ export async function openMap(id) {
     ["summary", m.summary || ""],
     ["error", m.error || ""],
   ];
-  $("map-facts").replaceChildren(
-    ...rows.filter(([, v]) => v).flatMap(([k, v]) => [el("dt", { text: k }), el("dd", { "data-testid": "map-" + k.replace(/ /g, "-"), text: v })]),
-  );
+  $("map-facts").replaceChildren(...factItems(rows, "map"));
   $("map-legend").replaceChildren(
     ...Object.entries(CELL_COLOURS).map(([k, c]) => {
       const sw = el("span", { class: "swatch" });

@@ -1,6 +1,6 @@
 // A plan: its map (boxes, predicted path, executed track, last pose), steps, replan log,
 // optimizer phases and LLM status, followed live through the plan's event stream.
-import { $, api, el, fmtNum, MAX_BACKOFF_MS, newMap, show, st, tagged, tip } from "./core.js";
+import { $, api, el, factItems, fmtNum, MAX_BACKOFF_MS, newMap, show, st, tagged, tip } from "./core.js";
 
 export async function openPlan(id) {
   const view = { id, reports: [], lastSeq: -1, abort: new AbortController(), doc: null };
@@ -89,7 +89,7 @@ function factRows(p) {
     ["phase", (p.progress && p.progress.phase) || ""],
     ["error", p.error || ""],
   ];
-  const out = rows.filter(([, v]) => v).flatMap(([k, v]) => [el("dt", { text: k }), el("dd", { "data-testid": "fact-" + k.replace(/ /g, "-"), text: v })]);
+  const out = factItems(rows, "fact");
   if (p.map_check && p.map_check.map_id) {
     const link = el("a", { href: "#/maps/" + encodeURIComponent(p.map_check.map_id), "data-testid": "fact-map", text: p.map_check.status });
     out.push(el("dt", { text: "map" }), el("dd", {}, link));
