@@ -7,7 +7,6 @@ import contextlib
 import logging
 from pathlib import Path
 
-import httpx
 from fastapi import FastAPI
 from fastapi.responses import JSONResponse, Response
 from prometheus_client import CONTENT_TYPE_LATEST, generate_latest
@@ -211,21 +210,11 @@ def create_app(rt: Runtime) -> FastAPI:
         checks["workers"] = workers_check(rt)
         checks["models"] = models_check(rt)
         checks["graph"] = graph_check(rt)
-        llm = {
-            "model": rt.settings.llm_model,
+        checks["llm"] = {
+            **rt.llm.status(),
             "deadline_s": rt.settings.llm_deadline_s,
             "breaker": rt.llm_breaker.status(),
         }
-        try:
-            r = httpx.get(rt.settings.ollama_host.rstrip("/") + "/api/version", timeout=1.0)
-            checks["llm"] = {"status": "ok" if r.status_code == 200 else "unavailable", **llm}
-        except httpx.HTTPError as exc:
-            checks["llm"] = {
-                "status": "unavailable",
-                **llm,
-                "error": type(exc).__name__,
-                "effect": "plans use geometric skeletons",
-            }
         ok = all(checks[k]["status"] == "ok" for k in ("database", "queue", "workers"))
         return JSONResponse(
             {"status": "ready" if ok else "not_ready", "checks": checks},

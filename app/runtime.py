@@ -13,6 +13,7 @@ from app.db import Database
 from app.settings import Settings
 from models.surrogate import HybridSurrogate
 from services.llm.breaker import CircuitBreaker
+from services.llm.select import LLMSelector
 
 log = logging.getLogger("wmplan")
 
@@ -42,6 +43,7 @@ class Runtime:
     _compiled: set[str] = field(default_factory=set)  # platforms whose step is compiled
     _graph: object | None = None  # services.graph.store.GraphStore, opened on first use
     _breaker: CircuitBreaker | None = None
+    _llm: LLMSelector | None = None
 
     @classmethod
     def start(cls, settings: Settings, migrate: bool = True, long_running: bool = False) -> Runtime:
@@ -123,14 +125,27 @@ class Runtime:
     def graph_started(self) -> bool:
         return self._graph is not None
 
+    @property
+    def llm(self) -> LLMSelector:
+        """This process's LLM backends (``WMPLAN_LLM_BACKEND``), one local model at most."""
+        cfg = self.settings.llm_config()
+        with self._lock:
+            if self._llm is None or self._llm.config != cfg:  # settings changed (tests)
+                self._llm = LLMSelector(cfg)
+            return self._llm
+
     def llm_client(self):
         """A client for a plan's one call. The plan stops waiting at its deadline
         (``llm_skeleton_within``); the client's own timeout, a little later, ends the
-        abandoned request."""
-        from services.llm import LLMClient
+        abandoned request (or the local model's generation)."""
+        return self.llm.client(self.settings.llm_deadline_s + 2.0)
 
-        st = self.settings
-        return LLMClient(st.ollama_host, st.llm_model, st.llm_deadline_s + 2.0)
+    def prepare_llm(self) -> None:
+        """Start loading the local model now where plans may use it (serve, worker)."""
+        try:
+            self.llm.prepare(self.settings.llm_deadline_s + 2.0)
+        except Exception as exc:  # planning goes on with geometric skeletons, and says so
+            log.warning("the local LLM could not be prepared: %s", exc)
 
     @property
     def llm_breaker(self) -> CircuitBreaker:

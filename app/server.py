@@ -85,6 +85,7 @@ def serve(host: str, port: int, with_worker: bool = True) -> int:
     _start_graph_in_background(rt)
     worker = None
     if with_worker:
+        threading.Thread(target=rt.prepare_llm, name="wmplan-llm-prepare", daemon=True).start()
         worker = _WorkerThread(rt)
         worker.start()
     where = f"embedded PostgreSQL under {st.data_dir}" if rt.embedded else "WMPLAN_DATABASE_URL"
@@ -115,6 +116,7 @@ def worker(metrics_port: int | None = None) -> int:
         log.info("worker metrics on :%d/metrics", metrics_port)
     rt = Runtime.start(Settings(), long_running=True)
     rt.warm_up_in_background()
+    threading.Thread(target=rt.prepare_llm, name="wmplan-llm-prepare", daemon=True).start()
     print("wmplan: worker running (Ctrl-C to stop)", flush=True)
     asyncio.run(run_worker(rt))
     return 0

@@ -11,6 +11,10 @@ from pathlib import Path
 import pytest
 import torch
 
+# Tests ask the Ollama (stand-in) they configure; only the local backend's own tests load the
+# embedded model. Subprocesses the tests start inherit this.
+os.environ.setdefault("WMPLAN_LLM_BACKEND", "ollama")
+
 
 @pytest.fixture(autouse=True)
 def _seed() -> None:

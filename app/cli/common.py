@@ -122,13 +122,31 @@ def load_mission(args: argparse.Namespace):
         raise SystemExit(f"wmplan: {exc.args[0]}") from exc
 
 
-def llm_client():
-    """The Ollama client configured by ``WMPLAN_OLLAMA_HOST`` / ``WMPLAN_LLM_MODEL``."""
+def llm_client(backend: str | None = None):
+    """The skeleton LLM ``backend`` names (None: the one ``WMPLAN_LLM_BACKEND`` picks;
+    ``services.llm.select``), with the CLI's ``WMPLAN_LLM_TIMEOUT_S`` (a local model's load
+    included)."""
+    from dataclasses import replace
+
     from app.settings import Settings
-    from services.llm import LLMClient
+    from services.llm.select import LLMSelector
 
     st = Settings.from_env()
-    return LLMClient(st.ollama_host, st.llm_model, st.llm_timeout_s)
+    cfg = st.llm_config()
+    try:
+        cfg = replace(cfg, backend=backend) if backend else cfg
+    except ValueError as exc:
+        raise SystemExit(f"wmplan: {exc}") from None
+    return LLMSelector(cfg).client(st.llm_timeout_s)
+
+
+def vlm_client():
+    """The chart VLM: Ollama at ``WMPLAN_OLLAMA_HOST`` (the local model reads no images)."""
+    from app.settings import Settings
+    from services.llm import OllamaClient
+
+    st = Settings.from_env()
+    return OllamaClient(st.ollama_host, st.llm_model, st.vlm_timeout_s)
 
 
 def planning_model(platform: str, sim: str | None):

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from app.cli.common import command, emit, llm_client
+from app.cli.common import command, emit, vlm_client
 
 
 def cmd_map_render(args: argparse.Namespace) -> int:
@@ -138,8 +138,7 @@ def cmd_map_eval(args: argparse.Namespace) -> int:
     if args.classifier == "vlm":
         from services.mapping.vlm import VLMClassifier
 
-        st_client = llm_client()
-        clf = VLMClassifier(st_client, clf)
+        clf = VLMClassifier(vlm_client(), clf)
     doc = evaluate(clf)
     text = (
         f"{doc['cells']} cells, classifier {doc['classifier']}: navigable accuracy "

@@ -157,7 +157,7 @@ def run_one(run, args: argparse.Namespace) -> tuple[dict, dict]:
     if not args.no_llm:
         from services.planning.llm_skeleton import llm_skeleton
 
-        client = llm_client()
+        client = llm_client(args.llm)
 
         def llm(m):
             return llm_skeleton(m, client)
@@ -188,6 +188,10 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
     from services.bench.tables import table_md, write_outputs
 
+    if args.suite == "skeletons":
+        from app.cli.bench_skeletons import cmd_bench_skeletons
+
+        return cmd_bench_skeletons(args)
     suite, runs = bench_runs(args)
     docs = []
     for k, run in enumerate(runs):
@@ -344,6 +348,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", help="write results.json, table.md and plots/*.png here")
     p.add_argument("--compile", action="store_true")
     p.add_argument("--no-llm", action="store_true")
+    p.add_argument(
+        "--llm",
+        choices=("ollama", "openai", "local"),
+        help="the skeleton LLM of this run (default: WMPLAN_LLM_BACKEND's pick)",
+    )
     p.add_argument(
         "--boxes",
         choices=("hand", "map"),

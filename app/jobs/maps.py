@@ -61,10 +61,10 @@ def choose_classifier(st: Settings, requested: str):
             f"VLM unavailable (ollama at {host}: {type(exc).__name__}); "
             "chart-colour classifier used"
         )
-    from services.llm.client import LLMClient
+    from services.llm.ollama_client import OllamaClient
     from services.mapping.vlm import VLMClassifier
 
-    client = LLMClient(st.ollama_host, st.llm_model, st.vlm_timeout_s)
+    client = OllamaClient(st.ollama_host, st.llm_model, st.vlm_timeout_s)
     return VLMClassifier(client, chart, concurrency=st.vlm_concurrency), None
 
 

@@ -28,6 +28,7 @@ ENV = {
     "WMPLAN_COMPILE": "0",
     "WMPLAN_HEARTBEAT_S": "1",
     "WMPLAN_STALLED_AFTER_S": "10",
+    "WMPLAN_LLM_BACKEND": "ollama",  # the LLM faults are Ollama's (a stand-in); no local model
     "WMPLAN_OLLAMA_HOST": "http://127.0.0.1:9",
     "WMPLAN_RATE_LIMIT_PER_S": "1000",
     "WMPLAN_RATE_LIMIT_BURST": "1000",

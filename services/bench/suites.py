@@ -34,6 +34,11 @@ class Suite:
 
 
 SUITES: dict[str, Suite] = {
+    "skeletons": Suite(
+        "the LLM's skeletons, with and without the schema forced: valid share, topology, how "
+        "often the optimizer keeps them and their J against the geometric candidates' "
+        "(services/bench/skeletons.py; --trials, --platform and --llm apply)"
+    ),
     "paper": Suite(
         "the paper's planning table in the truth simulator, both platforms, every planner",
         (BenchRun("truth simulator"),),

@@ -1,5 +1,7 @@
-"""The one Ollama client wrapper used by the planner (and later the VLM)."""
+"""The LLM backends behind one interface (:class:`ChatLLM`): Ollama, an OpenAI-compatible chat
+endpoint, and an embedded local model; :func:`services.llm.select.make_llm` picks one."""
 
-from services.llm.client import LLMClient, LLMReply, LLMUnavailable
+from services.llm.base import ChatLLM, LLMReply, LLMUnavailable
+from services.llm.ollama_client import OllamaClient
 
-__all__ = ["LLMClient", "LLMReply", "LLMUnavailable"]
+__all__ = ["ChatLLM", "LLMReply", "LLMUnavailable", "OllamaClient"]

@@ -1,5 +1,5 @@
 """VLM cell classifier: each cell patch (with one cell of context) goes to the vision model
-(``gemma4:26b`` through :class:`services.llm.client.LLMClient`) with a JSON-schema answer.
+(``gemma4:26b`` through :class:`services.llm.ollama_client.OllamaClient`) with a JSON-schema answer.
 
 Bounded concurrency (a thread pool; Ollama queues beyond its own parallelism) and a per-cell
 timeout (the client's). A malformed answer is rejected and that cell is classified by the
@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from PIL import Image
 
-from services.llm.client import LLMClient, LLMUnavailable
+from services.llm.ollama_client import LLMUnavailable, OllamaClient
 from services.mapping.classes import (
     TERRAIN_CLASSES,
     TRAVERSABILITY,
@@ -106,7 +106,7 @@ class VLMClassifier:
 
     def __init__(
         self,
-        client: LLMClient,
+        client: OllamaClient,
         fallback: CellClassifier,
         concurrency: int = 4,
         max_consecutive_failures: int = 3,

@@ -15,10 +15,15 @@ import time
 from collections.abc import Callable
 
 from models.dynamics.macros import macro_set
-from services.domain import MAX_STEP_S, MAX_STEPS, Mission, Skeleton, Step
+from services.domain import MAX_STEP_S, Mission, Skeleton, Step
+from services.llm.base import ChatLLM, LLMUnavailable
 from services.llm.breaker import CircuitBreaker
-from services.llm.client import LLMClient, LLMUnavailable
 from services.planning.planner import LLMOutcome
+
+# Steps an LLM skeleton may have (the schema's maxItems; a skeleton is the macros' order, and
+# the ten benchmark missions' best ones have 3-8 steps). It bounds every answer's length, so a
+# model that lists macros until it is stopped ends its document instead of being cut off.
+LLM_MAX_STEPS = 12
 
 
 class SkeletonRejected(ValueError):  # noqa: N818
@@ -26,20 +31,29 @@ class SkeletonRejected(ValueError):  # noqa: N818
 
 
 def schema(platform: str) -> dict:
+    """The answer's JSON schema: the platform's macro names as an enum (the ASV's has no sway),
+    1 to :data:`LLM_MAX_STEPS` steps of (0, ``MAX_STEP_S``] s, no other keys. Servers that enforce a
+    schema (Ollama's ``format``, OpenAI-style ``response_format``, the local backend's mask)
+    cannot answer outside it; :func:`parse_skeleton` still checks every answer."""
     macro = {"type": "string", "enum": list(macro_set(platform).names)}
+    duration = {"type": "number", "exclusiveMinimum": 0, "maximum": MAX_STEP_S}
     return {
         "type": "object",
         "properties": {
             "steps": {
                 "type": "array",
+                "minItems": 1,
+                "maxItems": LLM_MAX_STEPS,
                 "items": {
                     "type": "object",
-                    "properties": {"macro": macro, "duration": {"type": "number"}},
+                    "properties": {"macro": macro, "duration": duration},
                     "required": ["macro", "duration"],
+                    "additionalProperties": False,
                 },
             }
         },
         "required": ["steps"],
+        "additionalProperties": False,
     }
 
 
@@ -60,9 +74,9 @@ def build_prompt(m: Mission, terrain_summary: str = "") -> tuple[str, str]:
         )
     system = (
         f"You plan missions for a {vehicle} working near offshore wind turbines. "
-        "Answer only with JSON: an ordered list of steps, each a macro from the "
-        "vocabulary and a duration in seconds. A world model refines the durations "
-        f"later, so focus on the order of macros.\nMacros:\n{vocab}{rules}"
+        f"Answer only with JSON: an ordered list of at most {LLM_MAX_STEPS} steps, each a "
+        "macro from the vocabulary and a duration in seconds. A world model refines the "
+        f"durations later, so focus on the order of macros.\nMacros:\n{vocab}{rules}"
     )
     boxes = (
         "\n".join(
@@ -94,8 +108,8 @@ def parse_skeleton(text: str, platform: str) -> Skeleton:
     steps = doc.get("steps") if isinstance(doc, dict) else None
     if not isinstance(steps, list) or not steps:
         raise SkeletonRejected("answer has no non-empty 'steps' list")
-    if len(steps) > MAX_STEPS:
-        raise SkeletonRejected(f"{len(steps)} steps, more than the limit {MAX_STEPS}")
+    if len(steps) > LLM_MAX_STEPS:
+        raise SkeletonRejected(f"{len(steps)} steps, more than the limit {LLM_MAX_STEPS}")
     ms = macro_set(platform)
     out = []
     for i, st in enumerate(steps):
@@ -112,14 +126,19 @@ def parse_skeleton(text: str, platform: str) -> Skeleton:
     return Skeleton(steps=out, source="llm")
 
 
-def llm_skeleton(m: Mission, client: LLMClient, terrain_summary: str = "") -> LLMOutcome:
+def _who(client: ChatLLM) -> dict:
+    return {"backend": client.backend, "model": client.model}
+
+
+def llm_skeleton(m: Mission, client: ChatLLM, terrain_summary: str = "") -> LLMOutcome:
     """Ask the LLM once; never raises for LLM trouble (the outcome says what happened)."""
     system, user = build_prompt(m, terrain_summary)
     try:
         reply = client.chat_json(system, user, schema(m.platform))
     except LLMUnavailable as exc:
-        return LLMOutcome("unavailable", None, {"model": client.model, "reason": str(exc)})
+        return LLMOutcome("unavailable", None, {**_who(client), "reason": str(exc)})
     detail = {
+        "backend": reply.backend,
         "model": reply.model,
         "prompt_hash": reply.prompt_hash,
         "raw": reply.content,
@@ -133,7 +152,7 @@ def llm_skeleton(m: Mission, client: LLMClient, terrain_summary: str = "") -> LL
 
 def llm_skeleton_within(
     m: Mission,
-    client: LLMClient,
+    client: ChatLLM,
     deadline_s: float,
     breaker: CircuitBreaker,
     poll: Callable[[], None] = lambda: None,
@@ -151,7 +170,7 @@ def llm_skeleton_within(
             "skipped",
             None,
             {
-                "model": client.model,
+                **_who(client),
                 "wait_s": 0.0,
                 "reason": f"the LLM failed {st['failures']} times in a row; not asked again for "
                 f"{st.get('retry_in_s', 0)} s (circuit breaker open)",
@@ -176,7 +195,7 @@ def llm_skeleton_within(
             "timeout",
             None,
             {
-                "model": client.model,
+                **_who(client),
                 "wait_s": wait,
                 "reason": f"no answer within the plan's LLM deadline of {deadline_s:g} s",
             },

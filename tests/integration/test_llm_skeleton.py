@@ -6,7 +6,7 @@ import socket
 import pytest
 
 from app.soak.ollama_stub import OllamaStub
-from services.llm import LLMClient
+from services.llm import OllamaClient
 from services.planning.llm_skeleton import build_prompt, llm_skeleton, schema
 from services.scenarios import load_mission
 
@@ -26,7 +26,7 @@ def test_one_call_returns_a_validated_skeleton() -> None:
     m = load_mission("asv", "avoid_tower")
     with OllamaStub() as srv:
         srv.answers = [GOOD_ASV]
-        client = LLMClient(host=srv.url, timeout_s=5)
+        client = OllamaClient(host=srv.url, timeout_s=5)
         out = llm_skeleton(m, client)
     assert out.status == "ok" and out.skeleton.macros[0] == "turn_left"
     assert client.calls == 1 and len(srv.requests) == 1
@@ -54,7 +54,7 @@ def test_one_call_returns_a_validated_skeleton() -> None:
 def test_bad_answers_are_rejected_with_a_reason(answer: str, reason: str) -> None:
     with OllamaStub() as srv:
         srv.answers = [answer]
-        out = llm_skeleton(load_mission("asv", "slalom"), LLMClient(host=srv.url, timeout_s=5))
+        out = llm_skeleton(load_mission("asv", "slalom"), OllamaClient(host=srv.url, timeout_s=5))
     assert out.status == "rejected" and out.skeleton is None
     assert reason in out.detail["reason"] and out.detail["raw"] == answer
 
@@ -62,7 +62,7 @@ def test_bad_answers_are_rejected_with_a_reason(answer: str, reason: str) -> Non
 def test_model_not_found_is_unavailable_with_the_fix() -> None:
     with OllamaStub() as srv:
         srv.answers = [("status", 404, "model 'gemma4:26b' not found")]
-        out = llm_skeleton(load_mission("auv", "slalom"), LLMClient(host=srv.url, timeout_s=5))
+        out = llm_skeleton(load_mission("auv", "slalom"), OllamaClient(host=srv.url, timeout_s=5))
     assert out.status == "unavailable"
     assert "HTTP 404" in out.detail["reason"] and "ollama pull gemma4:26b" in out.detail["reason"]
 
@@ -70,7 +70,7 @@ def test_model_not_found_is_unavailable_with_the_fix() -> None:
 def test_timeout_is_unavailable() -> None:
     with OllamaStub() as srv:
         srv.answers = [("sleep", 2.0)]
-        out = llm_skeleton(load_mission("auv", "slalom"), LLMClient(host=srv.url, timeout_s=0.5))
+        out = llm_skeleton(load_mission("auv", "slalom"), OllamaClient(host=srv.url, timeout_s=0.5))
     assert out.status == "unavailable" and "timed out" in out.detail["reason"]
 
 
@@ -78,7 +78,7 @@ def test_unreachable_server_is_unavailable() -> None:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
-    out = llm_skeleton(load_mission("asv", "slalom"), LLMClient(host=f"http://127.0.0.1:{port}"))
+    out = llm_skeleton(load_mission("asv", "slalom"), OllamaClient(host=f"http://127.0.0.1:{port}"))
     assert out.status == "unavailable" and "unreachable" in out.detail["reason"]
 
 

@@ -8,7 +8,7 @@ import torch
 from app.soak.ollama_stub import OllamaStub
 from models.surrogate.checkpoint import physics_only_model
 from services.domain import Mission
-from services.llm import LLMClient
+from services.llm import OllamaClient
 from services.planning.evaluate import execute
 from services.planning.llm_skeleton import llm_skeleton
 from services.planning.planner import plan_mission
@@ -35,7 +35,7 @@ def test_one_llm_call_per_mission_and_none_on_replan(monkeypatch) -> None:
         }
     )
     with OllamaStub() as srv:
-        client = LLMClient(host=srv.url, timeout_s=5)
+        client = OllamaClient(host=srv.url, timeout_s=5)
         srv.answers = [answer]
         outcome = llm_skeleton(m, client)
         res = plan_mission(m, "grad_mpc", model, llm=outcome)

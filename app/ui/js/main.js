@@ -41,9 +41,14 @@ async function pollHealth() {
       ...HEALTH.filter((k) => doc.checks[k]).map((k) => {
         const c = doc.checks[k];
         const cls = c.status === "ok" ? "ok" : c.status === "down" || c.status === "unavailable" ? "down" : "warn";
-        const label = k === "queue" && c.status === "ok" ? `queue ${c.waiting} waiting` : `${k} ${c.status}`;
+        const label =
+          k === "queue" && c.status === "ok"
+            ? `queue ${c.waiting} waiting`
+            : k === "llm" && c.backend
+              ? `llm ${c.backend} ${c.status}`
+              : `${k} ${c.status}`;
         const chip = el("span", { class: "chip " + cls, "data-testid": "health-" + k, text: label });
-        chip.title = c.effect || c.error || "";
+        chip.title = [c.model, c.effect || c.error].filter(Boolean).join(": ");
         return chip;
       }),
     );

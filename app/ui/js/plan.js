@@ -77,7 +77,9 @@ function factRows(p) {
   const llm = p.llm || {};
   const llmText = !p.llm
     ? ""
-    : llm.status + (llm.model ? " (" + llm.model + ")" : "") + (llm.reason ? ": " + llm.reason : "");
+    : llm.status +
+      (llm.model ? " (" + (llm.backend ? llm.backend + ": " : "") + llm.model + ")" : "") +
+      (llm.reason ? ": " + llm.reason : "");
   const pred = p.predicted || {};
   const rows = [
     ["platform", p.platform + " / " + p.vehicle_id],

@@ -10,7 +10,7 @@ import pytest
 
 from app.soak.ollama_stub import OllamaStub
 from services.graph.store import GraphStore, GraphUnavailable
-from services.llm.client import LLMClient
+from services.llm.ollama_client import OllamaClient
 from services.mapping.chart_classifier import ChartColourClassifier
 from services.mapping.render import render, scene_for
 from services.mapping.vlm import SCHEMA, VLMClassifier, parse_answer
@@ -32,7 +32,9 @@ def _answer(cls: str, conf: float = 0.9, trav: float = 1.0) -> str:
 def test_vlm_answers_are_used_and_each_request_carries_the_patch_image():
     with OllamaStub() as srv:
         srv.answers = [_answer("shallow_water", 0.8, 0.7), _answer("open_water")]
-        clf = VLMClassifier(LLMClient(srv.url, timeout_s=5), ChartColourClassifier(), concurrency=1)
+        clf = VLMClassifier(
+            OllamaClient(srv.url, timeout_s=5), ChartColourClassifier(), concurrency=1
+        )
         out = clf.classify(_patches(2))
         chats = [r["body"] for r in srv.requests if r["path"] == "/api/chat"]
     assert [o.terrain_class for o in out] == ["shallow_water", "open_water"]
@@ -54,7 +56,9 @@ def test_malformed_answers_fall_back_per_cell_and_are_counted():
             _answer("open_water", conf=1.7),
             _answer("open_water"),
         ]
-        clf = VLMClassifier(LLMClient(srv.url, timeout_s=5), ChartColourClassifier(), concurrency=1)
+        clf = VLMClassifier(
+            OllamaClient(srv.url, timeout_s=5), ChartColourClassifier(), concurrency=1
+        )
         out = clf.classify(_patches(4))
     assert [o.source for o in out] == ["chart", "chart", "chart", "vlm"]
     assert clf.stats.rejected == 3 and clf.stats.fallback_cells == 3
@@ -63,7 +67,7 @@ def test_malformed_answers_fall_back_per_cell_and_are_counted():
 
 def test_an_unreachable_vlm_stops_being_asked_and_says_why():
     clf = VLMClassifier(
-        LLMClient("http://127.0.0.1:9", timeout_s=2),
+        OllamaClient("http://127.0.0.1:9", timeout_s=2),
         ChartColourClassifier(),
         concurrency=1,
         max_consecutive_failures=3,
@@ -78,7 +82,7 @@ def test_a_slow_vlm_times_out_per_cell():
     with OllamaStub() as srv:
         srv.answers = [("sleep", 2.0), _answer("open_water")]
         clf = VLMClassifier(
-            LLMClient(srv.url, timeout_s=0.5), ChartColourClassifier(), concurrency=1
+            OllamaClient(srv.url, timeout_s=0.5), ChartColourClassifier(), concurrency=1
         )
         out = clf.classify(_patches(2))
     assert [o.source for o in out] == ["chart", "vlm"]

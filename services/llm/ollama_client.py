@@ -1,44 +1,26 @@
 """Ollama chat with JSON-schema structured output, a timeout and typed errors.
 
-Uses the official ``ollama`` client (``POST /api/chat``, ``stream=False``). Every failure to get
-an answer -- connection refused, timeout, HTTP error such as 404 model-not-found -- becomes
-:class:`LLMUnavailable` with a reason, so callers can fall back *and say so*.
+Uses the official ``ollama`` client (``POST /api/chat``, ``stream=False``, the schema in
+``format``, which Ollama enforces with a grammar). Connection refused, timeout and HTTP errors
+such as 404 model-not-found become :class:`LLMUnavailable` with a reason.
 """
 
 from __future__ import annotations
 
 import hashlib
-import json
 import threading
 import time
-from dataclasses import dataclass
 
 import httpx
 import ollama
 
+from services.llm.base import TEMPERATURE, LLMReply, LLMUnavailable, prompt_hash
+
 DEFAULT_MODEL = "gemma4:26b"
 DEFAULT_HOST = "http://127.0.0.1:11434"
-TEMPERATURE = 0.3  # the paper's setting
 
 
-class LLMUnavailable(RuntimeError):  # noqa: N818 (the service-level name in DESIGN.md)
-    """The LLM could not be asked (the reason is in the message)."""
-
-
-@dataclass(frozen=True)
-class LLMReply:
-    content: str
-    model: str
-    latency_s: float
-    prompt_hash: str  # sha256 of the exact messages + schema sent
-
-
-def prompt_hash(messages: list[dict], schema: dict | None) -> str:
-    blob = json.dumps({"messages": messages, "format": schema}, sort_keys=True).encode()
-    return hashlib.sha256(blob).hexdigest()
-
-
-class LLMClient:
+class OllamaClient:
     """Args: host (``http://host:port``), model name, timeout in seconds, temperature."""
 
     def __init__(
@@ -48,6 +30,7 @@ class LLMClient:
         timeout_s: float = 120.0,
         temperature: float = TEMPERATURE,
     ) -> None:
+        self.backend = "ollama"
         self.host = host
         self.model = model
         self.timeout_s = timeout_s
@@ -57,9 +40,10 @@ class LLMClient:
         self._calls_lock = threading.Lock()  # the VLM classifier calls from worker threads
 
     def chat_json(
-        self, system: str, user: str, schema: dict, images: list[bytes] | None = None
+        self, system: str, user: str, schema: dict | None, images: list[bytes] | None = None
     ) -> LLMReply:
-        """One chat request; returns the raw assistant content (a JSON string, unparsed).
+        """One chat request; returns the raw assistant content (unparsed; ``schema`` None: free
+        text).
         ``images`` (PNG/JPEG bytes) go with the user message (vision models)."""
         messages = [{"role": "system", "content": system}, {"role": "user", "content": user}]
         if images:
@@ -89,4 +73,6 @@ class LLMClient:
         hashed = [{k: v for k, v in m.items() if k != "images"} for m in messages]
         if images:  # hash the image bytes, not the client's wrapper objects
             hashed[1]["images"] = [hashlib.sha256(b).hexdigest() for b in images]
-        return LLMReply(content, self.model, time.perf_counter() - t0, prompt_hash(hashed, schema))
+        return LLMReply(
+            content, self.model, time.perf_counter() - t0, prompt_hash(hashed, schema), "ollama"
+        )
