@@ -224,7 +224,8 @@ class LocalModel:
                     if not matcher.consume_token(token):
                         raise LLMUnavailable(f"constrained decoding failed: {matcher.get_error()}")
                     forced = matcher.compute_ff_tokens()
-                    if forced and matcher.consume_tokens(forced):
+                    if forced:
+                        matcher.consume_tokens(forced)
                         new += forced
                     if matcher.is_stopped():
                         out_ids += new
@@ -233,6 +234,12 @@ class LocalModel:
                     break
                 out_ids += new
                 out = w.lm(input_ids=torch.tensor([new]), cache=out.cache, use_cache=True)
+            else:
+                if matcher is not None:  # never a cut-off document: no answer instead
+                    raise LLMUnavailable(
+                        f"the local model {self.model} did not finish its answer within "
+                        f"{MAX_NEW_TOKENS} tokens"
+                    )
         return w.tok.decode(out_ids, skip_special_tokens=True)
 
 

@@ -32,11 +32,14 @@ class SkeletonRejected(ValueError):  # noqa: N818
 
 def schema(platform: str) -> dict:
     """The answer's JSON schema: the platform's macro names as an enum (the ASV's has no sway),
-    1 to :data:`LLM_MAX_STEPS` steps of (0, ``MAX_STEP_S``] s, no other keys. Servers that enforce a
-    schema (Ollama's ``format``, OpenAI-style ``response_format``, the local backend's mask)
-    cannot answer outside it; :func:`parse_skeleton` still checks every answer."""
+    1 to :data:`LLM_MAX_STEPS` steps of 1 to ``MAX_STEP_S`` whole seconds, no other keys.
+    Servers that enforce a schema (Ollama's ``format``, OpenAI-style ``response_format``, the
+    local backend's mask) cannot answer outside it; :func:`parse_skeleton` still checks every
+    answer (and takes any duration in (0, ``MAX_STEP_S``] from servers that do not)."""
     macro = {"type": "string", "enum": list(macro_set(platform).names)}
-    duration = {"type": "number", "exclusiveMinimum": 0, "maximum": MAX_STEP_S}
+    # whole seconds: the optimizer sets the real durations, and a decimal costs a small model
+    # two more tokens a step
+    duration = {"type": "integer", "minimum": 1, "maximum": int(MAX_STEP_S)}
     return {
         "type": "object",
         "properties": {
@@ -75,7 +78,7 @@ def build_prompt(m: Mission, terrain_summary: str = "") -> tuple[str, str]:
     system = (
         f"You plan missions for a {vehicle} working near offshore wind turbines. "
         f"Answer only with JSON: an ordered list of at most {LLM_MAX_STEPS} steps, each a "
-        "macro from the vocabulary and a duration in seconds. A world model refines the "
+        "macro from the vocabulary and a whole number of seconds. A world model refines the "
         f"durations later, so focus on the order of macros.\nMacros:\n{vocab}{rules}"
     )
     boxes = (
@@ -191,15 +194,10 @@ def llm_skeleton_within(
     wait = round(time.perf_counter() - t0, 3)
     if not box:  # the thread ends by itself: the client's own timeout is the deadline too
         breaker.record(False)
-        return LLMOutcome(
-            "timeout",
-            None,
-            {
-                **_who(client),
-                "wait_s": wait,
-                "reason": f"no answer within the plan's LLM deadline of {deadline_s:g} s",
-            },
-        )
+        reason = f"no answer within the plan's LLM deadline of {deadline_s:g} s"
+        if getattr(client, "status", None) and client.status().get("state") == "loading":
+            reason += " (the local model is still loading)"
+        return LLMOutcome("timeout", None, {**_who(client), "wait_s": wait, "reason": reason})
     out = box[0]
     breaker.record(out.status != "unavailable")
     return LLMOutcome(out.status, out.skeleton, {**out.detail, "wait_s": wait})
