@@ -20,8 +20,10 @@ dependencies (it would pull llama-cpp-python, which this backend does not use).
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import importlib.util
+import io
 import json
 import threading
 import time
@@ -91,9 +93,11 @@ class _Weights:
             folder = str(self.path.parent)
             offline = {"gguf_file": self.path.name, "local_files_only": True}
             self.tok = transformers.AutoTokenizer.from_pretrained(folder, **offline)
-            self.lm = transformers.AutoModelForCausalLM.from_pretrained(
-                folder, dtype="float32", **offline
-            ).eval()
+            # the GGUF converter draws its own tqdm bar on stderr: not in a service's log
+            with contextlib.redirect_stderr(io.StringIO()):
+                self.lm = transformers.AutoModelForCausalLM.from_pretrained(
+                    folder, dtype="float32", **offline
+                ).eval()
             self.lltok = llguidance.hf.from_tokenizer(self.tok)
             self.vocab = int(self.lm.config.vocab_size)
             self.eos = {int(self.tok.eos_token_id)}
