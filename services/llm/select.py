@@ -18,7 +18,6 @@ import httpx
 from services.llm.base import ChatLLM
 from services.llm.local import LocalModel, missing_parts
 from services.llm.ollama_client import OllamaClient
-from services.llm.openai_compat import OpenAIClient
 
 BACKENDS = ("auto", "ollama", "openai", "local")
 PROBE_S = 1.0  # how long ``auto`` waits for Ollama's /api/version
@@ -92,6 +91,8 @@ class LLMSelector:
         if backend == "local":
             return self.local(timeout_s)
         if backend == "openai":
+            from services.llm.openai_compat import OpenAIClient  # the openai package: ~0.5 s
+
             return OpenAIClient(c.openai_base_url or "", c.model, c.openai_api_key, timeout_s)
         return OllamaClient(c.ollama_host, c.model, timeout_s)
 

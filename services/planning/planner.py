@@ -102,6 +102,25 @@ def start_state(model: HybridSurrogate, mission: Mission) -> Tensor:
     return model.vehicle.rest_state(torch.tensor([mission.start], dtype=torch.float32))[0]
 
 
+# How far past the longest geometric candidate an LLM skeleton's nominal total may reach. The
+# LLM's durations only seed the optimizer, and every candidate is rolled out to the batch's
+# longest horizon: a 12-step answer of 100 s steps (a small model's) would make a 30 s mission's
+# rollouts forty times longer for every candidate.
+LLM_HORIZON_FACTOR = 1.5
+
+
+def bounded_horizon(sk: Skeleton, others: list[Skeleton]) -> Skeleton:
+    """``sk`` with its durations scaled down, uniformly, so their sum is at most
+    :data:`LLM_HORIZON_FACTOR` times the longest of ``others``' sums (unchanged if shorter)."""
+    cap = LLM_HORIZON_FACTOR * max(sum(o.durations) for o in others)
+    total = sum(sk.durations)
+    if total <= cap:
+        return sk
+    k = cap / total
+    steps = [Step(macro=s.macro, duration=s.duration * k) for s in sk.steps]
+    return Skeleton(steps=steps, source=sk.source)
+
+
 def plan_mission(
     mission: Mission,
     planner: str,
@@ -130,6 +149,8 @@ def plan_mission(
         skeletons += shot_candidates(ev, mission)
     else:
         skeletons += geometric_candidates(mission)
+    if llm.skeleton is not None and len(skeletons) > 1 and planner != "no_wm":  # no_wm: as said
+        skeletons[0] = bounded_horizon(skeletons[0], skeletons[1:])
     idx = [[ms.index(s.macro) for s in sk.steps] for sk in skeletons]
     lengths = [len(i) for i in idx]
     nominal = pad(idx, [sk.durations for sk in skeletons], ev.dtype)

@@ -28,7 +28,7 @@ from services.planning.optimizer import (
     phase1,
     phase3,
 )
-from services.planning.planner import start_state
+from services.planning.planner import bounded_horizon, start_state
 from services.planning.reference import optimize_reference, uniform_one
 from services.planning.replan import guard, guard_threshold
 from services.scenarios import all_missions
@@ -123,6 +123,22 @@ def test_asv_candidates_never_sway() -> None:
         for sk in geometric_candidates(m):
             assert not any("sway" in s for s in sk.macros), m.name
             sk.validate_for("asv")
+
+
+def test_an_llm_skeleton_longer_than_the_routes_is_scaled_to_their_horizon() -> None:
+    m = next(m for m in all_missions("asv") if m.name == "avoid_tower")
+    routes = geometric_candidates(m)
+    longest = max(sum(r.durations) for r in routes)
+    rambling = Skeleton(
+        steps=[Step(macro=mc, duration=100.0) for mc in ["move_forward", "turn_left"] * 6],
+        source="llm",
+    )
+    out = bounded_horizon(rambling, routes)
+    assert out.source == "llm" and out.macros == rambling.macros
+    assert sum(out.durations) == pytest.approx(1.5 * longest)
+    assert len(set(out.durations)) == 1  # scaled uniformly: the proportions are the LLM's
+    short = Skeleton(steps=[Step(macro="move_forward", duration=5.0)], source="llm")
+    assert bounded_horizon(short, routes) is short
 
 
 def test_engine_commands_integrate_to_the_durations() -> None:
