@@ -179,7 +179,7 @@ def finetune_config(platform: str, seed: int = 0, **overrides) -> TrainConfig:
 
 # The fitted mean drift the fine-tune's last stage adds, per platform: None (no drift), or
 # whether it has the current and wind terms besides the wave terms (``SurrogateConfig``). ASV:
-# each term lowered the 60 s hi-fi RMSE (shipped card: 0.96 m after the network alone, 0.89 m
+# each term lowered the 60 s hi-fi RMSE (shipped card: 1.00 m after the network alone, 0.90 m
 # with both); the AUV's network alone meets its target.
 DRIFT_TERMS: dict[str, bool | None] = {"auv": None, "asv": True}
 
