@@ -210,9 +210,10 @@ def create_app(rt: Runtime) -> FastAPI:
         checks["workers"] = workers_check(rt)
         checks["models"] = models_check(rt)
         checks["graph"] = graph_check(rt)
+        llm = rt.llm.status()
         checks["llm"] = {
-            **rt.llm.status(),
-            "deadline_s": rt.settings.llm_deadline_s,
+            **llm,
+            "deadline_s": rt.settings.llm_deadline_for(llm["backend"]),
             "breaker": rt.llm_breaker.status(),
         }
         ok = all(checks[k]["status"] == "ok" for k in ("database", "queue", "workers"))

@@ -135,15 +135,16 @@ class Runtime:
             return self._llm
 
     def llm_client(self):
-        """A client for a plan's one call. The plan stops waiting at its deadline
-        (``llm_skeleton_within``); the client's own timeout, a little later, ends the
-        abandoned request (or the local model's generation)."""
-        return self.llm.client(self.settings.llm_deadline_s + 2.0)
+        """A client for a plan's one call and the plan's deadline for it. The plan stops
+        waiting at the deadline (``llm_skeleton_within``); the client's own timeout, a little
+        later, ends the abandoned request (or the local model's generation)."""
+        deadline = self.settings.llm_deadline_for(self.llm.resolve())
+        return self.llm.client(deadline + 2.0), deadline
 
     def prepare_llm(self) -> None:
         """Start loading the local model now where plans may use it (serve, worker)."""
         try:
-            self.llm.prepare(self.settings.llm_deadline_s + 2.0)
+            self.llm.prepare(self.settings.llm_deadline_for("local") + 2.0)
         except Exception as exc:  # planning goes on with geometric skeletons, and says so
             log.warning("the local LLM could not be prepared: %s", exc)
 

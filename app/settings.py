@@ -1,5 +1,6 @@
 """Service settings from the environment (prefix ``WMPLAN_``); an unset URL means the embedded
-default (PostgreSQL and the ArcadeDB graph under ``data_dir``; no LLM until Ollama answers)."""
+default (PostgreSQL and the ArcadeDB graph under ``data_dir``; the LLM: Ollama where it answers,
+else the embedded local model)."""
 
 from __future__ import annotations
 
@@ -11,6 +12,11 @@ from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from services.llm.ollama_client import DEFAULT_HOST, DEFAULT_MODEL
 from services.llm.select import LLMConfig
+
+# The plans' default LLM deadlines: a served model answers in seconds; the embedded one spends
+# 10-55 s of this 2-core CPU on a 12-step answer (docs/results.md#llm-skeletons).
+REMOTE_LLM_DEADLINE_S = 10.0
+LOCAL_LLM_DEADLINE_S = 90.0
 
 
 class Settings(BaseSettings):
@@ -58,11 +64,12 @@ class Settings(BaseSettings):
         description="per LLM call of the CLI (bench, "
         "plan); the service's plans wait llm_deadline_s",
     )
-    llm_deadline_s: float = Field(
-        10.0,
+    llm_deadline_s: float | None = Field(
+        None,
         gt=0,
         le=600,
-        description="a plan's wait for its LLM skeleton; then it goes on with the geometric ones",
+        description="a plan's wait for its LLM skeleton; then it goes on with the geometric "
+        "ones. Unset: 10 s, or 90 s when the local model answers (seconds of CPU per answer)",
     )
     llm_breaker_failures: int = Field(
         3,
@@ -103,6 +110,12 @@ class Settings(BaseSettings):
         if self.llm_backend == "openai" and not self.openai_base_url:
             raise ValueError("WMPLAN_LLM_BACKEND=openai needs WMPLAN_OPENAI_BASE_URL")
         return self
+
+    def llm_deadline_for(self, backend: str) -> float:
+        """A plan's LLM deadline with ``backend`` answering (``llm_deadline_s`` when set)."""
+        if self.llm_deadline_s is not None:
+            return self.llm_deadline_s
+        return LOCAL_LLM_DEADLINE_S if backend == "local" else REMOTE_LLM_DEADLINE_S
 
     @classmethod
     def from_env(cls) -> Settings:

@@ -88,10 +88,11 @@ def run_plan(rt: Runtime, plan_id: str, attempt: int = 0, max_attempts: int = 1)
             llm = LLMOutcome.from_json(stored_llm)
         elif options.get("use_llm", True):
             # the one LLM call of this mission, bounded by the plan's deadline
+            client, deadline = rt.llm_client()
             llm = llm_skeleton_within(
                 mission,
-                rt.llm_client(),
-                rt.settings.llm_deadline_s,
+                client,
+                deadline,
                 rt.llm_breaker,
                 poll=check_cancelled,
             )
