@@ -138,8 +138,9 @@ class Runtime:
         """A client for a plan's one call and the plan's deadline for it. The plan stops
         waiting at the deadline (``llm_skeleton_within``); the client's own timeout, a little
         later, ends the abandoned request (or the local model's generation)."""
-        deadline = self.settings.llm_deadline_for(self.llm.resolve())
-        return self.llm.client(deadline + 2.0), deadline
+        backend = self.llm.resolve()
+        deadline = self.settings.llm_deadline_for(backend)
+        return self.llm.client(deadline + 2.0, backend), deadline
 
     def prepare_llm(self) -> None:
         """Start loading the local model now where plans may use it (serve, worker)."""

@@ -85,9 +85,11 @@ class LLMSelector:
             return "ollama"
         return "local"
 
-    def client(self, timeout_s: float) -> ChatLLM:
+    def client(self, timeout_s: float, backend: str | None = None) -> ChatLLM:
+        """A client of ``backend`` (None: :meth:`resolve`'s; pass it where it was resolved
+        already, so ``auto`` probes Ollama once)."""
         c = self.config
-        backend = self.resolve()
+        backend = backend or self.resolve()
         if backend == "local":
             return self.local(timeout_s)
         if backend == "openai":
