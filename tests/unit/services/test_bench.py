@@ -226,6 +226,9 @@ def test_every_suite_names_known_settings_and_owns_them() -> None:
     from services.scenarios import all_missions
 
     for name, suite in SUITES.items():
+        if name == "skeletons":  # no bench runs: its own command (test_bench_skeletons_cli)
+            assert not suite.runs
+            continue
         label, runs = bench_runs(cli.build_parser().parse_args(["bench", "--suite", name]))
         assert label == name and runs == list(suite.runs) and runs
         for run in runs:
@@ -261,3 +264,46 @@ def test_a_suite_runs_each_of_its_runs_and_reports_them_by_label(capsys, monkeyp
     assert main(["bench", "--suite", "tiny", "--no-llm"]) == 0
     text = capsys.readouterr().out
     assert text.index("## x") < text.index("## y")
+
+
+def test_skeleton_characterization_counts_valid_answers_and_plans_each_distinct_one() -> None:
+    """A scripted model: under the schema it answers a direct then a left detour, without it
+    prose. Both constrained answers are valid and planned beside the geometric candidates;
+    no free answer is."""
+    from models.surrogate.checkpoint import load
+    from services.bench.skeletons import characterize_platform, topology
+    from services.llm.base import LLMReply
+    from services.scenarios import all_missions
+
+    class Scripted:
+        backend, model, calls = "scripted", "s", 0
+
+        def chat_json(self, system, user, schema, images=None) -> LLMReply:
+            self.calls += 1
+            if schema is None:
+                text = "You're on a tower. Go left."
+            elif self.calls == 1:
+                text = json.dumps({"steps": [{"macro": "move_forward", "duration": 8}]})
+            else:
+                text = json.dumps(
+                    {
+                        "steps": [
+                            {"macro": "turn_left", "duration": 2},
+                            {"macro": "move_forward", "duration": 8},
+                        ]
+                    }
+                )
+            return LLMReply(text, "s", 0.01, "h", "scripted")
+
+    mission = all_missions("asv")[0].model_copy(update={"goal": [8.0, 0.0]})
+    client = Scripted()
+    row = characterize_platform(lambda t: client, [mission], load("asv"), 2)
+    assert client.calls == 4  # one constrained and one free question per trial
+    assert row["valid_constrained"] == 1.0 and row["valid_unconstrained"] == 0.0
+    assert row["unconstrained_failures"] == {"answer is not JSON": 2}
+    assert row["topology"] == {"direct": 1, "detour_left": 1} and row["distinct_skeletons"] == 2
+    assert 0.0 <= row["kept_by_optimizer"] <= 1.0 and row["J_over_best_geometric_median"] > 0
+    assert (
+        topology(["turn_left", "move_forward", "turn_right", "move_forward", "turn_left"])
+        == "multi_turn"
+    )
