@@ -16,6 +16,7 @@ from app.auth import AS_VESSEL, Principal
 from app.db import Plan, Telemetry, utcnow
 from app.metrics import REPLAN_DECISIONS, REPLAN_LATENCY
 from app.problems import ERRORS, Problem
+from app.replan_batcher import ReplanBatcher
 from app.schemas import body_hash
 from app.telemetry_schemas import AdaptationOut, MeasurementIn, ReplanOut, ReplanRequest
 from models.surrogate import HybridSurrogate
@@ -23,7 +24,7 @@ from services.domain import Mission
 from services.geo import LocalFrame
 from services.planning.adaptation import CurrentFit, adapted, update
 from services.planning.planner import start_state
-from services.planning.replan import replan
+from services.planning.replan import ReplanProblem
 from services.planning.state_bounds import implausible
 from services.planning.state_estimate import (
     REPORTED,
@@ -33,9 +34,11 @@ from services.planning.state_estimate import (
 )
 
 router = APIRouter(prefix="/v1", responses=ERRORS)
-# One replan computes at a time per process: the rollout is per-op-overhead bound and holds the
-# GIL, so two at once on this CPU finish later than two in a row (measured: 0.97 vs 2.4 req/s).
+# One rollout computes at a time per process: it is per-op-overhead bound and holds the GIL, so
+# two at once on this CPU finish later than two in a row (measured: 0.97 vs 2.4 req/s). Replans
+# that arrive together are solved together instead (app.replan_batcher).
 _COMPUTE = threading.Lock()
+_REPLANS = ReplanBatcher(lock=_COMPUTE)
 OFF_PLAN_M = 100.0  # a report further than this from the planned path is refused
 CLOCK_SKEW = timedelta(minutes=5)  # a vessel's clock may be this far from ours
 GOAL_REACHED_M = 0.5  # a report this close to the goal ends the mission (half the
@@ -108,16 +111,14 @@ def post_replan(
         )
         new_rest = [0.0] * len(rest_m)
     elif rest_m:
-        with _COMPUTE:
-            dec = replan(
-                model,
-                adapted(mission, fit),
-                rest_m,
-                rest_d,
-                torch.tensor(state, dtype=model.feat_mean.dtype),
-                wave_hs=req.wave_hs,
-                compiled=rt.compiled(mission.platform),
-            )
+        problem = ReplanProblem(
+            adapted(mission, fit),
+            rest_m,
+            rest_d,
+            torch.tensor(state, dtype=model.feat_mean.dtype),
+            wave_hs=req.wave_hs,
+        )
+        dec = _REPLANS.submit(model, problem, rt.compiled(mission.platform))
         out = dict(
             accepted=dec.accepted,
             reason=dec.reason,

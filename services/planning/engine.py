@@ -159,6 +159,49 @@ class PlanEvaluator:
         return plan_cost(*terms)
 
 
+def evaluate_many(
+    items: list[tuple[PlanEvaluator, Batch, Tensor | None]],
+) -> list[CostTerms]:
+    """:meth:`PlanEvaluator.evaluate` of several problems (one evaluator, batch and ``base`` each;
+    different missions, starts and forcing, one model) in ONE batched rollout to the longest
+    horizon. The rollout is per-op-overhead bound, so eight small problems cost about what one
+    does. Each problem's terms equal its own ``evaluate`` up to float rounding (rows are
+    independent; a longer horizon only appends ticks its cost never reads)."""
+    if len(items) == 1:
+        ev, batch, base = items[0]
+        return [ev.evaluate(batch, base)]
+    model = items[0][0].model
+    if any(ev.model is not model for ev, _, _ in items):
+        raise ValueError("evaluate_many: every problem must use the same model")
+    T = max(ev.horizon(b) for ev, b, _ in items)
+    acts, x0, forcing, bases, offset = [], [], [], [], 0
+    for ev, batch, base in items:
+        n = batch.durations.shape[0]
+        acts.append(ev.actions(batch, T))
+        x0.append(ev.x0.expand(n, -1))
+        forcing.append(ev.forcing.expand(n, -1))
+        bases.append(offset + (torch.arange(n) if base is None else base))
+        ev.n_rollouts += n
+        offset += n
+    pos = tuple(model.vehicle.pos_idx)
+    compiled = items[0][0].compiled
+    P = model.rollout_shared(
+        torch.cat(x0),
+        torch.cat(acts),
+        torch.cat(forcing),
+        torch.cat(bases),
+        compiled=compiled,
+        keep=pos,
+        components=True,
+    )  # (D, T + 1, B)
+    out, offset = [], 0
+    for ev, batch, _ in items:
+        n = batch.durations.shape[0]
+        out.append(ev.score(P[:, : ev.horizon(batch) + 1, offset : offset + n], batch))
+        offset += n
+    return out
+
+
 def score_positions(
     P: Tensor,
     t_eval: Tensor,

@@ -37,7 +37,7 @@ from torch import Tensor
 from models.dynamics.macros import macro_set
 from models.surrogate import HybridSurrogate
 from services.domain import Mission
-from services.planning.engine import Batch, PlanEvaluator
+from services.planning.engine import Batch, PlanEvaluator, evaluate_many
 from services.planning.geometric import HEADING_PAIR
 from services.planning.optimizer import bound, ceilings, optimize, single_step_moves
 
@@ -107,6 +107,18 @@ def guard(
     return True, f"remaining duration {new_total:.2f} s within the trust region", thr
 
 
+@dataclass(frozen=True)
+class ReplanProblem:
+    """One vessel's replan: the remaining ``macros`` and their current durations ``warm`` (s),
+    from the ``measured`` state ``(S,)``; ``wave_hs`` (m) default the mission's."""
+
+    mission: Mission
+    macros: list[str]
+    warm: list[float]
+    measured: Tensor
+    wave_hs: float | None = None
+
+
 def replan(
     model: HybridSurrogate,
     mission: Mission,
@@ -130,27 +142,55 @@ def replan(
             phases 1-3 from the warm start (module docstring).
         params: the tunables (None: :data:`DEFAULT`, read at call time).
     """
-    params = DEFAULT if params is None else params
     if search not in REPLAN_SEARCHES:
         raise ValueError(f"unknown replan search {search!r}; known: {', '.join(REPLAN_SEARCHES)}")
-    hs = mission.environment.wave_hs if wave_hs is None else wave_hs
-    ms = macro_set(mission.platform)
+    problem = ReplanProblem(mission, macros, warm, measured, wave_hs)
+    if search == "local":
+        return replan_many(model, [problem], use_guard, compiled, params)[0]
     ev = PlanEvaluator(model, mission, measured, compiled=compiled)
-    idx = [ms.index(m) for m in macros]
-    d = torch.tensor(warm, dtype=ev.dtype)
-    if search == "full":
-        d, terms, warm_terms = _full_search(ev, idx, d)
-    else:
-        d, terms, warm_terms = _local_search(ev, macros, idx, d, params)
+    idx = [macro_set(mission.platform).index(m) for m in macros]
+    found = _full_search(ev, idx, torch.tensor(warm, dtype=ev.dtype))
+    return _decide(problem, *found, use_guard, DEFAULT if params is None else params)
+
+
+def replan_many(
+    model: HybridSurrogate,
+    problems: list[ReplanProblem],
+    use_guard: bool = True,
+    compiled: bool = False,
+    params: ReplanParams | None = None,
+) -> list[ReplanDecision]:
+    """:func:`replan` (the local search) of several vessels' problems at once, one model: each
+    round's candidates of every problem still searching are ONE batched rollout
+    (:func:`services.planning.engine.evaluate_many`). Each decision equals what the problem
+    gets alone, up to float rounding."""
+    params = DEFAULT if params is None else params
+    if len({p.mission.platform for p in problems}) > 1:
+        raise ValueError("replan_many: every problem must be of the same platform (one model)")
+    evs = [PlanEvaluator(model, p.mission, p.measured, compiled=compiled) for p in problems]
+    found = _local_search(evs, problems, params)
+    return [_decide(p, *f, use_guard, params) for p, f in zip(problems, found, strict=True)]
+
+
+def _decide(
+    p: ReplanProblem,
+    d: Tensor,
+    terms: Terms,
+    warm_terms: Terms,
+    use_guard: bool,
+    params: ReplanParams,
+) -> ReplanDecision:
+    """The guard's decision on the search's best durations ``d`` for problem ``p``."""
+    hs = p.mission.environment.wave_hs if p.wave_hs is None else p.wave_hs
     proposed = d.tolist()
-    warm_total, new_total = float(sum(warm)), float(sum(proposed))
+    warm_total, new_total = float(sum(p.warm)), float(sum(proposed))
     ok, reason, thr = guard(warm_total, new_total, hs, params)
     collapsed = not ok
     if not use_guard:
         ok, reason = True, "guard disabled"
     if not all(map(math.isfinite, [*proposed, terms["J"]])):  # never hand out NaN durations
         ok, reason, proposed, new_total = False, "the replan diverged; warm start kept", [], 0.0
-    chosen = proposed if ok else list(warm)
+    chosen = proposed if ok else list(p.warm)
     if not ok:  # report the prediction of the plan actually kept
         terms = warm_terms
     return ReplanDecision(
@@ -168,26 +208,44 @@ def replan(
 
 
 def _local_search(
-    ev: PlanEvaluator, macros: list[str], idx: list[int], d: Tensor, params: ReplanParams
-) -> tuple[Tensor, Terms, Terms]:
-    """The bounded search from the warm durations ``d`` ``(K,)`` of ``macros`` (``idx`` their
-    macro indices): (best durations, their J and goal distance, the warm start's)."""
-    ceiling = ceilings(d, ev.max_step_s)  # from the warm start: max(validated, 2 x warm)
-    warm_terms = terms = None
+    evs: list[PlanEvaluator], problems: list[ReplanProblem], params: ReplanParams
+) -> list[tuple[Tensor, Terms, Terms]]:
+    """The bounded search of each problem from its warm durations (``evs[i]`` its evaluator):
+    per problem (best durations, their J and goal distance, the warm start's). A problem whose
+    warm start stays best in a round is done; the others go on together."""
+    ms = macro_set(problems[0].mission.platform)
+    idx = [torch.tensor([[ms.index(m) for m in p.macros]]) for p in problems]
+    d = [torch.tensor(p.warm, dtype=ev.dtype) for p, ev in zip(problems, evs, strict=True)]
+    # ceilings from the warm start: max(validated, 2 x warm)
+    ceiling = [ceilings(di, ev.max_step_s) for di, ev in zip(d, evs, strict=True)]
+    terms: list[Terms | None] = [None] * len(problems)
+    warm_terms: list[Terms | None] = [None] * len(problems)
+    active = list(range(len(problems)))
     for _ in range(params.rounds):
-        cand = _candidates(d, ceiling, macros, params)  # cand[0] is d itself
-        with torch.no_grad():
-            t = ev.evaluate(
-                Batch(torch.tensor([idx]).expand(len(cand), -1), cand),
-                base=torch.zeros(len(cand), dtype=torch.long),
-            )  # all share cand[0]
-        best = int(t.J.argmin())
-        if warm_terms is None:
-            warm_terms = {"J": float(t.J[0]), "d_goal": float(t.d_goal[0])}
-        d, terms = cand[best], {"J": float(t.J[best]), "d_goal": float(t.d_goal[best])}
-        if best == 0:  # the warm start stayed best: another round would score the same set
+        if not active:
             break
-    return d, terms, warm_terms
+        cand = {i: _candidates(d[i], ceiling[i], problems[i].macros, params) for i in active}
+        with torch.no_grad():  # every candidate shares its ticks with cand[0], the warm start
+            scored = evaluate_many(
+                [
+                    (
+                        evs[i],
+                        Batch(idx[i].expand(len(cand[i]), -1), cand[i]),
+                        torch.zeros(len(cand[i]), dtype=torch.long),
+                    )
+                    for i in active
+                ]
+            )
+        still = []
+        for i, t in zip(active, scored, strict=True):
+            best = int(t.J.argmin())
+            if warm_terms[i] is None:
+                warm_terms[i] = {"J": float(t.J[0]), "d_goal": float(t.d_goal[0])}
+            d[i], terms[i] = cand[i][best], {"J": float(t.J[best]), "d_goal": float(t.d_goal[best])}
+            if best != 0:  # the warm start stayed best: another round would score the same set
+                still.append(i)
+        active = still
+    return list(zip(d, terms, warm_terms, strict=True))
 
 
 def _full_search(ev: PlanEvaluator, idx: list[int], d: Tensor) -> tuple[Tensor, Terms, Terms]:
