@@ -109,16 +109,23 @@ def workers_check(rt: Runtime) -> dict:
 
 
 def models_check(rt: Runtime) -> dict:
-    """Have this process's rollouts been compiled yet (``compile`` on)?"""
-    if not rt.settings.compile:
-        return {"status": "ok", "compiled": [], "note": "compile is off: eager rollouts"}
-    done = sorted(p for p in ("asv", "auv") if rt.compiled(p))
-    if len(done) == 2:
-        return {"status": "ok", "compiled": done}
+    """How this process's rollouts run now per platform (``Runtime.rollouts``): ``ok`` once
+    every platform has a step kernel or compiled rollouts, or when neither is switched on."""
+    st = rt.settings
+    rollouts = {p: rt.rollouts(p) for p in ("asv", "auv")}
+    doc = {
+        "rollouts": rollouts,
+        "compiled": sorted(p for p, r in rollouts.items() if r == "compiled"),
+        "kernels": {p: rt.kernel_status(p) for p in rollouts} if st.kernels else "off",
+    }
+    if not (st.compile or st.kernels):
+        return {"status": "ok", **doc, "note": "compile and kernels are off: eager rollouts"}
+    if all(r != "eager" for r in rollouts.values()):
+        return {"status": "ok", **doc}
     return {
         "status": "warming",
-        "compiled": done,
-        "effect": "plans and replans run eager (slower) until their platform compiles",
+        **doc,
+        "effect": "plans and replans of a platform on eager rollouts are 10-50x slower",
     }
 
 
@@ -190,8 +197,9 @@ def create_app(rt: Runtime) -> FastAPI:
     @app.get("/readyz", responses={503: {"description": "a required dependency is down"}})
     def readyz() -> JSONResponse:
         """Database, queue and a live worker are required; the models, graph and LLM are
-        reported (replans run eager until compiled; planning degrades to geometric skeletons
-        without the LLM; map ingest waits for the graph)."""
+        reported (rollouts run eager until a step kernel or the compiled ones are ready;
+        planning degrades to geometric skeletons without the LLM; map ingest waits for the
+        graph)."""
         checks: dict[str, dict] = {}
         try:
             with rt.db.engine.connect() as c:

@@ -41,6 +41,7 @@ class Runtime:
     _models: dict[str, HybridSurrogate] = field(default_factory=dict)
     _lock: threading.Lock = field(default_factory=threading.Lock)
     _compiled: set[str] = field(default_factory=set)  # platforms whose step is compiled
+    _kernels: dict[str, str] = field(default_factory=dict)  # platform: kernels.prepare's answer
     _graph: object | None = None  # services.graph.store.GraphStore, opened on first use
     _breaker: CircuitBreaker | None = None
     _llm: LLMSelector | None = None
@@ -78,37 +79,61 @@ class Runtime:
             return self._models[platform]
 
     def warm_up(self, platforms: tuple[str, ...] = ("asv", "auv")) -> None:
-        """Load the models and, with ``compile`` on, compile their rollouts and the planner's
-        compiled helpers now (a minute or two per platform on a cold inductor cache, seconds on
-        a warm one) rather than inside the first plan or replan (``warm_up_compiled``)."""
+        """Load the models and, with ``kernels`` on, their step kernels (milliseconds from the
+        cache under ``data_dir/kernels``; 20-50 s a platform to build on a new machine or
+        model), so plans run fast from the first; then, with ``compile`` on, compile their
+        rollouts and the planner's compiled helpers (a minute or two per platform on a cold
+        inductor cache) rather than inside a plan (``warm_up_compiled``)."""
+        from models.surrogate import kernels
+
+        if self.settings.kernels:
+            for p in platforms:
+                t0 = time.perf_counter()
+                self._kernels[p] = kernels.prepare(
+                    self.model(p), self.settings.data_dir / "kernels"
+                )
+                log.info(
+                    "%s step kernel: %s (%.1f s)", p, self._kernels[p], time.perf_counter() - t0
+                )
+        if self.settings.compile:
+            for p in platforms:
+                self._compile(p)
+
+    def _compile(self, p: str) -> None:
         import torch
 
         from services.planning.planner import warm_up_compiled
 
-        for p in platforms:
-            model = self.model(p)
-            if self.settings.compile:
-                t0 = time.perf_counter()
-                n_pose = len(model.vehicle.pos_idx) + len(model.ang_idx)
-                # Two batch sizes: the second call recompiles once with a symbolic batch size,
-                # which then serves every batch (the first graph is specialized to its size).
-                for B in (3, 7):
-                    x0 = model.vehicle.rest_state(torch.zeros(B, n_pose))
-                    with torch.no_grad():
-                        model.rollout(
-                            x0,
-                            torch.zeros(B, 2, model.vehicle.action_dim),
-                            torch.zeros(5),
-                            compiled=True,
-                        )
-                warm_up_compiled(model, p)
-                self._compiled.add(p)
-                log.info("compiled the %s rollouts in %.1f s", p, time.perf_counter() - t0)
+        model = self.model(p)
+        t0 = time.perf_counter()
+        n_pose = len(model.vehicle.pos_idx) + len(model.ang_idx)
+        # Two batch sizes: the second call recompiles once with a symbolic batch size, which
+        # then serves every batch (the first graph is specialized to its size).
+        for B in (3, 7):
+            x0 = model.vehicle.rest_state(torch.zeros(B, n_pose))
+            with torch.no_grad():
+                model.rollout(
+                    x0, torch.zeros(B, 2, model.vehicle.action_dim), torch.zeros(5), compiled=True
+                )
+        warm_up_compiled(model, p)
+        self._compiled.add(p)
+        log.info("compiled the %s rollouts in %.1f s", p, time.perf_counter() - t0)
 
     def compiled(self, platform: str) -> bool:
         """Use the compiled step? Only once :meth:`warm_up` compiled it: until then rollouts
-        run eager (two threads must not compile the same function at once)."""
+        run on the step kernel or eager (two threads must not compile one function at once)."""
         return self.settings.compile and platform in self._compiled
+
+    def rollouts(self, platform: str) -> str:
+        """How this process's rollouts of ``platform`` run now: ``compiled`` (torch.compile),
+        ``kernel`` (the AOT step kernel) or ``eager``."""
+        if self.compiled(platform):
+            return "compiled"
+        model = self._models.get(platform)
+        return "kernel" if model is not None and model.kernel is not None else "eager"
+
+    def kernel_status(self, platform: str) -> str | None:
+        return self._kernels.get(platform)
 
     def warm_up_in_background(self) -> threading.Thread:
         t = threading.Thread(target=self.warm_up, name="wmplan-warm-up", daemon=True)

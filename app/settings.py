@@ -83,6 +83,12 @@ class Settings(BaseSettings):
         "faster passes after a one-off compile per platform (about a minute cold), "
         "done at process start",
     )
+    kernels: bool = Field(
+        True,
+        description="AOT-compiled step kernels under data_dir/kernels: plans fast from the "
+        "first request; built once per machine and model (20-50 s each, a C++ compiler "
+        "needed), loaded in milliseconds after",
+    )
     rate_limit_per_s: float = Field(20.0, gt=0, description="requests per second per API key")
     rate_limit_burst: float = Field(60.0, ge=1, description="requests at once per API key")
     anon_rate_limit_per_s: float = Field(

@@ -14,6 +14,24 @@ import torch
 # Tests ask the Ollama (stand-in) they configure; only the local backend's own tests load the
 # embedded model. Subprocesses the tests start inherit this.
 os.environ.setdefault("WMPLAN_LLM_BACKEND", "ollama")
+# Step kernels take 20-50 s to build into a fresh data directory: tests roll out eager, except
+# those that take the ``kernel_cache`` fixture.
+os.environ.setdefault("WMPLAN_KERNELS", "0")
+
+
+@pytest.fixture(scope="session")
+def kernel_cache(tmp_path_factory) -> Path:
+    """A kernel cache holding the step kernels of the shipped ASV checkpoint and of the ASV
+    hi-fi one (the hybrid step), built once per session."""
+    from models.surrogate import kernels
+    from models.surrogate.checkpoint import load
+
+    root = tmp_path_factory.mktemp("kernels")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        for variant in ("", "hifi"):
+            assert kernels.prepare(load("asv", variant), root).startswith("built")
+    return root
 
 
 @pytest.fixture(autouse=True)

@@ -151,7 +151,8 @@ def vlm_client():
 
 def planning_model(platform: str, sim: str | None):
     """The surrogate to plan with: for ``--sim hifi`` the fine-tuned ``P-hifi`` checkpoint when
-    there is one (as the paper planned for GazeboSim), else the shipped one, said on stderr."""
+    there is one (as the paper planned for GazeboSim), else the shipped one, said on stderr;
+    with its step kernel (:func:`with_kernel`)."""
     from models.surrogate.checkpoint import checkpoint_path, load
 
     if sim == "hifi":
@@ -159,10 +160,33 @@ def planning_model(platform: str, sim: str | None):
             print(
                 f"[wmplan] planning {platform} with the hi-fi fine-tuned surrogate", file=sys.stderr
             )
-            return load(platform, "hifi")
+            return with_kernel(load(platform, "hifi"))
         print(
             f"[wmplan] no {platform}-hifi checkpoint: planning with the analytical surrogate "
             f"(run `wmplan train --platform {platform} --hifi`)",
             file=sys.stderr,
         )
-    return load(platform)
+    return with_kernel(load(platform))
+
+
+def with_kernel(model):
+    """``model`` with its AOT step kernel attached, from the service's cache (``data_dir/
+    kernels``; built there first on a new machine or model, said on stderr), unless the
+    ``kernels`` setting is off."""
+    from app.settings import Settings
+    from models.surrogate import kernels
+
+    st = Settings()
+    if not st.kernels:
+        return model
+    cache = st.data_dir / "kernels"
+    if not kernels.kernel_path(model, cache).exists():
+        print(
+            f"[wmplan] building the {model.vehicle.name} step kernel under {cache} (once per "
+            "machine and model, 20-50 s)",
+            file=sys.stderr,
+        )
+    what = kernels.prepare(model, cache)
+    if what.startswith("failed"):
+        print(f"[wmplan] {model.vehicle.name} step kernel {what}: eager rollouts", file=sys.stderr)
+    return model

@@ -16,6 +16,7 @@ from app.cli.common import (
     log,
     planning_model,
     positive_int,
+    with_kernel,
 )
 from app.cli.common import disturbances as parse_disturbances
 from models.dynamics import PLATFORMS
@@ -225,7 +226,7 @@ def cmd_perf(args: argparse.Namespace) -> int:
         return _perf_family(args, platforms)
     reports, models = [], {}
     for p in platforms:
-        models[p] = model = load(p)
+        models[p] = model = with_kernel(load(p))
         reports.append(rollout_report(model, compiled=args.compile, threads=args.threads))
     out: dict = {"rollout": reports}
     if not args.rollouts_only:
@@ -243,12 +244,12 @@ def cmd_perf(args: argparse.Namespace) -> int:
             f"{r['matmul_peak_gflops']:.1f} GFLOP/s"
         )
         print(
-            "  model         batch  steps  compiled  ms/step  candidate-steps/s  GFLOP/s  of peak"
+            "  model         batch  steps  rollouts  ms/step  candidate-steps/s  GFLOP/s  of peak"
         )
         for row in r["rollout"]:
             kind = "hybrid" if row["residual"] else "physics-only"
             print(
-                f"  {kind:<12}  {row['batch']:5d}  {row['steps']:5d}  {str(row['compiled']):>8}  "
+                f"  {kind:<12}  {row['batch']:5d}  {row['steps']:5d}  {row['rollouts']:>8}  "
                 f"{row['ms_per_step']:7.2f}  {row['candidate_steps_per_s']:17.0f}  "
                 f"{row['gflops']:7.2f}  {100 * row['fraction_of_peak']:6.1f}%"
             )
@@ -257,7 +258,8 @@ def cmd_perf(args: argparse.Namespace) -> int:
         print(
             f"plan latency p50 {out['plan_latency_s']['p50']:.2f} s, replan latency p50 "
             f"{out['replan_latency_s']['p50']:.3f} s over {n} missions "
-            f"(compiled={args.compile}); batched vs sequential reference: "
+            f"(rollouts: {', '.join(r['rollouts'] for r in reports)}); batched vs sequential "
+            "reference: "
             f"{out['speedup_vs_reference']:.1f}x faster, J ratio "
             f"{out['j_ratio_vs_reference']:.4f}"
         )
@@ -265,17 +267,21 @@ def cmd_perf(args: argparse.Namespace) -> int:
 
 
 def _perf_family(args: argparse.Namespace, platforms: tuple[str, ...]) -> int:
+    from app.settings import Settings
     from models.surrogate.checkpoint import load
     from services.bench.family import family_latency
 
-    models = {p: load(p) for p in platforms}
-    out = family_latency(models, args.family, args.seed, args.compile, log=log("perf"))
+    st = Settings()
+    models = {p: with_kernel(load(p)) for p in platforms}
+    cache = st.data_dir / "kernels" if st.kernels else None
+    out = family_latency(
+        models, args.family, args.seed, args.compile, log=log("perf"), kernel_cache=cache
+    )
     if args.json:
         print(json.dumps(out, indent=2))
         return 0
-    print(
-        f"{args.family} generated missions per platform, seed {args.seed}, compiled={args.compile}"
-    )
+    modes = ", ".join(f"{p} {r['rollouts']}" for p, r in out["family"]["platforms"].items())
+    print(f"{args.family} generated missions per platform, seed {args.seed}, rollouts: {modes}")
     print("platform  cold first plan  warm p50  p95    max    executed d_goal mean/p95  reach")
     for p, r in out["family"]["platforms"].items():
         cold = r["cold"]["wall_s"] if r["cold"] else float("nan")

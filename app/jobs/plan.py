@@ -113,6 +113,7 @@ def run_plan(rt: Runtime, plan_id: str, attempt: int = 0, max_attempts: int = 1)
 
         budget = options.get("budget") or {}
         compiled = rt.compiled(mission.platform)  # False while the warm-up still compiles
+        rollouts = rt.rollouts(mission.platform)  # compiled, kernel or eager: said in the plan
         res = plan_mission(
             mission,
             planner,
@@ -144,6 +145,7 @@ def run_plan(rt: Runtime, plan_id: str, attempt: int = 0, max_attempts: int = 1)
         "optimize_s": round(res.plan_time_s, 3),
         "total_s": round(time.perf_counter() - t0, 3),
         "compiled": compiled,
+        "rollouts": rollouts,
     }
     doc["plan_time_s"] = doc["timings"]["total_s"]  # what the client waited, the LLM included
     if options.get("map_id"):

@@ -110,17 +110,24 @@ def replan_load(svc: Service, vessels: int, rate_hz: float, duration_s: float) -
     }
 
 
+def _warm(models: dict, compile_: bool) -> bool:
+    """The service's rollouts run as the load wants them: compiled, or on step kernels."""
+    want = "compiled" if compile_ else "kernel"
+    return all(r == want for r in models["rollouts"].values())
+
+
 def load_command(
     vessels: int, rate_hz: float, duration_s: float, compile_: bool, workdir: Path | None = None
 ) -> dict:
     """``wmplan load-replan`` (and the soak's load section): a fresh ``wmplan serve`` under
-    ``workdir`` (default a new temporary folder; compiled rollouts with ``compile_``, waited
-    for), then :func:`replan_load` against it."""
+    ``workdir`` (default a new temporary folder), waited for until its rollouts run on step
+    kernels (or compiled, with ``compile_``), then :func:`replan_load` against it."""
     workdir = workdir or Path(tempfile.mkdtemp(prefix="wmplan-load-"))
-    svc = Service(workdir, {**ENV, "WMPLAN_COMPILE": "1" if compile_ else "0"})
+    env = {**ENV, "WMPLAN_COMPILE": "1" if compile_ else "0", "WMPLAN_KERNELS": "1"}
+    svc = Service(workdir, env)
     try:
         t0 = time.perf_counter()
-        while compile_ and svc.http.get("/readyz").json()["checks"]["models"]["status"] != "ok":
+        while not _warm(svc.http.get("/readyz").json()["checks"]["models"], compile_):
             time.sleep(2.0)
         warm = round(time.perf_counter() - t0, 1)
         return {

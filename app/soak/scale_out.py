@@ -26,6 +26,7 @@ PLANNER = "uniform"
 # worker's imports on two cores) missed its heartbeats and its job ran twice (soak, 2026-12-24).
 ENV = {
     "WMPLAN_COMPILE": "0",
+    "WMPLAN_KERNELS": "0",  # eager, as the timings above assume (no 20-50 s build per start)
     "WMPLAN_HEARTBEAT_S": "1",
     "WMPLAN_STALLED_AFTER_S": "10",
     "WMPLAN_LLM_BACKEND": "ollama",  # the LLM faults are Ollama's (a stand-in); no local model

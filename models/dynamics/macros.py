@@ -177,12 +177,28 @@ def _displacements(platform: str, traj: Tensor) -> Tensor:
     return torch.stack(rows)
 
 
-@cache
+_CALM: dict[str, Tensor] = {}
+
+
 def calm_response(platform: str) -> Tensor:
     """Each macro held from rest in calm water (truth simulator, float64, sampled every
     ``CONTROL_DT``) until it is steady (:data:`STEADY_TOL`; at most :data:`STEADY_MAX_S`):
-    ``(n_macros, T + 1, S)``, in :func:`macro_set` order. Simulated in :data:`STEADY_CHUNK_S`
-    chunks, each from the last one's final state (the same RK4 steps as one long run)."""
+    ``(n_macros, T + 1, S)``, in :func:`macro_set` order. Simulated once per process (about
+    5 s), unless :func:`seed_calm_response` gave it from a disk cache first."""
+    if platform not in _CALM:
+        _CALM[platform] = _simulate_calm_response(platform)
+    return _CALM[platform]
+
+
+def seed_calm_response(platform: str, table: Tensor) -> None:
+    """Use ``table`` (what :func:`calm_response` computed in an earlier process of the same
+    code) instead of simulating it again."""
+    _CALM[platform] = table
+
+
+def _simulate_calm_response(platform: str) -> Tensor:
+    """:func:`calm_response`, simulated in :data:`STEADY_CHUNK_S` chunks, each from the last
+    one's final state (the same RK4 steps as one long run)."""
     from models.dynamics.integrate import CONTROL_DT, simulate_truth
 
     veh = make_vehicle(platform).double()

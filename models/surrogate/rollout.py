@@ -81,6 +81,33 @@ class Rollouts:
             cache[use_residual, idx] = torch.compile(fresh, dynamic=True, options=SCAN_OPTIONS)
         return cache[use_residual, idx]
 
+    def attach_kernel(self, kernel) -> None:
+        """Use ``kernel`` (a :class:`models.surrogate.kernels.StepKernel` of this model) for the
+        uncompiled rollouts' steps wherever no gradient is asked for."""
+        self.__dict__["_kernel"] = kernel
+
+    @property
+    def kernel(self):
+        """The attached step kernel, or None (eager steps)."""
+        return self.__dict__.get("_kernel")
+
+    def plain_step(self, use_residual: bool, *inputs: Tensor):
+        """The step an uncompiled rollout of ``inputs`` (x0, actions, forcing) takes: the
+        attached kernel when it computes exactly :meth:`step` for them (no gradient, its dtype,
+        the forcing it reads), else :meth:`step` itself."""
+        k = self.kernel
+        x0, _, forcing = inputs
+        usable = (
+            k is not None
+            and k.residual == (use_residual and self.residual_enabled)
+            and x0.dtype == k.dtype
+            and forcing.shape[-1] >= k.n_forcing
+            and not (torch.is_grad_enabled() and any(t.requires_grad for t in inputs))
+        )
+        if not usable:
+            return self.step
+        return lambda x, a, f, _use_residual=True: k(x, a, f)
+
     def can_scan(self, *inputs: Tensor) -> bool:
         """The compiled scan serves this call: the vehicle has a component form, and no
         gradient is asked for through the inputs."""
@@ -169,10 +196,11 @@ class Rollouts:
         if compiled:
             traj = self._compiled_rollout(x0, actions, forcing, use_residual)
         else:
+            step = self.plain_step(use_residual, x0, actions, forcing)
             x = x0
             out = [x0]
             for t in range(actions.shape[1]):
-                x = self.step(x, actions[:, t], forcing, use_residual)
+                x = step(x, actions[:, t], forcing, use_residual)
                 out.append(x)
             traj = torch.stack(out, 1)
         return _select(traj, keep, components)
@@ -255,7 +283,10 @@ class Rollouts:
                 components=components,
             )
         active = torch.searchsorted(s_start, torch.arange(T + 1), right=True).tolist()  # n_t
-        step = self.compiled_step() if compiled else self.step
+        if compiled:
+            step = self.compiled_step()
+        else:
+            step = self.plain_step(use_residual, x0, actions, forcing)
         acts = actions[order].transpose(0, 1).contiguous()  # (T, B, A)
         per_row = forcing.dim() == 2
         f_all = forcing[order].contiguous() if per_row else forcing

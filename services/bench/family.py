@@ -2,9 +2,10 @@
 executed goal distance, so what a user's missions get is tracked (the ten benchmark missions
 are a fixed, small target to be fast on).
 
-- cold: a fresh Python process (interpreter, torch import, checkpoint load; compiled: the
-  warm-up compile too) planning the family's first mission, wall time from spawn to answer:
-  what the first request of a just-started service waits;
+- cold: a fresh Python process (interpreter, torch import, checkpoint load, the step kernel
+  from ``kernel_cache`` when given; compiled: the warm-up compile too) planning the family's
+  first mission, wall time from spawn to answer: what the first request of a just-started
+  service waits;
 - warm: every mission of the family planned in this process after one untimed plan (compiled:
   after ``warm_up_compiled``), the plan's own ``plan_time_s``;
 - executed: each plan flown open loop once in the truth simulator with no trial disturbances
@@ -21,6 +22,7 @@ import subprocess
 import sys
 import time
 from collections.abc import Callable
+from pathlib import Path
 
 from models.surrogate import HybridSurrogate
 from services.planning.evaluate import execute
@@ -44,12 +46,15 @@ def _summary(xs: list[float]) -> dict:
     return {"p50": quantile(xs, 0.5), "p95": quantile(xs, 0.95), "max": max(xs, default=math.nan)}
 
 
-def cold_first_plan(platform: str, seed: int, compiled: bool) -> dict:
+def cold_first_plan(
+    platform: str, seed: int, compiled: bool, kernel_cache: Path | None = None
+) -> dict:
     """Wall time (s) of a fresh process planning the family's first mission, and the plan's own
     time inside it."""
+    cache = None if kernel_cache is None else str(kernel_cache)
     code = (
         "import json, sys; from services.bench.family import _first_plan; "
-        f"print(json.dumps(_first_plan({platform!r}, {seed}, {compiled})))"
+        f"print(json.dumps(_first_plan({platform!r}, {seed}, {compiled}, {cache!r})))"
     )
     t0 = time.perf_counter()
     out = subprocess.run(
@@ -59,11 +64,13 @@ def cold_first_plan(platform: str, seed: int, compiled: bool) -> dict:
     return {"wall_s": wall, **json.loads(out.stdout.strip().splitlines()[-1])}
 
 
-def _first_plan(platform: str, seed: int, compiled: bool) -> dict:
+def _first_plan(platform: str, seed: int, compiled: bool, kernel_cache: str | None) -> dict:
     """In the fresh process of :func:`cold_first_plan`: load, (compile,) plan one mission."""
+    from models.surrogate import kernels
     from models.surrogate.checkpoint import load
 
     model = load(platform)
+    kernel = kernels.prepare(model, Path(kernel_cache), False) if kernel_cache else None
     t0 = time.perf_counter()
     if compiled:
         warm_up_compiled(model, platform)
@@ -71,7 +78,7 @@ def _first_plan(platform: str, seed: int, compiled: bool) -> dict:
     res = plan_mission(
         generated_missions(platform, 1, seed)[0], "gradient", model, compiled=compiled
     )
-    return {"warm_up_s": warm_up, "plan_s": res.plan_time_s}
+    return {"warm_up_s": warm_up, "plan_s": res.plan_time_s, "kernel": kernel}
 
 
 def family_latency(
@@ -81,13 +88,16 @@ def family_latency(
     compiled: bool,
     cold: bool = True,
     log: Log | None = None,
+    kernel_cache: Path | None = None,
 ) -> dict:
     """Per platform in ``models``: the cold first plan (``cold``), the warm plan times over
-    ``n`` generated missions (``seed``) and their plans' executed goal distances."""
+    ``n`` generated missions (``seed``) and their plans' executed goal distances. The models'
+    rollouts run as they come (a step kernel attached or not); ``kernel_cache``: where the cold
+    process finds its kernel (None: it runs eager)."""
     out = {}
     for platform, model in models.items():
         missions = generated_missions(platform, n, seed)
-        first = cold_first_plan(platform, seed, compiled) if cold else None
+        first = cold_first_plan(platform, seed, compiled, kernel_cache) if cold else None
         if first and log:
             log(f"{platform}: a fresh process planned its first mission in {first['wall_s']:.1f} s")
         if compiled:
@@ -114,6 +124,7 @@ def family_latency(
                 )
         d = [r["d_goal_m"] for r in rows]
         out[platform] = {
+            "rollouts": "compiled" if compiled else "kernel" if model.kernel else "eager",
             "cold": first,
             "plan_s": _summary([r["plan_s"] for r in rows]),
             "d_goal_m": {"mean": sum(d) / len(d), **_summary(d)},

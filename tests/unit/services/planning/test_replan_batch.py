@@ -38,7 +38,7 @@ def test_a_batch_of_replans_answers_each_what_it_gets_alone(platform: str) -> No
         alone = replan(model, p.mission, p.macros, p.warm, p.measured, wave_hs=p.wave_hs)
         assert got.accepted == alone.accepted and got.reason == alone.reason
         assert got.durations == pytest.approx(alone.durations, abs=1e-4)
-        assert got.J == pytest.approx(alone.J, rel=1e-4, abs=1e-5)
+        assert pytest.approx(alone.J, rel=1e-4, abs=1e-5) == got.J
         assert got.predicted_d_goal_m == pytest.approx(alone.predicted_d_goal_m, abs=1e-4)
     assert len({tuple(d.durations) for d in together}) == len(problems)  # distinct answers
 
