@@ -37,6 +37,7 @@ services:
     build: .
     command: ["wmplan", "serve", "--host", "0.0.0.0", "--port", "8000", "--no-worker"]
     ports: ["8000:8000"]
+    volumes: [kernels:/var/lib/wmplan/kernels]  # step kernels: built once, shared
     environment: &wmplan-env
       WMPLAN_DATABASE_URL: postgresql://wmplan:wmplan@postgres:5432/wmplan
       WMPLAN_NEO4J_URI: bolt://neo4j:7687
@@ -53,6 +54,7 @@ services:
   worker:
     build: .
     command: ["wmplan", "worker", "--metrics-port", "9100"]
+    volumes: [kernels:/var/lib/wmplan/kernels]
     environment:
       <<: *wmplan-env
       WMPLAN_COMPILE: "1"
@@ -69,6 +71,7 @@ services:
       retries: 3
 
 volumes:
+  kernels:
   pgdata:
   neo4jdata:
   ollama:
