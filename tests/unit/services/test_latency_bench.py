@@ -39,7 +39,7 @@ def test_family_latency_summarizes_warm_plans(monkeypatch) -> None:
     monkeypatch.setattr(optimizer, "DEFAULT", replace(optimizer.DEFAULT, max_cd_rounds=1))
     out = family.family_latency({"asv": physics_only_model("asv")}, 2, 0, False, cold=False)
     r = out["family"]["platforms"]["asv"]
-    assert len(r["missions"]) == 2 and r["cold"] is None
+    assert len(r["missions"]) == 2 and r["cold"] is None and r["rollouts"] == "eager"
     assert 0 < r["plan_s"]["p50"] <= r["plan_s"]["p95"] <= r["plan_s"]["max"]
     assert r["d_goal_m"]["mean"] < 1.0 and r["reach"] == 1.0 and r["collisions"] == 0
 
