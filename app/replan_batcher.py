@@ -84,17 +84,21 @@ class ReplanBatcher:
 
     def _run(self, batch: list[_Item]) -> None:
         model, compiled = batch[0].model, batch[0].compiled
-        with self.lock:
-            self.batches = [*self.batches[-99:], len(batch)]
-            try:
-                results = self.solve(model, [it.problem for it in batch], compiled)
-                for it, r in zip(batch, results, strict=True):
-                    it.result = r
-            except Exception:
-                for it in batch:  # alone, each problem gets its own answer or its own error
-                    try:
-                        it.result = self.solve(model, [it.problem], compiled)[0]
-                    except Exception as exc:
-                        it.error = exc
-        for it in batch:
-            it.done = True
+        try:
+            with self.lock:
+                self.batches = [*self.batches[-99:], len(batch)]
+                try:
+                    results = self.solve(model, [it.problem for it in batch], compiled)
+                    for it, r in zip(batch, results, strict=True):
+                        it.result = r
+                except Exception:
+                    for it in batch:  # alone, each problem gets its own answer or its own error
+                        try:
+                            it.result = self.solve(model, [it.problem], compiled)[0]
+                        except Exception as exc:
+                            it.error = exc
+        finally:  # even when interrupted: no thread waits for an item nobody will solve
+            for it in batch:
+                if it.result is None and it.error is None:
+                    it.error = RuntimeError("the replan was interrupted")
+                it.done = True
