@@ -122,9 +122,8 @@ def build(model, path: Path) -> Path:
 
 
 class StepKernel:
-    """A loaded kernel: :meth:`components` is :meth:`HybridSurrogate.step` (``use_residual``
-    as ``residual`` says) in the component-major layout, no gradient; the rollouts call it
-    (``Rollouts.usable_kernel``)."""
+    """A loaded kernel with :meth:`HybridSurrogate.step`'s contract for the rows layout:
+    ``(x (B, S), a (B, A), forcing (F,) or (B, F)) -> (B, S)``, no gradient."""
 
     def __init__(self, path: Path, dtype: torch.dtype, n_forcing: int, residual: bool) -> None:
         self.path = path
@@ -142,6 +141,15 @@ class StepKernel:
     def components(self, x: Tensor, a: Tensor, f: Tensor) -> Tensor:
         """The component-major step: ``x (S, B)``, ``a (A, B)``, ``f (F, B)``, B >= 2."""
         return self._run(x, a, f)
+
+    def __call__(self, x: Tensor, a: Tensor, forcing: Tensor) -> Tensor:
+        B = x.shape[0]
+        if B == 1:  # the kernel's batch is >= 2 (an export specializes size 1)
+            return self(x.expand(2, -1), a.expand(2, -1), forcing)[:1]
+        f = forcing[..., : self.n_forcing]  # the analytical step reads the first five only
+        f = f if f.dim() == 2 else f.expand(B, -1)
+        out = self._run(x.T.contiguous(), a.T.contiguous(), f.T.contiguous())
+        return out.T
 
 
 def _seed_calm_table(platform: str, cache_dir: Path) -> None:

@@ -91,21 +91,22 @@ class Rollouts:
         """The attached step kernel, or None (eager steps)."""
         return self.__dict__.get("_kernel")
 
-    def usable_kernel(self, use_residual: bool, *inputs: Tensor):
-        """The attached kernel where it computes exactly :meth:`step` for ``inputs`` (x0,
-        actions, forcing): no gradient asked for, its dtype, the forcing it reads, the residual
-        on or off as it was built; else None."""
+    def plain_step(self, use_residual: bool, *inputs: Tensor):
+        """The step an uncompiled rollout of ``inputs`` (x0, actions, forcing) takes: the
+        attached kernel when it computes exactly :meth:`step` for them (no gradient, its dtype,
+        the forcing it reads), else :meth:`step` itself."""
         k = self.kernel
         x0, _, forcing = inputs
         usable = (
             k is not None
-            and self.vehicle.components_match_deriv
             and k.residual == (use_residual and self.residual_enabled)
             and x0.dtype == k.dtype
             and forcing.shape[-1] >= k.n_forcing
             and not (torch.is_grad_enabled() and any(t.requires_grad for t in inputs))
         )
-        return k if usable else None
+        if not usable:
+            return self.step
+        return lambda x, a, f, _use_residual=True: k(x, a, f)
 
     def can_scan(self, *inputs: Tensor) -> bool:
         """The compiled scan serves this call: the vehicle has a component form, and no
@@ -148,12 +149,8 @@ class Rollouts:
         x = x0.T.contiguous()
         f = forcing.expand(B, forcing.shape[-1]).T.to(x.dtype).contiguous()
         acts = actions.permute(2, 1, 0).to(x.dtype).contiguous()  # (A, T, B)
-        k = None if compiled else self.usable_kernel(use_residual, x0, actions, forcing)
         with torch.no_grad():
-            if k is not None:
-                last, ys = _kernel_loop(k, x, acts, f, cols)
-            else:
-                last, ys = self.scan_rollout_fn(use_residual, keep, compiled)(x, acts, f)
+            last, ys = self.scan_rollout_fn(use_residual, keep, compiled)(x, acts, f)
         traj = torch.cat((x[cols, None], ys), 1)  # (K, T + 1, B)
         return last.T, traj if components else traj.permute(2, 1, 0)
 
@@ -190,24 +187,20 @@ class Rollouts:
             ``(B, T + 1, S)`` (or ``K = len(keep)`` components) including ``x0``; with
             ``components``, ``(K, T + 1, B)`` (for reductions over time, vectorized across the
             batch). ``compiled``: :meth:`scan_rollout` where :meth:`can_scan`, else one
-            :meth:`compiled_step` call per step; uncompiled: the step kernel where
-            :meth:`usable_kernel` (component-major, :func:`_kernel_loop`), else eager steps.
+            :meth:`compiled_step` call per step.
         """
         if compiled and self.can_scan(x0, actions, forcing):
             return self.scan_rollout(
                 x0, actions, forcing, use_residual, keep=keep, components=components
             )[1]
-        if not compiled and self.usable_kernel(use_residual, x0, actions, forcing) is not None:
-            return self.scan_rollout(
-                x0, actions, forcing, use_residual, False, keep=keep, components=components
-            )[1]
         if compiled:
             traj = self._compiled_rollout(x0, actions, forcing, use_residual)
         else:
+            step = self.plain_step(use_residual, x0, actions, forcing)
             x = x0
             out = [x0]
             for t in range(actions.shape[1]):
-                x = self.step(x, actions[:, t], forcing, use_residual)
+                x = step(x, actions[:, t], forcing, use_residual)
                 out.append(x)
             traj = torch.stack(out, 1)
         return _select(traj, keep, components)
@@ -276,8 +269,7 @@ class Rollouts:
         pos = torch.empty_like(order)
         pos[order] = rows  # position of each candidate in the sorted batch
         s_start, s_base = start[order], pos[base[order]]
-        kernel = not compiled and self.usable_kernel(use_residual, x0, actions, forcing)
-        if (compiled and self.can_scan(x0, actions, forcing)) or kernel:
+        if compiled and self.can_scan(x0, actions, forcing):
             return self._scan_shared(
                 x0,
                 actions,
@@ -287,12 +279,14 @@ class Rollouts:
                 s_start,
                 s_base,
                 use_residual,
-                compiled,
                 keep=keep,
                 components=components,
             )
         active = torch.searchsorted(s_start, torch.arange(T + 1), right=True).tolist()  # n_t
-        step = self.compiled_step() if compiled else self.step
+        if compiled:
+            step = self.compiled_step()
+        else:
+            step = self.plain_step(use_residual, x0, actions, forcing)
         acts = actions[order].transpose(0, 1).contiguous()  # (T, B, A)
         per_row = forcing.dim() == 2
         f_all = forcing[order].contiguous() if per_row else forcing
@@ -370,20 +364,6 @@ class Rollouts:
         idx = torch.where(tick[:, None] <= s_start, s_base, rows)[:, pos]  # (T + 1, B)
         traj = out.gather(2, idx.expand(out.shape[0], -1, -1))  # (K, T + 1, B), caller's order
         return traj if components else traj.permute(2, 1, 0)
-
-
-def _kernel_loop(k, x: Tensor, acts: Tensor, f: Tensor, cols: list[int]) -> tuple[Tensor, Tensor]:
-    """``scan_rollout_fn``'s ``run`` on a step kernel: ``x (S, B)``, ``acts (A, T, B)``,
-    ``f (FORCING_DIM, B)`` -> the last state and the ``cols`` components ``(K, T, B)``; one
-    kernel call per tick, everything component-major (no per-tick transposes)."""
-    a_t = acts.permute(1, 0, 2).contiguous()  # (T, A, B): each tick's commands contiguous
-    fk = f[: k.n_forcing].contiguous()
-    xs = []
-    for t in range(a_t.shape[0]):
-        x = k.components(x, a_t[t], fk)
-        xs.append(x)
-    ys = torch.stack(xs, 1)  # (S, T, B)
-    return x, ys if len(cols) == ys.shape[0] else ys[cols]
 
 
 def _select(traj: Tensor, keep: tuple[int, ...] | None, components: bool) -> Tensor:

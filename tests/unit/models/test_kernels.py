@@ -55,13 +55,12 @@ def test_the_kernel_serves_only_the_step_it_was_built_for(kernel_cache) -> None:
     model = _load("hifi")
     kernels.prepare(model, kernel_cache)
     x0, acts, f = _inputs(model, 4, 3)
-    k = model.kernel
-    assert model.usable_kernel(True, x0, acts, f) is k  # no gradient: the kernel
-    assert model.usable_kernel(False, x0, acts, f) is None  # the analytical step asked for
-    assert model.usable_kernel(True, x0.double(), acts, f) is None  # another dtype
-    assert model.usable_kernel(True, x0, acts, f[:5]) is None  # forcing it does not read
+    assert model.plain_step(True, x0, acts, f) != model.step  # no gradient: the kernel
+    assert model.plain_step(False, x0, acts, f) == model.step  # the analytical step asked for
+    assert model.plain_step(True, x0.double(), acts, f) == model.step  # another dtype
+    assert model.plain_step(True, x0, acts, f[:5]) == model.step  # forcing it does not read
     wanted = acts.clone().requires_grad_(True)  # a gradient asked for: eager, with a tape
-    assert model.usable_kernel(True, x0, wanted, f) is None
+    assert model.plain_step(True, x0, wanted, f) == model.step
     assert model.rollout(x0, wanted, f).requires_grad
 
 
