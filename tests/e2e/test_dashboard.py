@@ -250,7 +250,9 @@ def test_a_dropped_event_stream_reconnects_and_says_so(page, svc: Service, ollam
 
 
 def test_an_operator_cancels_a_queued_plan_a_viewer_cannot(page, svc: Service, ollama) -> None:
-    ollama.answers = [SKELETON, SKELETON]
+    # The first plan holds the one worker while the second is looked at: its LLM answers after
+    # 8 s (within the deadline), whatever this machine's speed makes of its optimization.
+    ollama.answers = [("sleep", 8), SKELETON]
     slow = {"use_llm": True, "budget": {"cd_rounds": 12, "adam_iters": 6}}
     first = svc.http.post("/v1/missions", json=mission("dash-slow", slow)).json()["id"]
     queued = svc.http.post("/v1/missions", json=mission("dash-queued")).json()["id"]
