@@ -4,6 +4,7 @@ ArduRover stand-in over MAVLink/UDP flying the truth simulator in real time."""
 from __future__ import annotations
 
 import math
+import shutil
 import socket
 import threading
 import time
@@ -68,7 +69,13 @@ class Served:
 
 
 @pytest.fixture
-def flight(api: Api):
+def flight(api: Api, kernel_cache, tmp_path):
+    # a service as deployed: rollouts on the step kernel, replans in tens of ms; eager ones
+    # take ~1 s here, and the vessel flies the next step's set point while it waits
+    shutil.copytree(kernel_cache, tmp_path / "kernels")
+    api.rt.settings = api.rt.settings.model_copy(update={"data_dir": tmp_path, "kernels": True})
+    api.rt.warm_up(("asv",))
+    assert api.rt.rollouts("asv") == "kernel"
     pid = api.client.post("/v1/missions", json=MISSION, headers=api.h("operator")).json()["id"]
     run_plan(api.rt, pid)
     plan = api.client.get(f"/v1/plans/{pid}", headers=api.h("viewer")).json()
