@@ -7,9 +7,9 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from app.cli import map_cmds, model_cmds, plan_cmds, service_cmds, vessel_cmds
+from app.cli import map_cmds, model_cmds, perf_cmds, plan_cmds, service_cmds, vessel_cmds
 
-GROUPS = (model_cmds, plan_cmds, service_cmds, map_cmds, vessel_cmds)
+GROUPS = (model_cmds, plan_cmds, perf_cmds, service_cmds, map_cmds, vessel_cmds)
 
 
 def build_parser() -> argparse.ArgumentParser:
