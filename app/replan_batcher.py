@@ -9,8 +9,15 @@ the next leader go. A lone vessel waits for nothing (no gathering window: a requ
 the solver idle is solved at once); under load, the requests that arrive during a solve form
 the next batch.
 
-A solve that raises is retried one problem at a time, so a problem that breaks the batch fails
-alone and the others still get their answers.
+Each request hands over how to build its problem (``prepare``), not the problem: the leader
+builds every problem of its batch under the compute lock, just before the solve. Building one
+rolls out the model too (the current fit of :mod:`services.planning.adaptation`), and a thread
+that took the lock for that itself would wait for the running solve first and for its own batch
+after (a profile of 16 vessels at 2 Hz found request threads waiting on the lock in the fit as
+long as in the batcher).
+
+A problem whose ``prepare`` raises fails alone; a solve that raises is retried one problem at a
+time, so a problem that breaks the batch fails alone and the others still get their answers.
 """
 
 from __future__ import annotations
@@ -29,7 +36,7 @@ Solve = Callable[[Any, list[ReplanProblem], bool], list[ReplanDecision]]
 class _Item:
     model: Any
     compiled: bool
-    problem: ReplanProblem
+    prepare: Callable[[], ReplanProblem]
     done: bool = False
     result: ReplanDecision | None = None
     error: BaseException | None = None
@@ -51,8 +58,12 @@ class ReplanBatcher:
     _pending: list[_Item] = field(default_factory=list)
     _busy: bool = False
 
-    def submit(self, model: Any, problem: ReplanProblem, compiled: bool) -> ReplanDecision:
-        item = _Item(model, compiled, problem)
+    def submit(
+        self, model: Any, prepare: Callable[[], ReplanProblem], compiled: bool
+    ) -> ReplanDecision:
+        """The decision for the problem ``prepare()`` builds (in the leader's thread, under the
+        lock); raises what ``prepare`` or the solve raised for it."""
+        item = _Item(model, compiled, prepare)
         with self._cv:
             self._pending.append(item)
             while not item.done:
@@ -86,15 +97,21 @@ class ReplanBatcher:
         model, compiled = batch[0].model, batch[0].compiled
         try:
             with self.lock:
-                self.batches = [*self.batches[-99:], len(batch)]
+                ready = []
+                for it in batch:
+                    try:
+                        ready.append((it, it.prepare()))
+                    except Exception as exc:
+                        it.error = exc
+                self.batches = [*self.batches[-99:], len(ready)]
                 try:
-                    results = self.solve(model, [it.problem for it in batch], compiled)
-                    for it, r in zip(batch, results, strict=True):
+                    results = self.solve(model, [p for _, p in ready], compiled) if ready else []
+                    for (it, _), r in zip(ready, results, strict=True):
                         it.result = r
                 except Exception:
-                    for it in batch:  # alone, each problem gets its own answer or its own error
+                    for it, p in ready:  # alone, each problem gets its own answer or its error
                         try:
-                            it.result = self.solve(model, [it.problem], compiled)[0]
+                            it.result = self.solve(model, [p], compiled)[0]
                         except Exception as exc:
                             it.error = exc
         finally:  # even when interrupted: no thread waits for an item nobody will solve

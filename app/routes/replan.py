@@ -92,13 +92,33 @@ def post_replan(
         detail = "; ".join(f"{e['field']}: {e['message']}" for e in errors[:5])
         raise Problem(422, "Invalid request", detail, errors=errors)
     model = rt.model(mission.platform)
-    fit = _fit(ex.get("adaptation"), model, mission, ticks, state, rt.compiled(mission.platform))
+    compiled = rt.compiled(mission.platform)
     first = k if mid else k + 1  # the first step still (partly) to fly
     rest_m = macros[first:]
     rest_d = ([durations[k] - req.elapsed_s] if mid else []) + durations[k + 1 :]
     pos = [state[i] for i in vehicle.pos_idx]
     d_goal = math.dist(pos[: mission.dim], mission.goal)
-    if rest_m and d_goal <= GOAL_REACHED_M:
+    fit: CurrentFit | None = None
+    if rest_m and d_goal > GOAL_REACHED_M:
+
+        def prepare() -> ReplanProblem:  # in the batch's leader, under the compute lock
+            nonlocal fit
+            fit = _fit(ex.get("adaptation"), model, mission, ticks, state, compiled)
+            x = torch.tensor(state, dtype=model.feat_mean.dtype)
+            return ReplanProblem(adapted(mission, fit), rest_m, rest_d, x, req.wave_hs)
+
+        dec = _REPLANS.submit(model, prepare, compiled)
+        out = dict(
+            accepted=dec.accepted,
+            reason=dec.reason,
+            threshold=dec.threshold,
+            warm_total_s=dec.warm_total_s,
+            new_total_s=dec.new_total_s,
+            proposed_durations=[round(d, 3) for d in dec.proposed],
+            predicted_d_goal_m=_finite_or_none(dec.predicted_d_goal_m),
+        )
+        new_rest = [round(d, 3) for d in dec.durations]
+    elif rest_m:
         out = dict(
             accepted=True,
             reason=f"goal reached: {d_goal:.2f} m from the goal (within "
@@ -110,25 +130,6 @@ def post_replan(
             predicted_d_goal_m=d_goal,
         )
         new_rest = [0.0] * len(rest_m)
-    elif rest_m:
-        problem = ReplanProblem(
-            adapted(mission, fit),
-            rest_m,
-            rest_d,
-            torch.tensor(state, dtype=model.feat_mean.dtype),
-            wave_hs=req.wave_hs,
-        )
-        dec = _REPLANS.submit(model, problem, rt.compiled(mission.platform))
-        out = dict(
-            accepted=dec.accepted,
-            reason=dec.reason,
-            threshold=dec.threshold,
-            warm_total_s=dec.warm_total_s,
-            new_total_s=dec.new_total_s,
-            proposed_durations=[round(d, 3) for d in dec.proposed],
-            predicted_d_goal_m=_finite_or_none(dec.predicted_d_goal_m),
-        )
-        new_rest = [round(d, 3) for d in dec.durations]
     else:
         out = dict(
             accepted=True,
@@ -140,6 +141,9 @@ def post_replan(
             predicted_d_goal_m=None,
         )
         new_rest = []
+    if fit is None:  # no replan built it
+        with _COMPUTE:
+            fit = _fit(ex.get("adaptation"), model, mission, ticks, state, compiled)
     decision = ReplanOut(
         plan_id=plan_id,
         seq=req.seq,
@@ -296,7 +300,8 @@ def _fit(
 ) -> CurrentFit:
     """The current fit after this report: the last one's (the prior at the first report, from
     the plan's start state) updated with the interval since (``services.planning.adaptation``).
-    ``ticks``: every tick sent up to this report."""
+    ``ticks``: every tick sent up to this report. Rolls out the model: the caller holds the
+    compute lock (the replan batcher does, for the problems it builds)."""
     dtype = model.feat_mean.dtype
     if stored is None:
         fit, since = CurrentFit.prior(), 0
@@ -304,9 +309,8 @@ def _fit(
     else:
         fit, since = CurrentFit.from_dict(stored), round(stored["elapsed_s"] / model.dt)
         x_prev = torch.tensor(stored["state"], dtype=dtype)
-    with _COMPUTE:
-        x_now = torch.tensor(state, dtype=dtype)
-        return update(fit, model, mission, x_prev, ticks[since:], x_now, compiled=compiled)
+    x_now = torch.tensor(state, dtype=dtype)
+    return update(fit, model, mission, x_prev, ticks[since:], x_now, compiled=compiled)
 
 
 def _adaptation_out(mission: Mission, fit: CurrentFit) -> AdaptationOut:

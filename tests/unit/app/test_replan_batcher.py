@@ -32,7 +32,7 @@ def _submit_all(b: ReplanBatcher, jobs: list[tuple[object, int]]) -> dict[int, o
 
     def go(model, p) -> None:
         try:
-            out[p] = b.submit(model, p, compiled=False)
+            out[p] = b.submit(model, lambda: p, compiled=False)
         except RuntimeError as exc:
             out[p] = exc
 
@@ -52,7 +52,7 @@ def test_concurrent_replans_share_solves_and_each_gets_its_own_answer() -> None:
     assert out == {p: 2 * p for p in range(12)}
     assert len(rec.calls) < 12 and max(b.batches) > 1  # later arrivals waited for one solve
     assert sorted(p for _, ps, _ in rec.calls for p in ps) == list(range(12))  # each solved once
-    assert b.submit("asv", 7, compiled=False) == 14 and b.batches[-1] == 1  # alone: at once
+    assert b.submit("asv", lambda: 7, compiled=False) == 14 and b.batches[-1] == 1  # alone: at once
 
 
 def test_a_problem_that_breaks_the_batch_fails_alone() -> None:
@@ -70,10 +70,37 @@ def test_problems_of_different_models_never_share_a_solve() -> None:
         assert {p % 2 for p in problems} == {1 if model == "asv" else 0}
 
 
-def test_the_batch_holds_the_compute_lock() -> None:
+def test_a_problem_that_cannot_be_built_fails_alone() -> None:
+    rec = Recorder()
+    b = ReplanBatcher(solve=rec)
+    out: dict[int, object] = {}
+
+    def build(p: int) -> int:
+        if p == 2:
+            raise ValueError("no state")
+        return p
+
+    def go(p: int) -> None:
+        try:
+            out[p] = b.submit("asv", lambda: build(p), compiled=False)
+        except ValueError as exc:
+            out[p] = exc
+
+    threads = [threading.Thread(target=go, args=(p,)) for p in range(5)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(10)
+    assert isinstance(out.pop(2), ValueError)
+    assert out == {p: 2 * p for p in range(5) if p != 2}
+    assert 2 not in [p for _, ps, _ in rec.calls for p in ps]
+
+
+def test_problems_are_built_and_solved_under_the_compute_lock() -> None:
     lock = threading.Lock()
     seen = []
     b = ReplanBatcher(lock=lock, solve=lambda m, ps, c: seen.append(lock.locked()) or ps)
-    assert b.submit("asv", 1, compiled=True) == 1 and seen == [True]
+    assert b.submit("asv", lambda: seen.append(lock.locked()) or 1, compiled=True) == 1
+    assert seen == [True, True]
     with pytest.raises(TypeError):
-        ReplanBatcher(solve=lambda m, ps, c: None).submit("asv", 1, compiled=False)
+        ReplanBatcher(solve=lambda m, ps, c: None).submit("asv", lambda: 1, compiled=False)
