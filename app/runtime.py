@@ -127,10 +127,10 @@ class Runtime:
     def rollouts(self, platform: str) -> str:
         """How this process's rollouts of ``platform`` run now: ``compiled`` (torch.compile),
         ``kernel`` (the AOT step kernel) or ``eager``."""
-        if self.compiled(platform):
-            return "compiled"
         model = self._models.get(platform)
-        return "kernel" if model is not None and model.kernel is not None else "eager"
+        if model is None:
+            return "compiled" if self.compiled(platform) else "eager"
+        return model.rollout_mode(self.compiled(platform))
 
     def kernel_status(self, platform: str) -> str | None:
         return self._kernels.get(platform)

@@ -17,6 +17,7 @@ read-only cache) leaves the model on eager steps and says why.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import logging
 import os
@@ -55,7 +56,9 @@ def forcing_dim(model) -> int:
     return FORCING_DIM if model.residual_enabled else PHYSICS_FORCING_DIM
 
 
+@functools.cache
 def _source_digest() -> str:
+    """The source under ``models/`` (fixed for the life of a process)."""
     h = hashlib.sha256()
     for p in sorted(MODEL_SOURCE.rglob("*.py")):
         h.update(str(p.relative_to(MODEL_SOURCE)).encode())

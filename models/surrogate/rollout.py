@@ -91,6 +91,11 @@ class Rollouts:
         """The attached step kernel, or None (eager steps)."""
         return self.__dict__.get("_kernel")
 
+    def rollout_mode(self, compiled: bool) -> str:
+        """How uncompiled (``compiled`` False) or compiled rollouts of this model run, as plans
+        and reports name it: ``compiled``, ``kernel`` (the step kernel) or ``eager``."""
+        return "compiled" if compiled else "kernel" if self.kernel is not None else "eager"
+
     def plain_step(self, use_residual: bool, *inputs: Tensor):
         """The step an uncompiled rollout of ``inputs`` (x0, actions, forcing) takes: the
         attached kernel when it computes exactly :meth:`step` for them (no gradient, its dtype,

@@ -124,7 +124,7 @@ def family_latency(
                 )
         d = [r["d_goal_m"] for r in rows]
         out[platform] = {
-            "rollouts": "compiled" if compiled else "kernel" if model.kernel else "eager",
+            "rollouts": model.rollout_mode(compiled),
             "cold": first,
             "plan_s": _summary([r["plan_s"] for r in rows]),
             "d_goal_m": {"mean": sum(d) / len(d), **_summary(d)},

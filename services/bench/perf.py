@@ -73,7 +73,7 @@ def _throughput(
         "batch": batch,
         "steps": steps,
         "compiled": compiled,
-        "rollouts": "compiled" if compiled else "kernel" if model.kernel else "eager",
+        "rollouts": model.rollout_mode(compiled),
         "seconds": best,
         "candidate_steps_per_s": batch * steps / best,
         "ms_per_step": 1e3 * best / steps,
@@ -99,7 +99,7 @@ def rollout_report(
         r["fraction_of_peak"] = r["gflops"] / peak
     return {
         "platform": model.vehicle.name,
-        "rollouts": "compiled" if compiled else "kernel" if model.kernel else "eager",
+        "rollouts": model.rollout_mode(compiled),
         "threads": torch.get_num_threads(),
         "matmul_peak_gflops": peak,
         "rollout": rows,
