@@ -288,7 +288,9 @@ class PlanOut(BaseModel):
         "the plan, the LLM wait included (= timings.total_s)",
     )
     timings: dict | None = Field(
-        None, description="llm_wait_s, optimize_s, total_s, and whether the rollouts ran compiled"
+        None,
+        description="llm_wait_s, optimize_s (rollout_s of it inside the world model), total_s, "
+        "and how the rollouts ran (compiled, rollouts)",
     )
     links: dict[str, str]
 

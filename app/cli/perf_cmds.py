@@ -79,12 +79,16 @@ def _perf_family(args: argparse.Namespace, platforms: tuple[str, ...]) -> int:
         return 0
     modes = ", ".join(f"{p} {r['rollouts']}" for p, r in out["family"]["platforms"].items())
     print(f"{args.family} generated missions per platform, seed {args.seed}, rollouts: {modes}")
-    print("platform  cold first plan  warm p50  p95    max    executed d_goal mean/p95  reach")
+    print(
+        "platform  cold first plan  warm p50  p95    max    rollouts  "
+        "executed d_goal mean/p95  reach"
+    )
     for p, r in out["family"]["platforms"].items():
         cold = r["cold"]["wall_s"] if r["cold"] else float("nan")
         s, d = r["plan_s"], r["d_goal_m"]
         print(
             f"{p:<8}  {cold:13.1f} s  {s['p50']:6.2f} s {s['p95']:5.2f} s {s['max']:5.2f} s"
+            f"  {100 * r['rollout_share']:6.0f} %"
             f"  {d['mean']:5.2f} / {d['p95']:5.2f} m          {r['reach']:.2f}"
             f"  ({r['collisions']} collisions)"
         )

@@ -143,6 +143,7 @@ def run_plan(rt: Runtime, plan_id: str, attempt: int = 0, max_attempts: int = 1)
     doc["timings"] = {
         "llm_wait_s": llm_wait,
         "optimize_s": round(res.plan_time_s, 3),
+        "rollout_s": round(res.rollout_s, 3),  # of optimize_s, in the world model's rollouts
         "total_s": round(time.perf_counter() - t0, 3),
         "compiled": compiled,
         "rollouts": rollouts,

@@ -8,6 +8,8 @@ are a fixed, small target to be fast on).
   service waits;
 - warm: every mission of the family planned in this process after one untimed plan (compiled:
   after ``warm_up_compiled``), the plan's own ``plan_time_s``;
+- rollout share: of the warm plans' time, the share inside the world model's rollouts (the
+  rest is tick commands, cost, the optimizer's own Python and torch dispatch);
 - executed: each plan flown open loop once in the truth simulator with no trial disturbances
   (the planner's quality alone), goal distance and collisions.
 
@@ -112,6 +114,7 @@ def family_latency(
                     "mission": m.name,
                     "towers": len(m.boxes),
                     "plan_s": res.plan_time_s,
+                    "rollout_s": res.rollout_s,
                     "d_goal_m": trial.d_goal_m,
                     "reached": trial.reached,
                     "collisions": trial.collisions,
@@ -127,6 +130,8 @@ def family_latency(
             "rollouts": model.rollout_mode(compiled),
             "cold": first,
             "plan_s": _summary([r["plan_s"] for r in rows]),
+            # of the warm plans' time, the share inside the world model's rollouts
+            "rollout_share": sum(r["rollout_s"] for r in rows) / sum(r["plan_s"] for r in rows),
             "d_goal_m": {"mean": sum(d) / len(d), **_summary(d)},
             "reach": sum(r["reached"] for r in rows) / len(rows),
             "collisions": sum(r["collisions"] for r in rows),

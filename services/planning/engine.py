@@ -19,6 +19,7 @@ tick, and the optimizer used such short steps to place the AUV (AUV ``slalom``: 
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 
 import torch
@@ -82,6 +83,7 @@ class PlanEvaluator:
         self.halves = torch.tensor([b.half for b in mission.boxes], dtype=self.dtype).reshape(-1, D)
         self.forcing = mission.environment.dynamics().forcing(self.dtype)
         self.n_rollouts = 0  # candidates evaluated (for perf reporting)
+        self.rollout_s = 0.0  # wall time inside the world model's rollouts (for perf reporting)
         self.n_rescored = 0  # of those, incumbents re-scored as shared-prefix roots (phase 2)
 
     def _fast(self, B: int) -> bool:
@@ -129,14 +131,16 @@ class PlanEvaluator:
         x0 = self.x0.expand(B, -1) if x0 is None else x0
         forcing = self.forcing if forcing is None else forcing
         self.n_rollouts += B
+        t0 = time.perf_counter()
         if base is not None:
             traj = self.model.rollout_shared(
                 x0, acts, forcing, base, compiled=self.compiled, keep=keep, components=components
             )
-            return traj, T
-        traj = self.model.rollout(
-            x0, acts, forcing, compiled=self.compiled, keep=keep, components=components
-        )
+        else:
+            traj = self.model.rollout(
+                x0, acts, forcing, compiled=self.compiled, keep=keep, components=components
+            )
+        self.rollout_s += time.perf_counter() - t0
         return traj, T
 
     def evaluate(self, batch: Batch, base: Tensor | None = None) -> CostTerms:

@@ -76,6 +76,7 @@ class PlanResult:
     durations_source: str
     plan_time_s: float
     safety: dict
+    rollout_s: float = 0.0  # of plan_time_s, inside the world model's rollouts
 
     def as_dict(self) -> dict:
         return {
@@ -93,6 +94,7 @@ class PlanResult:
             "phases": self.phases,
             "llm": self.llm,
             "plan_time_s": self.plan_time_s,
+            "rollout_s": self.rollout_s,
             "safety": self.safety,
         }
 
@@ -206,6 +208,7 @@ def plan_mission(
         src,
         time.perf_counter() - t0,
         assess(mission, pos, d_goal),
+        ev.rollout_s,
     )
 
 

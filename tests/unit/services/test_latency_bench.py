@@ -42,6 +42,8 @@ def test_family_latency_summarizes_warm_plans(monkeypatch) -> None:
     assert len(r["missions"]) == 2 and r["cold"] is None and r["rollouts"] == "eager"
     assert 0 < r["plan_s"]["p50"] <= r["plan_s"]["p95"] <= r["plan_s"]["max"]
     assert r["d_goal_m"]["mean"] < 1.0 and r["reach"] == 1.0 and r["collisions"] == 0
+    assert 0 < r["rollout_share"] < 1  # the rollouts' part of the plans' time
+    assert all(0 < m["rollout_s"] < m["plan_s"] for m in r["missions"])
 
 
 def test_quantile_interpolates_between_order_statistics() -> None:
