@@ -47,12 +47,25 @@ BUDGETS_S = (0.25, 0.5, 1.0, 2.0, 4.0)
 WITHIN = 0.01  # "within 1 % of the best J any method found"
 
 
+Points = list[tuple[float, float]]  # (s since the start, best J so far), J decreasing
+
+
+def best_at(points: Points, t: float) -> float:
+    """Best ``J`` by ``t`` s (inf before the first score)."""
+    return min((j for s, j in points if s <= t), default=math.inf)
+
+
+def time_to(points: Points, target: float) -> float:
+    """First time a ``J <= target`` was scored (inf: never)."""
+    return next((s for s, j in points if j <= target), math.inf)
+
+
 class Trace:
     """Best ``J`` scored so far against wall time (s since :meth:`start`), recorded from every
     ``ev.evaluate`` call (the wrapper replaces the instance's method)."""
 
     def __init__(self, ev: PlanEvaluator) -> None:
-        self.points: list[tuple[float, float]] = []
+        self.points: Points = []
         self.t0 = time.perf_counter()
         self.best = math.inf
         inner = ev.evaluate
@@ -75,14 +88,6 @@ class Trace:
         if cost < self.best:
             self.best = cost
             self.points.append((self.elapsed(), cost))
-
-    def best_at(self, t: float) -> float:
-        """Best ``J`` by ``t`` s (inf before the first score)."""
-        return min((j for s, j in self.points if s <= t), default=math.inf)
-
-    def time_to(self, target: float) -> float:
-        """First time a ``J <= target`` was scored (inf: never)."""
-        return next((s for s, j in self.points if j <= target), math.inf)
 
 
 @dataclass

@@ -14,7 +14,16 @@ from pathlib import Path
 import torch
 
 from models.surrogate import HybridSurrogate
-from services.bench.peers import BUDGETS_S, METHODS, WITHIN, Problem, problem
+from services.bench.peers import (
+    BUDGETS_S,
+    METHODS,
+    WITHIN,
+    Points,
+    Problem,
+    best_at,
+    problem,
+    time_to,
+)
 from services.bench.peers_mppi import run_mppi
 from services.scenarios.generated import generated_missions
 
@@ -22,31 +31,23 @@ ALL = {**METHODS, "mppi": run_mppi}
 Log = Callable[[str], None]
 
 
-def run_method(prob: Problem, name: str, budget_s: float, seed: int) -> list[tuple[float, float]]:
+def run_method(prob: Problem, name: str, budget_s: float, seed: int) -> Points:
     """One method on ``prob`` for ``budget_s``: its trace, ``[(s, best J)]``."""
     prob.trace.start()
     ALL[name](prob, budget_s, seed)
     return list(prob.trace.points)
 
 
-def _best_at(points: list[tuple[float, float]], t: float) -> float:
-    return min((j for s, j in points if s <= t), default=math.inf)
-
-
-def _time_to(points: list[tuple[float, float]], target: float) -> float:
-    return next((s for s, j in points if j <= target), math.inf)
-
-
-def mission_rows(traces: dict[str, list[tuple[float, float]]]) -> dict:
+def mission_rows(traces: dict[str, Points]) -> dict:
     """A mission's comparison from its methods' traces."""
     best = min(j for pts in traces.values() for _, j in pts)
     target = best * (1 + WITHIN) if best > 0 else best + WITHIN
     methods = {}
     for name, pts in traces.items():
         methods[name] = {
-            "J_at": {str(b): _best_at(pts, b) for b in BUDGETS_S},
+            "J_at": {str(b): best_at(pts, b) for b in BUDGETS_S},
             "final_J": pts[-1][1] if pts else math.inf,
-            "time_to_within_1pct_s": _time_to(pts, target),
+            "time_to_within_1pct_s": time_to(pts, target),
             "trace": [[round(s, 4), j] for s, j in pts],
         }
     return {"best_J": best, "methods": methods}
@@ -136,7 +137,7 @@ def plot(result: dict, path: Path) -> Path:
             gaps = []
             for m in r["missions"]:
                 pts = [tuple(p) for p in m["methods"][name]["trace"]]
-                gaps.append([_best_at(pts, t) / m["best_J"] - 1 for t in grid])
+                gaps.append([best_at(pts, t) / m["best_J"] - 1 for t in grid])
             med = np.median(np.array(gaps), axis=0)
             ax.plot(grid, np.clip(med, 1e-4, None), label=name, lw=2 if name == "ours" else 1)
         ax.axhline(WITHIN, color="grey", ls=":", lw=1)
