@@ -39,8 +39,7 @@ def test_the_summary_counts_who_got_within_1_percent_first() -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", [m for m in ALL if m != "mppi"])
-def test_a_method_scores_only_flyable_durations_and_its_trace_only_improves(name) -> None:
+def test_every_method_scores_only_flyable_durations_and_its_trace_only_improves() -> None:
     prob = peers.problem(physics_only_model("asv"), TOWER)
     traced = prob.ev.evaluate
     seen: list[torch.Tensor] = []
@@ -56,17 +55,14 @@ def test_a_method_scores_only_flyable_durations_and_its_trace_only_improves(name
         return traced(batch, base)
 
     prob.ev.evaluate = spy
-    points = run_method(prob, name, 0.3, seed=0)
-    assert seen and points
-    js = [j for _, j in points]
-    assert js == sorted(js, reverse=True) and len(set(js)) == len(js)  # strictly improving
-
-
-@pytest.mark.slow
-def test_mppi_answers_commands_in_the_macros_envelope() -> None:
-    prob = peers.problem(physics_only_model("asv"), TOWER)
-    nominal = float(peers.score(prob, prob.nominal.durations).min())
-    points = run_method(prob, "mppi", 0.5, seed=0)
-    # the first sample is the seed skeleton's commands themselves (the null action)
-    assert points and points[0][1] == pytest.approx(nominal, rel=1e-4, abs=1e-4)
-    assert all(j <= nominal + 1e-4 for _, j in points)
+    nominal = float(traced(prob.nominal).J.min())
+    for name in ALL:
+        seen.clear()
+        points = run_method(prob, name, 0.3, seed=0)
+        assert points, name
+        if name != "mppi":  # MPPI scores its command sequences itself
+            assert seen, name
+        js = [j for _, j in points]
+        assert js == sorted(js, reverse=True) and len(set(js)) == len(js), name  # improving
+        if name in ("lbfgsb", "mppi"):  # their first score is the shot durations'
+            assert js[0] == pytest.approx(nominal, rel=1e-4, abs=1e-4), name
