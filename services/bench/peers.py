@@ -27,7 +27,7 @@ import contextlib
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import cma
 import numpy as np
@@ -100,11 +100,6 @@ class Problem:
     lengths: list[int]
     ceiling: Tensor  # (N, K) s
     mask: Tensor  # (N, K): 1 on a skeleton's own steps, 0 on padding
-    upper: Tensor = field(init=False)  # (N, K) s, finite: for methods that need a box
-
-    def __post_init__(self) -> None:
-        # no ceiling (a model valid at any step length): phase 1's largest scale, plus slack
-        self.upper = torch.minimum(self.ceiling, 5.0 * self.nominal.durations + 2.0) * self.mask
 
 
 def problem(model: HybridSurrogate, mission: Mission) -> Problem:
@@ -119,6 +114,11 @@ def problem(model: HybridSurrogate, mission: Mission) -> Problem:
     mask = torch.arange(nominal.durations.shape[1]) < torch.tensor(lengths)[:, None]
     ceiling = ceilings(nominal.durations, ev.max_step_s)
     return Problem(ev, Trace(ev), nominal, lengths, ceiling, mask.to(ev.dtype))
+
+
+def _upper(ceiling: Tensor) -> list[float | None]:
+    """Per-step upper bounds as scipy and cma take them: None where there is no ceiling."""
+    return [None if math.isinf(c) else c for c in ceiling.tolist()]
 
 
 def score(prob: Problem, d: Tensor, idx: Tensor | None = None) -> Tensor:
@@ -138,7 +138,7 @@ def run_cma(prob: Problem, budget_s: float, seed: int) -> None:
     strategies = []
     for i, k in enumerate(prob.lengths):
         x0 = prob.nominal.durations[i, :k].tolist()
-        hi = [None if math.isinf(c) else c for c in prob.ceiling[i, :k].tolist()]
+        hi = _upper(prob.ceiling[i, :k])
         sigma0 = max(0.3 * float(np.mean(x0)), 0.3)
         opts = {"bounds": [0.0, hi], "seed": seed + 1 + i, "verbose": -9}
         strategies.append(cma.CMAEvolutionStrategy(x0, sigma0, opts))
@@ -194,13 +194,15 @@ def run_de(prob: Problem, budget_s: float, seed: int) -> None:
             continue
         idx = torch.full((1,), i)
 
-        def f(x: np.ndarray, i: int = i, k: int = k, idx: Tensor = idx) -> np.ndarray:
+        def f(x: np.ndarray, k: int = k, idx: Tensor = idx) -> np.ndarray:
             xt = torch.as_tensor(np.asarray(x).T, dtype=prob.ev.dtype)  # (S, k)
             d = torch.zeros(xt.shape[0], K, dtype=prob.ev.dtype)
             d[:, :k] = xt
             return score(prob, d, idx.expand(xt.shape[0])).numpy().astype(float)
 
-        hi = prob.upper[i, :k].tolist()
+        # DE needs a finite box: without a ceiling, phase 1's largest scale plus slack
+        nominal = prob.nominal.durations[i, :k]
+        hi = torch.minimum(prob.ceiling[i, :k], 5.0 * nominal + 2.0).tolist()
         differential_evolution(
             f,
             list(zip([0.0] * k, hi, strict=True)),
@@ -210,7 +212,7 @@ def run_de(prob: Problem, budget_s: float, seed: int) -> None:
             maxiter=10_000,
             tol=0.0,
             seed=seed + i,
-            x0=prob.nominal.durations[i, :k].tolist(),
+            x0=nominal.tolist(),
             callback=lambda _r, until=until: prob.trace.elapsed() >= until,
         )
 
@@ -228,7 +230,7 @@ def run_lbfgsb(prob: Problem, budget_s: float, seed: int) -> None:
         J.sum().backward()
         return float(J.detach().sum()), v.grad.numpy().astype(float)
 
-    hi = [None if math.isinf(c) else c for c in prob.ceiling[sel].tolist()]
+    hi = _upper(prob.ceiling[sel])
     x0 = base[sel].numpy().astype(float)
     with contextlib.suppress(_BudgetSpentError):
         minimize(f, x0, jac=True, method="L-BFGS-B", bounds=[(0.0, h) for h in hi])
